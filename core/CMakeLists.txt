@@ -1,0 +1,26 @@
+# The method: a plain library with no DDS and no global state.
+# Sources are globbed so that modules can be added without touching this file.
+file(GLOB DNMAP_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+add_library(dnmap_core STATIC ${DNMAP_CORE_SOURCES})
+target_include_directories(dnmap_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_compile_definitions(dnmap_core PUBLIC ${PCL_DEFINITIONS})
+target_include_directories(dnmap_core SYSTEM PUBLIC ${PCL_INCLUDE_DIRS})
+target_link_libraries(dnmap_core
+  PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX Threads::Threads
+  PRIVATE dnmap_warnings ${PCL_LIBRARIES} yaml-cpp PkgConfig::ZSTD)
+
+# The dnmap command-line tool: one file per subcommand group, benchmarks beside the code in bench/.
+file(GLOB DNMAP_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/bench/*.cpp)
+add_executable(dnmap ${DNMAP_CLI_SOURCES})
+target_include_directories(dnmap PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/cli ${CMAKE_CURRENT_SOURCE_DIR}/bench)
+target_link_libraries(dnmap PRIVATE dnmap_core dnmap_warnings)
+
+# Google Benchmark micro-benchmarks (optional).
+if(DNMAP_BUILD_BENCHMARKS)
+  file(GLOB DNMAP_MICRO_BENCH CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench/micro/*.cpp)
+  if(DNMAP_MICRO_BENCH)
+    add_executable(dnmap_micro_bench ${DNMAP_MICRO_BENCH})
+    target_link_libraries(dnmap_micro_bench PRIVATE dnmap_core dnmap_warnings benchmark::benchmark)
+  endif()
+endif()

@@ -1,0 +1,1 @@
+# The wire: IDL types generated for each enabled vendor.

@@ -1,0 +1,36 @@
+# One GoogleTest executable per module folder; files are globbed so suites can be added freely.
+# Labels: `unit` (fast, run under sanitizers in CI), `dds` (DDS over loopback profiles),
+# `integration` (multi-process, real data).
+set(DNMAP_TEST_ENV
+  "FASTRTPS_DEFAULT_PROFILES_FILE=${DNMAP_DDS_PROFILE_DIR}/fastdds-loopback.xml"
+  "CYCLONEDDS_URI=file://${DNMAP_DDS_PROFILE_DIR}/cyclonedds-loopback.xml"
+  "OMP_NUM_THREADS=2")
+
+function(dnmap_test_suite name dir label)
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/*_test.cpp)
+  if(NOT sources)
+    return()
+  endif()
+  add_executable(${name} ${sources} ${ARGN})
+  target_link_libraries(${name} PRIVATE GTest::gtest GTest::gtest_main dnmap_warnings)
+  target_compile_definitions(${name} PRIVATE
+    DNMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    DNMAP_BINARY_DIR="${PROJECT_BINARY_DIR}"
+    DNMAP_DDS_PROFILE_DIR="${DNMAP_DDS_PROFILE_DIR}")
+  gtest_discover_tests(${name}
+    PROPERTIES LABELS ${label} ENVIRONMENT "${DNMAP_TEST_ENV}"
+    DISCOVERY_TIMEOUT 60)
+  set(${name}_TARGET ${name} PARENT_SCOPE)
+endfunction()
+
+dnmap_test_suite(dnmap_core_tests core unit)
+if(TARGET dnmap_core_tests)
+  target_link_libraries(dnmap_core_tests PRIVATE dnmap_core)
+endif()
+
+if(TARGET dnmap_wire)
+  dnmap_test_suite(dnmap_wire_tests wire dds)
+  if(TARGET dnmap_wire_tests)
+    target_link_libraries(dnmap_wire_tests PRIVATE dnmap_wire dnmap_core)
+  endif()
+endif()
