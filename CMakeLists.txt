@@ -66,6 +66,7 @@ endif()
 set(DNMAP_DDS_PROFILE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/deploy/dds)
 
 add_subdirectory(core)
+add_subdirectory(server)
 if(DNMAP_WITH_FASTDDS OR DNMAP_WITH_CYCLONEDDS)
   add_subdirectory(idl)
 endif()

@@ -34,3 +34,8 @@ if(TARGET dnmap_wire)
     target_link_libraries(dnmap_wire_tests PRIVATE dnmap_wire dnmap_core)
   endif()
 endif()
+
+dnmap_test_suite(dnmap_server_tests server unit)
+if(TARGET dnmap_server_tests)
+  target_link_libraries(dnmap_server_tests PRIVATE dnmap_server dnmap_core)
+endif()

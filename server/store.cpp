@@ -1,0 +1,323 @@
+#include "store.hpp"
+
+#include <sqlite3.h>
+#include <zstd.h>
+
+#include <chrono>
+#include <cstring>
+
+namespace dnmap::server {
+namespace {
+
+constexpr int kSchemaVersion = 1;
+
+double now_seconds() {
+  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+
+// A prepared statement that finalizes itself; bind and step through it.
+class Statement {
+ public:
+  Statement(sqlite3* db, const char* sql, const std::string& path) : db_(db), path_(path) {
+    if (sqlite3_prepare_v2(db, sql, -1, &stmt_, nullptr) != SQLITE_OK) fail("prepare");
+  }
+  ~Statement() { sqlite3_finalize(stmt_); }
+  Statement(const Statement&) = delete;
+  Statement& operator=(const Statement&) = delete;
+
+  Statement& bind(int i, int64_t v) {
+    check(sqlite3_bind_int64(stmt_, i, v), "bind");
+    return *this;
+  }
+  Statement& bind(int i, double v) {
+    check(sqlite3_bind_double(stmt_, i, v), "bind");
+    return *this;
+  }
+  Statement& bind(int i, const std::string& v) {
+    check(sqlite3_bind_text(stmt_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT), "bind");
+    return *this;
+  }
+  Statement& bind_blob(int i, const void* data, size_t n) {
+    check(sqlite3_bind_blob64(stmt_, i, n ? data : "", n, SQLITE_TRANSIENT), "bind");
+    return *this;
+  }
+  // True while a row is available.
+  bool step() {
+    const int rc = sqlite3_step(stmt_);
+    if (rc == SQLITE_ROW) return true;
+    if (rc == SQLITE_DONE) return false;
+    fail("step");
+    return false;
+  }
+  int64_t i64(int col) const { return sqlite3_column_int64(stmt_, col); }
+  double f64(int col) const { return sqlite3_column_double(stmt_, col); }
+  std::string text(int col) const {
+    const auto* p = sqlite3_column_text(stmt_, col);
+    return p ? std::string(reinterpret_cast<const char*>(p), static_cast<size_t>(sqlite3_column_bytes(stmt_, col)))
+             : std::string();
+  }
+  std::vector<uint8_t> blob(int col) const {
+    const auto* p = static_cast<const uint8_t*>(sqlite3_column_blob(stmt_, col));
+    const int n = sqlite3_column_bytes(stmt_, col);
+    return p ? std::vector<uint8_t>(p, p + n) : std::vector<uint8_t>();
+  }
+
+ private:
+  void check(int rc, const char* what) {
+    if (rc != SQLITE_OK) fail(what);
+  }
+  [[noreturn]] void fail(const char* what) {
+    throw Error("store '" + path_ + "': sqlite " + what + " failed: " + sqlite3_errmsg(db_));
+  }
+  sqlite3* db_;
+  sqlite3_stmt* stmt_ = nullptr;
+  std::string path_;
+};
+
+// Points are stored as zstd-compressed float32 triples; the blob says how many it holds.
+std::vector<uint8_t> compress(const void* data, size_t n) {
+  std::vector<uint8_t> out(ZSTD_compressBound(n));
+  const size_t r = ZSTD_compress(out.data(), out.size(), data, n, 3);
+  if (ZSTD_isError(r)) throw Error(std::string("zstd compression failed: ") + ZSTD_getErrorName(r));
+  out.resize(r);
+  return out;
+}
+
+std::vector<uint8_t> decompress(const std::vector<uint8_t>& in, size_t expected, const std::string& what) {
+  std::vector<uint8_t> out(expected);
+  const size_t r = ZSTD_decompress(out.data(), out.size(), in.data(), in.size());
+  if (ZSTD_isError(r) || r != expected) throw Error("store: " + what + " is corrupt");
+  return out;
+}
+
+}  // namespace
+
+Store::Store(const std::filesystem::path& path) : path_(path.string()) {
+  if (path.has_parent_path()) std::filesystem::create_directories(path.parent_path());
+  if (sqlite3_open_v2(path_.c_str(), &db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX,
+                      nullptr) != SQLITE_OK) {
+    const std::string msg = db_ ? sqlite3_errmsg(db_) : "out of memory";
+    sqlite3_close(db_);
+    throw Error("cannot open store '" + path_ + "': " + msg);
+  }
+  sqlite3_busy_timeout(db_, 5000);
+  try {
+    exec("PRAGMA journal_mode=WAL");
+    exec("PRAGMA synchronous=FULL");  // a commit is on disk before the server acknowledges
+    exec("PRAGMA foreign_keys=ON");
+    exec("CREATE TABLE IF NOT EXISTS meta (name TEXT PRIMARY KEY, value INTEGER NOT NULL)");
+    {
+      Statement s(db_, "SELECT value FROM meta WHERE name='schema'", path_);
+      if (s.step() && s.i64(0) != kSchemaVersion)
+        throw Error("store '" + path_ + "' has schema version " + std::to_string(s.i64(0)) + ", this server reads " +
+                    std::to_string(kSchemaVersion));
+    }
+    exec(
+        "CREATE TABLE IF NOT EXISTS submaps (robot_id TEXT NOT NULL, seq INTEGER NOT NULL, stamp REAL NOT NULL,"
+        " frame_id TEXT NOT NULL, px REAL, py REAL, pz REAL, qx REAL, qy REAL, qz REAL, qw REAL,"
+        " num_points INTEGER NOT NULL, points BLOB NOT NULL, intensity BLOB NOT NULL, received REAL NOT NULL,"
+        " PRIMARY KEY (robot_id, seq))");
+    exec(
+        "CREATE TABLE IF NOT EXISTS regions (rx INTEGER NOT NULL, ry INTEGER NOT NULL,"
+        " generation INTEGER NOT NULL DEFAULT 0, trained_generation INTEGER NOT NULL DEFAULT 0,"
+        " dirty_since REAL NOT NULL DEFAULT 0, PRIMARY KEY (rx, ry))");
+    exec(
+        "CREATE TABLE IF NOT EXISTS submap_regions (robot_id TEXT NOT NULL, seq INTEGER NOT NULL,"
+        " rx INTEGER NOT NULL, ry INTEGER NOT NULL, PRIMARY KEY (rx, ry, robot_id, seq),"
+        " FOREIGN KEY (robot_id, seq) REFERENCES submaps (robot_id, seq))");
+    exec(
+        "CREATE TABLE IF NOT EXISTS models (version INTEGER PRIMARY KEY, payload BLOB NOT NULL,"
+        " created REAL NOT NULL)");
+    exec(
+        "CREATE TABLE IF NOT EXISTS tiles (rx INTEGER NOT NULL, ry INTEGER NOT NULL, version INTEGER NOT NULL,"
+        " model_version INTEGER NOT NULL, payload BLOB NOT NULL, PRIMARY KEY (rx, ry))");
+    exec(("INSERT OR IGNORE INTO meta VALUES ('schema', " + std::to_string(kSchemaVersion) + ")").c_str());
+  } catch (...) {
+    sqlite3_close(db_);
+    throw;
+  }
+}
+
+Store::~Store() { sqlite3_close(db_); }
+
+void Store::exec(const char* sql) const {
+  char* err = nullptr;
+  if (sqlite3_exec(db_, sql, nullptr, nullptr, &err) != SQLITE_OK) {
+    const std::string msg = err ? err : "unknown error";
+    sqlite3_free(err);
+    throw Error("store '" + path_ + "': " + msg);
+  }
+}
+
+Store::PutResult Store::put_submap(const Submap& s, const std::vector<RegionKey>& regions) {
+  exec("BEGIN IMMEDIATE");
+  try {
+    if (has_submap(s.robot_id, s.sequence)) {
+      exec("ROLLBACK");
+      return PutResult::kDuplicate;
+    }
+    const auto points = compress(s.points.data(), s.points.size() * sizeof(Vec3f));
+    const auto intensity = compress(s.intensity.data(), s.intensity.size() * sizeof(float));
+    const double now = now_seconds();
+    Statement ins(db_,
+                  "INSERT INTO submaps VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15)",
+                  path_);
+    ins.bind(1, s.robot_id).bind(2, static_cast<int64_t>(s.sequence)).bind(3, s.stamp).bind(4, s.frame_id);
+    ins.bind(5, s.position.x()).bind(6, s.position.y()).bind(7, s.position.z());
+    ins.bind(8, s.orientation.x()).bind(9, s.orientation.y()).bind(10, s.orientation.z()).bind(11, s.orientation.w());
+    ins.bind(12, static_cast<int64_t>(s.points.size()));
+    ins.bind_blob(13, points.data(), points.size()).bind_blob(14, intensity.data(), intensity.size());
+    ins.bind(15, now);
+    ins.step();
+    for (const auto& r : regions) {
+      Statement reg(db_,
+                    "INSERT INTO regions (rx, ry, generation, trained_generation, dirty_since) VALUES (?1, ?2, 1, 0, ?3)"
+                    " ON CONFLICT (rx, ry) DO UPDATE SET generation = generation + 1,"
+                    " dirty_since = CASE WHEN generation > trained_generation THEN dirty_since ELSE ?3 END",
+                    path_);
+      reg.bind(1, int64_t{r.x}).bind(2, int64_t{r.y}).bind(3, now).step();
+      Statement link(db_, "INSERT OR IGNORE INTO submap_regions VALUES (?1, ?2, ?3, ?4)", path_);
+      link.bind(1, s.robot_id).bind(2, static_cast<int64_t>(s.sequence)).bind(3, int64_t{r.x}).bind(4, int64_t{r.y});
+      link.step();
+    }
+    exec("COMMIT");
+  } catch (...) {
+    sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
+    throw;
+  }
+  return PutResult::kInserted;
+}
+
+bool Store::has_submap(const std::string& robot_id, uint64_t sequence) const {
+  Statement s(db_, "SELECT 1 FROM submaps WHERE robot_id = ?1 AND seq = ?2", path_);
+  s.bind(1, robot_id).bind(2, static_cast<int64_t>(sequence));
+  return s.step();
+}
+
+std::optional<Submap> Store::get_submap(const std::string& robot_id, uint64_t sequence) const {
+  Statement s(db_,
+              "SELECT stamp, frame_id, px, py, pz, qx, qy, qz, qw, num_points, points, intensity FROM submaps"
+              " WHERE robot_id = ?1 AND seq = ?2",
+              path_);
+  s.bind(1, robot_id).bind(2, static_cast<int64_t>(sequence));
+  if (!s.step()) return std::nullopt;
+  Submap m;
+  m.robot_id = robot_id;
+  m.sequence = sequence;
+  m.stamp = s.f64(0);
+  m.frame_id = s.text(1);
+  m.position = Vec3d(s.f64(2), s.f64(3), s.f64(4));
+  m.orientation = Eigen::Quaterniond(s.f64(8), s.f64(5), s.f64(6), s.f64(7));
+  const auto n = static_cast<size_t>(s.i64(9));
+  const std::string what = "submap " + robot_id + "/" + std::to_string(sequence);
+  const auto pts = decompress(s.blob(10), n * sizeof(Vec3f), what + " points");
+  m.points.resize(n);
+  std::memcpy(static_cast<void*>(m.points.data()), pts.data(), pts.size());
+  const auto blob = s.blob(11);
+  const size_t ni = blob.empty() ? 0 : ZSTD_getFrameContentSize(blob.data(), blob.size());
+  if (ni != 0) {
+    if (ni != n * sizeof(float)) throw Error("store: " + what + " intensity is corrupt");
+    const auto in = decompress(blob, ni, what + " intensity");
+    m.intensity.resize(n);
+    std::memcpy(m.intensity.data(), in.data(), in.size());
+  }
+  return m;
+}
+
+std::vector<SubmapKey> Store::submaps_in_region(const RegionKey& region) const {
+  Statement s(db_, "SELECT robot_id, seq FROM submap_regions WHERE rx = ?1 AND ry = ?2 ORDER BY robot_id, seq",
+              path_);
+  s.bind(1, int64_t{region.x}).bind(2, int64_t{region.y});
+  std::vector<SubmapKey> keys;
+  while (s.step()) keys.push_back({s.text(0), static_cast<uint64_t>(s.i64(1))});
+  return keys;
+}
+
+uint64_t Store::submap_count() const {
+  Statement s(db_, "SELECT COUNT(*) FROM submaps", path_);
+  s.step();
+  return static_cast<uint64_t>(s.i64(0));
+}
+
+std::vector<RobotCounts> Store::robot_counts() const {
+  Statement s(db_, "SELECT robot_id, COUNT(*), MAX(seq) FROM submaps GROUP BY robot_id ORDER BY robot_id", path_);
+  std::vector<RobotCounts> out;
+  while (s.step()) out.push_back({s.text(0), static_cast<uint64_t>(s.i64(1)), static_cast<uint64_t>(s.i64(2))});
+  return out;
+}
+
+void Store::put_model(uint64_t version, const std::vector<uint8_t>& payload) {
+  Statement s(db_, "INSERT OR REPLACE INTO models VALUES (?1, ?2, ?3)", path_);
+  s.bind(1, static_cast<int64_t>(version)).bind_blob(2, payload.data(), payload.size()).bind(3, now_seconds());
+  s.step();
+}
+
+std::optional<std::pair<uint64_t, std::vector<uint8_t>>> Store::latest_model() const {
+  Statement s(db_, "SELECT version, payload FROM models ORDER BY version DESC LIMIT 1", path_);
+  if (!s.step()) return std::nullopt;
+  return std::make_pair(static_cast<uint64_t>(s.i64(0)), s.blob(1));
+}
+
+void Store::put_tile(const TileRecord& t, uint64_t trained_generation) {
+  exec("BEGIN IMMEDIATE");
+  try {
+    Statement s(db_, "INSERT OR REPLACE INTO tiles VALUES (?1, ?2, ?3, ?4, ?5)", path_);
+    s.bind(1, int64_t{t.region.x}).bind(2, int64_t{t.region.y}).bind(3, static_cast<int64_t>(t.tile_version));
+    s.bind(4, static_cast<int64_t>(t.model_version)).bind_blob(5, t.payload.data(), t.payload.size());
+    s.step();
+    Statement r(db_,
+                "INSERT INTO regions (rx, ry, generation, trained_generation) VALUES (?1, ?2, ?3, ?3)"
+                " ON CONFLICT (rx, ry) DO UPDATE SET trained_generation = MAX(trained_generation, ?3),"
+                " dirty_since = CASE WHEN generation > MAX(trained_generation, ?3) THEN ?4 ELSE 0 END",
+                path_);
+    r.bind(1, int64_t{t.region.x}).bind(2, int64_t{t.region.y}).bind(3, static_cast<int64_t>(trained_generation));
+    r.bind(4, now_seconds()).step();
+    exec("COMMIT");
+  } catch (...) {
+    sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
+    throw;
+  }
+}
+
+std::optional<TileRecord> Store::tile(const RegionKey& region) const {
+  Statement s(db_, "SELECT version, model_version, payload FROM tiles WHERE rx = ?1 AND ry = ?2", path_);
+  s.bind(1, int64_t{region.x}).bind(2, int64_t{region.y});
+  if (!s.step()) return std::nullopt;
+  return TileRecord{region, static_cast<uint64_t>(s.i64(0)), static_cast<uint64_t>(s.i64(1)), s.blob(2)};
+}
+
+std::vector<TileRecord> Store::tiles() const {
+  Statement s(db_, "SELECT rx, ry, version, model_version, payload FROM tiles ORDER BY rx, ry", path_);
+  std::vector<TileRecord> out;
+  while (s.step())
+    out.push_back({{static_cast<int32_t>(s.i64(0)), static_cast<int32_t>(s.i64(1))},
+                   static_cast<uint64_t>(s.i64(2)),
+                   static_cast<uint64_t>(s.i64(3)),
+                   s.blob(4)});
+  return out;
+}
+
+std::vector<RegionState> Store::regions() const {
+  Statement s(db_,
+              "SELECT r.rx, r.ry, r.generation, r.trained_generation, r.dirty_since, COALESCE(t.version, 0)"
+              " FROM regions r LEFT JOIN tiles t ON t.rx = r.rx AND t.ry = r.ry"
+              " ORDER BY (r.generation > r.trained_generation) DESC, r.dirty_since, r.rx, r.ry",
+              path_);
+  std::vector<RegionState> out;
+  while (s.step())
+    out.push_back({{static_cast<int32_t>(s.i64(0)), static_cast<int32_t>(s.i64(1))},
+                   static_cast<uint64_t>(s.i64(2)),
+                   static_cast<uint64_t>(s.i64(3)),
+                   static_cast<uint64_t>(s.i64(5)),
+                   s.f64(4)});
+  return out;
+}
+
+std::vector<RegionState> Store::dirty_regions() const {
+  std::vector<RegionState> out;
+  for (auto& r : regions())
+    if (r.dirty()) out.push_back(r);
+  return out;
+}
+
+}  // namespace dnmap::server

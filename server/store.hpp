@@ -1,0 +1,83 @@
+#pragma once
+// The server's durable state in one SQLite database (WAL mode, synchronous=FULL): every accepted submap,
+// the regions each one touches, the shared model versions, and the latest tile of each region.
+// A submap is committed before put_submap() returns, so the server acknowledges only what is on disk.
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "dnmap/submap.hpp"
+
+struct sqlite3;
+
+namespace dnmap::server {
+
+struct RegionKey {
+  int32_t x = 0, y = 0;
+  auto operator<=>(const RegionKey&) const = default;
+};
+
+struct SubmapKey {
+  std::string robot_id;
+  uint64_t sequence = 0;
+  auto operator<=>(const SubmapKey&) const = default;
+};
+
+struct TileRecord {
+  RegionKey region;
+  uint64_t tile_version = 0;
+  uint64_t model_version = 0;
+  std::vector<uint8_t> payload;
+};
+
+struct RegionState {
+  RegionKey region;
+  uint64_t generation = 0;          // bumped by every submap that touches the region
+  uint64_t trained_generation = 0;  // generation the stored tile was trained on
+  uint64_t tile_version = 0;
+  double dirty_since = 0.0;         // unix seconds of the oldest untrained submap (staleness)
+  bool dirty() const { return generation > trained_generation; }
+};
+
+struct RobotCounts {
+  std::string robot_id;
+  uint64_t accepted = 0;
+  uint64_t max_sequence = 0;
+};
+
+class Store {
+ public:
+  explicit Store(const std::filesystem::path& path);
+  ~Store();
+  Store(const Store&) = delete;
+  Store& operator=(const Store&) = delete;
+
+  enum class PutResult { kInserted, kDuplicate };
+  // Stores the submap and marks `regions` dirty in one transaction; a (robot, sequence) already stored is
+  // a duplicate and changes nothing.
+  PutResult put_submap(const Submap& submap, const std::vector<RegionKey>& regions);
+  bool has_submap(const std::string& robot_id, uint64_t sequence) const;
+  std::optional<Submap> get_submap(const std::string& robot_id, uint64_t sequence) const;
+  std::vector<SubmapKey> submaps_in_region(const RegionKey& region) const;
+  uint64_t submap_count() const;
+  std::vector<RobotCounts> robot_counts() const;
+
+  void put_model(uint64_t version, const std::vector<uint8_t>& payload);
+  std::optional<std::pair<uint64_t, std::vector<uint8_t>>> latest_model() const;
+
+  // Stores a region's new tile; the region stays dirty if submaps arrived after `trained_generation`.
+  void put_tile(const TileRecord& tile, uint64_t trained_generation);
+  std::optional<TileRecord> tile(const RegionKey& region) const;
+  std::vector<TileRecord> tiles() const;
+  std::vector<RegionState> regions() const;
+  std::vector<RegionState> dirty_regions() const;  // most stale first
+
+ private:
+  void exec(const char* sql) const;
+  sqlite3* db_ = nullptr;
+  std::string path_;
+};
+
+}  // namespace dnmap::server

@@ -1,0 +1,154 @@
+#include "store.hpp"
+
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <random>
+
+namespace dnmap::server {
+namespace {
+
+std::filesystem::path fresh_dir(const std::string& name) {
+  auto dir = std::filesystem::temp_directory_path() / ("dnmap_store_" + name + "_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir;
+}
+
+Submap make_submap(const std::string& robot, uint64_t seq, size_t n = 100) {
+  Submap s;
+  s.robot_id = robot;
+  s.sequence = seq;
+  s.stamp = 0.1 * static_cast<double>(seq);
+  s.position = Vec3d(1.0 * static_cast<double>(seq), 2.0, 0.5);
+  s.orientation = Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Vec3d::UnitZ()));
+  std::mt19937 rng(static_cast<unsigned>(seq));
+  std::uniform_real_distribution<float> u(-20.f, 20.f);
+  for (size_t i = 0; i < n; ++i) s.points.emplace_back(u(rng), u(rng), u(rng));
+  s.intensity.assign(n, 0.25f);
+  return s;
+}
+
+TEST(Store, SubmapRoundTripAndDuplicates) {
+  const auto dir = fresh_dir("rt");
+  Store store(dir / "map.db");
+  const Submap a = make_submap("robot_a", 7);
+  EXPECT_EQ(store.put_submap(a, {{0, 0}, {1, 0}}), Store::PutResult::kInserted);
+  EXPECT_EQ(store.put_submap(a, {{0, 0}, {1, 0}}), Store::PutResult::kDuplicate);
+  EXPECT_EQ(store.submap_count(), 1u);
+  auto got = store.get_submap("robot_a", 7);
+  ASSERT_TRUE(got.has_value());
+  EXPECT_EQ(got->points.size(), a.points.size());
+  for (size_t i = 0; i < a.points.size(); ++i) EXPECT_EQ(got->points[i], a.points[i]);
+  EXPECT_EQ(got->intensity, a.intensity);
+  EXPECT_EQ(got->position, a.position);
+  EXPECT_DOUBLE_EQ(got->orientation.w(), a.orientation.w());
+  EXPECT_FALSE(store.get_submap("robot_a", 8).has_value());
+  EXPECT_EQ(store.submaps_in_region({1, 0}).size(), 1u);
+  EXPECT_TRUE(store.submaps_in_region({5, 5}).empty());
+  // The duplicate did not bump the regions a second time.
+  for (const auto& r : store.regions()) EXPECT_EQ(r.generation, 1u);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Store, DirtyRegionsFollowGenerations) {
+  const auto dir = fresh_dir("dirty");
+  Store store(dir / "map.db");
+  store.put_submap(make_submap("r", 1), {{0, 0}});
+  store.put_submap(make_submap("r", 2), {{0, 0}, {0, 1}});
+  auto dirty = store.dirty_regions();
+  ASSERT_EQ(dirty.size(), 2u);
+  const auto g00 = std::find_if(dirty.begin(), dirty.end(), [](auto& r) { return r.region == RegionKey{0, 0}; });
+  ASSERT_NE(g00, dirty.end());
+  EXPECT_EQ(g00->generation, 2u);
+  EXPECT_EQ(dirty.front().region, (RegionKey{0, 0}));  // dirty since the first submap: most stale first
+
+  // A tile trained on generation 1 leaves region (0,0) dirty: a later submap is not in it yet.
+  store.put_tile({{0, 0}, 1, 1, {1, 2, 3}}, 1);
+  dirty = store.dirty_regions();
+  EXPECT_EQ(dirty.size(), 2u);
+  store.put_tile({{0, 0}, 2, 1, {4, 5, 6}}, 2);
+  dirty = store.dirty_regions();
+  ASSERT_EQ(dirty.size(), 1u);
+  EXPECT_EQ(dirty[0].region, (RegionKey{0, 1}));
+  auto t = store.tile({0, 0});
+  ASSERT_TRUE(t.has_value());
+  EXPECT_EQ(t->tile_version, 2u);
+  EXPECT_EQ(t->payload, (std::vector<uint8_t>{4, 5, 6}));
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Store, ModelsAndReopen) {
+  const auto dir = fresh_dir("reopen");
+  {
+    Store store(dir / "map.db");
+    EXPECT_FALSE(store.latest_model().has_value());
+    store.put_model(1, {9, 9});
+    store.put_model(2, {8});
+    store.put_submap(make_submap("r", 3), {{2, 2}});
+  }
+  Store store(dir / "map.db");
+  auto m = store.latest_model();
+  ASSERT_TRUE(m.has_value());
+  EXPECT_EQ(m->first, 2u);
+  EXPECT_EQ(m->second, std::vector<uint8_t>{8});
+  EXPECT_TRUE(store.has_submap("r", 3));
+  EXPECT_EQ(store.robot_counts().size(), 1u);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Store, RejectsAFileThatIsNotADatabase) {
+  const auto dir = fresh_dir("garbage");
+  {
+    std::FILE* f = std::fopen((dir / "map.db").c_str(), "wb");
+    const char junk[] = "this is not an sqlite database, just some bytes that fill the header........";
+    std::fwrite(junk, 1, sizeof(junk), f);
+    std::fclose(f);
+  }
+  EXPECT_THROW(Store(dir / "map.db"), Error);
+  std::filesystem::remove_all(dir);
+}
+
+// The durability contract: whatever put_submap() returned for before a kill -9 is there after a reopen.
+TEST(Store, KillNineLosesNothingAcknowledged) {
+  const auto dir = fresh_dir("kill");
+  for (int round = 0; round < 3; ++round) {
+    int fds[2];
+    ASSERT_EQ(::pipe(fds), 0);
+    const pid_t child = ::fork();
+    ASSERT_GE(child, 0);
+    if (child == 0) {
+      ::close(fds[0]);
+      Store store(dir / "map.db");
+      for (uint64_t seq = 0;; ++seq) {
+        const auto robot = "robot_" + std::to_string(round);
+        store.put_submap(make_submap(robot, seq, 2000), {{static_cast<int32_t>(seq % 3), 0}});
+        if (::write(fds[1], &seq, sizeof(seq)) != sizeof(seq)) ::_exit(3);  // the "acknowledgement"
+      }
+    }
+    ::close(fds[1]);
+    uint64_t acked = 0, seq = 0;
+    bool any = false;
+    const auto deadline = 20 + 15 * round;  // acknowledgements to wait for before the kill
+    while (::read(fds[0], &seq, sizeof(seq)) == sizeof(seq)) {
+      acked = seq;
+      any = true;
+      if (seq >= static_cast<uint64_t>(deadline)) break;
+    }
+    ::kill(child, SIGKILL);
+    int status = 0;
+    ::waitpid(child, &status, 0);
+    ::close(fds[0]);
+    ASSERT_TRUE(any);
+    Store store(dir / "map.db");
+    for (uint64_t s = 0; s <= acked; ++s)
+      ASSERT_TRUE(store.has_submap("robot_" + std::to_string(round), s)) << "round " << round << " seq " << s;
+  }
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace dnmap::server
