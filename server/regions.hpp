@@ -1,0 +1,29 @@
+#pragma once
+// The world cut into square regions on the x-y plane. Each tile covers its region plus a margin, so a
+// point near a border feeds the tiles on both sides and their SDFs agree there.
+#include <vector>
+
+#include "store.hpp"
+
+namespace dnmap::server {
+
+class RegionGrid {
+ public:
+  RegionGrid(double size, double margin);
+
+  double size() const { return size_; }
+  double margin() const { return margin_; }
+  RegionKey key_of(double x, double y) const;
+  // Every region whose tile (region grown by the margin) contains (x, y).
+  void regions_covering(double x, double y, std::vector<RegionKey>& out) const;
+  // The distinct regions that any of the points feed (sorted).
+  std::vector<RegionKey> regions_covering(const std::vector<Vec3f>& world_points) const;
+  // The region's square without the margin; z is unbounded.
+  Aabb bounds(const RegionKey& key) const;
+  Aabb bounds_with_margin(const RegionKey& key) const;
+
+ private:
+  double size_, margin_;
+};
+
+}  // namespace dnmap::server

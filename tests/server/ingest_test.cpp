@@ -1,0 +1,68 @@
+#include "ingest.hpp"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+
+namespace dnmap::server {
+namespace {
+
+TEST(RegionGrid, KeysAndMarginsAgainstBruteForce) {
+  const RegionGrid grid(50.0, 5.0);
+  EXPECT_EQ(grid.key_of(0.0, 0.0), (RegionKey{0, 0}));
+  EXPECT_EQ(grid.key_of(-0.001, 49.999), (RegionKey{-1, 0}));
+  EXPECT_EQ(grid.key_of(50.0, -50.0), (RegionKey{1, -1}));
+  // Brute force: a region covers a point when the point lies in the region's square grown by the margin.
+  for (double x = -60; x <= 60; x += 3.7) {
+    for (double y = -60; y <= 60; y += 4.1) {
+      std::vector<RegionKey> got;
+      grid.regions_covering(x, y, got);
+      std::vector<RegionKey> want;
+      for (int i = -3; i <= 3; ++i)
+        for (int j = -3; j <= 3; ++j) {
+          const Aabb b = grid.bounds_with_margin({i, j});
+          if (x >= b.min.x() && x < b.max.x() && y >= b.min.y() && y < b.max.y()) want.push_back({i, j});
+        }
+      std::sort(got.begin(), got.end());
+      EXPECT_EQ(got, want) << x << " " << y;
+    }
+  }
+  EXPECT_THROW(RegionGrid(0.0, 1.0), Error);
+  EXPECT_THROW(RegionGrid(10.0, 5.0), Error);
+}
+
+TEST(Ingest, AcceptsOnceAnswersDuplicatesAndRejectsWithReasons) {
+  const auto dir = std::filesystem::temp_directory_path() / ("dnmap_ingest_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  Store store(dir / "map.db");
+  Ingest ingest(store, RegionGrid(50.0, 5.0), SubmapLimits{});
+  Submap s;
+  s.robot_id = "r1";
+  s.sequence = 4;
+  s.position = Vec3d(48.0, 10.0, 0.0);  // near the x border: points feed regions (0,0) and (1,0)
+  s.points = {{0, 0, 0}, {1, 0, 0}, {-30, 0, 0}};
+  EXPECT_EQ(ingest.handle(s).status, AckStatus::kAccepted);
+  const Ack dup = ingest.handle(s);
+  EXPECT_EQ(dup.status, AckStatus::kDuplicate);
+  EXPECT_EQ(store.submap_count(), 1u);
+  EXPECT_EQ(store.submaps_in_region({0, 0}).size(), 1u);
+  EXPECT_EQ(store.submaps_in_region({1, 0}).size(), 1u);
+
+  Submap bad = s;
+  bad.sequence = 5;
+  bad.orientation.coeffs() << 0.5, 0, 0, 0.5;
+  const Ack rej = ingest.handle(bad);
+  EXPECT_EQ(rej.status, AckStatus::kRejected);
+  EXPECT_NE(rej.reason.find("unit quaternion"), std::string::npos);
+  EXPECT_FALSE(store.has_submap("r1", 5));
+  const auto t = ingest.tallies().at("r1");
+  EXPECT_EQ(t.accepted, 1u);
+  EXPECT_EQ(t.duplicate, 1u);
+  EXPECT_EQ(t.rejected, 1u);
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace dnmap::server
