@@ -67,6 +67,7 @@ set(DNMAP_DDS_PROFILE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/deploy/dds)
 
 add_subdirectory(core)
 add_subdirectory(server)
+add_subdirectory(client)
 if(DNMAP_WITH_FASTDDS OR DNMAP_WITH_CYCLONEDDS)
   add_subdirectory(idl)
 endif()

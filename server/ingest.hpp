@@ -5,7 +5,7 @@
 #include <mutex>
 #include <string>
 
-#include "regions.hpp"
+#include "dnmap/region_grid.hpp"
 #include "store.hpp"
 
 namespace dnmap::server {

@@ -8,16 +8,12 @@
 #include <string>
 #include <vector>
 
+#include "dnmap/region_grid.hpp"
 #include "dnmap/submap.hpp"
 
 struct sqlite3;
 
 namespace dnmap::server {
-
-struct RegionKey {
-  int32_t x = 0, y = 0;
-  auto operator<=>(const RegionKey&) const = default;
-};
 
 struct SubmapKey {
   std::string robot_id;

@@ -39,3 +39,8 @@ dnmap_test_suite(dnmap_server_tests server unit)
 if(TARGET dnmap_server_tests)
   target_link_libraries(dnmap_server_tests PRIVATE dnmap_server dnmap_core)
 endif()
+
+dnmap_test_suite(dnmap_client_tests client unit)
+if(TARGET dnmap_client_tests)
+  target_link_libraries(dnmap_client_tests PRIVATE dnmap_client dnmap_core)
+endif()

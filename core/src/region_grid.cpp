@@ -1,10 +1,10 @@
-#include "regions.hpp"
+#include "dnmap/region_grid.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <set>
 
-namespace dnmap::server {
+namespace dnmap {
 
 RegionGrid::RegionGrid(double size, double margin) : size_(size), margin_(margin) {
   if (!(size > 0.0) || !std::isfinite(size)) throw Error("region size must be a positive number of metres");
@@ -50,4 +50,4 @@ Aabb RegionGrid::bounds_with_margin(const RegionKey& k) const {
   return b;
 }
 
-}  // namespace dnmap::server
+}  // namespace dnmap

@@ -3,9 +3,17 @@
 // point near a border feeds the tiles on both sides and their SDFs agree there.
 #include <vector>
 
-#include "store.hpp"
+#include <cstdint>
 
-namespace dnmap::server {
+#include "dnmap/types.hpp"
+
+namespace dnmap {
+
+// A region of the world: the square [x, x+1) x [y, y+1) in units of the region size.
+struct RegionKey {
+  int32_t x = 0, y = 0;
+  auto operator<=>(const RegionKey&) const = default;
+};
 
 class RegionGrid {
  public:
@@ -26,4 +34,4 @@ class RegionGrid {
   double size_, margin_;
 };
 
-}  // namespace dnmap::server
+}  // namespace dnmap
