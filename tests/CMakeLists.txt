@@ -34,3 +34,7 @@ if(TARGET dnmap_wire)
     target_link_libraries(dnmap_wire_tests PRIVATE dnmap_wire dnmap_core)
   endif()
 endif()
+
+if(DNMAP_WITH_FASTDDS OR DNMAP_WITH_CYCLONEDDS)
+  add_subdirectory(wire/smoke)
+endif()
