@@ -43,6 +43,8 @@ endif()
 dnmap_test_suite(dnmap_client_tests client unit)
 if(TARGET dnmap_client_tests)
   target_link_libraries(dnmap_client_tests PRIVATE dnmap_client dnmap_core)
+endif()
+
 if(DNMAP_WITH_FASTDDS OR DNMAP_WITH_CYCLONEDDS)
   add_subdirectory(wire/smoke)
 endif()
