@@ -8,6 +8,8 @@
 
 namespace dnmap::cli {
 
+int cmd_sim(int argc, const char* const* argv);
+
 int cmd_version(int, const char* const*) {
   std::cout << "dnmap 0.1.0\n";
   return kExitOk;
@@ -15,6 +17,8 @@ int cmd_version(int, const char* const*) {
 
 const std::vector<Command>& commands() {
   static const std::vector<Command> table = {
+      {"sim", "simulate LiDAR robots in a procedural city or a mesh; write KITTI sequences and ground truth",
+       cmd_sim},
       {"version", "print the version", cmd_version},
   };
   return table;

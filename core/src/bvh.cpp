@@ -53,8 +53,8 @@ struct ShearedRay {
 };
 
 // Returns the hit distance in (t_min, t_max), or t_max when the ray misses.
-inline float intersect_triangle(const ShearedRay& r, const Vec3f& a, const Vec3f& b, const Vec3f& c, float t_min,
-                                float t_max) {
+inline float intersect_triangle(const ShearedRay& r, const Vec3f& a, const Vec3f& b, const Vec3f& c,
+                                float t_min, float t_max) {
   const Vec3f A = a - r.origin, B = b - r.origin, C = c - r.origin;
   const float ax = A[r.kx] - r.sx * A[r.kz], ay = A[r.ky] - r.sy * A[r.kz];
   const float bx = B[r.kx] - r.sx * B[r.kz], by = B[r.ky] - r.sy * B[r.kz];
@@ -154,7 +154,8 @@ int Bvh::build(std::vector<int>& order, std::vector<Aabb>& boxes, std::vector<Ve
     std::array<int, kBins> bin_count{};
     const float scale = kBins / extent[axis];
     for (int i = begin; i < end; ++i) {
-      const int b = std::min(kBins - 1, static_cast<int>((centroids[order[i]][axis] - cbox.min[axis]) * scale));
+      const int b =
+          std::min(kBins - 1, static_cast<int>((centroids[order[i]][axis] - cbox.min[axis]) * scale));
       ++bin_count[b];
       merge(bin_box[b], boxes[order[i]]);
     }
@@ -263,8 +264,9 @@ RayHit Bvh::intersect(const Ray& ray, float t_max, float t_min) const {
 }
 
 void Bvh::intersect(std::span<const Ray> rays, std::span<RayHit> hits, float t_max, float t_min) const {
-  if (hits.size() != rays.size()) throw Error("Bvh::intersect: " + std::to_string(rays.size()) + " rays but " +
-                                              std::to_string(hits.size()) + " hit slots");
+  if (hits.size() != rays.size())
+    throw Error("Bvh::intersect: " + std::to_string(rays.size()) + " rays but " +
+                std::to_string(hits.size()) + " hit slots");
   const long long n = static_cast<long long>(rays.size());
 #pragma omp parallel for schedule(dynamic, 256)
   for (long long i = 0; i < n; ++i) hits[i] = intersect(rays[i], t_max, t_min);

@@ -99,9 +99,11 @@ TEST(Bvh, BatchEqualsSingleRays) {
 // Rays aimed exactly at the shared vertices and edges of a closed cube must never leak through.
 TEST(Bvh, WatertightOnSharedEdges) {
   TriangleMesh cube;
-  for (int i = 0; i < 8; ++i) cube.vertices.emplace_back(i & 1 ? 1.0f : -1.0f, i & 2 ? 1.0f : -1.0f, i & 4 ? 1.0f : -1.0f);
+  for (int i = 0; i < 8; ++i)
+    cube.vertices.emplace_back(i & 1 ? 1.0f : -1.0f, i & 2 ? 1.0f : -1.0f, i & 4 ? 1.0f : -1.0f);
   // Two triangles per face, outward winding.
-  const int faces[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
+  const int faces[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4},
+                           {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
   for (const auto& f : faces) {
     cube.triangles.emplace_back(f[0], f[1], f[2]);
     cube.triangles.emplace_back(f[0], f[2], f[3]);
@@ -116,9 +118,15 @@ TEST(Bvh, WatertightOnSharedEdges) {
     const float s = unit(rng);
     Vec3f target;
     switch (i % 3) {
-      case 0: target = Vec3f(s, s, 1.0f); break;      // diagonal shared by the two triangles of +z
-      case 1: target = Vec3f(1.0f, s, 1.0f); break;   // edge shared by +x and +z
-      default: target = Vec3f(1.0f, 1.0f, 1.0f); break;  // corner
+      case 0:
+        target = Vec3f(s, s, 1.0f);
+        break;  // diagonal shared by the two triangles of +z
+      case 1:
+        target = Vec3f(1.0f, s, 1.0f);
+        break;  // edge shared by +x and +z
+      default:
+        target = Vec3f(1.0f, 1.0f, 1.0f);
+        break;  // corner
     }
     const RayHit h = bvh.intersect({inside, target - inside});
     if (!h.hit()) ++leaks;
@@ -133,7 +141,7 @@ TEST(Bvh, RespectsRangeAndReportsNormals) {
   const Bvh bvh(plane);
   const Ray down{Vec3f(0.3f, 0.2f, 2.0f), Vec3f(0, 0, -1)};
   EXPECT_NEAR(bvh.intersect(down).t, 2.0f, 1e-6f);
-  EXPECT_FALSE(bvh.intersect(down, 1.5f).hit());       // beyond t_max
+  EXPECT_FALSE(bvh.intersect(down, 1.5f).hit());         // beyond t_max
   EXPECT_FALSE(bvh.intersect(down, 10.0f, 2.5f).hit());  // before t_min
   EXPECT_FALSE(bvh.intersect({Vec3f(0, 0, 2), Vec3f(0, 0, 1)}).hit());
   EXPECT_TRUE(bvh.normal(bvh.intersect(down).triangle).isApprox(Vec3f(0, 0, 1)));

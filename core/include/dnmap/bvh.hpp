@@ -52,8 +52,8 @@ class Bvh {
     int32_t id;  // index in the original mesh
   };
 
-  int build(std::vector<int>& order, std::vector<Aabb>& boxes, std::vector<Vec3f>& centroids, int begin, int end,
-            int level);
+  int build(std::vector<int>& order, std::vector<Aabb>& boxes, std::vector<Vec3f>& centroids, int begin,
+            int end, int level);
 
   std::vector<Node> nodes_;
   std::vector<Tri> tris_;
