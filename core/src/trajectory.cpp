@@ -125,7 +125,9 @@ std::vector<Trajectory> street_trajectories(const StreetGrid& streets, const Tra
   config.validate();
   const int nx = static_cast<int>(streets.x_streets.size()), ny = static_cast<int>(streets.y_streets.size());
   if (nx < 2 || ny < 2) throw Error("street_trajectories: the grid needs at least 2 streets each way");
-  const double lane = config.lane_offset >= 0.0 ? config.lane_offset : streets.road_width / 4.0;
+  const double lane = config.lane_offset >= 0.0
+                          ? config.lane_offset
+                          : streets.road_width / 6.0;  // mid driving lane beside a parking lane
   const double radius =
       std::min(config.turn_radius, 0.45 * std::min(streets.x_streets[1] - streets.x_streets[0],
                                                    streets.y_streets[1] - streets.y_streets[0]));

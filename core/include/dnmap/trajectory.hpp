@@ -15,7 +15,7 @@ struct TrajectoryConfig {
   double spacing = 1.0;        // metres driven between scans
   double speed = 10.0;         // m/s; with spacing, the time between scans
   double sensor_height = 1.7;  // above the ground
-  double lane_offset = -1.0;   // right of the centreline; < 0: a quarter of the road width
+  double lane_offset = -1.0;   // right of the centreline; < 0: a sixth of the road width
   double turn_radius = 4.0;    // of the arcs at intersections
   double orbit_scale = 1.25;   // orbits around a mesh: semi-axes relative to its half extent
   uint64_t seed = 1;
