@@ -29,9 +29,14 @@ if(TARGET dnmap_core_tests)
 endif()
 
 if(TARGET dnmap_wire)
+  # The reader process of the cross-process wire tests.
+  add_executable(dnmap_wire_peer wire/peer/wire_peer.cpp)
+  target_link_libraries(dnmap_wire_peer PRIVATE dnmap_wire dnmap_core dnmap_warnings)
   dnmap_test_suite(dnmap_wire_tests wire dds)
   if(TARGET dnmap_wire_tests)
     target_link_libraries(dnmap_wire_tests PRIVATE dnmap_wire dnmap_core)
+    target_compile_definitions(dnmap_wire_tests PRIVATE DNMAP_WIRE_PEER="$<TARGET_FILE:dnmap_wire_peer>")
+    add_dependencies(dnmap_wire_tests dnmap_wire_peer)
   endif()
 endif()
 

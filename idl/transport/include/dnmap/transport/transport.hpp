@@ -1,0 +1,227 @@
+#pragma once
+// The transport: one participant per process, typed writers and readers of the plain message
+// structs (dnmap/messages.hpp), match status, acknowledgement waits. The DDS vendor is chosen at
+// run time; no vendor header is reachable from here.
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "dnmap/messages.hpp"
+#include "dnmap/types.hpp"
+
+namespace dnmap::transport {
+
+enum class Vendor { fastdds, cyclonedds };
+
+// "fastdds" | "cyclonedds"; throws dnmap::Error naming the bad value and the enabled vendors.
+Vendor parse_vendor(std::string_view name);
+const char* vendor_name(Vendor vendor);
+// The vendors this build was compiled with.
+std::vector<Vendor> available_vendors();
+
+struct ParticipantConfig {
+  Vendor vendor = Vendor::fastdds;
+  int domain_id = 0;
+  // Fast DDS: XML profiles file, loaded explicitly, participant made from `fastdds_profile`.
+  // Cyclone DDS: XML configuration file handed to dds_create_domain (CYCLONEDDS_URI is ignored).
+  std::string profile_file;
+  std::string fastdds_profile = "lo_only";
+};
+
+// The project's loopback profile for `vendor` in `profile_dir` (deploy/dds).
+ParticipantConfig loopback_config(Vendor vendor, int domain_id, const std::string& profile_dir);
+
+enum class Durability { volatile_, transient_local };
+
+struct TopicQos {
+  bool reliable = true;
+  Durability durability = Durability::transient_local;
+  bool keep_all = false;  // otherwise keep the last `depth` samples per key
+  int32_t depth = 1;
+  int32_t max_instances = 4096;  // distinct keys a writer or reader holds
+  int32_t max_samples = 0;       // 0: max_instances * depth (keep-last) or 64 (keep-all)
+  // Writers announce new data at this period; acknowledgements arrive within about one period.
+  std::chrono::milliseconds heartbeat{100};
+  // How long a reliable write may block when the history is full before it fails.
+  std::chrono::milliseconds max_blocking{10'000};
+};
+
+// Presets (docs/protocol.md). Map topics: reliable, transient-local, the last sample of every key.
+TopicQos map_qos();
+// Submaps and acks: reliable, transient-local, a short per-robot history; completeness comes from
+// the application-level acks and re-sends, not from DDS.
+TopicQos submap_qos();
+TopicQos ack_qos();
+TopicQos status_qos();
+
+// The resource limits both backends configure for `qos`, so a preset means the same on either side.
+// Throws dnmap::Error naming `topic` when they are inconsistent.
+struct ResolvedLimits {
+  int32_t max_samples;
+  int32_t max_instances;
+  int32_t max_samples_per_instance;
+};
+ResolvedLimits resolve_limits(const TopicQos& qos, const std::string& topic);
+
+// Topic names of the protocol.
+inline constexpr const char* kSubmapTopic = "dnmap/submaps";
+inline constexpr const char* kSubmapAckTopic = "dnmap/submap_acks";
+inline constexpr const char* kModelTopic = "dnmap/model";
+inline constexpr const char* kTileTopic = "dnmap/tiles";
+inline constexpr const char* kStatusTopic = "dnmap/status";
+
+struct MatchStatus {
+  int32_t current_count = 0;         // remote endpoints matched now
+  int32_t total_count = 0;           // ever matched
+  int32_t current_count_change = 0;  // since the previous match_status(): > 0 matched, < 0 unmatched
+};
+
+enum class MessageType { submap, submap_ack, global_model, tile_update, server_status };
+
+template <class T>
+struct MessageTraits;
+template <>
+struct MessageTraits<msg::Submap> {
+  static constexpr MessageType type = MessageType::submap;
+};
+template <>
+struct MessageTraits<msg::SubmapAck> {
+  static constexpr MessageType type = MessageType::submap_ack;
+};
+template <>
+struct MessageTraits<msg::GlobalModel> {
+  static constexpr MessageType type = MessageType::global_model;
+};
+template <>
+struct MessageTraits<msg::TileUpdate> {
+  static constexpr MessageType type = MessageType::tile_update;
+};
+template <>
+struct MessageTraits<msg::ServerStatus> {
+  static constexpr MessageType type = MessageType::server_status;
+};
+
+// Fills current_count_change against the count seen at the previous call.
+inline MatchStatus with_change(MatchStatus status, int32_t& last_count) {
+  status.current_count_change = status.current_count - last_count;
+  last_count = status.current_count;
+  return status;
+}
+
+namespace detail {
+// What a backend implements; the message pointers point at the msg:: struct of the endpoint's type.
+class WriterImpl {
+ public:
+  virtual ~WriterImpl() = default;
+  virtual void write(const void* message) = 0;
+  virtual MatchStatus match_status() = 0;
+  virtual bool wait_for_acknowledgments(std::chrono::milliseconds timeout) = 0;
+};
+class ReaderImpl {
+ public:
+  virtual ~ReaderImpl() = default;
+  virtual bool take(void* message) = 0;  // false when nothing is waiting
+  virtual bool wait_for_data(std::chrono::milliseconds timeout) = 0;
+  virtual MatchStatus match_status() = 0;
+};
+}  // namespace detail
+
+template <class T>
+class Writer {
+ public:
+  explicit Writer(std::unique_ptr<detail::WriterImpl> impl) : impl_(std::move(impl)) {}
+  // Throws dnmap::Error when the sample could not be queued (e.g. history full past max_blocking).
+  void write(const T& message) { impl_->write(&message); }
+  MatchStatus match_status() { return with_change(impl_->match_status(), last_count_); }
+  bool wait_matched(int32_t count, std::chrono::milliseconds timeout);
+  // True when every matched reliable reader acknowledged every sample written so far.
+  bool wait_for_acknowledgments(std::chrono::milliseconds timeout) {
+    return impl_->wait_for_acknowledgments(timeout);
+  }
+
+ private:
+  std::unique_ptr<detail::WriterImpl> impl_;
+  int32_t last_count_ = 0;
+};
+
+template <class T>
+class Reader {
+ public:
+  explicit Reader(std::unique_ptr<detail::ReaderImpl> impl) : impl_(std::move(impl)) {}
+  std::optional<T> take() {
+    T message;
+    if (impl_->take(&message)) return message;
+    return std::nullopt;
+  }
+  // Waits up to `timeout` for a sample and takes it.
+  std::optional<T> take(std::chrono::milliseconds timeout);
+  bool wait_for_data(std::chrono::milliseconds timeout) { return impl_->wait_for_data(timeout); }
+  MatchStatus match_status() { return with_change(impl_->match_status(), last_count_); }
+  bool wait_matched(int32_t count, std::chrono::milliseconds timeout);
+
+ private:
+  std::unique_ptr<detail::ReaderImpl> impl_;
+  int32_t last_count_ = 0;
+};
+
+class Participant {
+ public:
+  virtual ~Participant() = default;
+  // Throws dnmap::Error naming the vendor and what failed (missing profile, vendor not built, ...).
+  static std::unique_ptr<Participant> create(const ParticipantConfig& config);
+
+  Vendor vendor() const { return vendor_; }
+  int domain_id() const { return domain_id_; }
+
+  template <class T>
+  Writer<T> create_writer(const std::string& topic, const TopicQos& qos) {
+    return Writer<T>(make_writer(MessageTraits<T>::type, topic, qos));
+  }
+  template <class T>
+  Reader<T> create_reader(const std::string& topic, const TopicQos& qos) {
+    return Reader<T>(make_reader(MessageTraits<T>::type, topic, qos));
+  }
+
+ protected:
+  Participant(Vendor vendor, int domain_id) : vendor_(vendor), domain_id_(domain_id) {}
+  virtual std::unique_ptr<detail::WriterImpl> make_writer(MessageType type, const std::string& topic,
+                                                          const TopicQos& qos) = 0;
+  virtual std::unique_ptr<detail::ReaderImpl> make_reader(MessageType type, const std::string& topic,
+                                                          const TopicQos& qos) = 0;
+
+ private:
+  Vendor vendor_;
+  int domain_id_;
+};
+
+// Waits on match status by polling; both vendors update it from their own threads.
+bool wait_until(const std::function<bool()>& done, std::chrono::milliseconds timeout);
+
+template <class T>
+bool Writer<T>::wait_matched(int32_t count, std::chrono::milliseconds timeout) {
+  return wait_until([&] { return impl_->match_status().current_count >= count; }, timeout);
+}
+
+template <class T>
+bool Reader<T>::wait_matched(int32_t count, std::chrono::milliseconds timeout) {
+  return wait_until([&] { return impl_->match_status().current_count >= count; }, timeout);
+}
+
+template <class T>
+std::optional<T> Reader<T>::take(std::chrono::milliseconds timeout) {
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  for (;;) {
+    if (auto m = take()) return m;
+    const auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    if (left.count() <= 0) return std::nullopt;
+    impl_->wait_for_data(left);
+  }
+}
+
+}  // namespace dnmap::transport

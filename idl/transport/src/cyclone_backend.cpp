@@ -1,0 +1,421 @@
+// Cyclone DDS 0.10 backend (C API). The only file (with its generated types) that sees Cyclone headers.
+#include <dds/dds.h>
+
+#include <filesystem>
+#include <map>
+#include <mutex>
+
+#include "backends.hpp"
+#include "dnmap.h"
+#include "dnmap/types.hpp"
+
+namespace dnmap::transport {
+namespace {
+
+[[noreturn]] void fail(const std::string& what, dds_return_t rc) {
+  throw Error("cyclonedds: " + what + ": " + dds_strretcode(rc));
+}
+dds_entity_t check(dds_entity_t e, const std::string& what) {
+  if (e < 0) fail(what, e);
+  return e;
+}
+
+// ---- conversions between msg:: and the generated C structs ----------------------------------
+// to(): the C struct borrows the plain struct's buffers (never freed by us, _release = false).
+// from(): copies out of a loaned sample.
+
+char* borrow(const std::string& s) {
+  return const_cast<char*>(s.c_str());
+}
+template <class Seq, class V>
+Seq borrow_seq(const V& v) {
+  Seq seq{};
+  seq._maximum = seq._length = static_cast<uint32_t>(v.size());
+  seq._buffer = const_cast<typename V::value_type*>(v.data());
+  seq._release = false;
+  return seq;
+}
+template <class V, class Seq>
+V copy_seq(const Seq& seq) {
+  if (seq._length == 0 || seq._buffer == nullptr) return {};
+  return V(seq._buffer, seq._buffer + seq._length);
+}
+std::string copy_str(const char* s) {
+  return s ? std::string(s) : std::string();
+}
+
+template <class Plain>
+struct CycloneType;
+
+template <>
+struct CycloneType<msg::Submap> {
+  using Wire = dnmap_msgs_Submap;
+  static const dds_topic_descriptor_t* desc() { return &dnmap_msgs_Submap_desc; }
+  struct Holder {
+    Wire wire{};
+  };
+  static void to(const msg::Submap& in, Holder& h) {
+    Wire& w = h.wire;
+    w.robot_id = borrow(in.robot_id);
+    w.seq = in.seq;
+    w.stamp = {in.stamp.sec, in.stamp.nanosec};
+    w.frame_id = borrow(in.frame_id);
+    w.sensor_pose.position = {in.sensor_pose.position[0], in.sensor_pose.position[1],
+                              in.sensor_pose.position[2]};
+    w.sensor_pose.orientation = {in.sensor_pose.orientation[0], in.sensor_pose.orientation[1],
+                                 in.sensor_pose.orientation[2], in.sensor_pose.orientation[3]};
+    w.points = borrow_seq<dds_sequence_float>(in.points);
+    w.intensity = borrow_seq<dds_sequence_float>(in.intensity);
+  }
+  static void from(const Wire& w, msg::Submap& out) {
+    out.robot_id = copy_str(w.robot_id);
+    out.seq = w.seq;
+    out.stamp = {w.stamp.sec, w.stamp.nanosec};
+    out.frame_id = copy_str(w.frame_id);
+    out.sensor_pose.position = {w.sensor_pose.position.x, w.sensor_pose.position.y, w.sensor_pose.position.z};
+    out.sensor_pose.orientation = {w.sensor_pose.orientation.x, w.sensor_pose.orientation.y,
+                                   w.sensor_pose.orientation.z, w.sensor_pose.orientation.w};
+    out.points = copy_seq<std::vector<float>>(w.points);
+    out.intensity = copy_seq<std::vector<float>>(w.intensity);
+  }
+};
+
+template <>
+struct CycloneType<msg::SubmapAck> {
+  using Wire = dnmap_msgs_SubmapAck;
+  static const dds_topic_descriptor_t* desc() { return &dnmap_msgs_SubmapAck_desc; }
+  struct Holder {
+    Wire wire{};
+  };
+  static void to(const msg::SubmapAck& in, Holder& h) {
+    h.wire.robot_id = borrow(in.robot_id);
+    h.wire.seq = in.seq;
+    h.wire.status = static_cast<dnmap_msgs_AckStatus>(in.status);
+    h.wire.reason = borrow(in.reason);
+  }
+  static void from(const Wire& w, msg::SubmapAck& out) {
+    out.robot_id = copy_str(w.robot_id);
+    out.seq = w.seq;
+    out.status = static_cast<msg::AckStatus>(w.status);
+    out.reason = copy_str(w.reason);
+  }
+};
+
+template <>
+struct CycloneType<msg::GlobalModel> {
+  using Wire = dnmap_msgs_GlobalModel;
+  static const dds_topic_descriptor_t* desc() { return &dnmap_msgs_GlobalModel_desc; }
+  struct Holder {
+    Wire wire{};
+  };
+  static void to(const msg::GlobalModel& in, Holder& h) {
+    h.wire.model_id = borrow(in.model_id);
+    h.wire.version = in.version;
+    h.wire.payload = borrow_seq<dds_sequence_octet>(in.payload);
+  }
+  static void from(const Wire& w, msg::GlobalModel& out) {
+    out.model_id = copy_str(w.model_id);
+    out.version = w.version;
+    out.payload = copy_seq<std::vector<uint8_t>>(w.payload);
+  }
+};
+
+template <>
+struct CycloneType<msg::TileUpdate> {
+  using Wire = dnmap_msgs_TileUpdate;
+  static const dds_topic_descriptor_t* desc() { return &dnmap_msgs_TileUpdate_desc; }
+  struct Holder {
+    Wire wire{};
+  };
+  static void to(const msg::TileUpdate& in, Holder& h) {
+    h.wire.region_x = in.region_x;
+    h.wire.region_y = in.region_y;
+    h.wire.tile_version = in.tile_version;
+    h.wire.model_version = in.model_version;
+    h.wire.op = static_cast<dnmap_msgs_TileOp>(in.op);
+    h.wire.payload = borrow_seq<dds_sequence_octet>(in.payload);
+  }
+  static void from(const Wire& w, msg::TileUpdate& out) {
+    out.region_x = w.region_x;
+    out.region_y = w.region_y;
+    out.tile_version = w.tile_version;
+    out.model_version = w.model_version;
+    out.op = static_cast<msg::TileOp>(w.op);
+    out.payload = copy_seq<std::vector<uint8_t>>(w.payload);
+  }
+};
+
+template <>
+struct CycloneType<msg::ServerStatus> {
+  using Wire = dnmap_msgs_ServerStatus;
+  static const dds_topic_descriptor_t* desc() { return &dnmap_msgs_ServerStatus_desc; }
+  struct Holder {
+    Wire wire{};
+    std::vector<dnmap_msgs_RobotCounts> robots;
+  };
+  static void to(const msg::ServerStatus& in, Holder& h) {
+    h.wire.server_id = borrow(in.server_id);
+    h.wire.stamp = {in.stamp.sec, in.stamp.nanosec};
+    h.robots.clear();
+    for (const auto& r : in.robots) {
+      h.robots.push_back({borrow(r.robot_id), r.submaps_accepted, r.submaps_duplicate, r.submaps_rejected,
+                          r.points_accepted, r.last_seq});
+    }
+    h.wire.robots = borrow_seq<dds_sequence_dnmap_msgs_RobotCounts>(h.robots);
+    h.wire.queue_depth = in.queue_depth;
+    h.wire.training_rate = in.training_rate;
+    h.wire.model_version = in.model_version;
+  }
+  static void from(const Wire& w, msg::ServerStatus& out) {
+    out.server_id = copy_str(w.server_id);
+    out.stamp = {w.stamp.sec, w.stamp.nanosec};
+    out.robots.clear();
+    for (uint32_t i = 0; i < w.robots._length; ++i) {
+      const auto& c = w.robots._buffer[i];
+      out.robots.push_back({copy_str(c.robot_id), c.submaps_accepted, c.submaps_duplicate, c.submaps_rejected,
+                            c.points_accepted, c.last_seq});
+    }
+    out.queue_depth = w.queue_depth;
+    out.training_rate = w.training_rate;
+    out.model_version = w.model_version;
+  }
+};
+
+// ---- QoS ------------------------------------------------------------------------------------
+
+dds_qos_t* make_qos(const TopicQos& qos, const ResolvedLimits& limits) {
+  dds_qos_t* q = dds_create_qos();
+  dds_qset_reliability(q, qos.reliable ? DDS_RELIABILITY_RELIABLE : DDS_RELIABILITY_BEST_EFFORT,
+                       DDS_MSECS(qos.max_blocking.count()));
+  const bool transient = qos.durability == Durability::transient_local;
+  dds_qset_durability(q, transient ? DDS_DURABILITY_TRANSIENT_LOCAL : DDS_DURABILITY_VOLATILE);
+  const dds_history_kind_t kind = qos.keep_all ? DDS_HISTORY_KEEP_ALL : DDS_HISTORY_KEEP_LAST;
+  const int32_t depth = qos.keep_all ? 1 : qos.depth;
+  dds_qset_history(q, kind, depth);
+  dds_qset_resource_limits(q, limits.max_samples, limits.max_instances, limits.max_samples_per_instance);
+  // Cyclone serves late joiners from the durability service history, not the writer's (dds.md).
+  dds_qset_durability_service(q, 0, kind, depth, limits.max_samples, limits.max_instances,
+                              limits.max_samples_per_instance);
+  return q;
+}
+
+// ---- domains, participant, writers, readers -------------------------------------------------
+
+// Cyclone allows one dds_create_domain per id and process: participants share it by count.
+class DomainRegistry {
+ public:
+  static DomainRegistry& instance() {
+    static DomainRegistry r;
+    return r;
+  }
+  void acquire(dds_domainid_t id, const std::string& config_file) {
+    std::lock_guard lock(mutex_);
+    auto it = domains_.find(id);
+    if (it != domains_.end()) {
+      if (it->second.config != config_file) {
+        throw Error("cyclonedds: domain " + std::to_string(id) + " already configured from " +
+                    it->second.config + ", not " + config_file);
+      }
+      ++it->second.users;
+      return;
+    }
+    // The configuration is handed over explicitly: CYCLONEDDS_URI and vendor defaults are ignored.
+    const std::string uri = "file://" + config_file;
+    const dds_entity_t handle =
+        check(dds_create_domain(id, uri.c_str()), "create_domain from " + config_file);
+    domains_[id] = {handle, config_file, 1};
+  }
+  void release(dds_domainid_t id) {
+    std::lock_guard lock(mutex_);
+    auto it = domains_.find(id);
+    if (it == domains_.end()) return;
+    if (--it->second.users == 0) {
+      dds_delete(it->second.handle);
+      domains_.erase(it);
+    }
+  }
+
+ private:
+  struct Entry {
+    dds_entity_t handle;
+    std::string config;
+    int users;
+  };
+  std::mutex mutex_;
+  std::map<dds_domainid_t, Entry> domains_;
+};
+
+struct CycloneCore {
+  dds_domainid_t domain_id = 0;
+  bool domain_acquired = false;
+  dds_entity_t participant = 0;
+  std::mutex mutex;
+  std::map<std::string, std::pair<dds_entity_t, const dds_topic_descriptor_t*>> topics;
+
+  ~CycloneCore() {
+    if (participant > 0) dds_delete(participant);
+    if (domain_acquired) DomainRegistry::instance().release(domain_id);
+  }
+
+  dds_entity_t topic(const std::string& name, const dds_topic_descriptor_t* desc) {
+    std::lock_guard lock(mutex);
+    auto it = topics.find(name);
+    if (it != topics.end()) {
+      if (it->second.second != desc) {
+        throw Error("cyclonedds: topic " + name + " already carries " + it->second.second->m_typename);
+      }
+      return it->second.first;
+    }
+    const dds_entity_t t =
+        check(dds_create_topic(participant, desc, name.c_str(), nullptr, nullptr), "create_topic " + name);
+    topics[name] = {t, desc};
+    return t;
+  }
+};
+
+template <class Plain>
+class CycloneWriter final : public detail::WriterImpl {
+ public:
+  CycloneWriter(std::shared_ptr<CycloneCore> core, const std::string& name, const TopicQos& qos)
+      : core_(std::move(core)), topic_name_(name) {
+    dds_qos_t* q = make_qos(qos, resolve_limits(qos, name));
+    writer_ =
+        dds_create_writer(core_->participant, core_->topic(name, CycloneType<Plain>::desc()), q, nullptr);
+    dds_delete_qos(q);
+    check(writer_, "create_writer on " + name);
+  }
+  ~CycloneWriter() override { dds_delete(writer_); }
+
+  void write(const void* message) override {
+    typename CycloneType<Plain>::Holder holder;
+    CycloneType<Plain>::to(*static_cast<const Plain*>(message), holder);
+    const dds_return_t rc = dds_write(writer_, &holder.wire);
+    if (rc < 0) fail("write on topic " + topic_name_, rc);
+  }
+  MatchStatus match_status() override {
+    dds_publication_matched_status_t s{};
+    dds_get_publication_matched_status(writer_, &s);
+    return {static_cast<int32_t>(s.current_count), static_cast<int32_t>(s.total_count), 0};
+  }
+  bool wait_for_acknowledgments(std::chrono::milliseconds timeout) override {
+    return dds_wait_for_acks(writer_, DDS_MSECS(timeout.count())) == DDS_RETCODE_OK;
+  }
+
+ private:
+  std::shared_ptr<CycloneCore> core_;
+  std::string topic_name_;
+  dds_entity_t writer_ = 0;
+};
+
+template <class Plain>
+class CycloneReader final : public detail::ReaderImpl {
+ public:
+  CycloneReader(std::shared_ptr<CycloneCore> core, const std::string& name, const TopicQos& qos)
+      : core_(std::move(core)) {
+    dds_qos_t* q = make_qos(qos, resolve_limits(qos, name));
+    reader_ =
+        dds_create_reader(core_->participant, core_->topic(name, CycloneType<Plain>::desc()), q, nullptr);
+    dds_delete_qos(q);
+    check(reader_, "create_reader on " + name);
+    waitset_ = check(dds_create_waitset(core_->participant), "create_waitset");
+    condition_ = check(dds_create_readcondition(reader_, DDS_NOT_READ_SAMPLE_STATE), "create_readcondition");
+    check(dds_waitset_attach(waitset_, condition_, 0), "waitset_attach");
+  }
+  ~CycloneReader() override {
+    dds_delete(waitset_);
+    dds_delete(reader_);  // also deletes the read condition
+  }
+
+  bool take(void* message) override {
+    for (;;) {
+      void* samples[1] = {nullptr};
+      dds_sample_info_t info[1];
+      const dds_return_t n = dds_take(reader_, samples, info, 1, 1);
+      if (n <= 0) return false;
+      const bool valid = info[0].valid_data;
+      if (valid) {
+        CycloneType<Plain>::from(*static_cast<const typename CycloneType<Plain>::Wire*>(samples[0]),
+                                 *static_cast<Plain*>(message));
+      }
+      dds_return_loan(reader_, samples, n);
+      if (valid) return true;  // otherwise an instance state change: look further
+    }
+  }
+  bool wait_for_data(std::chrono::milliseconds timeout) override {
+    return dds_waitset_wait(waitset_, nullptr, 0, DDS_MSECS(timeout.count())) > 0;
+  }
+  MatchStatus match_status() override {
+    dds_subscription_matched_status_t s{};
+    dds_get_subscription_matched_status(reader_, &s);
+    return {static_cast<int32_t>(s.current_count), static_cast<int32_t>(s.total_count), 0};
+  }
+
+ private:
+  std::shared_ptr<CycloneCore> core_;
+  dds_entity_t reader_ = 0;
+  dds_entity_t waitset_ = 0;
+  dds_entity_t condition_ = 0;
+};
+
+class CycloneParticipant final : public Participant {
+ public:
+  explicit CycloneParticipant(const ParticipantConfig& config)
+      : Participant(Vendor::cyclonedds, config.domain_id), core_(std::make_shared<CycloneCore>()) {
+    if (!std::filesystem::is_regular_file(config.profile_file)) {
+      throw Error("cyclonedds: configuration file " + config.profile_file + " does not exist");
+    }
+    if (config.domain_id < 0 || config.domain_id > 230) {
+      throw Error("cyclonedds: domain id " + std::to_string(config.domain_id) + " outside 0..230");
+    }
+    core_->domain_id = static_cast<dds_domainid_t>(config.domain_id);
+    DomainRegistry::instance().acquire(core_->domain_id, std::filesystem::absolute(config.profile_file));
+    core_->domain_acquired = true;
+    core_->participant =
+        check(dds_create_participant(core_->domain_id, nullptr, nullptr), "create_participant");
+  }
+
+ protected:
+  std::unique_ptr<detail::WriterImpl> make_writer(MessageType type, const std::string& topic,
+                                                  const TopicQos& qos) override {
+    switch (type) {
+      case MessageType::submap:
+        return std::make_unique<CycloneWriter<msg::Submap>>(core_, topic, qos);
+      case MessageType::submap_ack:
+        return std::make_unique<CycloneWriter<msg::SubmapAck>>(core_, topic, qos);
+      case MessageType::global_model:
+        return std::make_unique<CycloneWriter<msg::GlobalModel>>(core_, topic, qos);
+      case MessageType::tile_update:
+        return std::make_unique<CycloneWriter<msg::TileUpdate>>(core_, topic, qos);
+      case MessageType::server_status:
+        return std::make_unique<CycloneWriter<msg::ServerStatus>>(core_, topic, qos);
+    }
+    throw Error("cyclonedds: unknown message type");
+  }
+  std::unique_ptr<detail::ReaderImpl> make_reader(MessageType type, const std::string& topic,
+                                                  const TopicQos& qos) override {
+    switch (type) {
+      case MessageType::submap:
+        return std::make_unique<CycloneReader<msg::Submap>>(core_, topic, qos);
+      case MessageType::submap_ack:
+        return std::make_unique<CycloneReader<msg::SubmapAck>>(core_, topic, qos);
+      case MessageType::global_model:
+        return std::make_unique<CycloneReader<msg::GlobalModel>>(core_, topic, qos);
+      case MessageType::tile_update:
+        return std::make_unique<CycloneReader<msg::TileUpdate>>(core_, topic, qos);
+      case MessageType::server_status:
+        return std::make_unique<CycloneReader<msg::ServerStatus>>(core_, topic, qos);
+    }
+    throw Error("cyclonedds: unknown message type");
+  }
+
+ private:
+  std::shared_ptr<CycloneCore> core_;
+};
+
+}  // namespace
+
+std::unique_ptr<Participant> make_cyclone_participant(const ParticipantConfig& config) {
+  return std::make_unique<CycloneParticipant>(config);
+}
+
+}  // namespace dnmap::transport

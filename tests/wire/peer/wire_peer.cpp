@@ -1,0 +1,49 @@
+// A reader in its own process for the wire tests: takes tiles from the tile topic until it has
+// `--count` regions, writes each payload to --out/<x>_<y>_v<tile version>_m<model version>.bin
+// and prints one JSON line.
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <utility>
+
+#include "dnmap/args.hpp"
+#include "dnmap/transport/transport.hpp"
+
+using namespace dnmap;
+using namespace std::chrono_literals;
+
+int main(int argc, char** argv) {
+  try {
+    const Args args(argc - 1, argv + 1,
+                    {"vendor", "domain", "profile-dir", "topic", "count", "out", "timeout-ms"}, {});
+    const auto vendor = transport::parse_vendor(args.require("vendor"));
+    const int domain = static_cast<int>(args.get_int("domain", 0));
+    const auto count = static_cast<size_t>(args.get_int("count", 1));
+    const std::string out = args.require("out");
+    const auto timeout = std::chrono::milliseconds(args.get_int("timeout-ms", 30000));
+    auto participant = transport::Participant::create(
+        transport::loopback_config(vendor, domain, args.require("profile-dir")));
+    auto reader = participant->create_reader<msg::TileUpdate>(args.require("topic"), transport::map_qos());
+    std::map<std::pair<int32_t, int32_t>, msg::TileUpdate> latest;
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    while (latest.size() < count && std::chrono::steady_clock::now() < deadline) {
+      if (auto t = reader.take(100ms)) latest[{t->region_x, t->region_y}] = std::move(*t);
+    }
+    for (const auto& [region, tile] : latest) {
+      std::ofstream f(out + "/" + std::to_string(region.first) + "_" + std::to_string(region.second) + "_v" +
+                          std::to_string(tile.tile_version) + "_m" + std::to_string(tile.model_version) +
+                          ".bin",
+                      std::ios::binary);
+      f.write(reinterpret_cast<const char*>(tile.payload.data()),
+              static_cast<std::streamsize>(tile.payload.size()));
+      if (!f) throw Error("cannot write into " + out);
+    }
+    std::printf("{\"vendor\": \"%s\", \"received\": %zu, \"expected\": %zu}\n",
+                transport::vendor_name(vendor), latest.size(), count);
+    return latest.size() == count ? 0 : 1;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "dnmap_wire_peer: %s\n", e.what());
+    return 2;
+  }
+}

@@ -1,0 +1,78 @@
+#pragma once
+// Shared by the wire tests and their peer process: deterministic samples and vendor pairs.
+#include <unistd.h>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "dnmap/messages.hpp"
+#include "dnmap/transport/transport.hpp"
+
+namespace dnmap::wiretest {
+
+// Separate domain per process so concurrent test runs do not cross-talk.
+inline int test_domain() {
+  return 10 + static_cast<int>(getpid() % 200);
+}
+
+// Pseudo-random bytes (splitmix64) so that a shifted or truncated copy cannot match by chance.
+inline std::vector<uint8_t> pattern_bytes(size_t n, uint64_t seed) {
+  std::vector<uint8_t> out(n);
+  uint64_t x = seed * 0x9E3779B97F4A7C15ull + 1;
+  for (size_t i = 0; i < n; i += 8) {
+    uint64_t z = (x += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    z ^= z >> 31;
+    for (size_t b = 0; b < 8 && i + b < n; ++b) out[i + b] = static_cast<uint8_t>(z >> (8 * b));
+  }
+  return out;
+}
+
+inline msg::TileUpdate make_tile(int32_t x, int32_t y, uint64_t version, size_t bytes) {
+  msg::TileUpdate t;
+  t.region_x = x;
+  t.region_y = y;
+  t.tile_version = version;
+  t.model_version = 100 + version;
+  t.op = msg::TileOp::update;
+  t.payload =
+      pattern_bytes(bytes, static_cast<uint64_t>(x) * 7919 + static_cast<uint64_t>(y) * 104729 + version);
+  return t;
+}
+
+// A submap whose point array is about `bytes` long, with intensities.
+inline msg::Submap make_submap(const std::string& robot, uint64_t seq, size_t bytes) {
+  msg::Submap s;
+  s.robot_id = robot;
+  s.seq = seq;
+  s.stamp = {1700000000 + static_cast<int32_t>(seq), 250'000'000};
+  s.frame_id = "lidar";
+  s.sensor_pose.position = {1.5 * static_cast<double>(seq), -2.0, 0.25};
+  s.sensor_pose.orientation = {0.0, 0.0, 0.38268343236508984, 0.9238795325112867};
+  const size_t n = bytes / 12;
+  const auto raw = pattern_bytes(n * 3 * 2, seq + 17);
+  s.points.resize(n * 3);
+  for (size_t i = 0; i < n * 3; ++i) {
+    s.points[i] = static_cast<float>(raw[2 * i] | (raw[2 * i + 1] << 8)) / 655.36f - 50.0f;
+  }
+  s.intensity.resize(n);
+  for (size_t i = 0; i < n; ++i) s.intensity[i] = static_cast<float>(raw[i]) / 255.0f;
+  return s;
+}
+
+inline bool same(const msg::Submap& a, const msg::Submap& b) {
+  return a.robot_id == b.robot_id && a.seq == b.seq && a.stamp.sec == b.stamp.sec &&
+         a.stamp.nanosec == b.stamp.nanosec && a.frame_id == b.frame_id &&
+         a.sensor_pose.position == b.sensor_pose.position &&
+         a.sensor_pose.orientation == b.sensor_pose.orientation && a.points == b.points &&
+         a.intensity == b.intensity;
+}
+
+inline bool same(const msg::TileUpdate& a, const msg::TileUpdate& b) {
+  return a.region_x == b.region_x && a.region_y == b.region_y && a.tile_version == b.tile_version &&
+         a.model_version == b.model_version && a.op == b.op && a.payload == b.payload;
+}
+
+}  // namespace dnmap::wiretest
