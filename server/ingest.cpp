@@ -2,43 +2,46 @@
 
 namespace dnmap::server {
 
-const char* to_string(AckStatus s) {
-  switch (s) {
-    case AckStatus::kAccepted: return "accepted";
-    case AckStatus::kDuplicate: return "duplicate";
-    case AckStatus::kRejected: return "rejected";
-  }
-  return "unknown";
+Pose sensor_pose(const msg::Submap& s) {
+  const auto& q = s.sensor_pose.orientation;
+  Pose p = Pose::Identity();
+  p.linear() = Eigen::Quaterniond(q[3], q[0], q[1], q[2]).normalized().toRotationMatrix();
+  p.translation() = Vec3d(s.sensor_pose.position[0], s.sensor_pose.position[1], s.sensor_pose.position[2]);
+  return p;
 }
 
-Ingest::Ingest(Store& store, const RegionGrid& grid, const SubmapLimits& limits)
+std::vector<Vec3f> world_points(const msg::Submap& s) {
+  const Eigen::Isometry3f pose = sensor_pose(s).cast<float>();
+  std::vector<Vec3f> out(s.point_count());
+  for (size_t i = 0; i < out.size(); ++i) out[i] = pose * Vec3f(s.points[3 * i], s.points[3 * i + 1], s.points[3 * i + 2]);
+  return out;
+}
+
+Ingest::Ingest(Store& store, const RegionGrid& grid, const msg::SubmapLimits& limits)
     : store_(store), grid_(grid), limits_(limits) {}
 
-Ack Ingest::handle(const Submap& s) {
-  Ack ack{s.robot_id, s.sequence, AckStatus::kRejected, ""};
+msg::SubmapAck Ingest::handle(const msg::Submap& s) {
+  msg::SubmapAck ack{s.robot_id, s.seq, msg::AckStatus::rejected, ""};
   std::lock_guard lock(mutex_);
   // Tally under a bounded key: a rejected submap may carry a garbage robot id.
-  const std::string tally_key = s.robot_id.empty() || s.robot_id.size() > limits_.max_robot_id_length
-                                    ? std::string("<invalid>")
-                                    : s.robot_id;
-  if (auto why = check_submap(s, limits_)) {
+  const auto why = msg::validate_submap(s, limits_);
+  const std::string tally_key = why && why->rfind("robot_id", 0) == 0 ? std::string("<invalid>") : s.robot_id;
+  if (why) {
     ack.reason = *why;
     ++tallies_[tally_key].rejected;
     return ack;
   }
   try {
-    std::vector<Vec3f> world;
-    world.reserve(s.points.size());
-    const Eigen::Isometry3f pose = s.pose().cast<float>();
-    for (const auto& p : s.points) world.push_back(pose * p);
-    const auto regions = grid_.regions_covering(world);
+    const auto regions = grid_.regions_covering(world_points(s));
     if (store_.put_submap(s, regions) == Store::PutResult::kDuplicate) {
-      ack.status = AckStatus::kDuplicate;
+      ack.status = msg::AckStatus::duplicate;
       ack.reason = "already stored";
       ++tallies_[tally_key].duplicate;
     } else {
-      ack.status = AckStatus::kAccepted;
+      ack.status = msg::AckStatus::accepted;
       ++tallies_[tally_key].accepted;
+      tallies_[tally_key].points += s.point_count();
+      tallies_[tally_key].last_seq = std::max(tallies_[tally_key].last_seq, s.seq);
     }
   } catch (const std::exception& e) {
     ack.reason = std::string("server could not store the submap, re-send later: ") + e.what();

@@ -10,33 +10,27 @@
 
 namespace dnmap::server {
 
-enum class AckStatus { kAccepted, kDuplicate, kRejected };
-const char* to_string(AckStatus s);
-
-struct Ack {
-  std::string robot_id;
-  uint64_t sequence = 0;
-  AckStatus status = AckStatus::kRejected;
-  std::string reason;
-};
-
 struct RobotTally {
-  uint64_t accepted = 0, duplicate = 0, rejected = 0;
+  uint64_t accepted = 0, duplicate = 0, rejected = 0, points = 0, last_seq = 0;
 };
+
+// The sensor pose of a submap (orientation normalised) and its points in the map frame.
+Pose sensor_pose(const msg::Submap& submap);
+std::vector<Vec3f> world_points(const msg::Submap& submap);
 
 class Ingest {
  public:
-  Ingest(Store& store, const RegionGrid& grid, const SubmapLimits& limits);
+  Ingest(Store& store, const RegionGrid& grid, const msg::SubmapLimits& limits);
 
   // Thread-safe. Never throws for bad input: a bad submap is rejected with its reason. A store failure
   // (disk full) is also a rejection, so the robot re-sends later and nothing is lost.
-  Ack handle(const Submap& submap);
+  msg::SubmapAck handle(const msg::Submap& submap);
   std::map<std::string, RobotTally> tallies() const;
 
  private:
   Store& store_;
   RegionGrid grid_;
-  SubmapLimits limits_;
+  msg::SubmapLimits limits_;
   mutable std::mutex mutex_;
   std::map<std::string, RobotTally> tallies_;
 };

@@ -113,7 +113,8 @@ Store::Store(const std::filesystem::path& path) : path_(path.string()) {
                     std::to_string(kSchemaVersion));
     }
     exec(
-        "CREATE TABLE IF NOT EXISTS submaps (robot_id TEXT NOT NULL, seq INTEGER NOT NULL, stamp REAL NOT NULL,"
+        "CREATE TABLE IF NOT EXISTS submaps (robot_id TEXT NOT NULL, seq INTEGER NOT NULL, stamp_sec INTEGER NOT NULL,"
+        " stamp_nsec INTEGER NOT NULL,"
         " frame_id TEXT NOT NULL, px REAL, py REAL, pz REAL, qx REAL, qy REAL, qz REAL, qw REAL,"
         " num_points INTEGER NOT NULL, points BLOB NOT NULL, intensity BLOB NOT NULL, received REAL NOT NULL,"
         " PRIMARY KEY (robot_id, seq))");
@@ -149,25 +150,27 @@ void Store::exec(const char* sql) const {
   }
 }
 
-Store::PutResult Store::put_submap(const Submap& s, const std::vector<RegionKey>& regions) {
+Store::PutResult Store::put_submap(const msg::Submap& s, const std::vector<RegionKey>& regions) {
   exec("BEGIN IMMEDIATE");
   try {
-    if (has_submap(s.robot_id, s.sequence)) {
+    if (has_submap(s.robot_id, s.seq)) {
       exec("ROLLBACK");
       return PutResult::kDuplicate;
     }
-    const auto points = compress(s.points.data(), s.points.size() * sizeof(Vec3f));
+    const auto points = compress(s.points.data(), s.points.size() * sizeof(float));
     const auto intensity = compress(s.intensity.data(), s.intensity.size() * sizeof(float));
     const double now = now_seconds();
     Statement ins(db_,
-                  "INSERT INTO submaps VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15)",
+                  "INSERT INTO submaps VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16)",
                   path_);
-    ins.bind(1, s.robot_id).bind(2, static_cast<int64_t>(s.sequence)).bind(3, s.stamp).bind(4, s.frame_id);
-    ins.bind(5, s.position.x()).bind(6, s.position.y()).bind(7, s.position.z());
-    ins.bind(8, s.orientation.x()).bind(9, s.orientation.y()).bind(10, s.orientation.z()).bind(11, s.orientation.w());
-    ins.bind(12, static_cast<int64_t>(s.points.size()));
-    ins.bind_blob(13, points.data(), points.size()).bind_blob(14, intensity.data(), intensity.size());
-    ins.bind(15, now);
+    const auto& pose = s.sensor_pose;
+    ins.bind(1, s.robot_id).bind(2, static_cast<int64_t>(s.seq)).bind(3, int64_t{s.stamp.sec});
+    ins.bind(4, int64_t{s.stamp.nanosec}).bind(5, s.frame_id);
+    for (int k = 0; k < 3; ++k) ins.bind(6 + k, pose.position[static_cast<size_t>(k)]);
+    for (int k = 0; k < 4; ++k) ins.bind(9 + k, pose.orientation[static_cast<size_t>(k)]);
+    ins.bind(13, static_cast<int64_t>(s.point_count()));
+    ins.bind_blob(14, points.data(), points.size()).bind_blob(15, intensity.data(), intensity.size());
+    ins.bind(16, now);
     ins.step();
     for (const auto& r : regions) {
       Statement reg(db_,
@@ -177,7 +180,7 @@ Store::PutResult Store::put_submap(const Submap& s, const std::vector<RegionKey>
                     path_);
       reg.bind(1, int64_t{r.x}).bind(2, int64_t{r.y}).bind(3, now).step();
       Statement link(db_, "INSERT OR IGNORE INTO submap_regions VALUES (?1, ?2, ?3, ?4)", path_);
-      link.bind(1, s.robot_id).bind(2, static_cast<int64_t>(s.sequence)).bind(3, int64_t{r.x}).bind(4, int64_t{r.y});
+      link.bind(1, s.robot_id).bind(2, static_cast<int64_t>(s.seq)).bind(3, int64_t{r.x}).bind(4, int64_t{r.y});
       link.step();
     }
     exec("COMMIT");
@@ -194,26 +197,27 @@ bool Store::has_submap(const std::string& robot_id, uint64_t sequence) const {
   return s.step();
 }
 
-std::optional<Submap> Store::get_submap(const std::string& robot_id, uint64_t sequence) const {
+std::optional<msg::Submap> Store::get_submap(const std::string& robot_id, uint64_t sequence) const {
   Statement s(db_,
-              "SELECT stamp, frame_id, px, py, pz, qx, qy, qz, qw, num_points, points, intensity FROM submaps"
-              " WHERE robot_id = ?1 AND seq = ?2",
+              "SELECT stamp_sec, stamp_nsec, frame_id, px, py, pz, qx, qy, qz, qw, num_points, points, intensity"
+              " FROM submaps WHERE robot_id = ?1 AND seq = ?2",
               path_);
   s.bind(1, robot_id).bind(2, static_cast<int64_t>(sequence));
   if (!s.step()) return std::nullopt;
-  Submap m;
+  msg::Submap m;
   m.robot_id = robot_id;
-  m.sequence = sequence;
-  m.stamp = s.f64(0);
-  m.frame_id = s.text(1);
-  m.position = Vec3d(s.f64(2), s.f64(3), s.f64(4));
-  m.orientation = Eigen::Quaterniond(s.f64(8), s.f64(5), s.f64(6), s.f64(7));
-  const auto n = static_cast<size_t>(s.i64(9));
+  m.seq = sequence;
+  m.stamp.sec = static_cast<int32_t>(s.i64(0));
+  m.stamp.nanosec = static_cast<uint32_t>(s.i64(1));
+  m.frame_id = s.text(2);
+  for (int k = 0; k < 3; ++k) m.sensor_pose.position[static_cast<size_t>(k)] = s.f64(3 + k);
+  for (int k = 0; k < 4; ++k) m.sensor_pose.orientation[static_cast<size_t>(k)] = s.f64(6 + k);
+  const auto n = static_cast<size_t>(s.i64(10));
   const std::string what = "submap " + robot_id + "/" + std::to_string(sequence);
-  const auto pts = decompress(s.blob(10), n * sizeof(Vec3f), what + " points");
-  m.points.resize(n);
-  std::memcpy(static_cast<void*>(m.points.data()), pts.data(), pts.size());
-  const auto blob = s.blob(11);
+  const auto pts = decompress(s.blob(11), 3 * n * sizeof(float), what + " points");
+  m.points.resize(3 * n);
+  std::memcpy(m.points.data(), pts.data(), pts.size());
+  const auto blob = s.blob(12);
   const size_t ni = blob.empty() ? 0 : ZSTD_getFrameContentSize(blob.data(), blob.size());
   if (ni != 0) {
     if (ni != n * sizeof(float)) throw Error("store: " + what + " intensity is corrupt");

@@ -9,7 +9,7 @@
 #include <vector>
 
 #include "dnmap/region_grid.hpp"
-#include "dnmap/submap.hpp"
+#include "dnmap/messages.hpp"
 
 struct sqlite3;
 
@@ -53,9 +53,9 @@ class Store {
   enum class PutResult { kInserted, kDuplicate };
   // Stores the submap and marks `regions` dirty in one transaction; a (robot, sequence) already stored is
   // a duplicate and changes nothing.
-  PutResult put_submap(const Submap& submap, const std::vector<RegionKey>& regions);
+  PutResult put_submap(const msg::Submap& submap, const std::vector<RegionKey>& regions);
   bool has_submap(const std::string& robot_id, uint64_t sequence) const;
-  std::optional<Submap> get_submap(const std::string& robot_id, uint64_t sequence) const;
+  std::optional<msg::Submap> get_submap(const std::string& robot_id, uint64_t sequence) const;
   std::vector<SubmapKey> submaps_in_region(const RegionKey& region) const;
   uint64_t submap_count() const;
   std::vector<RobotCounts> robot_counts() const;

@@ -37,24 +37,24 @@ TEST(Ingest, AcceptsOnceAnswersDuplicatesAndRejectsWithReasons) {
   const auto dir = std::filesystem::temp_directory_path() / ("dnmap_ingest_" + std::to_string(::getpid()));
   std::filesystem::remove_all(dir);
   Store store(dir / "map.db");
-  Ingest ingest(store, RegionGrid(50.0, 5.0), SubmapLimits{});
-  Submap s;
+  Ingest ingest(store, RegionGrid(50.0, 5.0), msg::SubmapLimits{});
+  msg::Submap s;
   s.robot_id = "r1";
-  s.sequence = 4;
-  s.position = Vec3d(48.0, 10.0, 0.0);  // near the x border: points feed regions (0,0) and (1,0)
-  s.points = {{0, 0, 0}, {1, 0, 0}, {-30, 0, 0}};
-  EXPECT_EQ(ingest.handle(s).status, AckStatus::kAccepted);
-  const Ack dup = ingest.handle(s);
-  EXPECT_EQ(dup.status, AckStatus::kDuplicate);
+  s.seq = 4;
+  s.sensor_pose.position = {48.0, 10.0, 0.0};  // near the x border: points feed regions (0,0) and (1,0)
+  s.points = {0, 0, 0, 1, 0, 0, -30, 0, 0};
+  EXPECT_EQ(ingest.handle(s).status, msg::AckStatus::accepted);
+  const msg::SubmapAck dup = ingest.handle(s);
+  EXPECT_EQ(dup.status, msg::AckStatus::duplicate);
   EXPECT_EQ(store.submap_count(), 1u);
   EXPECT_EQ(store.submaps_in_region({0, 0}).size(), 1u);
   EXPECT_EQ(store.submaps_in_region({1, 0}).size(), 1u);
 
-  Submap bad = s;
-  bad.sequence = 5;
-  bad.orientation.coeffs() << 0.5, 0, 0, 0.5;
-  const Ack rej = ingest.handle(bad);
-  EXPECT_EQ(rej.status, AckStatus::kRejected);
+  msg::Submap bad = s;
+  bad.seq = 5;
+  bad.sensor_pose.orientation = {0.5, 0, 0, 0.5};
+  const msg::SubmapAck rej = ingest.handle(bad);
+  EXPECT_EQ(rej.status, msg::AckStatus::rejected);
   EXPECT_NE(rej.reason.find("unit quaternion"), std::string::npos);
   EXPECT_FALSE(store.has_submap("r1", 5));
   const auto t = ingest.tallies().at("r1");

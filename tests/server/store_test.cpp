@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <filesystem>
+#include <cmath>
 #include <random>
 
 namespace dnmap::server {
@@ -18,16 +19,17 @@ std::filesystem::path fresh_dir(const std::string& name) {
   return dir;
 }
 
-Submap make_submap(const std::string& robot, uint64_t seq, size_t n = 100) {
-  Submap s;
+msg::Submap make_submap(const std::string& robot, uint64_t seq, size_t n = 100) {
+  msg::Submap s;
   s.robot_id = robot;
-  s.sequence = seq;
-  s.stamp = 0.1 * static_cast<double>(seq);
-  s.position = Vec3d(1.0 * static_cast<double>(seq), 2.0, 0.5);
-  s.orientation = Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Vec3d::UnitZ()));
+  s.seq = seq;
+  s.stamp = {static_cast<int32_t>(seq), 500};
+  s.frame_id = "velodyne";
+  s.sensor_pose.position = {1.0 * static_cast<double>(seq), 2.0, 0.5};
+  s.sensor_pose.orientation = {0.0, 0.0, std::sin(0.15), std::cos(0.15)};
   std::mt19937 rng(static_cast<unsigned>(seq));
   std::uniform_real_distribution<float> u(-20.f, 20.f);
-  for (size_t i = 0; i < n; ++i) s.points.emplace_back(u(rng), u(rng), u(rng));
+  for (size_t i = 0; i < 3 * n; ++i) s.points.push_back(u(rng));
   s.intensity.assign(n, 0.25f);
   return s;
 }
@@ -35,17 +37,19 @@ Submap make_submap(const std::string& robot, uint64_t seq, size_t n = 100) {
 TEST(Store, SubmapRoundTripAndDuplicates) {
   const auto dir = fresh_dir("rt");
   Store store(dir / "map.db");
-  const Submap a = make_submap("robot_a", 7);
+  const msg::Submap a = make_submap("robot_a", 7);
   EXPECT_EQ(store.put_submap(a, {{0, 0}, {1, 0}}), Store::PutResult::kInserted);
   EXPECT_EQ(store.put_submap(a, {{0, 0}, {1, 0}}), Store::PutResult::kDuplicate);
   EXPECT_EQ(store.submap_count(), 1u);
   auto got = store.get_submap("robot_a", 7);
   ASSERT_TRUE(got.has_value());
-  EXPECT_EQ(got->points.size(), a.points.size());
-  for (size_t i = 0; i < a.points.size(); ++i) EXPECT_EQ(got->points[i], a.points[i]);
+  EXPECT_EQ(got->points, a.points);
   EXPECT_EQ(got->intensity, a.intensity);
-  EXPECT_EQ(got->position, a.position);
-  EXPECT_DOUBLE_EQ(got->orientation.w(), a.orientation.w());
+  EXPECT_EQ(got->sensor_pose.position, a.sensor_pose.position);
+  EXPECT_EQ(got->sensor_pose.orientation, a.sensor_pose.orientation);
+  EXPECT_EQ(got->stamp.sec, a.stamp.sec);
+  EXPECT_EQ(got->stamp.nanosec, a.stamp.nanosec);
+  EXPECT_EQ(got->frame_id, a.frame_id);
   EXPECT_FALSE(store.get_submap("robot_a", 8).has_value());
   EXPECT_EQ(store.submaps_in_region({1, 0}).size(), 1u);
   EXPECT_TRUE(store.submaps_in_region({5, 5}).empty());
