@@ -1,0 +1,96 @@
+#pragma once
+// The one place where configuration keys meet the plain structs of each module. Every parameter of the
+// paper's implementation details (Sec. 5.1) is a key with the paper's MaiCity value as its default.
+//
+//   data:      frames, pose/calib files, held-out frames, range / height crop, voxel down-sampling
+//   sampling:  N_S, N_F, the +-3s band, free-space scheme
+//   model:     leaf size, octree levels L, feature dim D, bits B, feature mode, decoder width, s
+//   train:     iterations, batch, learning rate schedule, weight decay, Eikonal weight
+//   mesh:      marching resolution, small-piece removal
+//   eval:      SHINE's evaluation protocol
+//
+// A YAML file holds any subset of these sections; `--set section.key=value` overrides on top. An
+// unknown section or key, a malformed value or one out of range is a dnmap::Error naming the key
+// (and the file and line for YAML) and the allowed range.
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "dnmap/dataset.hpp"
+#include "dnmap/mesher.hpp"
+#include "dnmap/metrics.hpp"
+#include "dnmap/ray_sampler.hpp"
+
+namespace dnmap {
+
+struct DataSettings {
+  int first_frame = 0;
+  int last_frame = -1;  // inclusive, -1 = last
+  int step = 1;
+  std::string pose_file;   // empty: DIR/poses.txt or DIR/poses.csv
+  std::string calib_file;  // empty: DIR/calib.txt
+  // K > 0: every frame i with i % K == K - 1 is left out of training and used as ground truth.
+  int holdout = 0;
+  PreprocessConfig preprocess;
+};
+
+struct ModelSettings {
+  float leaf_size = 0.2f;    // m, finest octree voxel
+  int feature_levels = 3;    // L
+  int feature_dim = 8;       // D
+  int bits = 8;              // B
+  std::string mode = "dnmap";
+  int hidden_dim = 32;       // decoder hidden layer width (two layers)
+  float sigma = 0.05f;       // s of Eq. 3 (m)
+  std::uint64_t seed = 42;
+  bool efficient = true;     // Eq. 14: interpolate codes, then apply the component set once
+};
+
+struct TrainSettings {
+  int iterations = 20000;
+  int batch = 8192;
+  float lr = 0.01f;
+  int lr_drop_iteration = 10000;
+  float lr_drop_factor = 0.1f;
+  float weight_decay = 1e-7f;  // decoder only
+  float eikonal_weight = 0.1f;
+  bool freeze_shared = false;
+  int threads = 0;             // 0: OpenMP default
+  std::uint64_t seed = 42;
+};
+
+struct PipelineConfig {
+  DataSettings data;
+  SamplingConfig sampling;  // sampling.sigma is not a key: it is model.sigma (see sampling_config())
+  ModelSettings model;
+  TrainSettings train;
+  MesherConfig mesh;        // mesh.box is a command-line option, not a key
+  EvalConfig eval;
+
+  // Cross-field checks after all keys are set; throws dnmap::Error naming the keys.
+  void validate() const;
+  // Module views with the shared parameters filled in.
+  SamplingConfig sampling_config() const;
+  DatasetOptions dataset_options() const;
+};
+
+struct ConfigKey {
+  std::string name;   // "section.key"
+  std::string range;  // human-readable allowed values
+  std::string help;
+};
+const std::vector<ConfigKey>& config_keys();
+
+// Sets one key from text; throws naming the key and its allowed range.
+void set_config_value(PipelineConfig& config, const std::string& key, const std::string& value);
+std::string get_config_value(const PipelineConfig& config, const std::string& key);
+// "section.key=value".
+void apply_override(PipelineConfig& config, const std::string& assignment);
+// Applies a YAML document (sections of key: value) on top of `config`. `source` names it in errors.
+void apply_yaml(PipelineConfig& config, const std::string& yaml_text, const std::string& source);
+PipelineConfig load_config(const std::filesystem::path& path);
+// Every key with its effective value, by section, with the allowed range as a comment.
+std::string to_yaml(const PipelineConfig& config);
+
+}  // namespace dnmap
