@@ -1,0 +1,106 @@
+#include "dnmap/config.hpp"
+
+#include <gtest/gtest.h>
+
+namespace dnmap {
+namespace {
+
+std::string error_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(Config, DefaultsAreThePapersMaiCityValues) {
+  const PipelineConfig c;
+  EXPECT_FLOAT_EQ(c.model.sigma, 0.05f);
+  EXPECT_EQ(c.sampling.surface_samples, 3);
+  EXPECT_EQ(c.sampling.free_samples, 6);
+  EXPECT_FLOAT_EQ(c.sampling.band_sigmas, 3.0f);
+  EXPECT_EQ(c.train.iterations, 20000);
+  EXPECT_EQ(c.train.batch, 8192);
+  EXPECT_FLOAT_EQ(c.train.lr, 0.01f);
+  EXPECT_EQ(c.train.lr_drop_iteration, 10000);
+  EXPECT_FLOAT_EQ(c.train.lr * c.train.lr_drop_factor, 0.001f);
+  EXPECT_FLOAT_EQ(c.train.eikonal_weight, 0.1f);
+  EXPECT_EQ(c.model.feature_dim, 8);
+  EXPECT_EQ(c.model.feature_levels, 3);
+  EXPECT_EQ(c.model.hidden_dim, 32);
+  EXPECT_FLOAT_EQ(c.model.leaf_size, 0.2f);
+  EXPECT_FLOAT_EQ(c.mesh.resolution, 0.1f);
+  EXPECT_EQ(c.mesh.min_component_triangles, 300);
+  EXPECT_FLOAT_EQ(c.data.preprocess.voxel_size, 0.05f);
+  EXPECT_FLOAT_EQ(c.eval.threshold, 0.1f);
+  EXPECT_FLOAT_EQ(c.eval.trunc_acc, 0.2f);
+  EXPECT_FLOAT_EQ(c.eval.trunc_com, 2.0f);
+  EXPECT_FLOAT_EQ(c.eval.downsample, 0.02f);
+  EXPECT_NO_THROW(c.validate());
+  EXPECT_FLOAT_EQ(c.sampling_config().sigma, 0.05f);
+}
+
+TEST(Config, YamlRoundTripOfEveryKey) {
+  PipelineConfig c;
+  apply_yaml(c,
+             "model:\n  bits: 6\n  mode: shine\n  sigma: 0.1\n  efficient: false\n"
+             "sampling:\n  free_mode: depth_ratio\n  begin_ratio: 0.3\n"
+             "train:\n  iterations: 500\n  lr: 0.02\ndata:\n  pose_file: /tmp/p.txt\n  holdout: 5\n",
+             "test.yaml");
+  EXPECT_EQ(c.model.bits, 6);
+  EXPECT_EQ(c.model.mode, "shine");
+  EXPECT_FALSE(c.model.efficient);
+  EXPECT_EQ(c.sampling.free_mode, FreeSpaceMode::kDepthRatio);
+  EXPECT_FLOAT_EQ(c.sampling_config().sigma, 0.1f);
+  EXPECT_EQ(c.data.pose_file, "/tmp/p.txt");
+  PipelineConfig d;
+  apply_yaml(d, to_yaml(c), "printed");
+  for (const auto& k : config_keys()) EXPECT_EQ(get_config_value(d, k.name), get_config_value(c, k.name)) << k.name;
+}
+
+TEST(Config, OverridesOnTop) {
+  PipelineConfig c;
+  apply_override(c, "train.batch=1024");
+  apply_override(c, "mesh.resolution=0.05");
+  EXPECT_EQ(c.train.batch, 1024);
+  EXPECT_FLOAT_EQ(c.mesh.resolution, 0.05f);
+  EXPECT_NE(error_of([&] { apply_override(c, "train.batch"); }).find("section.key=value"), std::string::npos);
+}
+
+TEST(Config, ErrorsNameTheKeyAndRange) {
+  PipelineConfig c;
+  std::string msg = error_of([&] { apply_override(c, "model.bits=17"); });
+  EXPECT_NE(msg.find("model.bits"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("[1, 16]"), std::string::npos) << msg;
+  msg = error_of([&] { apply_override(c, "model.sigma=0"); });
+  EXPECT_NE(msg.find("model.sigma"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("(0, 10]"), std::string::npos) << msg;
+  msg = error_of([&] { apply_override(c, "model.bitz=4"); });
+  EXPECT_NE(msg.find("unknown config key 'model.bitz'"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("bits"), std::string::npos) << "lists the section's keys: " << msg;
+  msg = error_of([&] { apply_override(c, "modle.bits=4"); });
+  EXPECT_NE(msg.find("unknown config section"), std::string::npos) << msg;
+  msg = error_of([&] { apply_override(c, "train.batch=many"); });
+  EXPECT_NE(msg.find("train.batch"), std::string::npos) << msg;
+  msg = error_of([&] { apply_override(c, "model.mode=octree"); });
+  EXPECT_NE(msg.find("dnmap-discrete"), std::string::npos) << msg;
+  msg = error_of([&] { apply_override(c, "model.efficient=maybe"); });
+  EXPECT_NE(msg.find("true or false"), std::string::npos) << msg;
+  msg = error_of([&] { apply_yaml(c, "model:\n  bits: 4\n  leaf_size: -1\n", "my.yaml"); });
+  EXPECT_NE(msg.find("my.yaml:3"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("model.leaf_size"), std::string::npos) << msg;
+  msg = error_of([&] { apply_yaml(c, "train:\n  lr: [1, 2]\n", "my.yaml"); });
+  EXPECT_NE(msg.find("train.lr"), std::string::npos) << msg;
+  msg = error_of([&] { apply_yaml(c, "train: 3\n", "my.yaml"); });
+  EXPECT_NE(msg.find("must be a map"), std::string::npos) << msg;
+  msg = error_of([&] { apply_yaml(c, "train:\n  lr: 0.1\n   bad: [\n", "broken.yaml"); });
+  EXPECT_NE(msg.find("broken.yaml"), std::string::npos) << msg;
+  PipelineConfig v;
+  v.data.holdout = 1;
+  msg = error_of([&] { v.validate(); });
+  EXPECT_NE(msg.find("data.holdout"), std::string::npos) << msg;
+}
+
+}  // namespace
+}  // namespace dnmap
