@@ -8,6 +8,8 @@
 
 namespace dnmap::cli {
 
+int cmd_eval(int argc, const char* const* argv);
+
 int cmd_version(int, const char* const*) {
   std::cout << "dnmap 0.1.0\n";
   return kExitOk;
@@ -15,6 +17,8 @@ int cmd_version(int, const char* const*) {
 
 const std::vector<Command>& commands() {
   static const std::vector<Command> table = {
+      {"eval", "compare a mesh to a ground-truth mesh or held-out scans (accuracy, completion, F-score)",
+       cmd_eval},
       {"version", "print the version", cmd_version},
   };
   return table;

@@ -35,12 +35,14 @@ std::string out_of_range(const std::string& key, const std::string& value, const
 }
 
 template <class T>
-KeyImpl real_key(std::string name, T& (*ref)(PipelineConfig&), double lo, double hi, bool lo_open, std::string help) {
+KeyImpl real_key(std::string name, T& (*ref)(PipelineConfig&), double lo, double hi, bool lo_open,
+                 std::string help) {
   const std::string range = std::string(lo_open ? "(" : "[") + format_real(lo) + ", " + format_real(hi) + "]";
   KeyImpl k{{name, range, std::move(help)}, nullptr, nullptr};
   k.set = [name, ref, lo, hi, lo_open, range](PipelineConfig& c, const std::string& text) {
     const double v = parse_double(text, "config key " + name);
-    if (!std::isfinite(v) || v < lo || v > hi || (lo_open && v == lo)) throw Error(out_of_range(name, text, range));
+    if (!std::isfinite(v) || v < lo || v > hi || (lo_open && v == lo))
+      throw Error(out_of_range(name, text, range));
     ref(c) = static_cast<T>(v);
   };
   k.get = [ref](const PipelineConfig& c) { return format_real(ref(const_cast<PipelineConfig&>(c))); };
@@ -63,11 +65,16 @@ KeyImpl int_key(std::string name, T& (*ref)(PipelineConfig&), long long lo, long
 KeyImpl bool_key(std::string name, bool& (*ref)(PipelineConfig&), std::string help) {
   KeyImpl k{{name, "true or false", std::move(help)}, nullptr, nullptr};
   k.set = [name, ref](PipelineConfig& c, const std::string& text) {
-    if (text == "true" || text == "1" || text == "yes" || text == "on") ref(c) = true;
-    else if (text == "false" || text == "0" || text == "no" || text == "off") ref(c) = false;
-    else throw Error(out_of_range(name, text, "true or false"));
+    if (text == "true" || text == "1" || text == "yes" || text == "on")
+      ref(c) = true;
+    else if (text == "false" || text == "0" || text == "no" || text == "off")
+      ref(c) = false;
+    else
+      throw Error(out_of_range(name, text, "true or false"));
   };
-  k.get = [ref](const PipelineConfig& c) { return std::string(ref(const_cast<PipelineConfig&>(c)) ? "true" : "false"); };
+  k.get = [ref](const PipelineConfig& c) {
+    return std::string(ref(const_cast<PipelineConfig&>(c)) ? "true" : "false");
+  };
   return k;
 }
 
@@ -77,7 +84,8 @@ KeyImpl choice_key(std::string name, std::string& (*ref)(PipelineConfig&), std::
   for (const auto& ch : choices) range += " " + ch;
   KeyImpl k{{name, range, std::move(help)}, nullptr, nullptr};
   k.set = [name, ref, choices, range](PipelineConfig& c, const std::string& text) {
-    if (std::find(choices.begin(), choices.end(), text) == choices.end()) throw Error(out_of_range(name, text, range));
+    if (std::find(choices.begin(), choices.end(), text) == choices.end())
+      throw Error(out_of_range(name, text, range));
     ref(c) = text;
   };
   k.get = [ref](const PipelineConfig& c) { return ref(const_cast<PipelineConfig&>(c)); };
@@ -97,109 +105,153 @@ const std::vector<KeyImpl>& table() {
   static const std::vector<KeyImpl> keys = [] {
     std::vector<KeyImpl> t;
     // data
-    t.push_back(int_key<int>("data.first_frame", [](C& c) -> int& { return c.data.first_frame; }, 0, 100000000,
-                             "first frame of the sequence to use"));
-    t.push_back(int_key<int>("data.last_frame", [](C& c) -> int& { return c.data.last_frame; }, -1, 100000000,
-                             "last frame (inclusive), -1 = the last one"));
-    t.push_back(int_key<int>("data.step", [](C& c) -> int& { return c.data.step; }, 1, 100000, "use every step-th frame"));
-    t.push_back(path_key("data.pose_file", [](C& c) -> std::string& { return c.data.pose_file; },
-                         "pose file (default DIR/poses.txt or DIR/poses.csv)"));
-    t.push_back(path_key("data.calib_file", [](C& c) -> std::string& { return c.data.calib_file; },
-                         "KITTI calib.txt with Tr (default DIR/calib.txt)"));
-    t.push_back(int_key<int>("data.holdout", [](C& c) -> int& { return c.data.holdout; }, 0, 100000,
-                             "K > 1: frames i % K == K - 1 are held out for evaluation (0: none)"));
-    t.push_back(real_key<float>("data.min_range", [](C& c) -> float& { return c.data.preprocess.min_range; }, 0, 1000,
-                                false, "m, closer points are dropped"));
-    t.push_back(real_key<float>("data.max_range", [](C& c) -> float& { return c.data.preprocess.max_range; }, 0, 10000,
-                                true, "m, farther points are dropped"));
-    t.push_back(real_key<float>("data.min_z", [](C& c) -> float& { return c.data.preprocess.min_z; }, -1000, 1000,
-                                false, "m, sensor-frame height below which points are dropped"));
-    t.push_back(real_key<float>("data.voxel_size", [](C& c) -> float& { return c.data.preprocess.voxel_size; }, 0,
-                                10, true, "m, voxel down-sampling of each scan"));
+    t.push_back(int_key<int>(
+        "data.first_frame", [](C& c) -> int& { return c.data.first_frame; }, 0, 100000000,
+        "first frame of the sequence to use"));
+    t.push_back(int_key<int>(
+        "data.last_frame", [](C& c) -> int& { return c.data.last_frame; }, -1, 100000000,
+        "last frame (inclusive), -1 = the last one"));
+    t.push_back(int_key<int>(
+        "data.step", [](C& c) -> int& { return c.data.step; }, 1, 100000, "use every step-th frame"));
+    t.push_back(path_key(
+        "data.pose_file", [](C& c) -> std::string& { return c.data.pose_file; },
+        "pose file (default DIR/poses.txt or DIR/poses.csv)"));
+    t.push_back(path_key(
+        "data.calib_file", [](C& c) -> std::string& { return c.data.calib_file; },
+        "KITTI calib.txt with Tr (default DIR/calib.txt)"));
+    t.push_back(int_key<int>(
+        "data.holdout", [](C& c) -> int& { return c.data.holdout; }, 0, 100000,
+        "K > 1: frames i % K == K - 1 are held out for evaluation (0: none)"));
+    t.push_back(real_key<float>(
+        "data.min_range", [](C& c) -> float& { return c.data.preprocess.min_range; }, 0, 1000, false,
+        "m, closer points are dropped"));
+    t.push_back(real_key<float>(
+        "data.max_range", [](C& c) -> float& { return c.data.preprocess.max_range; }, 0, 10000, true,
+        "m, farther points are dropped"));
+    t.push_back(real_key<float>(
+        "data.min_z", [](C& c) -> float& { return c.data.preprocess.min_z; }, -1000, 1000, false,
+        "m, sensor-frame height below which points are dropped"));
+    t.push_back(real_key<float>(
+        "data.voxel_size", [](C& c) -> float& { return c.data.preprocess.voxel_size; }, 0, 10, true,
+        "m, voxel down-sampling of each scan"));
     // sampling
-    t.push_back(int_key<int>("sampling.surface_samples", [](C& c) -> int& { return c.sampling.surface_samples; }, 0,
-                             1000, "N_S, samples per ray in the +-band_sigmas*s band"));
-    t.push_back(int_key<int>("sampling.free_samples", [](C& c) -> int& { return c.sampling.free_samples; }, 0, 1000,
-                             "N_F, free-space samples per ray"));
-    t.push_back(real_key<float>("sampling.band_sigmas", [](C& c) -> float& { return c.sampling.band_sigmas; }, 0, 100,
-                                true, "half-width of the surface band in units of s (paper: 3)"));
+    t.push_back(int_key<int>(
+        "sampling.surface_samples", [](C& c) -> int& { return c.sampling.surface_samples; }, 0, 1000,
+        "N_S, samples per ray in the +-band_sigmas*s band"));
+    t.push_back(int_key<int>(
+        "sampling.free_samples", [](C& c) -> int& { return c.sampling.free_samples; }, 0, 1000,
+        "N_F, free-space samples per ray"));
+    t.push_back(real_key<float>(
+        "sampling.band_sigmas", [](C& c) -> float& { return c.sampling.band_sigmas; }, 0, 100, true,
+        "half-width of the surface band in units of s (paper: 3)"));
     t.push_back(KeyImpl{{"sampling.free_mode", "one of uniform depth_ratio",
                          "uniform sensor..end point, or SHINE's depth ratio"},
                         [](C& c, const std::string& text) {
                           try {
                             c.sampling.free_mode = parse_free_space_mode(text);
                           } catch (const Error&) {
-                            throw Error(out_of_range("sampling.free_mode", text, "one of uniform depth_ratio"));
+                            throw Error(
+                                out_of_range("sampling.free_mode", text, "one of uniform depth_ratio"));
                           }
                         },
                         [](const C& c) { return to_string(c.sampling.free_mode); }});
-    t.push_back(real_key<float>("sampling.begin_ratio", [](C& c) -> float& { return c.sampling.begin_ratio; }, 0,
-                                0.999999, false, "depth_ratio mode: lowest ratio"));
-    t.push_back(real_key<float>("sampling.end_dist", [](C& c) -> float& { return c.sampling.end_dist; }, 0, 100,
-                                false, "m, depth_ratio mode: reach behind the end point"));
-    t.push_back(int_key<std::uint64_t>("sampling.seed", [](C& c) -> std::uint64_t& { return c.sampling.seed; }, 0,
-                                       std::numeric_limits<long long>::max(), "sampling seed"));
+    t.push_back(real_key<float>(
+        "sampling.begin_ratio", [](C& c) -> float& { return c.sampling.begin_ratio; }, 0, 0.999999, false,
+        "depth_ratio mode: lowest ratio"));
+    t.push_back(real_key<float>(
+        "sampling.end_dist", [](C& c) -> float& { return c.sampling.end_dist; }, 0, 100, false,
+        "m, depth_ratio mode: reach behind the end point"));
+    t.push_back(int_key<std::uint64_t>(
+        "sampling.seed", [](C& c) -> std::uint64_t& { return c.sampling.seed; }, 0,
+        std::numeric_limits<long long>::max(), "sampling seed"));
     // model
-    t.push_back(real_key<float>("model.leaf_size", [](C& c) -> float& { return c.model.leaf_size; }, 0, 100, true,
-                                "m, finest voxel"));
-    t.push_back(int_key<int>("model.feature_levels", [](C& c) -> int& { return c.model.feature_levels; }, 1, 8,
-                             "L, octree levels holding features"));
-    t.push_back(int_key<int>("model.feature_dim", [](C& c) -> int& { return c.model.feature_dim; }, 1, 64,
-                             "D, feature dimension"));
-    t.push_back(int_key<int>("model.bits", [](C& c) -> int& { return c.model.bits; }, 1, 16, "B, bits per corner"));
-    t.push_back(choice_key("model.mode", [](C& c) -> std::string& { return c.model.mode; },
-                           {"dnmap", "dnmap-discrete", "shine", "vq", "decomposition-naive"}, "feature mode"));
-    t.push_back(int_key<int>("model.hidden_dim", [](C& c) -> int& { return c.model.hidden_dim; }, 1, 1024,
-                             "decoder hidden width"));
-    t.push_back(real_key<float>("model.sigma", [](C& c) -> float& { return c.model.sigma; }, 0, 10, true,
-                                "s of Eq. 3 (m); also sets the sampling band"));
-    t.push_back(int_key<std::uint64_t>("model.seed", [](C& c) -> std::uint64_t& { return c.model.seed; }, 0,
-                                       std::numeric_limits<long long>::max(), "initialisation seed"));
-    t.push_back(bool_key("model.efficient", [](C& c) -> bool& { return c.model.efficient; },
-                         "Eq. 14 efficient implementation"));
+    t.push_back(real_key<float>(
+        "model.leaf_size", [](C& c) -> float& { return c.model.leaf_size; }, 0, 100, true,
+        "m, finest voxel"));
+    t.push_back(int_key<int>(
+        "model.feature_levels", [](C& c) -> int& { return c.model.feature_levels; }, 1, 8,
+        "L, octree levels holding features"));
+    t.push_back(int_key<int>(
+        "model.feature_dim", [](C& c) -> int& { return c.model.feature_dim; }, 1, 64,
+        "D, feature dimension"));
+    t.push_back(int_key<int>(
+        "model.bits", [](C& c) -> int& { return c.model.bits; }, 1, 16, "B, bits per corner"));
+    t.push_back(choice_key(
+        "model.mode", [](C& c) -> std::string& { return c.model.mode; },
+        {"dnmap", "dnmap-discrete", "shine", "vq", "decomposition-naive"}, "feature mode"));
+    t.push_back(int_key<int>(
+        "model.hidden_dim", [](C& c) -> int& { return c.model.hidden_dim; }, 1, 1024,
+        "decoder hidden width"));
+    t.push_back(real_key<float>(
+        "model.sigma", [](C& c) -> float& { return c.model.sigma; }, 0, 10, true,
+        "s of Eq. 3 (m); also sets the sampling band"));
+    t.push_back(int_key<std::uint64_t>(
+        "model.seed", [](C& c) -> std::uint64_t& { return c.model.seed; }, 0,
+        std::numeric_limits<long long>::max(), "initialisation seed"));
+    t.push_back(bool_key(
+        "model.efficient", [](C& c) -> bool& { return c.model.efficient; },
+        "Eq. 14 efficient implementation"));
     // train
-    t.push_back(int_key<int>("train.iterations", [](C& c) -> int& { return c.train.iterations; }, 0, 100000000,
-                             "optimisation steps"));
-    t.push_back(int_key<int>("train.batch", [](C& c) -> int& { return c.train.batch; }, 1, 10000000,
-                             "samples per step"));
-    t.push_back(real_key<float>("train.lr", [](C& c) -> float& { return c.train.lr; }, 0, 10, true, "Adam learning rate"));
-    t.push_back(int_key<int>("train.lr_drop_iteration", [](C& c) -> int& { return c.train.lr_drop_iteration; }, 0,
-                             100000000, "iteration at which lr is multiplied by lr_drop_factor"));
-    t.push_back(real_key<float>("train.lr_drop_factor", [](C& c) -> float& { return c.train.lr_drop_factor; }, 0, 1,
-                                true, "learning-rate decay factor"));
-    t.push_back(real_key<float>("train.weight_decay", [](C& c) -> float& { return c.train.weight_decay; }, 0, 1,
-                                false, "decoder weight decay"));
-    t.push_back(real_key<float>("train.eikonal_weight", [](C& c) -> float& { return c.train.eikonal_weight; }, 0, 100,
-                                false, "Eikonal loss weight (Eq. 5)"));
-    t.push_back(bool_key("train.freeze_shared", [](C& c) -> bool& { return c.train.freeze_shared; },
-                         "freeze decoder and component sets"));
-    t.push_back(int_key<int>("train.threads", [](C& c) -> int& { return c.train.threads; }, 0, 1024,
-                             "OpenMP threads, 0 = default"));
-    t.push_back(int_key<std::uint64_t>("train.seed", [](C& c) -> std::uint64_t& { return c.train.seed; }, 0,
-                                       std::numeric_limits<long long>::max(), "batch sampling seed"));
+    t.push_back(int_key<int>(
+        "train.iterations", [](C& c) -> int& { return c.train.iterations; }, 0, 100000000,
+        "optimisation steps"));
+    t.push_back(int_key<int>(
+        "train.batch", [](C& c) -> int& { return c.train.batch; }, 1, 10000000, "samples per step"));
+    t.push_back(real_key<float>(
+        "train.lr", [](C& c) -> float& { return c.train.lr; }, 0, 10, true, "Adam learning rate"));
+    t.push_back(int_key<int>(
+        "train.lr_drop_iteration", [](C& c) -> int& { return c.train.lr_drop_iteration; }, 0, 100000000,
+        "iteration at which lr is multiplied by lr_drop_factor"));
+    t.push_back(real_key<float>(
+        "train.lr_drop_factor", [](C& c) -> float& { return c.train.lr_drop_factor; }, 0, 1, true,
+        "learning-rate decay factor"));
+    t.push_back(real_key<float>(
+        "train.weight_decay", [](C& c) -> float& { return c.train.weight_decay; }, 0, 1, false,
+        "decoder weight decay"));
+    t.push_back(real_key<float>(
+        "train.eikonal_weight", [](C& c) -> float& { return c.train.eikonal_weight; }, 0, 100, false,
+        "Eikonal loss weight (Eq. 5)"));
+    t.push_back(bool_key(
+        "train.freeze_shared", [](C& c) -> bool& { return c.train.freeze_shared; },
+        "freeze decoder and component sets"));
+    t.push_back(int_key<int>(
+        "train.threads", [](C& c) -> int& { return c.train.threads; }, 0, 1024,
+        "OpenMP threads, 0 = default"));
+    t.push_back(int_key<std::uint64_t>(
+        "train.seed", [](C& c) -> std::uint64_t& { return c.train.seed; }, 0,
+        std::numeric_limits<long long>::max(), "batch sampling seed"));
     // mesh
-    t.push_back(real_key<float>("mesh.resolution", [](C& c) -> float& { return c.mesh.resolution; }, 0, 10, true,
-                                "m, marching grid spacing"));
-    t.push_back(int_key<int>("mesh.min_component_triangles",
-                             [](C& c) -> int& { return c.mesh.min_component_triangles; }, 0, 100000000,
-                             "pieces with fewer triangles are removed"));
-    t.push_back(int_key<int>("mesh.block_cells", [](C& c) -> int& { return c.mesh.block_cells; }, 1, 512,
-                             "cells per block edge (memory bound)"));
+    t.push_back(real_key<float>(
+        "mesh.resolution", [](C& c) -> float& { return c.mesh.resolution; }, 0, 10, true,
+        "m, marching grid spacing"));
+    t.push_back(int_key<int>(
+        "mesh.min_component_triangles", [](C& c) -> int& { return c.mesh.min_component_triangles; }, 0,
+        100000000, "pieces with fewer triangles are removed"));
+    t.push_back(int_key<int>(
+        "mesh.block_cells", [](C& c) -> int& { return c.mesh.block_cells; }, 1, 512,
+        "cells per block edge (memory bound)"));
     // eval
-    t.push_back(int_key<std::size_t>("eval.sample_count", [](C& c) -> std::size_t& { return c.eval.sample_count; }, 1,
-                                     1000000000, "points sampled on each mesh"));
-    t.push_back(real_key<float>("eval.downsample", [](C& c) -> float& { return c.eval.downsample; }, 0, 10, true,
-                                "m, voxel down-sampling of both clouds"));
-    t.push_back(real_key<float>("eval.trunc_acc", [](C& c) -> float& { return c.eval.trunc_acc; }, 0, 1000, true,
-                                "m, accuracy distances above are dropped"));
-    t.push_back(real_key<float>("eval.trunc_com", [](C& c) -> float& { return c.eval.trunc_com; }, 0, 1000, true,
-                                "m, completion distances are clamped here"));
-    t.push_back(real_key<float>("eval.threshold", [](C& c) -> float& { return c.eval.threshold; }, 0, 1000, true,
-                                "m, precision/recall threshold"));
-    t.push_back(real_key<float>("eval.crop_z_margin", [](C& c) -> float& { return c.eval.crop_z_margin; }, 0, 1000,
-                                false, "m, GT box widening in z before cropping"));
-    t.push_back(int_key<std::uint64_t>("eval.seed", [](C& c) -> std::uint64_t& { return c.eval.seed; }, 0,
-                                       std::numeric_limits<long long>::max(), "surface sampling seed"));
+    t.push_back(int_key<std::size_t>(
+        "eval.sample_count", [](C& c) -> std::size_t& { return c.eval.sample_count; }, 1, 1000000000,
+        "points sampled on each mesh"));
+    t.push_back(real_key<float>(
+        "eval.downsample", [](C& c) -> float& { return c.eval.downsample; }, 0, 10, true,
+        "m, voxel down-sampling of both clouds"));
+    t.push_back(real_key<float>(
+        "eval.trunc_acc", [](C& c) -> float& { return c.eval.trunc_acc; }, 0, 1000, true,
+        "m, accuracy distances above are dropped"));
+    t.push_back(real_key<float>(
+        "eval.trunc_com", [](C& c) -> float& { return c.eval.trunc_com; }, 0, 1000, true,
+        "m, completion distances are clamped here"));
+    t.push_back(real_key<float>(
+        "eval.threshold", [](C& c) -> float& { return c.eval.threshold; }, 0, 1000, true,
+        "m, precision/recall threshold"));
+    t.push_back(real_key<float>(
+        "eval.crop_z_margin", [](C& c) -> float& { return c.eval.crop_z_margin; }, 0, 1000, false,
+        "m, GT box widening in z before cropping"));
+    t.push_back(int_key<std::uint64_t>(
+        "eval.seed", [](C& c) -> std::uint64_t& { return c.eval.seed; }, 0,
+        std::numeric_limits<long long>::max(), "surface sampling seed"));
     return t;
   }();
   return keys;
@@ -213,7 +265,8 @@ const KeyImpl& find_key(const std::string& name) {
   const std::string prefix = section + ".";
   for (const auto& k : table())
     if (k.key.name.rfind(prefix, 0) == 0) known.append(" ").append(k.key.name, prefix.size());
-  if (known.empty()) throw Error("unknown config section in '" + name + "' (sections: data sampling model train mesh eval)");
+  if (known.empty())
+    throw Error("unknown config section in '" + name + "' (sections: data sampling model train mesh eval)");
   throw Error("unknown config key '" + name + "' (keys of " + section + ":" + known + ")");
 }
 
@@ -232,7 +285,9 @@ void set_config_value(PipelineConfig& config, const std::string& key, const std:
   find_key(key).set(config, value);
 }
 
-std::string get_config_value(const PipelineConfig& config, const std::string& key) { return find_key(key).get(config); }
+std::string get_config_value(const PipelineConfig& config, const std::string& key) {
+  return find_key(key).get(config);
+}
 
 void apply_override(PipelineConfig& config, const std::string& assignment) {
   const auto eq = assignment.find('=');
@@ -295,13 +350,15 @@ std::string to_yaml(const PipelineConfig& config) {
 
 void PipelineConfig::validate() const {
   if (data.last_frame >= 0 && data.last_frame < data.first_frame)
-    throw Error("config keys data.first_frame/data.last_frame: last_frame " + std::to_string(data.last_frame) +
-                " is before first_frame " + std::to_string(data.first_frame));
+    throw Error("config keys data.first_frame/data.last_frame: last_frame " +
+                std::to_string(data.last_frame) + " is before first_frame " +
+                std::to_string(data.first_frame));
   if (data.holdout == 1) throw Error("config key data.holdout: 1 would hold out every frame (use 0 or >= 2)");
   if (!(data.preprocess.max_range > data.preprocess.min_range))
     throw Error("config keys data.min_range/data.max_range: max_range must exceed min_range");
   if (sampling.surface_samples + sampling.free_samples == 0)
-    throw Error("config keys sampling.surface_samples/sampling.free_samples: at least one sample per ray is needed");
+    throw Error(
+        "config keys sampling.surface_samples/sampling.free_samples: at least one sample per ray is needed");
   mesh.validate();
   eval.validate();
 }

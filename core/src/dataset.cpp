@@ -74,8 +74,9 @@ std::vector<fs::path> list_scans(const fs::path& dir, std::string& ext) {
     ext = e;
     files.push_back(entry.path());
   }
-  std::sort(files.begin(), files.end(),
-            [](const fs::path& a, const fs::path& b) { return natural_less(a.filename().string(), b.filename().string()); });
+  std::sort(files.begin(), files.end(), [](const fs::path& a, const fs::path& b) {
+    return natural_less(a.filename().string(), b.filename().string());
+  });
   return files;
 }
 
@@ -84,7 +85,8 @@ std::vector<fs::path> list_scans(const fs::path& dir, std::string& ext) {
 bool natural_less(const std::string& a, const std::string& b) {
   std::size_t i = 0, j = 0;
   while (i < a.size() && j < b.size()) {
-    const bool da = std::isdigit(static_cast<unsigned char>(a[i])), db = std::isdigit(static_cast<unsigned char>(b[j]));
+    const bool da = std::isdigit(static_cast<unsigned char>(a[i])),
+               db = std::isdigit(static_cast<unsigned char>(b[j]));
     if (da && db) {
       std::size_t ie = i, je = j;
       while (ie < a.size() && std::isdigit(static_cast<unsigned char>(a[ie]))) ++ie;
@@ -145,7 +147,9 @@ std::vector<Vec3f> read_point_cloud(const fs::path& path, std::size_t* dropped) 
   } catch (const std::exception& ex) {
     throw Error(path.string() + ": malformed point cloud: " + ex.what());
   }
-  if (rc < 0) throw Error(path.string() + ": malformed point cloud (PCL reader failed with code " + std::to_string(rc) + ")");
+  if (rc < 0)
+    throw Error(path.string() + ": malformed point cloud (PCL reader failed with code " + std::to_string(rc) +
+                ")");
   std::vector<Vec3f> pts;
   pts.reserve(cloud.size());
   for (const auto& p : cloud.points) pts.emplace_back(p.x, p.y, p.z);
@@ -172,7 +176,8 @@ std::vector<Pose> read_poses(const fs::path& path) {
       throw Error(where + ": expected 12 numbers (3x4 matrix) or 7 (x y z qx qy qz qw), found " +
                   std::to_string(v.size()));
     if (width != 0 && v.size() != width)
-      throw Error(where + ": " + std::to_string(v.size()) + " numbers where earlier lines have " + std::to_string(width));
+      throw Error(where + ": " + std::to_string(v.size()) + " numbers where earlier lines have " +
+                  std::to_string(width));
     width = v.size();
     for (double x : v)
       if (!std::isfinite(x)) throw Error(where + ": pose holds NaN or inf");
@@ -246,8 +251,8 @@ Dataset Dataset::open(const fs::path& dir, const DatasetOptions& options) {
   const int last = options.last_frame < 0 ? n - 1 : options.last_frame;
   if (options.step < 1) throw Error("frame step must be >= 1 (got " + std::to_string(options.step) + ")");
   if (options.first_frame < 0 || options.first_frame >= n || last >= n || last < options.first_frame)
-    throw Error("frame range " + std::to_string(options.first_frame) + ".." + std::to_string(options.last_frame) +
-                " is outside the sequence 0.." + std::to_string(n - 1));
+    throw Error("frame range " + std::to_string(options.first_frame) + ".." +
+                std::to_string(options.last_frame) + " is outside the sequence 0.." + std::to_string(n - 1));
   for (int f = options.first_frame; f <= last; f += options.step) ds.frames_.push_back(f);
   return ds;
 }

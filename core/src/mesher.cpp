@@ -16,20 +16,27 @@ namespace {
 // The 6 Kuhn tetrahedra: 0 -> e_a -> e_a + e_b -> 7 for each ordering (a, b, c) of the axes. Along
 // every edge of these tetrahedra the coordinates only grow, which gives each edge a unique key.
 constexpr std::array<std::array<int, 4>, 6> kTets = {{
-    {0, 1, 3, 7}, {0, 1, 5, 7}, {0, 2, 3, 7}, {0, 2, 6, 7}, {0, 4, 5, 7}, {0, 4, 6, 7},
+    {0, 1, 3, 7},
+    {0, 1, 5, 7},
+    {0, 2, 3, 7},
+    {0, 2, 6, 7},
+    {0, 4, 5, 7},
+    {0, 4, 6, 7},
 }};
 
 struct BlockMesh {
   std::vector<std::uint64_t> keys;  // global edge key of each local vertex
   std::vector<Vec3f> positions;
-  std::vector<Vec3i> triangles;     // local vertex indices
+  std::vector<Vec3i> triangles;  // local vertex indices
 };
 
 struct Grid {
   Vec3f origin;
   float res;
   std::array<std::int64_t, 3> n;  // grid points per axis
-  std::int64_t index(std::int64_t i, std::int64_t j, std::int64_t k) const { return i + n[0] * (j + n[1] * k); }
+  std::int64_t index(std::int64_t i, std::int64_t j, std::int64_t k) const {
+    return i + n[0] * (j + n[1] * k);
+  }
   Vec3f point(std::int64_t i, std::int64_t j, std::int64_t k) const {
     return {origin.x() + res * static_cast<float>(i), origin.y() + res * static_cast<float>(j),
             origin.z() + res * static_cast<float>(k)};
@@ -55,7 +62,8 @@ BlockMesh mesh_block(const SdfField& field, const Grid& g, const std::array<std:
                     const std::size_t* idx) {
     if (a > b) std::swap(a, b);  // along a Kuhn edge the lower corner is a subset of the upper one
     const std::uint64_t key =
-        static_cast<std::uint64_t>(g.index(lo[0] + ci + (a & 1), lo[1] + cj + (a >> 1 & 1), lo[2] + ck + (a >> 2 & 1))) *
+        static_cast<std::uint64_t>(
+            g.index(lo[0] + ci + (a & 1), lo[1] + cj + (a >> 1 & 1), lo[2] + ck + (a >> 2 & 1))) *
             8u +
         static_cast<std::uint64_t>(a ^ b);
     auto [it, inserted] = local.try_emplace(key, static_cast<int>(out.keys.size()));
@@ -75,7 +83,8 @@ BlockMesh mesh_block(const SdfField& field, const Grid& g, const std::array<std:
         float f[8];
         bool skip = false, any_neg = false, any_pos = false;
         for (int c = 0; c < 8; ++c) {
-          idx[c] = static_cast<std::size_t>((ci + (c & 1)) + mx * ((cj + (c >> 1 & 1)) + my * (ck + (c >> 2 & 1))));
+          idx[c] = static_cast<std::size_t>((ci + (c & 1)) +
+                                            mx * ((cj + (c >> 1 & 1)) + my * (ck + (c >> 2 & 1))));
           f[c] = sdf[idx[c]];
           if ((observed_only && !obs[idx[c]]) || !std::isfinite(f[c])) skip = true;
           (f[c] < 0.0f ? any_neg : any_pos) = true;
@@ -90,9 +99,10 @@ BlockMesh mesh_block(const SdfField& field, const Grid& g, const std::array<std:
           for (int q = 0; q < np; ++q) dir += pts[idx[pos[q]]] / static_cast<float>(np);
           for (int q = 0; q < nn; ++q) dir -= pts[idx[neg[q]]] / static_cast<float>(nn);
           auto emit = [&](int v0, int v1, int v2) {
-            const Vec3f n = (out.positions[static_cast<std::size_t>(v1)] - out.positions[static_cast<std::size_t>(v0)])
-                                .cross(out.positions[static_cast<std::size_t>(v2)] -
-                                       out.positions[static_cast<std::size_t>(v0)]);
+            const Vec3f n =
+                (out.positions[static_cast<std::size_t>(v1)] - out.positions[static_cast<std::size_t>(v0)])
+                    .cross(out.positions[static_cast<std::size_t>(v2)] -
+                           out.positions[static_cast<std::size_t>(v0)]);
             if (n.dot(dir) < 0.0f) std::swap(v1, v2);
             out.triangles.emplace_back(v0, v1, v2);
           };
@@ -103,8 +113,10 @@ BlockMesh mesh_block(const SdfField& field, const Grid& g, const std::array<std:
                  vertex(ci, cj, ck, lone, others[2], f, idx));
           } else {
             // Two inside, two outside: the crossing edges a-c, a-d, b-d, b-c form a quad in this order.
-            const int ac = vertex(ci, cj, ck, neg[0], pos[0], f, idx), ad = vertex(ci, cj, ck, neg[0], pos[1], f, idx);
-            const int bd = vertex(ci, cj, ck, neg[1], pos[1], f, idx), bc = vertex(ci, cj, ck, neg[1], pos[0], f, idx);
+            const int ac = vertex(ci, cj, ck, neg[0], pos[0], f, idx),
+                      ad = vertex(ci, cj, ck, neg[0], pos[1], f, idx);
+            const int bd = vertex(ci, cj, ck, neg[1], pos[1], f, idx),
+                      bc = vertex(ci, cj, ck, neg[1], pos[0], f, idx);
             emit(ac, ad, bd);
             emit(ac, bd, bc);
           }
@@ -115,7 +127,8 @@ BlockMesh mesh_block(const SdfField& field, const Grid& g, const std::array<std:
 
 int find_root(std::vector<int>& parent, int x) {
   while (parent[static_cast<std::size_t>(x)] != x) {
-    parent[static_cast<std::size_t>(x)] = parent[static_cast<std::size_t>(parent[static_cast<std::size_t>(x)])];
+    parent[static_cast<std::size_t>(x)] =
+        parent[static_cast<std::size_t>(parent[static_cast<std::size_t>(x)])];
     x = parent[static_cast<std::size_t>(x)];
   }
   return x;
@@ -149,7 +162,8 @@ TriangleMesh extract_mesh(const SdfField& field, const MesherConfig& config) {
   g.res = config.resolution;
   // Align the grid to multiples of the resolution so meshes of overlapping boxes share vertices.
   g.origin = (box.min / g.res).array().floor().matrix() * g.res;
-  for (int a = 0; a < 3; ++a) g.n[a] = static_cast<std::int64_t>(std::ceil((box.max[a] - g.origin[a]) / g.res)) + 1;
+  for (int a = 0; a < 3; ++a)
+    g.n[a] = static_cast<std::int64_t>(std::ceil((box.max[a] - g.origin[a]) / g.res)) + 1;
   if (static_cast<double>(g.n[0]) * static_cast<double>(g.n[1]) * static_cast<double>(g.n[2]) > 1e17)
     throw Error("mesh grid is too large: reduce the box or coarsen mesh.resolution");
   const std::int64_t bc = config.block_cells;
@@ -208,7 +222,8 @@ TriangleMesh extract_mesh(const SdfField& field, const MesherConfig& config) {
       remap[v] = it->second;
     }
     for (const Vec3i& t : part.triangles)
-      mesh.triangles.emplace_back(remap[static_cast<std::size_t>(t[0])], remap[static_cast<std::size_t>(t[1])],
+      mesh.triangles.emplace_back(remap[static_cast<std::size_t>(t[0])],
+                                  remap[static_cast<std::size_t>(t[1])],
                                   remap[static_cast<std::size_t>(t[2])]);
     part = BlockMesh{};  // release as we go
   }

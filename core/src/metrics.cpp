@@ -15,7 +15,8 @@ namespace dnmap {
 
 void EvalConfig::validate() const {
   auto positive = [](float v, const char* key) {
-    if (!(v > 0.0f && v < 1e4f)) throw Error(std::string(key) + " must be in (0, 1e4) m (got " + std::to_string(v) + ")");
+    if (!(v > 0.0f && v < 1e4f))
+      throw Error(std::string(key) + " must be in (0, 1e4) m (got " + std::to_string(v) + ")");
   };
   if (sample_count < 1 || sample_count > 1'000'000'000)
     throw Error("eval.sample_count must be in [1, 1e9] (got " + std::to_string(sample_count) + ")");
@@ -23,7 +24,8 @@ void EvalConfig::validate() const {
   positive(trunc_acc, "eval.trunc_acc");
   positive(trunc_com, "eval.trunc_com");
   positive(threshold, "eval.threshold");
-  if (!(crop_z_margin >= 0.0f && crop_z_margin < 1e4f)) throw Error("eval.crop_z_margin must be in [0, 1e4) m");
+  if (!(crop_z_margin >= 0.0f && crop_z_margin < 1e4f))
+    throw Error("eval.crop_z_margin must be in [0, 1e4) m");
 }
 
 std::vector<Vec3f> sample_surface(const TriangleMesh& mesh, std::size_t count, std::uint64_t seed) {
@@ -67,7 +69,8 @@ TriangleMesh crop_mesh(const TriangleMesh& mesh, const Aabb& box) {
   std::vector<int> remap(mesh.vertices.size(), -1);
   for (const auto& t : mesh.triangles) {
     bool inside = true;
-    for (int e = 0; e < 3; ++e) inside = inside && box.contains(mesh.vertices[static_cast<std::size_t>(t[e])]);
+    for (int e = 0; e < 3; ++e)
+      inside = inside && box.contains(mesh.vertices[static_cast<std::size_t>(t[e])]);
     if (!inside) continue;
     Vec3i nt;
     for (int e = 0; e < 3; ++e) {
@@ -109,7 +112,8 @@ std::vector<float> nearest_distances(std::span<const Vec3f> query, std::span<con
   return dist;
 }
 
-Metrics compare_point_clouds(std::span<const Vec3f> pred_in, std::span<const Vec3f> gt_in, const EvalConfig& config) {
+Metrics compare_point_clouds(std::span<const Vec3f> pred_in, std::span<const Vec3f> gt_in,
+                             const EvalConfig& config) {
   config.validate();
   const std::vector<Vec3f> pred = voxel_downsample(pred_in, config.downsample);
   const std::vector<Vec3f> gt = voxel_downsample(gt_in, config.downsample);
@@ -161,7 +165,8 @@ Metrics evaluate_mesh(const TriangleMesh& pred, const TriangleMesh& gt, const Ev
   return compare_point_clouds(p, g, config);
 }
 
-Metrics evaluate_mesh_against_points(const TriangleMesh& pred, std::span<const Vec3f> gt, const EvalConfig& config) {
+Metrics evaluate_mesh_against_points(const TriangleMesh& pred, std::span<const Vec3f> gt,
+                                     const EvalConfig& config) {
   config.validate();
   Aabb box;
   for (const Vec3f& q : gt) box.extend(q);
@@ -173,22 +178,24 @@ Metrics evaluate_mesh_against_points(const TriangleMesh& pred, std::span<const V
 
 std::string to_json(const Metrics& m) {
   char buf[512];
-  std::snprintf(buf, sizeof(buf),
-                "{\"accuracy_m\": %.6f, \"completion_m\": %.6f, \"chamfer_l1_m\": %.6f, \"accuracy_cm\": %.3f, "
-                "\"completion_cm\": %.3f, \"chamfer_l1_cm\": %.3f, \"precision\": %.6f, \"recall\": %.6f, "
-                "\"f_score\": %.6f, \"pred_points\": %zu, \"gt_points\": %zu}",
-                m.accuracy, m.completion, m.chamfer_l1, 100 * m.accuracy, 100 * m.completion, 100 * m.chamfer_l1,
-                m.precision, m.recall, m.f_score, m.pred_points, m.gt_points);
+  std::snprintf(
+      buf, sizeof(buf),
+      "{\"accuracy_m\": %.6f, \"completion_m\": %.6f, \"chamfer_l1_m\": %.6f, \"accuracy_cm\": %.3f, "
+      "\"completion_cm\": %.3f, \"chamfer_l1_cm\": %.3f, \"precision\": %.6f, \"recall\": %.6f, "
+      "\"f_score\": %.6f, \"pred_points\": %zu, \"gt_points\": %zu}",
+      m.accuracy, m.completion, m.chamfer_l1, 100 * m.accuracy, 100 * m.completion, 100 * m.chamfer_l1,
+      m.precision, m.recall, m.f_score, m.pred_points, m.gt_points);
   return buf;
 }
 
 std::string to_table(const Metrics& m) {
   char buf[512];
-  std::snprintf(buf, sizeof(buf),
-                "  accuracy    %8.3f cm\n  completion  %8.3f cm\n  chamfer-l1  %8.3f cm\n  precision   %8.2f %%\n"
-                "  recall      %8.2f %%\n  f-score     %8.2f %%\n  points      %zu predicted, %zu ground truth\n",
-                100 * m.accuracy, 100 * m.completion, 100 * m.chamfer_l1, 100 * m.precision, 100 * m.recall,
-                100 * m.f_score, m.pred_points, m.gt_points);
+  std::snprintf(
+      buf, sizeof(buf),
+      "  accuracy    %8.3f cm\n  completion  %8.3f cm\n  chamfer-l1  %8.3f cm\n  precision   %8.2f %%\n"
+      "  recall      %8.2f %%\n  f-score     %8.2f %%\n  points      %zu predicted, %zu ground truth\n",
+      100 * m.accuracy, 100 * m.completion, 100 * m.chamfer_l1, 100 * m.precision, 100 * m.recall,
+      100 * m.f_score, m.pred_points, m.gt_points);
   return buf;
 }
 

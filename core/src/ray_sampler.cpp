@@ -13,7 +13,9 @@ FreeSpaceMode parse_free_space_mode(const std::string& name) {
   throw Error("free-space mode '" + name + "' is not one of: uniform, depth_ratio");
 }
 
-std::string to_string(FreeSpaceMode mode) { return mode == FreeSpaceMode::kUniform ? "uniform" : "depth_ratio"; }
+std::string to_string(FreeSpaceMode mode) {
+  return mode == FreeSpaceMode::kUniform ? "uniform" : "depth_ratio";
+}
 
 PreparedScan preprocess(const Scan& scan, const PreprocessConfig& config) {
   std::vector<Vec3f> kept;
@@ -35,8 +37,10 @@ PreparedScan preprocess(const Scan& scan, const PreprocessConfig& config) {
 
 RaySampler::RaySampler(const SamplingConfig& config) : config_(config) {
   if (!(config.sigma > 0.0f)) throw Error("sampling: sigma must be > 0");
-  if (config.surface_samples < 0 || config.free_samples < 0) throw Error("sampling: sample counts must be >= 0");
-  if (config.free_mode == FreeSpaceMode::kDepthRatio && !(config.begin_ratio >= 0.0f && config.begin_ratio < 1.0f))
+  if (config.surface_samples < 0 || config.free_samples < 0)
+    throw Error("sampling: sample counts must be >= 0");
+  if (config.free_mode == FreeSpaceMode::kDepthRatio &&
+      !(config.begin_ratio >= 0.0f && config.begin_ratio < 1.0f))
     throw Error("sampling: begin_ratio must be in [0, 1)");
 }
 

@@ -7,7 +7,8 @@
 namespace dnmap {
 
 std::vector<Vec3f> voxel_downsample(std::span<const Vec3f> points, float voxel) {
-  if (!(voxel > 0.0f)) throw Error("voxel_downsample: voxel size must be > 0 (got " + std::to_string(voxel) + ")");
+  if (!(voxel > 0.0f))
+    throw Error("voxel_downsample: voxel size must be > 0 (got " + std::to_string(voxel) + ")");
   constexpr long long kHalf = 1LL << 20;  // 21 bits per axis, centred on the origin
   std::unordered_map<unsigned long long, std::size_t> slot;
   slot.reserve(points.size() / 2 + 1);
@@ -20,7 +21,8 @@ std::vector<Vec3f> voxel_downsample(std::span<const Vec3f> points, float voxel) 
     for (int a = 0; a < 3; ++a) {
       const long long k = static_cast<long long>(std::floor(p[a] * inv)) + kHalf;
       if (k < 0 || k >= 2 * kHalf)
-        throw Error("voxel_downsample: point coordinate " + std::to_string(p[a]) + " is out of the grid range");
+        throw Error("voxel_downsample: point coordinate " + std::to_string(p[a]) +
+                    " is out of the grid range");
       key = (key << 21) | static_cast<unsigned long long>(k);
     }
     auto [it, inserted] = slot.try_emplace(key, sum.size());

@@ -56,7 +56,8 @@ TEST(Config, YamlRoundTripOfEveryKey) {
   EXPECT_EQ(c.data.pose_file, "/tmp/p.txt");
   PipelineConfig d;
   apply_yaml(d, to_yaml(c), "printed");
-  for (const auto& k : config_keys()) EXPECT_EQ(get_config_value(d, k.name), get_config_value(c, k.name)) << k.name;
+  for (const auto& k : config_keys())
+    EXPECT_EQ(get_config_value(d, k.name), get_config_value(c, k.name)) << k.name;
 }
 
 TEST(Config, OverridesOnTop) {

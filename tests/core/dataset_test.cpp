@@ -30,7 +30,8 @@ struct TempDir {
   ~TempDir() { fs::remove_all(path); }
 };
 
-void write_bin(const fs::path& path, const std::vector<std::array<float, 4>>& pts, std::size_t extra_bytes = 0) {
+void write_bin(const fs::path& path, const std::vector<std::array<float, 4>>& pts,
+               std::size_t extra_bytes = 0) {
   std::ofstream out(path, std::ios::binary);
   for (const auto& p : pts) out.write(reinterpret_cast<const char*>(p.data()), 16);
   for (std::size_t i = 0; i < extra_bytes; ++i) out.put('\0');
@@ -64,7 +65,8 @@ TEST(Dataset, NaturalSortOrder) {
   std::vector<std::string> names = {"scan10.pcd", "scan2.pcd", "scan1.pcd", "scan002b.pcd", "scan02.pcd"};
   std::sort(names.begin(), names.end(), natural_less);
   // Equal numbers: the shorter digit run first, so the order is total.
-  EXPECT_EQ(names, (std::vector<std::string>{"scan1.pcd", "scan2.pcd", "scan02.pcd", "scan002b.pcd", "scan10.pcd"}));
+  EXPECT_EQ(names,
+            (std::vector<std::string>{"scan1.pcd", "scan2.pcd", "scan02.pcd", "scan002b.pcd", "scan10.pcd"}));
   EXPECT_FALSE(natural_less("a", "a"));
 }
 
@@ -111,7 +113,8 @@ TEST(Dataset, NonFinitePointsAreDroppedAndCounted) {
   TempDir tmp("nan");
   make_kitti(tmp.path, 1);
   const float nan = std::nanf(""), inf = std::numeric_limits<float>::infinity();
-  write_bin(tmp.path / "velodyne" / "000000.bin", {{1, 1, 1, 0}, {nan, 0, 0, 0}, {0, inf, 0, 0}, {2, 2, 2, 0}});
+  write_bin(tmp.path / "velodyne" / "000000.bin",
+            {{1, 1, 1, 0}, {nan, 0, 0, 0}, {0, inf, 0, 0}, {2, 2, 2, 0}});
   const Scan s = Dataset::open(tmp.path).load(0);
   EXPECT_EQ(s.points.size(), 2u);
   EXPECT_EQ(s.dropped_nonfinite, 2u);
@@ -130,18 +133,21 @@ TEST(Dataset, TruncatedBinNamesTheFile) {
 TEST(Dataset, BadPoseLineNamesFileAndLine) {
   TempDir tmp("badpose");
   make_kitti(tmp.path, 3);
-  std::ofstream(tmp.path / "poses.txt") << kIdentity34 << "\n1 0 0 0 0 1 x 0 0 0 1 0\n" << kIdentity34 << "\n";
+  std::ofstream(tmp.path / "poses.txt") << kIdentity34 << "\n1 0 0 0 0 1 x 0 0 0 1 0\n"
+                                        << kIdentity34 << "\n";
   std::string msg = error_of([&] { Dataset::open(tmp.path); });
   EXPECT_NE(msg.find("poses.txt:2"), std::string::npos) << msg;
   std::ofstream(tmp.path / "poses.txt") << kIdentity34 << "\n" << kIdentity34 << "\n1 0 0 0 0 1 0 0 0 0 1\n";
   msg = error_of([&] { Dataset::open(tmp.path); });
   EXPECT_NE(msg.find("poses.txt:3"), std::string::npos) << msg;
   EXPECT_NE(msg.find("found 11"), std::string::npos) << msg;
-  std::ofstream(tmp.path / "poses.txt") << kIdentity34 << "\n1 0 0 nan 0 1 0 0 0 0 1 0\n" << kIdentity34 << "\n";
+  std::ofstream(tmp.path / "poses.txt") << kIdentity34 << "\n1 0 0 nan 0 1 0 0 0 0 1 0\n"
+                                        << kIdentity34 << "\n";
   msg = error_of([&] { Dataset::open(tmp.path); });
   EXPECT_NE(msg.find("poses.txt:2"), std::string::npos) << msg;
   EXPECT_NE(msg.find("NaN"), std::string::npos) << msg;
-  std::ofstream(tmp.path / "poses.txt") << kIdentity34 << "\n2 0 0 0 0 1 0 0 0 0 1 0\n" << kIdentity34 << "\n";
+  std::ofstream(tmp.path / "poses.txt") << kIdentity34 << "\n2 0 0 0 0 1 0 0 0 0 1 0\n"
+                                        << kIdentity34 << "\n";
   msg = error_of([&] { Dataset::open(tmp.path); });
   EXPECT_NE(msg.find("orthonormal"), std::string::npos) << msg;
 }
@@ -167,13 +173,16 @@ TEST(Dataset, MissingCalibIsAnError) {
 
 TEST(Dataset, PcdAndPlyFoldersWithCsvPoses) {
   TempDir tmp("pcd");
-  std::ofstream(tmp.path / "b10.pcd") << "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
-                                         "WIDTH 3\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 3\nDATA ascii\n"
-                                         "1 2 3\nnan nan nan\n4 5 6\n";
-  std::ofstream(tmp.path / "b9.pcd") << "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
-                                        "WIDTH 1\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 1\nDATA ascii\n7 8 9\n";
+  std::ofstream(tmp.path / "b10.pcd")
+      << "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+         "WIDTH 3\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 3\nDATA ascii\n"
+         "1 2 3\nnan nan nan\n4 5 6\n";
+  std::ofstream(tmp.path / "b9.pcd")
+      << "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+         "WIDTH 1\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 1\nDATA ascii\n7 8 9\n";
   // CSV: header, then x y z qx qy qz qw; frame b9 comes first in natural order.
-  std::ofstream(tmp.path / "poses.csv") << "x,y,z,qx,qy,qz,qw\n1,0,0,0,0,0,1\n0,0,0,0,0,0.7071067811865476,0.7071067811865476\n";
+  std::ofstream(tmp.path / "poses.csv")
+      << "x,y,z,qx,qy,qz,qw\n1,0,0,0,0,0,1\n0,0,0,0,0,0.7071067811865476,0.7071067811865476\n";
   const Dataset ds = Dataset::open(tmp.path);
   ASSERT_EQ(ds.size(), 2u);
   const Scan s0 = ds.load(0), s1 = ds.load(1);
@@ -186,8 +195,9 @@ TEST(Dataset, PcdAndPlyFoldersWithCsvPoses) {
   EXPECT_LT((s1.pose * Vec3d(1, 0, 0) - Vec3d(0, 1, 0)).norm(), 1e-9);
 
   TempDir ply("ply");
-  std::ofstream(ply.path / "0.ply") << "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n"
-                                       "property float z\nend_header\n1 2 3\n4 5 6\n";
+  std::ofstream(ply.path / "0.ply")
+      << "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n"
+         "property float z\nend_header\n1 2 3\n4 5 6\n";
   std::ofstream(ply.path / "poses.txt") << kIdentity34 << "\n";
   const Scan p = Dataset::open(ply.path).load(0);
   ASSERT_EQ(p.points.size(), 2u);
@@ -206,7 +216,8 @@ TEST(Dataset, MalformedPcdIsAnErrorNotACrash) {
 
 TEST(Dataset, RealKittiFrames) {
   const fs::path dir = kitti_dir();
-  if (!fs::exists(dir / "poses.txt")) GTEST_SKIP() << "KITTI frames not found at " << dir << " (set DNMAP_KITTI_DIR)";
+  if (!fs::exists(dir / "poses.txt"))
+    GTEST_SKIP() << "KITTI frames not found at " << dir << " (set DNMAP_KITTI_DIR)";
   const Dataset ds = Dataset::open(dir);
   ASSERT_EQ(ds.size(), 11u);
   const Scan s0 = ds.load(0), s1 = ds.load(1);

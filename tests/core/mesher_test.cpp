@@ -17,7 +17,8 @@ class AnalyticField : public SdfField {
   AnalyticField(std::function<float(const Vec3f&)> sdf, const Aabb& box, float band,
                 std::function<bool(const Vec3f&)> keep = nullptr)
       : sdf_(std::move(sdf)) {
-    const Vec3i lo = (box.min / leaf_).array().floor().cast<int>(), hi = (box.max / leaf_).array().floor().cast<int>();
+    const Vec3i lo = (box.min / leaf_).array().floor().cast<int>(),
+                hi = (box.max / leaf_).array().floor().cast<int>();
     for (int i = lo.x(); i <= hi.x(); ++i)
       for (int j = lo.y(); j <= hi.y(); ++j)
         for (int k = lo.z(); k <= hi.z(); ++k) {
@@ -56,7 +57,9 @@ Aabb cube(float h) {
 }
 
 const Vec3f kCentre(0.03f, -0.02f, 0.01f);
-float sphere(const Vec3f& p) { return (p - kCentre).norm() - 1.0f; }
+float sphere(const Vec3f& p) {
+  return (p - kCentre).norm() - 1.0f;
+}
 float box_sdf(const Vec3f& p) {
   const Vec3f q = (p - kCentre).cwiseAbs() - Vec3f(0.8f, 0.6f, 0.5f);
   return q.cwiseMax(0.0f).norm() + std::min(q.maxCoeff(), 0.0f);
@@ -78,7 +81,9 @@ bool watertight(const TriangleMesh& m) {
 double signed_volume(const TriangleMesh& m) {
   double v = 0.0;
   for (const auto& t : m.triangles)
-    v += m.vertices[t[0]].cast<double>().dot(m.vertices[t[1]].cast<double>().cross(m.vertices[t[2]].cast<double>())) / 6.0;
+    v += m.vertices[t[0]].cast<double>().dot(
+             m.vertices[t[1]].cast<double>().cross(m.vertices[t[2]].cast<double>())) /
+         6.0;
   return v;
 }
 

@@ -36,7 +36,7 @@ TEST(Metrics, CloudMetricsMatchBruteForce) {
   // Clouds of different extents so that every branch (dropped, clamped, within threshold) is hit.
   auto pred = random_cloud(1200, 3, 1.0f), gt = random_cloud(900, 4, 1.4f);
   for (int i = 0; i < 50; ++i) pred.emplace_back(5.0f + i * 0.01f, 0.0f, 0.0f);  // dropped from accuracy
-  for (int i = 0; i < 20; ++i) gt.emplace_back(0.0f, 10.0f + i * 0.01f, 0.0f);    // clamped in completion
+  for (int i = 0; i < 20; ++i) gt.emplace_back(0.0f, 10.0f + i * 0.01f, 0.0f);   // clamped in completion
   EvalConfig cfg;
   cfg.downsample = 1e-5f;  // below the clouds' spacing: no two points share a voxel
   cfg.threshold = 0.08f;

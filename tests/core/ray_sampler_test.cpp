@@ -43,9 +43,9 @@ TEST(VoxelFilter, CentroidPerVoxelAgainstBruteForce) {
 
 TEST(RaySampler, PreprocessCropsDownsamplesAndTransforms) {
   Scan scan;
-  scan.points = {{1.0f, 0, 0},     // closer than min_range
-                 {60.0f, 0, 0},    // beyond max_range
-                 {5.0f, 0, -3.5f}, // below min_z
+  scan.points = {{1.0f, 0, 0},                              // closer than min_range
+                 {60.0f, 0, 0},                             // beyond max_range
+                 {5.0f, 0, -3.5f},                          // below min_z
                  {5.02f, 0, 0.01f}, {5.03f, 0.01f, 0.02f},  // one 5 cm voxel
                  {0, 7.0f, 0}};
   scan.pose = Pose::Identity();

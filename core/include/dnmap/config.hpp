@@ -36,15 +36,15 @@ struct DataSettings {
 };
 
 struct ModelSettings {
-  float leaf_size = 0.2f;    // m, finest octree voxel
-  int feature_levels = 3;    // L
-  int feature_dim = 8;       // D
-  int bits = 8;              // B
+  float leaf_size = 0.2f;  // m, finest octree voxel
+  int feature_levels = 3;  // L
+  int feature_dim = 8;     // D
+  int bits = 8;            // B
   std::string mode = "dnmap";
-  int hidden_dim = 32;       // decoder hidden layer width (two layers)
-  float sigma = 0.05f;       // s of Eq. 3 (m)
+  int hidden_dim = 32;  // decoder hidden layer width (two layers)
+  float sigma = 0.05f;  // s of Eq. 3 (m)
   std::uint64_t seed = 42;
-  bool efficient = true;     // Eq. 14: interpolate codes, then apply the component set once
+  bool efficient = true;  // Eq. 14: interpolate codes, then apply the component set once
 };
 
 struct TrainSettings {
@@ -56,7 +56,7 @@ struct TrainSettings {
   float weight_decay = 1e-7f;  // decoder only
   float eikonal_weight = 0.1f;
   bool freeze_shared = false;
-  int threads = 0;             // 0: OpenMP default
+  int threads = 0;  // 0: OpenMP default
   std::uint64_t seed = 42;
 };
 
@@ -65,7 +65,7 @@ struct PipelineConfig {
   SamplingConfig sampling;  // sampling.sigma is not a key: it is model.sigma (see sampling_config())
   ModelSettings model;
   TrainSettings train;
-  MesherConfig mesh;        // mesh.box is a command-line option, not a key
+  MesherConfig mesh;  // mesh.box is a command-line option, not a key
   EvalConfig eval;
 
   // Cross-field checks after all keys are set; throws dnmap::Error naming the keys.

@@ -13,7 +13,7 @@ namespace dnmap {
 struct Scan {
   std::vector<Vec3f> points;
   Pose pose = Pose::Identity();
-  int frame = 0;                 // index of the frame in the whole sequence (natural sort order)
+  int frame = 0;                      // index of the frame in the whole sequence (natural sort order)
   std::size_t dropped_nonfinite = 0;  // NaN or inf points removed while reading
 };
 

@@ -14,12 +14,12 @@
 namespace dnmap {
 
 struct MesherConfig {
-  float resolution = 0.1f;           // m, grid spacing (paper: 10 cm)
-  int min_component_triangles = 300; // connected pieces with fewer triangles are removed (0 keeps all)
-  int block_cells = 32;              // cells per block edge; a block's grid values are all that is held
-  std::optional<Aabb> box;           // default: the bounds of the allocated leaves
-  bool observed_only = true;         // a cell is meshed only when its 8 corners are observed
-  void validate() const;             // throws dnmap::Error naming the field
+  float resolution = 0.1f;            // m, grid spacing (paper: 10 cm)
+  int min_component_triangles = 300;  // connected pieces with fewer triangles are removed (0 keeps all)
+  int block_cells = 32;               // cells per block edge; a block's grid values are all that is held
+  std::optional<Aabb> box;            // default: the bounds of the allocated leaves
+  bool observed_only = true;          // a cell is meshed only when its 8 corners are observed
+  void validate() const;              // throws dnmap::Error naming the field
 };
 
 // Zero level set of `field`, outward (positive SDF side) counter-clockwise triangles, vertices shared

@@ -21,12 +21,12 @@ struct EvalConfig {
 };
 
 struct Metrics {
-  double accuracy = 0.0;    // m, mean prediction-to-GT distance (<= trunc_acc)
-  double completion = 0.0;  // m, mean GT-to-prediction distance (clamped at trunc_com)
-  double chamfer_l1 = 0.0;  // m, (accuracy + completion) / 2
-  double precision = 0.0;   // share of prediction points within threshold of the GT
-  double recall = 0.0;      // share of GT points within threshold of the prediction
-  double f_score = 0.0;     // 2 P R / (P + R)
+  double accuracy = 0.0;                       // m, mean prediction-to-GT distance (<= trunc_acc)
+  double completion = 0.0;                     // m, mean GT-to-prediction distance (clamped at trunc_com)
+  double chamfer_l1 = 0.0;                     // m, (accuracy + completion) / 2
+  double precision = 0.0;                      // share of prediction points within threshold of the GT
+  double recall = 0.0;                         // share of GT points within threshold of the prediction
+  double f_score = 0.0;                        // 2 P R / (P + R)
   std::size_t pred_points = 0, gt_points = 0;  // after down-sampling
 };
 
@@ -40,11 +40,13 @@ std::vector<float> nearest_distances(std::span<const Vec3f> query, std::span<con
 
 // Down-samples both clouds at config.downsample, then computes the metrics. With no prediction points
 // accuracy is trunc_acc and completion trunc_com (the worst values), precision and recall 0.
-Metrics compare_point_clouds(std::span<const Vec3f> pred, std::span<const Vec3f> gt, const EvalConfig& config);
+Metrics compare_point_clouds(std::span<const Vec3f> pred, std::span<const Vec3f> gt,
+                             const EvalConfig& config);
 // Mesh against mesh: crop the prediction to the GT bounds, sample both, compare.
 Metrics evaluate_mesh(const TriangleMesh& pred, const TriangleMesh& gt, const EvalConfig& config);
 // Mesh against GT points (e.g. held-out scans): crop to the points' bounds, sample the mesh, compare.
-Metrics evaluate_mesh_against_points(const TriangleMesh& pred, std::span<const Vec3f> gt, const EvalConfig& config);
+Metrics evaluate_mesh_against_points(const TriangleMesh& pred, std::span<const Vec3f> gt,
+                                     const EvalConfig& config);
 
 // One JSON object, distances in metres and in centimetres (the paper's unit).
 std::string to_json(const Metrics& m);

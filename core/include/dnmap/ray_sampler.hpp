@@ -28,19 +28,20 @@ PreparedScan preprocess(const Scan& scan, const PreprocessConfig& config);
 
 enum class FreeSpaceMode {
   kUniform,     // uniform between the sensor and the end point (paper Sec. 5.1)
-  kDepthRatio,  // SHINE: depth ratio uniform in [begin_ratio, 1 + end_dist / range]; may land behind the surface
+  kDepthRatio,  // SHINE: depth ratio uniform in [begin_ratio, 1 + end_dist / range]; may land behind the
+                // surface
 };
 FreeSpaceMode parse_free_space_mode(const std::string& name);
 std::string to_string(FreeSpaceMode mode);
 
 struct SamplingConfig {
-  float sigma = 0.05f;         // s of Eq. 3 (MaiCity); the surface band is +-band_sigmas * s
+  float sigma = 0.05f;  // s of Eq. 3 (MaiCity); the surface band is +-band_sigmas * s
   float band_sigmas = 3.0f;
-  int surface_samples = 3;     // N_S
-  int free_samples = 6;        // N_F
+  int surface_samples = 3;  // N_S
+  int free_samples = 6;     // N_F
   FreeSpaceMode free_mode = FreeSpaceMode::kUniform;
-  float begin_ratio = 0.5f;    // depth-ratio mode only
-  float end_dist = 1.0f;       // m, depth-ratio mode only
+  float begin_ratio = 0.5f;  // depth-ratio mode only
+  float end_dist = 1.0f;     // m, depth-ratio mode only
   std::uint64_t seed = 42;
 };
 

@@ -1,0 +1,69 @@
+#include "progress.hpp"
+
+#include <unistd.h>
+
+#include <cstdio>
+
+namespace dnmap::cli {
+
+std::string format_duration(double seconds) {
+  if (!(seconds >= 0.0) || seconds > 1e7) return "--:--";
+  const long s = static_cast<long>(seconds + 0.5);
+  char buf[32];
+  if (s >= 3600)
+    std::snprintf(buf, sizeof(buf), "%ld:%02ld:%02ld", s / 3600, s / 60 % 60, s % 60);
+  else
+    std::snprintf(buf, sizeof(buf), "%02ld:%02ld", s / 60, s % 60);
+  return buf;
+}
+
+ProgressBar::ProgressBar(std::string label, long total, bool enabled)
+    : label_(std::move(label)),
+      total_(total > 0 ? total : 1),
+      enabled_(enabled),
+      tty_(::isatty(STDERR_FILENO) == 1),
+      start_(std::chrono::steady_clock::now()),
+      last_draw_(start_ - std::chrono::seconds(1)) {}
+
+void ProgressBar::update(long done, const std::string& status) {
+  last_done_ = done;
+  if (!enabled_) return;
+  const auto now = std::chrono::steady_clock::now();
+  if (tty_) {
+    if (now - last_draw_ < std::chrono::milliseconds(200)) return;  // at most 5 redraws a second
+  } else {
+    const int decile = static_cast<int>(10 * done / total_);
+    if (decile == last_decile_) return;
+    last_decile_ = decile;
+  }
+  last_draw_ = now;
+  draw(done, status, false);
+}
+
+void ProgressBar::finish(const std::string& status) {
+  if (!enabled_) return;
+  draw(last_done_ > 0 ? last_done_ : total_, status, true);
+}
+
+void ProgressBar::draw(long done, const std::string& status, bool final) {
+  const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  const double frac = static_cast<double>(done) / static_cast<double>(total_);
+  const double eta = done > 0 ? elapsed * (1.0 - frac) / frac : -1.0;
+  const double rate = elapsed > 0 ? static_cast<double>(done) / elapsed : 0.0;
+  char tail[160];
+  std::snprintf(tail, sizeof(tail), " %ld/%ld %5.1f%% %.1f/s elapsed %s ETA %s", done, total_, 100.0 * frac,
+                rate, format_duration(elapsed).c_str(), final ? "00:00" : format_duration(eta).c_str());
+  if (tty_) {
+    constexpr int kWidth = 28;
+    const int fill = static_cast<int>(frac * kWidth);
+    std::string bar(static_cast<std::size_t>(fill), '#');
+    bar.resize(kWidth, '.');
+    std::fprintf(stderr, "\r\033[K%s [%s]%s %s%s", label_.c_str(), bar.c_str(), tail, status.c_str(),
+                 final ? "\n" : "");
+  } else {
+    std::fprintf(stderr, "%s%s %s\n", label_.c_str(), tail, status.c_str());
+  }
+  std::fflush(stderr);
+}
+
+}  // namespace dnmap::cli

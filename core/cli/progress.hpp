@@ -1,0 +1,29 @@
+#pragma once
+// A progress bar on stderr: redrawn in place at most 5 times a second on a terminal, plain lines at
+// most every 10 % (and at the end) when stderr is a file or a pipe.
+#include <chrono>
+#include <string>
+
+namespace dnmap::cli {
+
+class ProgressBar {
+ public:
+  ProgressBar(std::string label, long total, bool enabled = true);
+  // `done` of `total` steps; `status` is shown after the bar (e.g. the loss).
+  void update(long done, const std::string& status = "");
+  // Draws the final state and ends the line.
+  void finish(const std::string& status = "");
+
+ private:
+  void draw(long done, const std::string& status, bool final);
+  std::string label_;
+  long total_;
+  bool enabled_, tty_;
+  std::chrono::steady_clock::time_point start_, last_draw_;
+  int last_decile_ = -1;
+  long last_done_ = 0;
+};
+
+std::string format_duration(double seconds);
+
+}  // namespace dnmap::cli

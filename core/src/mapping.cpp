@@ -1,0 +1,51 @@
+#include "dnmap/mapping.hpp"
+
+#include "dnmap/ray_sampler.hpp"
+
+namespace dnmap {
+
+bool is_holdout_frame(int frame, int holdout) {
+  return holdout > 1 && frame % holdout == holdout - 1;
+}
+
+std::vector<Vec3f> collect_points(const Dataset& dataset, const PipelineConfig& config, bool holdout_only) {
+  std::vector<Vec3f> out;
+  for (std::size_t i = 0; i < dataset.size(); ++i) {
+    if (holdout_only && !is_holdout_frame(dataset.frame_index(i), config.data.holdout)) continue;
+    const PreparedScan prepared = preprocess(dataset.load(i), config.data.preprocess);
+    out.insert(out.end(), prepared.points.begin(), prepared.points.end());
+  }
+  return out;
+}
+
+PreparedData prepare_data(const Dataset& dataset, const PipelineConfig& config,
+                          const std::function<void(std::size_t, std::size_t)>& progress) {
+  config.validate();
+  const RaySampler sampler(config.sampling_config());
+  PreparedData out;
+  for (std::size_t i = 0; i < dataset.size(); ++i) {
+    const Scan scan = dataset.load(i);
+    out.raw_points += scan.points.size();
+    out.dropped_nonfinite += scan.dropped_nonfinite;
+    const PreparedScan prepared = preprocess(scan, config.data.preprocess);
+    if (is_holdout_frame(scan.frame, config.data.holdout)) {
+      out.holdout_points.insert(out.holdout_points.end(), prepared.points.begin(), prepared.points.end());
+      ++out.holdout_frames;
+    } else {
+      const std::size_t first = out.samples.size();
+      sampler.sample(prepared, out.samples);
+      for (std::size_t s = first; s < out.samples.size(); ++s)
+        if (out.samples[s].near_surface) out.surface_points.push_back(out.samples[s].position());
+      out.rays += prepared.points.size();
+      ++out.training_frames;
+    }
+    if (progress) progress(i + 1, dataset.size());
+  }
+  if (out.training_frames == 0)
+    throw Error("no training frames left (check data.first_frame/last_frame/holdout)");
+  if (out.samples.empty())
+    throw Error("no samples: every point was cropped (check data.min_range/max_range/min_z)");
+  return out;
+}
+
+}  // namespace dnmap
