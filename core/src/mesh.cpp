@@ -37,7 +37,8 @@ void write_ply(const std::filesystem::path& path, const TriangleMesh& mesh) {
   std::ofstream out(path, std::ios::binary);
   if (!out) throw Error("cannot open '" + path.string() + "' for writing");
   out << "ply\nformat binary_little_endian 1.0\ncomment written by dnmap\n"
-      << "element vertex " << mesh.vertices.size() << "\nproperty float x\nproperty float y\nproperty float z\n"
+      << "element vertex " << mesh.vertices.size()
+      << "\nproperty float x\nproperty float y\nproperty float z\n"
       << "element face " << mesh.triangles.size() << "\nproperty list uchar int vertex_indices\nend_header\n";
   static_assert(std::endian::native == std::endian::little, "PLY writer assumes a little-endian host");
   for (const auto& v : mesh.vertices) out.write(reinterpret_cast<const char*>(v.data()), 3 * sizeof(float));
@@ -124,7 +125,8 @@ TriangleMesh read_ply(const std::filesystem::path& path) {
   if (!in) throw Error("cannot open mesh '" + file + "'");
   std::string data((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   const size_t end = data.find("end_header");
-  if (data.rfind("ply", 0) != 0 || end == std::string::npos) throw Error(file + ": not a PLY file (no header)");
+  if (data.rfind("ply", 0) != 0 || end == std::string::npos)
+    throw Error(file + ": not a PLY file (no header)");
   size_t body = data.find('\n', end);
   if (body == std::string::npos) throw Error(file + ": PLY header is not terminated");
   ++body;
@@ -142,10 +144,14 @@ TriangleMesh read_ply(const std::filesystem::path& path) {
     if (word == "format") {
       std::string f;
       ls >> f;
-      if (f == "ascii") fmt = Format::kAscii;
-      else if (f == "binary_little_endian") fmt = Format::kBinaryLE;
-      else if (f == "binary_big_endian") fmt = Format::kBinaryBE;
-      else throw Error(file + ":" + std::to_string(line_no) + ": unknown PLY format '" + f + "'");
+      if (f == "ascii")
+        fmt = Format::kAscii;
+      else if (f == "binary_little_endian")
+        fmt = Format::kBinaryLE;
+      else if (f == "binary_big_endian")
+        fmt = Format::kBinaryBE;
+      else
+        throw Error(file + ":" + std::to_string(line_no) + ": unknown PLY format '" + f + "'");
     } else if (word == "element") {
       Element e;
       long long count = -1;
@@ -158,7 +164,8 @@ TriangleMesh read_ply(const std::filesystem::path& path) {
       Property p;
       std::string t;
       ls >> t;
-      if (t == "list") ls >> p.count_type >> p.type >> p.name;
+      if (t == "list")
+        ls >> p.count_type >> p.type >> p.name;
       else {
         p.type = t;
         ls >> p.name;
@@ -172,7 +179,8 @@ TriangleMesh read_ply(const std::filesystem::path& path) {
   // Every element needs at least one byte (binary) or one character (ascii) per record.
   const size_t body_bytes = data.size() - body;
   for (const auto& e : elements)
-    if (e.count > body_bytes) throw Error(file + ": element '" + e.name + "' claims more records than the file holds");
+    if (e.count > body_bytes)
+      throw Error(file + ": element '" + e.name + "' claims more records than the file holds");
 
   TriangleMesh mesh;
   PlyReader reader(std::move(data), body, fmt, file);
@@ -198,12 +206,14 @@ TriangleMesh read_ply(const std::filesystem::path& path) {
           continue;
         }
         const double n_raw = reader.read(p.count_type);
-        if (n_raw < 0 || n_raw > 1024) throw Error(file + ": face " + std::to_string(r) + " has a bad vertex count");
+        if (n_raw < 0 || n_raw > 1024)
+          throw Error(file + ": face " + std::to_string(r) + " has a bad vertex count");
         const int n = static_cast<int>(n_raw);
         std::vector<int> idx(static_cast<size_t>(n));
         for (int k = 0; k < n; ++k) idx[static_cast<size_t>(k)] = static_cast<int>(reader.read(p.type));
         if (is_face && (p.name == "vertex_indices" || p.name == "vertex_index")) {
-          for (int k = 1; k + 1 < n; ++k) mesh.triangles.emplace_back(idx[0], idx[static_cast<size_t>(k)], idx[static_cast<size_t>(k) + 1]);
+          for (int k = 1; k + 1 < n; ++k)
+            mesh.triangles.emplace_back(idx[0], idx[static_cast<size_t>(k)], idx[static_cast<size_t>(k) + 1]);
         }
       }
       if (is_vertex) mesh.vertices.push_back(v);
@@ -226,7 +236,8 @@ TriangleMesh read_obj(const std::filesystem::path& path) {
     ls >> tag;
     if (tag == "v") {
       Vec3f v;
-      if (!(ls >> v.x() >> v.y() >> v.z())) throw Error(file + ":" + std::to_string(line_no) + ": bad vertex");
+      if (!(ls >> v.x() >> v.y() >> v.z()))
+        throw Error(file + ":" + std::to_string(line_no) + ": bad vertex");
       mesh.vertices.push_back(v);
     } else if (tag == "f") {
       std::vector<int> idx;
@@ -240,7 +251,8 @@ TriangleMesh read_obj(const std::filesystem::path& path) {
         }
         idx.push_back(i < 0 ? static_cast<int>(mesh.vertices.size()) + i : i - 1);  // OBJ is 1-based
       }
-      if (idx.size() < 3) throw Error(file + ":" + std::to_string(line_no) + ": face with fewer than 3 vertices");
+      if (idx.size() < 3)
+        throw Error(file + ":" + std::to_string(line_no) + ": face with fewer than 3 vertices");
       for (size_t k = 1; k + 1 < idx.size(); ++k) mesh.triangles.emplace_back(idx[0], idx[k], idx[k + 1]);
     }
   }
@@ -253,9 +265,12 @@ TriangleMesh read_mesh(const std::filesystem::path& path) {
   std::string ext = path.extension().string();
   std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
   TriangleMesh mesh;
-  if (ext == ".ply") mesh = read_ply(path);
-  else if (ext == ".obj") mesh = read_obj(path);
-  else throw Error("'" + path.string() + "': unsupported mesh format (use .ply or .obj)");
+  if (ext == ".ply")
+    mesh = read_ply(path);
+  else if (ext == ".obj")
+    mesh = read_obj(path);
+  else
+    throw Error("'" + path.string() + "': unsupported mesh format (use .ply or .obj)");
   const int n = static_cast<int>(mesh.vertices.size());
   for (size_t t = 0; t < mesh.triangles.size(); ++t)
     for (int k = 0; k < 3; ++k)

@@ -1,0 +1,110 @@
+#pragma once
+// The sparse octree behind every feature volume (paper Sec. 3, "Octree-Based Feature Volume"): per feature
+// level, the allocated voxels (Morton keys), their shared corners (one row each) and a voxel -> 8 corner rows
+// table. Level 0 is the coarsest (leaf_size * 2^(levels-1)), level levels-1 the finest (leaf_size).
+#include <array>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "dnmap/types.hpp"
+
+namespace dnmap {
+
+// Open-addressing hash from a 64-bit key to a 32-bit value (linear probing). Keys must not be ~0.
+class FlatHashMap {
+ public:
+  static constexpr uint32_t kMissing = 0xffffffffu;
+  uint32_t find(uint64_t key) const {
+    if (keys_.empty()) return kMissing;
+    for (size_t i = slot(key);; i = (i + 1) & mask_) {
+      if (keys_[i] == key) return values_[i];
+      if (keys_[i] == kEmpty) return kMissing;
+    }
+  }
+  // Inserts key -> value unless present; returns the stored value.
+  uint32_t insert(uint64_t key, uint32_t value);
+  size_t size() const { return size_; }
+  void reserve(size_t n);
+  void clear();
+
+ private:
+  static constexpr uint64_t kEmpty = ~0ULL;
+  size_t slot(uint64_t key) const {
+    return static_cast<size_t>((key * 0x9E3779B97F4A7C15ULL) >> shift_) & mask_;
+  }
+  void rehash(size_t capacity);
+  std::vector<uint64_t> keys_;
+  std::vector<uint32_t> values_;
+  size_t mask_ = 0;
+  int shift_ = 64;
+  size_t size_ = 0;
+};
+
+// Where a point falls at one level: its voxel's 8 corner rows (z fastest: k = 4dx + 2dy + dz), the
+// smoothstep interpolation weights and their spatial gradient (per metre).
+struct CornerWeights {
+  std::array<uint32_t, 8> row;
+  std::array<float, 8> w;
+  std::array<std::array<float, 3>, 8> dw;
+};
+
+class FeatureOctree {
+ public:
+  FeatureOctree() = default;
+  FeatureOctree(float leaf_size, int levels);
+
+  int levels() const { return static_cast<int>(levels_.size()); }
+  float leaf_size() const { return leaf_size_; }
+  float voxel_size(int level) const { return levels_[level].size; }
+
+  // Allocates, at every level, the voxel holding each point (and its corners). Existing voxels and rows
+  // keep their indices; new corner rows are appended. Points outside the Morton range throw dnmap::Error.
+  void allocate(std::span<const Vec3f> points);
+  // Allocates finest-level voxels by integer coordinate (and their parents at coarser levels).
+  void allocate_leaves(std::span<const Vec3i> leaves);
+
+  size_t num_voxels(int level) const { return levels_[level].voxel_keys.size(); }
+  size_t num_corners(int level) const { return levels_[level].corner_keys.size(); }
+  const std::vector<uint64_t>& voxel_keys(int level) const { return levels_[level].voxel_keys; }
+  const std::vector<uint64_t>& corner_keys(int level) const { return levels_[level].corner_keys; }
+  const std::array<uint32_t, 8>& voxel_corners(int level, size_t voxel) const {
+    return levels_[level].voxel_corners[voxel];
+  }
+  // Index of the voxel with integer coordinate v at `level`, or FlatHashMap::kMissing.
+  uint32_t find_voxel(int level, const Vec3i& v) const;
+  uint32_t find_corner(int level, const Vec3i& c) const;
+
+  // Fills `out` for point p at `level`; false when that voxel is not allocated. `with_gradient` also fills
+  // dw.
+  bool locate(int level, const Vec3f& p, CornerWeights& out, bool with_gradient) const;
+  // True when p lies in an allocated finest-level voxel.
+  bool observed(const Vec3f& p) const;
+
+  // Integer coordinate of the finest-level voxel holding p (coarser ones are it shifted right).
+  Vec3i leaf_of(const Vec3f& p) const;
+
+ private:
+  struct Level {
+    float size = 0;
+    float inv_size = 0;
+    FlatHashMap voxels;
+    std::vector<uint64_t> voxel_keys;
+    std::vector<std::array<uint32_t, 8>> voxel_corners;
+    FlatHashMap corners;
+    std::vector<uint64_t> corner_keys;
+  };
+  void add_voxel(Level& level, const Vec3i& v);
+  float leaf_size_ = 0.2f;
+  std::vector<Level> levels_;
+};
+
+// Smoothstep weight 3t^2 - 2t^3 (SHINE's polynomial interpolation) and its derivative.
+inline float smoothstep(float t) {
+  return t * t * (3.0f - 2.0f * t);
+}
+inline float smoothstep_derivative(float t) {
+  return 6.0f * t * (1.0f - t);
+}
+
+}  // namespace dnmap

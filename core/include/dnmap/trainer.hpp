@@ -1,0 +1,74 @@
+#pragma once
+// Training of a NeuralMap (paper Sec. 3-4): BCE on sigmoid-squashed SDF (Eq. 3) plus the Eikonal term on
+// near-surface samples (Eq. 4-5), Adam over every parameter, batches drawn uniformly with replacement.
+// Deterministic for a given seed: results do not depend on the thread count (fixed chunks, ordered
+// reductions, row-owned scatter).
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <span>
+#include <vector>
+
+#include "dnmap/neural_map.hpp"
+#include "dnmap/sample.hpp"
+
+namespace dnmap {
+
+struct TrainConfig {
+  int iterations = 20000;
+  int batch = 8192;
+  float lr = 0.01f;
+  int lr_drop_iteration = 10000;
+  float lr_drop_factor = 0.1f;
+  float weight_decay = 1e-7f;   // L2 on the decoder only (Adam's coupled decay, as torch.optim.Adam)
+  float eikonal_weight = 0.1f;  // lambda of Eq. 5
+  bool freeze_shared = false;   // keep the decoder and component sets fixed (shared pre-trained model)
+  int threads = 0;              // 0 = OpenMP default
+  uint64_t seed = 1;            // batch sampling
+  float beta1 = 0.9f, beta2 = 0.99f, eps = 1e-15f;
+
+  // Throws dnmap::Error naming the field.
+  void validate() const;
+};
+
+struct TrainStats {
+  double loss = 0;          // sdf_loss + eikonal_weight * eikonal_loss
+  double sdf_loss = 0;      // mean BCE over the batch
+  double eikonal_loss = 0;  // mean (||grad SDF|| - 1)^2 over the batch's near-surface samples
+  int iteration = 0;        // iterations completed
+};
+
+class Trainer {
+ public:
+  Trainer(NeuralMap& map, const TrainConfig& config);
+  ~Trainer();
+  Trainer(const Trainer&) = delete;
+  Trainer& operator=(const Trainer&) = delete;
+
+  // Copies the samples; batches are drawn from them. Throws if empty or not finite.
+  void set_samples(std::span<const RaySample> samples);
+
+  TrainStats step();
+  // Runs `iterations` steps; `progress` (optional) sees every step's stats.
+  TrainStats train(int iterations, const std::function<void(const TrainStats&)>& progress = {});
+  int iteration() const { return iteration_; }
+
+  // Loss of an explicit batch and its gradient w.r.t. every parameter group (NeuralMap::parameters()
+  // order, dense, same sizes), without updating anything. Logit gradients use the straight-through
+  // estimator (Eq. 12); vq logits the softmax Jacobian.
+  TrainStats loss_and_gradient(std::span<const RaySample> batch, std::vector<std::vector<float>>& gradient);
+
+ private:
+  struct State;
+  TrainStats compute(std::span<const RaySample> batch);
+  void apply_adam();
+  NeuralMap& map_;
+  TrainConfig config_;
+  std::vector<RaySample> samples_;
+  std::vector<RaySample> batch_;
+  uint64_t rng_state_;
+  int iteration_ = 0;
+  std::unique_ptr<State> state_;
+};
+
+}  // namespace dnmap

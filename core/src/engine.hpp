@@ -1,0 +1,106 @@
+#pragma once
+// Internal evaluation engine shared by the trainable map, the trainer and the baked map: chunked
+// (kChunk points, feature-major buffers) octree look-up, feature composition and the decoder MLP.
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <random>
+#include <span>
+#include <vector>
+
+#include "dnmap/feature_octree.hpp"
+#include "dnmap/types.hpp"
+
+namespace dnmap::engine {
+
+constexpr int kChunk = 64;  // points per chunk; buffers are [dim][kChunk] so inner loops run over points
+
+struct DecoderDims {
+  int in = 0, hidden = 0;
+  int a1 = 0, c1 = 0, a2 = 0, c2 = 0, a3 = 0, c3 = 0, size = 0;  // offsets into the flat parameter vector
+};
+DecoderDims decoder_dims(int in, int hidden);
+// PyTorch nn.Linear default: weights and biases U(-1/sqrt(fan_in), 1/sqrt(fan_in)).
+void init_decoder(std::span<float> params, const DecoderDims& dims, std::mt19937_64& rng);
+
+// Where a layer's per-corner code vector comes from.
+enum class CodeSource : uint8_t {
+  kLogitBits,      // 1(v > 0) of B logits (straight-through in training)
+  kLogitSoftmax,   // softmax of 2^B logits (vq in training)
+  kFloatRows,      // D floats (shine, continuous)
+  kPackedBits,     // B bits packed per row (baked dnmap modes)
+  kCodebookIndex,  // B-bit index into a 2^B x D codebook (baked vq): the code is the codebook row
+};
+
+// One feature layer: corner codes at an octree level composed into embeddings e_k = M code_k + beta
+// (M is D x width; identity layers have e_k = code_k).
+struct Layer {
+  int level = 0;
+  CodeSource source = CodeSource::kFloatRows;
+  int width = 0;  // elements of a code vector
+  bool identity = true;
+  const float* table = nullptr;  // rows x width logits or floats
+  const uint8_t* packed = nullptr;
+  int bits = 0;
+  const float* codebook = nullptr;  // (1 << bits) x D
+  const float* M = nullptr;
+  const float* beta = nullptr;
+};
+
+struct Model {
+  const FeatureOctree* tree = nullptr;
+  std::vector<Layer> layers;
+  int dim = 0;
+  const float* decoder = nullptr;
+  DecoderDims dims;
+  float sigma = 1.0f;
+  bool efficient = true;
+};
+
+struct Workspace {
+  int n = 0;
+  std::array<Vec3f, kChunk> pts;
+  std::vector<CornerWeights> cw;  // [level][kChunk]
+  std::vector<uint8_t> valid;     // [level][kChunk]
+  std::vector<float> codes;       // per layer [kChunk][8][width], offsets in code_off
+  std::vector<size_t> code_off;
+  std::vector<float> gamma;  // per layer [kChunk][width]: M^T g_z, offsets in gamma_off
+  std::vector<size_t> gamma_off;
+  std::vector<float> z, h1, h2, y, u1, u2, gz;  // [D|H][kChunk], y [kChunk]
+  std::vector<float> v1, v2, w1, t2;            // [H][kChunk] backward temporaries
+  std::vector<float> grad;                      // [3][kChunk] spatial gradient of the decoder output
+  std::vector<float> scratch;
+  void resize(const Model& model);
+};
+
+inline float* col(std::vector<float>& v, int row) {
+  return v.data() + static_cast<size_t>(row) * kChunk;
+}
+
+// Reads one corner's code into scratch (or returns a pointer into the table).
+const float* read_code(const Layer& layer, uint32_t row, int dim, float* scratch);
+
+// Octree look-up for ws.pts[0..n) at every level; padding columns are marked invalid.
+void locate_chunk(const Model& model, Workspace& ws, bool with_gradient);
+// Fills the code cache and z (Eq. 6 sum over layers; Eq. 14 when model.efficient, else per-corner
+// composition).
+void features_chunk(const Model& model, Workspace& ws);
+void mlp_forward(const float* p, const DecoderDims& d, Workspace& ws);
+// u2 = 1(h2 > 0) a3, u1 = 1(h1 > 0) A2^T u2, gz = A1^T u1: the gradient of the output w.r.t. z.
+void mlp_input_gradient(const float* p, const DecoderDims& d, Workspace& ws);
+// grad = d(output)/dx for columns [0, cols) via the interpolation weights' gradient; fills gamma.
+void spatial_gradient_chunk(const Model& model, Workspace& ws, int cols);
+// Accumulates into g (decoder-sized): the gradient of sum_s delta[s] * y[s] plus the second-order
+// Eikonal path sum_s R[:, s] . d(gz)/d(theta) over columns [0, eik_cols). Padding must have delta = R = 0.
+void mlp_weight_gradient(const float* p, const DecoderDims& d, Workspace& ws, const float* delta,
+                         const float* R, int eik_cols, float* g);
+
+// Metric SDF (sigma * output, positive in free space) of many points, OpenMP over chunks.
+void evaluate(const Model& model, std::span<const Vec3f> points, std::span<float> sdf,
+              std::span<Vec3f> gradient, std::span<uint8_t> observed, bool with_gradient);
+
+inline float sigmoid(float x) {
+  return 1.0f / (1.0f + std::exp(-x));
+}
+
+}  // namespace dnmap::engine

@@ -1,0 +1,472 @@
+#include "dnmap/trainer.hpp"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+#include "engine.hpp"
+
+namespace dnmap {
+
+using engine::kChunk;
+
+namespace {
+
+template <typename T>
+void require(bool ok, const char* field, T value, const char* range) {
+  if (ok) return;
+  std::ostringstream msg;
+  msg << "train config: " << field << " = " << value << " is invalid (allowed: " << range << ")";
+  throw Error(msg.str());
+}
+
+uint64_t splitmix64(uint64_t& state) {
+  uint64_t z = (state += 0x9E3779B97F4A7C15ULL);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+  return z ^ (z >> 31);
+}
+
+// log(1 + exp(y)) without overflow.
+inline double softplus(double y) {
+  return y > 0 ? y + std::log1p(std::exp(-y)) : std::log1p(std::exp(y));
+}
+
+constexpr uint32_t kNoRow = 0xffffffffu;
+
+}  // namespace
+
+void TrainConfig::validate() const {
+  require(iterations >= 0, "iterations", iterations, ">= 0");
+  require(batch >= 1 && batch <= (1 << 24), "batch", batch, "1 .. 16777216");
+  require(std::isfinite(lr) && lr > 0.0f, "lr", lr, "> 0");
+  require(lr_drop_iteration >= 0, "lr_drop_iteration", lr_drop_iteration, ">= 0");
+  require(std::isfinite(lr_drop_factor) && lr_drop_factor > 0.0f && lr_drop_factor <= 1.0f, "lr_drop_factor",
+          lr_drop_factor, "(0, 1]");
+  require(std::isfinite(weight_decay) && weight_decay >= 0.0f, "weight_decay", weight_decay, ">= 0");
+  require(std::isfinite(eikonal_weight) && eikonal_weight >= 0.0f, "eikonal_weight", eikonal_weight, ">= 0");
+  require(threads >= 0 && threads <= 1024, "threads", threads, "0 (OpenMP default) .. 1024");
+  require(beta1 >= 0.0f && beta1 < 1.0f, "beta1", beta1, "[0, 1)");
+  require(beta2 >= 0.0f && beta2 < 1.0f, "beta2", beta2, "[0, 1)");
+  require(eps > 0.0f, "eps", eps, "> 0");
+}
+
+struct Trainer::State {
+  struct LayerInfo {
+    int group = 0;
+    int width = 0;
+    engine::CodeSource source = engine::CodeSource::kFloatRows;
+  };
+  std::vector<NeuralMap::ParamGroup> groups;
+  std::vector<std::vector<float>> m, v, grad;
+  std::vector<std::vector<uint32_t>> stamp;
+  uint32_t pass = 0;
+  std::vector<std::vector<std::vector<uint32_t>>> touched;  // [thread][layer]
+  Composition comp;
+  engine::Model model;
+  std::vector<LayerInfo> layers;
+  std::vector<size_t> shared_off;  // per layer offset of dM/dbeta in the per-chunk shared buffer (or npos)
+  size_t shared_size = 0;
+  std::vector<float> chunk_shared;
+  std::vector<double> chunk_loss;  // [chunk][2]: BCE sum, Eikonal sum
+  std::vector<std::vector<uint32_t>> rows;
+  std::vector<std::vector<float>> coef, gamma;
+  std::vector<engine::Workspace> ws;
+  std::vector<std::vector<float>> R, delta;
+  int threads = 1;
+};
+
+Trainer::Trainer(NeuralMap& map, const TrainConfig& config)
+    : map_(map), config_(config), rng_state_(config.seed), state_(std::make_unique<State>()) {
+  config_.validate();
+  state_->threads = config_.threads > 0 ? config_.threads : omp_get_max_threads();
+}
+
+Trainer::~Trainer() = default;
+
+void Trainer::set_samples(std::span<const RaySample> samples) {
+  if (samples.empty()) throw Error("trainer: no training samples");
+  for (size_t i = 0; i < samples.size(); ++i)
+    if (!std::isfinite(samples[i].x) || !std::isfinite(samples[i].y) || !std::isfinite(samples[i].z) ||
+        !std::isfinite(samples[i].sdf))
+      throw Error("trainer: sample " + std::to_string(i) + " is not finite");
+  samples_.assign(samples.begin(), samples.end());
+}
+
+TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
+  State& st = *state_;
+  const ModelConfig& mc = map_.config();
+  const int D = mc.feature_dim, T = st.threads;
+  st.groups = map_.parameters();
+  const size_t G = st.groups.size();
+  st.m.resize(G);
+  st.v.resize(G);
+  st.grad.resize(G);
+  st.stamp.resize(G);
+  for (size_t g = 0; g < G; ++g) {
+    const size_t n = st.groups[g].values.size();
+    st.m[g].resize(n, 0.0f);
+    st.v[g].resize(n, 0.0f);
+    st.grad[g].resize(n, 0.0f);
+    if (st.groups[g].row_width > 0) st.stamp[g].resize(n / st.groups[g].row_width, 0);
+  }
+  map_.build_model(st.comp, st.model, mc.efficient);
+  const engine::Model& model = st.model;
+  const size_t nl = model.layers.size();
+  st.layers.assign(nl, {});
+  st.shared_off.assign(nl, SIZE_MAX);
+  st.shared_size = model.dims.size;
+  for (size_t li = 0; li < nl; ++li) {
+    const engine::Layer& layer = model.layers[li];
+    const std::string name = layer.table == map_.continuous().data() && mc.has_continuous()
+                                 ? std::string("continuous")
+                                 : "table." + std::to_string(layer.level);
+    for (size_t g = 0; g < G; ++g)
+      if (st.groups[g].name == name) st.layers[li].group = static_cast<int>(g);
+    st.layers[li].width = layer.width;
+    st.layers[li].source = layer.source;
+    if (!layer.identity) {
+      st.shared_off[li] = st.shared_size;
+      st.shared_size += static_cast<size_t>(D) * layer.width + D;
+    }
+  }
+
+  // Near-surface samples first, so each chunk's Eikonal columns are a prefix.
+  const size_t N = batch_in.size();
+  batch_.assign(batch_in.begin(), batch_in.end());
+  std::stable_partition(batch_.begin(), batch_.end(), [](const RaySample& r) { return r.near_surface != 0; });
+  size_t n_near = 0;
+  while (n_near < N && batch_[n_near].near_surface) ++n_near;
+
+  const size_t chunks = (N + kChunk - 1) / kChunk;
+  st.chunk_shared.assign(chunks * st.shared_size, 0.0f);
+  st.chunk_loss.assign(chunks * 2, 0.0);
+  st.rows.resize(nl);
+  st.coef.resize(nl);
+  st.gamma.resize(nl);
+  for (size_t li = 0; li < nl; ++li) {
+    st.rows[li].assign(N * 8, kNoRow);
+    st.coef[li].resize(N * 8);
+    st.gamma[li].resize(N * st.layers[li].width);
+  }
+  st.ws.resize(T);
+  st.R.resize(T);
+  st.delta.resize(T);
+  st.touched.resize(T);
+
+  const float sig = mc.sigma;
+  const float inv_n = 1.0f / static_cast<float>(N);
+  const float eik_scale = n_near > 0 ? config_.eikonal_weight / static_cast<float>(n_near) : 0.0f;
+
+#pragma omp parallel num_threads(T)
+  {
+    const int tid = omp_get_thread_num();
+    engine::Workspace& ws = st.ws[tid];
+    ws.resize(model);
+    std::vector<float>& R = st.R[tid];
+    std::vector<float>& delta = st.delta[tid];
+    R.assign(static_cast<size_t>(D) * kChunk, 0.0f);
+    delta.assign(kChunk, 0.0f);
+    std::vector<float> tmp(static_cast<size_t>(2) * std::max(D, 1 << (mc.has_codes() ? mc.bits : 0)) + 16);
+#pragma omp for schedule(static)
+    for (long long c = 0; c < static_cast<long long>(chunks); ++c) {
+      const size_t first = static_cast<size_t>(c) * kChunk;
+      ws.n = static_cast<int>(std::min<size_t>(kChunk, N - first));
+      const int ec = static_cast<int>(std::clamp<long long>(static_cast<long long>(n_near) - first, 0, ws.n));
+      for (int s = 0; s < ws.n; ++s) ws.pts[s] = batch_[first + s].position();
+      engine::locate_chunk(model, ws, true);
+      engine::features_chunk(model, ws);
+      engine::mlp_forward(model.decoder, model.dims, ws);
+      engine::mlp_input_gradient(model.decoder, model.dims, ws);
+      engine::spatial_gradient_chunk(model, ws, ws.n);
+
+      // Eq. 3: BCE(sigmoid(y), sigmoid(SDF / s)) with SDF = -label (labels are positive behind the surface).
+      double bce = 0.0, eik = 0.0;
+      std::fill(delta.begin(), delta.end(), 0.0f);
+      for (int s = 0; s < ws.n; ++s) {
+        const float t = engine::sigmoid(-batch_[first + s].sdf / sig);
+        const float y = ws.y[s];
+        bce += softplus(y) - static_cast<double>(t) * y;
+        delta[s] = (engine::sigmoid(y) - t) * inv_n;
+      }
+      // Eq. 4: (||grad SDF|| - 1)^2 with grad SDF = s * grad y; q = dE/d(grad y), scaled by lambda / N_near.
+      float q[kChunk][3] = {};
+      for (int s = 0; s < ec; ++s) {
+        const float gx = ws.grad[s], gy = ws.grad[kChunk + s], gz = ws.grad[2 * kChunk + s];
+        const float norm = std::sqrt(gx * gx + gy * gy + gz * gz);
+        const float e = sig * norm - 1.0f;
+        eik += static_cast<double>(e) * e;
+        const float k = norm > 1e-20f ? eik_scale * 2.0f * e * sig / norm : 0.0f;
+        q[s][0] = k * gx;
+        q[s][1] = k * gy;
+        q[s][2] = k * gz;
+      }
+      std::fill(R.begin(), R.end(), 0.0f);
+      float* shared = st.chunk_shared.data() + static_cast<size_t>(c) * st.shared_size;
+      for (size_t li = 0; li < nl; ++li) {
+        const engine::Layer& layer = model.layers[li];
+        const int W = layer.width;
+        float* ctil = tmp.data();
+        float* atil = tmp.data() + W;
+        float* dM = st.shared_off[li] != SIZE_MAX ? shared + st.shared_off[li] : nullptr;
+        for (int s = 0; s < ws.n; ++s) {
+          if (!ws.valid[layer.level * kChunk + s]) continue;
+          const size_t slot = first + s;
+          const CornerWeights& cw = ws.cw[layer.level * kChunk + s];
+          const float* codes = ws.codes.data() + ws.code_off[li] + static_cast<size_t>(s) * 8 * W;
+          float ck[8] = {}, ak[8];
+          float kappa = 0.0f, asum = 0.0f;
+          for (int k = 0; k < 8; ++k) {
+            if (s < ec) ck[k] = q[s][0] * cw.dw[k][0] + q[s][1] * cw.dw[k][1] + q[s][2] * cw.dw[k][2];
+            // Per-corner coefficient of the code gradient: SDF loss through w_k, Eikonal through grad w_k.
+            ak[k] = delta[s] * cw.w[k] + ck[k];
+            kappa += ck[k];
+            asum += ak[k];
+            st.rows[li][slot * 8 + k] = cw.row[k];
+            st.coef[li][slot * 8 + k] = ak[k];
+          }
+          const float* gamma = ws.gamma.data() + ws.gamma_off[li] + static_cast<size_t>(s) * W;
+          std::copy(gamma, gamma + W, st.gamma[li].data() + slot * W);
+          if (s < ec) {
+            // r = J q = sum_k c_k e_k: the Eikonal error pushed back to z (second-order path).
+            for (int j = 0; j < W; ++j) {
+              float acc = 0.0f;
+              for (int k = 0; k < 8; ++k) acc += ck[k] * codes[k * W + j];
+              ctil[j] = acc;
+            }
+            for (int d = 0; d < D; ++d) {
+              float r;
+              if (layer.identity) {
+                r = ctil[d];
+              } else {
+                r = layer.beta ? layer.beta[d] * kappa : 0.0f;
+                const float* m = layer.M + static_cast<size_t>(d) * W;
+                for (int j = 0; j < W; ++j) r += m[j] * ctil[j];
+              }
+              R[d * kChunk + s] += r;
+            }
+          }
+          if (dM) {
+            // dL/dM = g_z (sum_k a_k code_k)^T, dL/dbeta = g_z sum_k a_k.
+            for (int j = 0; j < W; ++j) {
+              float acc = 0.0f;
+              for (int k = 0; k < 8; ++k) acc += ak[k] * codes[k * W + j];
+              atil[j] = acc;
+            }
+            float* dbeta = dM + static_cast<size_t>(D) * W;
+            for (int d = 0; d < D; ++d) {
+              const float g = ws.gz[d * kChunk + s];
+              float* row = dM + static_cast<size_t>(d) * W;
+              for (int j = 0; j < W; ++j) row[j] += g * atil[j];
+              dbeta[d] += g * asum;
+            }
+          }
+        }
+      }
+      engine::mlp_weight_gradient(model.decoder, model.dims, ws, delta.data(), R.data(), ec, shared);
+      st.chunk_loss[2 * c] = bce;
+      st.chunk_loss[2 * c + 1] = eik;
+    }
+  }
+
+  // Ordered reduction of the per-chunk shared gradients (independent of the thread count).
+  std::vector<float> shared(st.shared_size, 0.0f);
+  for (size_t c = 0; c < chunks; ++c) {
+    const float* src = st.chunk_shared.data() + c * st.shared_size;
+    for (size_t i = 0; i < st.shared_size; ++i) shared[i] += src[i];
+  }
+  std::vector<float>& gdec = st.grad[0];
+  for (int i = 0; i < model.dims.size; ++i) gdec[i] += shared[i];
+  const int B = mc.bits;
+  for (size_t li = 0; li < nl; ++li) {
+    if (st.shared_off[li] == SIZE_MAX) continue;
+    const engine::Layer& layer = model.layers[li];
+    const int W = layer.width;
+    const float* dM = shared.data() + st.shared_off[li];
+    const float* dbeta = dM + static_cast<size_t>(D) * W;
+    int cg = -1;
+    for (size_t g = 0; g < G; ++g)
+      if (st.groups[g].name == "components." + std::to_string(layer.level)) cg = static_cast<int>(g);
+    std::vector<float>& gc = st.grad[cg];
+    switch (mc.mode) {
+      case FeatureMode::kVq:
+        for (int i = 0; i < W; ++i)
+          for (int d = 0; d < D; ++d) gc[i * D + d] += dM[d * W + i];
+        break;
+      case FeatureMode::kDecompositionNaive:
+        for (int i = 0; i < D * B; ++i) gc[i] += dM[i];
+        for (int d = 0; d < D; ++d) gc[D * B + d] += dbeta[d];
+        break;
+      default:
+        // M = W1 - W0, beta = e'_b + W0 1 (Eq. 11): chain back to W0, W1 and e'_b.
+        for (int d = 0; d < D; ++d) {
+          for (int j = 0; j < B; ++j) {
+            gc[d * 2 * B + j] += dbeta[d] - dM[d * B + j];
+            gc[d * 2 * B + B + j] += dM[d * B + j];
+          }
+          gc[D * 2 * B + d] += dbeta[d];
+        }
+        break;
+    }
+  }
+
+  // Row-owned scatter of the code gradients coef * gamma: each row is summed in batch order by one thread.
+  ++st.pass;
+#pragma omp parallel num_threads(T)
+  {
+    const int tid = omp_get_thread_num();
+    auto& touched = st.touched[tid];
+    touched.assign(nl, {});
+    for (size_t li = 0; li < nl; ++li) {
+      const int g = st.layers[li].group;
+      const int W = st.layers[li].width;
+      float* grad = st.grad[g].data();
+      uint32_t* stamp = st.stamp[g].data();
+      const uint32_t* rows = st.rows[li].data();
+      const float* coef = st.coef[li].data();
+      const float* gamma = st.gamma[li].data();
+      for (size_t e = 0; e < N * 8; ++e) {
+        const uint32_t row = rows[e];
+        if (row == kNoRow || static_cast<int>((row >> 4) % static_cast<uint32_t>(T)) != tid) continue;
+        float* gr = grad + static_cast<size_t>(row) * W;
+        const float a = coef[e];
+        const float* gm = gamma + (e >> 3) * W;
+        for (int j = 0; j < W; ++j) gr[j] += a * gm[j];
+        if (stamp[row] != st.pass) {
+          stamp[row] = st.pass;
+          touched[li].push_back(row);
+        }
+      }
+    }
+  }
+
+  TrainStats stats;
+  double bce = 0.0, eik = 0.0;
+  for (size_t c = 0; c < chunks; ++c) {
+    bce += st.chunk_loss[2 * c];
+    eik += st.chunk_loss[2 * c + 1];
+  }
+  stats.sdf_loss = bce / static_cast<double>(N);
+  stats.eikonal_loss = n_near > 0 ? eik / static_cast<double>(n_near) : 0.0;
+  stats.loss = stats.sdf_loss + config_.eikonal_weight * stats.eikonal_loss;
+  stats.iteration = iteration_;
+  return stats;
+}
+
+namespace {
+// Turns a row's accumulated code gradient into the gradient of its stored parameters.
+void chain_row(engine::CodeSource source, const float* values, float* grad, int W) {
+  switch (source) {
+    case engine::CodeSource::kLogitBits:
+      // Eq. 12 straight-through: b = sg[1(v>0) - sigmoid(v)] + sigmoid(v), so db/dv = sigmoid'(v).
+      for (int j = 0; j < W; ++j) {
+        const float p = engine::sigmoid(values[j]);
+        grad[j] *= p * (1.0f - p);
+      }
+      break;
+    case engine::CodeSource::kLogitSoftmax: {
+      float m = values[0];
+      for (int j = 1; j < W; ++j) m = std::max(m, values[j]);
+      double sum = 0.0;
+      for (int j = 0; j < W; ++j) sum += std::exp(static_cast<double>(values[j] - m));
+      double dot = 0.0;
+      for (int j = 0; j < W; ++j) dot += std::exp(static_cast<double>(values[j] - m)) / sum * grad[j];
+      for (int j = 0; j < W; ++j) {
+        const auto p = static_cast<float>(std::exp(static_cast<double>(values[j] - m)) / sum);
+        grad[j] = p * (grad[j] - static_cast<float>(dot));
+      }
+      break;
+    }
+    default:
+      break;
+  }
+}
+}  // namespace
+
+TrainStats Trainer::loss_and_gradient(std::span<const RaySample> batch,
+                                      std::vector<std::vector<float>>& gradient) {
+  if (batch.empty()) throw Error("trainer: empty batch");
+  TrainStats stats = compute(batch);
+  State& st = *state_;
+  for (int t = 0; t < st.threads; ++t)
+    for (size_t li = 0; li < st.layers.size(); ++li) {
+      const auto& info = st.layers[li];
+      const float* values = st.groups[info.group].values.data();
+      for (uint32_t row : st.touched[t][li])
+        chain_row(info.source, values + static_cast<size_t>(row) * info.width,
+                  st.grad[info.group].data() + static_cast<size_t>(row) * info.width, info.width);
+    }
+  gradient.assign(st.grad.begin(), st.grad.end());
+  for (auto& g : st.grad) std::fill(g.begin(), g.end(), 0.0f);
+  return stats;
+}
+
+void Trainer::apply_adam() {
+  State& st = *state_;
+  const float lr = iteration_ >= config_.lr_drop_iteration ? config_.lr * config_.lr_drop_factor : config_.lr;
+  const int t = iteration_ + 1;
+  const float b1 = config_.beta1, b2 = config_.beta2, eps = config_.eps;
+  const float bc1 = 1.0f - static_cast<float>(std::pow(static_cast<double>(b1), t));
+  const float bc2_sqrt = std::sqrt(1.0f - static_cast<float>(std::pow(static_cast<double>(b2), t)));
+  const float step = lr / bc1;
+  auto update = [&](float* p, float* g, float* m, float* v, size_t n, float wd) {
+    for (size_t i = 0; i < n; ++i) {
+      const float gi = g[i] + wd * p[i];
+      m[i] = b1 * m[i] + (1.0f - b1) * gi;
+      v[i] = b2 * v[i] + (1.0f - b2) * gi * gi;
+      p[i] -= step * m[i] / (std::sqrt(v[i]) / bc2_sqrt + eps);
+      g[i] = 0.0f;
+    }
+  };
+  for (size_t g = 0; g < st.groups.size(); ++g) {
+    auto& grp = st.groups[g];
+    if (grp.row_width > 0) continue;
+    if (grp.shared && config_.freeze_shared) {
+      std::fill(st.grad[g].begin(), st.grad[g].end(), 0.0f);
+      continue;
+    }
+    update(grp.values.data(), st.grad[g].data(), st.m[g].data(), st.v[g].data(), grp.values.size(),
+           grp.name == "decoder" ? config_.weight_decay : 0.0f);
+  }
+  // Lazy (sparse) Adam on the corner rows this batch touched; every row is owned by one thread.
+#pragma omp parallel num_threads(st.threads)
+  {
+    const int tid = omp_get_thread_num();
+    for (size_t li = 0; li < st.layers.size(); ++li) {
+      const auto& info = st.layers[li];
+      const int g = info.group, W = info.width;
+      float* values = st.groups[g].values.data();
+      for (uint32_t row : st.touched[tid][li]) {
+        const size_t o = static_cast<size_t>(row) * W;
+        chain_row(info.source, values + o, st.grad[g].data() + o, W);
+        update(values + o, st.grad[g].data() + o, st.m[g].data() + o, st.v[g].data() + o, W, 0.0f);
+      }
+    }
+  }
+}
+
+TrainStats Trainer::step() {
+  if (samples_.empty()) throw Error("trainer: set_samples() before step()");
+  std::vector<RaySample> drawn(config_.batch);
+  // Uniform with replacement; the modulo bias is below 2^-40 for any realistic sample count.
+  const uint64_t n = samples_.size();
+  for (int i = 0; i < config_.batch; ++i) drawn[i] = samples_[splitmix64(rng_state_) % n];
+  TrainStats stats = compute(drawn);
+  apply_adam();
+  ++iteration_;
+  stats.iteration = iteration_;
+  return stats;
+}
+
+TrainStats Trainer::train(int iterations, const std::function<void(const TrainStats&)>& progress) {
+  TrainStats stats;
+  for (int i = 0; i < iterations; ++i) {
+    stats = step();
+    if (progress) progress(stats);
+  }
+  return stats;
+}
+
+}  // namespace dnmap
