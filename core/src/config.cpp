@@ -166,7 +166,7 @@ const std::vector<KeyImpl>& table() {
         std::numeric_limits<long long>::max(), "sampling seed"));
     // model
     t.push_back(real_key<float>(
-        "model.leaf_size", [](C& c) -> float& { return c.model.leaf_size; }, 0, 100, true,
+        "model.leaf_size", [](C& c) -> float& { return c.model.leaf_size; }, 0.01, 100, false,
         "m, finest voxel"));
     t.push_back(int_key<int>(
         "model.feature_levels", [](C& c) -> int& { return c.model.feature_levels; }, 1, 8,
@@ -180,8 +180,7 @@ const std::vector<KeyImpl>& table() {
         "model.mode", [](C& c) -> std::string& { return c.model.mode; },
         {"dnmap", "dnmap-discrete", "shine", "vq", "decomposition-naive"}, "feature mode"));
     t.push_back(int_key<int>(
-        "model.hidden_dim", [](C& c) -> int& { return c.model.hidden_dim; }, 1, 1024,
-        "decoder hidden width"));
+        "model.hidden_dim", [](C& c) -> int& { return c.model.hidden_dim; }, 1, 256, "decoder hidden width"));
     t.push_back(real_key<float>(
         "model.sigma", [](C& c) -> float& { return c.model.sigma; }, 0, 10, true,
         "s of Eq. 3 (m); also sets the sampling band"));
@@ -217,6 +216,12 @@ const std::vector<KeyImpl>& table() {
     t.push_back(int_key<int>(
         "train.threads", [](C& c) -> int& { return c.train.threads; }, 0, 1024,
         "OpenMP threads, 0 = default"));
+    t.push_back(real_key<float>(
+        "train.beta1", [](C& c) -> float& { return c.train.beta1; }, 0, 0.999999, false, "Adam beta1"));
+    t.push_back(real_key<float>(
+        "train.beta2", [](C& c) -> float& { return c.train.beta2; }, 0, 0.999999, false, "Adam beta2"));
+    t.push_back(real_key<float>(
+        "train.eps", [](C& c) -> float& { return c.train.eps; }, 0, 1, true, "Adam epsilon"));
     t.push_back(int_key<std::uint64_t>(
         "train.seed", [](C& c) -> std::uint64_t& { return c.train.seed; }, 0,
         std::numeric_limits<long long>::max(), "batch sampling seed"));
@@ -361,6 +366,44 @@ void PipelineConfig::validate() const {
         "config keys sampling.surface_samples/sampling.free_samples: at least one sample per ray is needed");
   mesh.validate();
   eval.validate();
+  try {
+    model_config().validate();
+    train_config().validate();
+  } catch (const Error& e) {
+    throw Error(std::string("config section model/train: ") + e.what());
+  }
+}
+
+ModelConfig PipelineConfig::model_config() const {
+  ModelConfig m;
+  m.leaf_size = model.leaf_size;
+  m.feature_levels = model.feature_levels;
+  m.feature_dim = model.feature_dim;
+  m.bits = model.bits;
+  m.mode = parse_feature_mode(model.mode);
+  m.hidden_dim = model.hidden_dim;
+  m.sigma = model.sigma;
+  m.seed = model.seed;
+  m.efficient = model.efficient;
+  return m;
+}
+
+TrainConfig PipelineConfig::train_config() const {
+  TrainConfig t;
+  t.iterations = train.iterations;
+  t.batch = train.batch;
+  t.lr = train.lr;
+  t.lr_drop_iteration = train.lr_drop_iteration;
+  t.lr_drop_factor = train.lr_drop_factor;
+  t.weight_decay = train.weight_decay;
+  t.eikonal_weight = train.eikonal_weight;
+  t.freeze_shared = train.freeze_shared;
+  t.threads = train.threads;
+  t.seed = train.seed;
+  t.beta1 = train.beta1;
+  t.beta2 = train.beta2;
+  t.eps = train.eps;
+  return t;
 }
 
 SamplingConfig PipelineConfig::sampling_config() const {

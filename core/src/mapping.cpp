@@ -1,5 +1,8 @@
 #include "dnmap/mapping.hpp"
 
+#include <chrono>
+
+#include "dnmap/mesher.hpp"
 #include "dnmap/ray_sampler.hpp"
 
 namespace dnmap {
@@ -46,6 +49,53 @@ PreparedData prepare_data(const Dataset& dataset, const PipelineConfig& config,
   if (out.samples.empty())
     throw Error("no samples: every point was cropped (check data.min_range/max_range/min_z)");
   return out;
+}
+
+namespace {
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+}  // namespace
+
+MappingResult run_mapping(const Dataset& dataset, const PipelineConfig& config,
+                          const MappingCallbacks& callbacks) {
+  config.validate();
+  auto stage = [&](const char* name) {
+    if (callbacks.stage) callbacks.stage(name);
+  };
+  MappingResult r;
+  auto t0 = std::chrono::steady_clock::now();
+  stage("prepare");
+  r.data = prepare_data(dataset, config, callbacks.frame);
+  r.map = std::make_unique<NeuralMap>(config.model_config());
+  r.map->allocate(r.data.surface_points);
+  r.data.surface_points = {};
+  r.prepare_seconds = seconds_since(t0);
+
+  t0 = std::chrono::steady_clock::now();
+  stage("train");
+  {
+    Trainer trainer(*r.map, config.train_config());
+    trainer.set_samples(r.data.samples);
+    r.data.samples = {};  // the trainer holds its own copy
+    r.last = trainer.train(config.train.iterations, callbacks.step);
+  }
+  r.train_seconds = seconds_since(t0);
+
+  t0 = std::chrono::steady_clock::now();
+  stage("mesh");
+  r.mesh = extract_mesh(*r.map, config.mesh);
+  r.mesh_seconds = seconds_since(t0);
+
+  if (!r.data.holdout_points.empty()) {
+    t0 = std::chrono::steady_clock::now();
+    stage("eval");
+    r.holdout = evaluate_mesh_against_points(r.mesh, r.data.holdout_points, config.eval);
+    r.eval_seconds = seconds_since(t0);
+  }
+  return r;
 }
 
 }  // namespace dnmap

@@ -60,6 +60,58 @@ TEST(Config, YamlRoundTripOfEveryKey) {
     EXPECT_EQ(get_config_value(d, k.name), get_config_value(c, k.name)) << k.name;
 }
 
+TEST(Config, EngineConfigsComeFromTheKeys) {
+  PipelineConfig c;
+  for (const char* kv : {"model.mode=dnmap-discrete",
+                         "model.bits=6",
+                         "model.feature_dim=4",
+                         "model.sigma=0.1",
+                         "model.leaf_size=0.3",
+                         "model.feature_levels=2",
+                         "model.hidden_dim=16",
+                         "model.seed=9",
+                         "model.efficient=false",
+                         "train.iterations=77",
+                         "train.batch=512",
+                         "train.lr=0.02",
+                         "train.lr_drop_iteration=30",
+                         "train.lr_drop_factor=0.5",
+                         "train.weight_decay=0.001",
+                         "train.eikonal_weight=0.3",
+                         "train.freeze_shared=true",
+                         "train.threads=1",
+                         "train.seed=5",
+                         "train.beta1=0.8",
+                         "train.beta2=0.95",
+                         "train.eps=1e-8"})
+    apply_override(c, kv);
+  const ModelConfig m = c.model_config();
+  EXPECT_EQ(m.mode, FeatureMode::kDnmapDiscrete);
+  EXPECT_EQ(m.bits, 6);
+  EXPECT_EQ(m.feature_dim, 4);
+  EXPECT_FLOAT_EQ(m.sigma, 0.1f);
+  EXPECT_FLOAT_EQ(m.leaf_size, 0.3f);
+  EXPECT_EQ(m.feature_levels, 2);
+  EXPECT_EQ(m.hidden_dim, 16);
+  EXPECT_EQ(m.seed, 9u);
+  EXPECT_FALSE(m.efficient);
+  const TrainConfig t = c.train_config();
+  EXPECT_EQ(t.iterations, 77);
+  EXPECT_EQ(t.batch, 512);
+  EXPECT_FLOAT_EQ(t.lr, 0.02f);
+  EXPECT_EQ(t.lr_drop_iteration, 30);
+  EXPECT_FLOAT_EQ(t.lr_drop_factor, 0.5f);
+  EXPECT_FLOAT_EQ(t.weight_decay, 0.001f);
+  EXPECT_FLOAT_EQ(t.eikonal_weight, 0.3f);
+  EXPECT_TRUE(t.freeze_shared);
+  EXPECT_EQ(t.threads, 1);
+  EXPECT_EQ(t.seed, 5u);
+  EXPECT_FLOAT_EQ(t.beta1, 0.8f);
+  EXPECT_FLOAT_EQ(t.beta2, 0.95f);
+  EXPECT_FLOAT_EQ(t.eps, 1e-8f);
+  EXPECT_FLOAT_EQ(c.sampling_config().sigma, 0.1f);
+}
+
 TEST(Config, OverridesOnTop) {
   PipelineConfig c;
   apply_override(c, "train.batch=1024");
@@ -97,6 +149,14 @@ TEST(Config, ErrorsNameTheKeyAndRange) {
   EXPECT_NE(msg.find("must be a map"), std::string::npos) << msg;
   msg = error_of([&] { apply_yaml(c, "train:\n  lr: 0.1\n   bad: [\n", "broken.yaml"); });
   EXPECT_NE(msg.find("broken.yaml"), std::string::npos) << msg;
+  msg = error_of([&] {
+    PipelineConfig q;
+    apply_override(q, "model.mode=vq");
+    apply_override(q, "model.bits=13");
+    q.validate();
+  });
+  EXPECT_NE(msg.find("bits"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("vq"), std::string::npos) << msg;
   PipelineConfig v;
   v.data.holdout = 1;
   msg = error_of([&] { v.validate(); });

@@ -20,7 +20,9 @@
 #include "dnmap/dataset.hpp"
 #include "dnmap/mesher.hpp"
 #include "dnmap/metrics.hpp"
+#include "dnmap/model_config.hpp"
 #include "dnmap/ray_sampler.hpp"
+#include "dnmap/trainer.hpp"
 
 namespace dnmap {
 
@@ -58,6 +60,7 @@ struct TrainSettings {
   bool freeze_shared = false;
   int threads = 0;  // 0: OpenMP default
   std::uint64_t seed = 42;
+  float beta1 = 0.9f, beta2 = 0.99f, eps = 1e-15f;  // Adam, as the reference
 };
 
 struct PipelineConfig {
@@ -73,6 +76,9 @@ struct PipelineConfig {
   // Module views with the shared parameters filled in.
   SamplingConfig sampling_config() const;
   DatasetOptions dataset_options() const;
+  // The engine's configs: the one place where model.* and train.* keys reach the engine.
+  ModelConfig model_config() const;
+  TrainConfig train_config() const;
 };
 
 struct ConfigKey {

@@ -2,11 +2,17 @@
 // The offline mapping pipeline: posed scans -> training samples (and held-out ground truth).
 #include <cstddef>
 #include <functional>
+#include <memory>
+#include <optional>
+#include <string>
 #include <vector>
 
 #include "dnmap/config.hpp"
 #include "dnmap/dataset.hpp"
+#include "dnmap/metrics.hpp"
+#include "dnmap/neural_map.hpp"
 #include "dnmap/sample.hpp"
+#include "dnmap/trainer.hpp"
 
 namespace dnmap {
 
@@ -31,5 +37,25 @@ std::vector<Vec3f> collect_points(const Dataset& dataset, const PipelineConfig& 
 // Reads, preprocesses and samples every selected frame. `progress(done, total)` after each frame.
 PreparedData prepare_data(const Dataset& dataset, const PipelineConfig& config,
                           const std::function<void(std::size_t, std::size_t)>& progress = {});
+
+struct MappingCallbacks {
+  std::function<void(const std::string&)> stage;        // "prepare", "train", "mesh", "eval"
+  std::function<void(std::size_t, std::size_t)> frame;  // frames prepared of total
+  std::function<void(const TrainStats&)> step;          // after every training step
+};
+
+struct MappingResult {
+  PreparedData data;  // samples released after training; counts kept
+  std::unique_ptr<NeuralMap> map;
+  TriangleMesh mesh;
+  std::optional<Metrics> holdout;  // mesh vs held-out frames, when data.holdout > 1
+  TrainStats last;
+  double prepare_seconds = 0, train_seconds = 0, mesh_seconds = 0, eval_seconds = 0;
+};
+
+// The whole offline pipeline: prepare, allocate the octree on the near-surface samples, train for
+// train.iterations, mesh the trained field, and evaluate against held-out frames.
+MappingResult run_mapping(const Dataset& dataset, const PipelineConfig& config,
+                          const MappingCallbacks& callbacks = {});
 
 }  // namespace dnmap
