@@ -78,18 +78,30 @@ KeyImpl bool_key(std::string name, bool& (*ref)(PipelineConfig&), std::string he
   return k;
 }
 
-KeyImpl choice_key(std::string name, std::string& (*ref)(PipelineConfig&), std::vector<std::string> choices,
-                   std::string help) {
-  std::string range = "one of";
-  for (const auto& ch : choices) range += " " + ch;
+// An enum key: `set` parses (throwing for unknown names), `show` prints.
+template <class E>
+KeyImpl enum_key(std::string name, E& (*ref)(PipelineConfig&), E (*parse)(const std::string&),
+                 std::string (*show)(E), std::string range, std::string help) {
   KeyImpl k{{name, range, std::move(help)}, nullptr, nullptr};
-  k.set = [name, ref, choices, range](PipelineConfig& c, const std::string& text) {
-    if (std::find(choices.begin(), choices.end(), text) == choices.end())
+  k.set = [name, ref, parse, range](PipelineConfig& c, const std::string& text) {
+    try {
+      ref(c) = parse(text);
+    } catch (const Error&) {
       throw Error(out_of_range(name, text, range));
-    ref(c) = text;
+    }
   };
-  k.get = [ref](const PipelineConfig& c) { return ref(const_cast<PipelineConfig&>(c)); };
+  k.get = [ref, show](const PipelineConfig& c) { return show(ref(const_cast<PipelineConfig&>(c))); };
   return k;
+}
+
+FeatureMode parse_mode(const std::string& text) {
+  return parse_feature_mode(text);
+}
+std::string show_mode(FeatureMode m) {
+  return feature_mode_name(m);
+}
+std::string show_free_mode(FreeSpaceMode m) {
+  return to_string(m);
 }
 
 KeyImpl path_key(std::string name, std::string& (*ref)(PipelineConfig&), std::string help) {
@@ -144,17 +156,10 @@ const std::vector<KeyImpl>& table() {
     t.push_back(real_key<float>(
         "sampling.band_sigmas", [](C& c) -> float& { return c.sampling.band_sigmas; }, 0, 100, true,
         "half-width of the surface band in units of s (paper: 3)"));
-    t.push_back(KeyImpl{{"sampling.free_mode", "one of uniform depth_ratio",
-                         "uniform sensor..end point, or SHINE's depth ratio"},
-                        [](C& c, const std::string& text) {
-                          try {
-                            c.sampling.free_mode = parse_free_space_mode(text);
-                          } catch (const Error&) {
-                            throw Error(
-                                out_of_range("sampling.free_mode", text, "one of uniform depth_ratio"));
-                          }
-                        },
-                        [](const C& c) { return to_string(c.sampling.free_mode); }});
+    t.push_back(enum_key<FreeSpaceMode>(
+        "sampling.free_mode", [](C& c) -> FreeSpaceMode& { return c.sampling.free_mode; },
+        parse_free_space_mode, show_free_mode, "one of uniform depth_ratio",
+        "uniform sensor..end point, or SHINE's depth ratio"));
     t.push_back(real_key<float>(
         "sampling.begin_ratio", [](C& c) -> float& { return c.sampling.begin_ratio; }, 0, 0.999999, false,
         "depth_ratio mode: lowest ratio"));
@@ -176,9 +181,9 @@ const std::vector<KeyImpl>& table() {
         "D, feature dimension"));
     t.push_back(int_key<int>(
         "model.bits", [](C& c) -> int& { return c.model.bits; }, 1, 16, "B, bits per corner"));
-    t.push_back(choice_key(
-        "model.mode", [](C& c) -> std::string& { return c.model.mode; },
-        {"dnmap", "dnmap-discrete", "shine", "vq", "decomposition-naive"}, "feature mode"));
+    t.push_back(enum_key<FeatureMode>(
+        "model.mode", [](C& c) -> FeatureMode& { return c.model.mode; }, parse_mode, show_mode,
+        "one of dnmap dnmap-discrete shine vq decomposition-naive", "feature mode"));
     t.push_back(int_key<int>(
         "model.hidden_dim", [](C& c) -> int& { return c.model.hidden_dim; }, 1, 256, "decoder hidden width"));
     t.push_back(real_key<float>(
@@ -367,43 +372,11 @@ void PipelineConfig::validate() const {
   mesh.validate();
   eval.validate();
   try {
-    model_config().validate();
-    train_config().validate();
+    model.validate();
+    train.validate();
   } catch (const Error& e) {
     throw Error(std::string("config section model/train: ") + e.what());
   }
-}
-
-ModelConfig PipelineConfig::model_config() const {
-  ModelConfig m;
-  m.leaf_size = model.leaf_size;
-  m.feature_levels = model.feature_levels;
-  m.feature_dim = model.feature_dim;
-  m.bits = model.bits;
-  m.mode = parse_feature_mode(model.mode);
-  m.hidden_dim = model.hidden_dim;
-  m.sigma = model.sigma;
-  m.seed = model.seed;
-  m.efficient = model.efficient;
-  return m;
-}
-
-TrainConfig PipelineConfig::train_config() const {
-  TrainConfig t;
-  t.iterations = train.iterations;
-  t.batch = train.batch;
-  t.lr = train.lr;
-  t.lr_drop_iteration = train.lr_drop_iteration;
-  t.lr_drop_factor = train.lr_drop_factor;
-  t.weight_decay = train.weight_decay;
-  t.eikonal_weight = train.eikonal_weight;
-  t.freeze_shared = train.freeze_shared;
-  t.threads = train.threads;
-  t.seed = train.seed;
-  t.beta1 = train.beta1;
-  t.beta2 = train.beta2;
-  t.eps = train.eps;
-  return t;
 }
 
 SamplingConfig PipelineConfig::sampling_config() const {

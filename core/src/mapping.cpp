@@ -69,7 +69,7 @@ MappingResult run_mapping(const Dataset& dataset, const PipelineConfig& config,
   auto t0 = std::chrono::steady_clock::now();
   stage("prepare");
   r.data = prepare_data(dataset, config, callbacks.frame);
-  r.map = std::make_unique<NeuralMap>(config.model_config());
+  r.map = std::make_unique<NeuralMap>(config.model);
   r.map->allocate(r.data.surface_points);
   r.data.surface_points = {};
   r.prepare_seconds = seconds_since(t0);
@@ -77,7 +77,7 @@ MappingResult run_mapping(const Dataset& dataset, const PipelineConfig& config,
   t0 = std::chrono::steady_clock::now();
   stage("train");
   {
-    Trainer trainer(*r.map, config.train_config());
+    Trainer trainer(*r.map, config.train);
     trainer.set_samples(r.data.samples);
     r.data.samples = {};  // the trainer holds its own copy
     r.last = trainer.train(config.train.iterations, callbacks.step);

@@ -243,22 +243,29 @@ void remove_small_components(TriangleMesh& mesh, int min_triangles) {
     }
   std::vector<int> count(static_cast<std::size_t>(nv), 0);
   for (const Vec3i& t : mesh.triangles) ++count[static_cast<std::size_t>(find_root(parent, t[0]))];
-  std::vector<int> remap(static_cast<std::size_t>(nv), -1);
+  std::vector<bool> keep(mesh.triangles.size());
+  for (std::size_t t = 0; t < keep.size(); ++t)
+    keep[t] = count[static_cast<std::size_t>(find_root(parent, mesh.triangles[t][0]))] >= min_triangles;
+  mesh = select_triangles(mesh, keep);
+}
+
+TriangleMesh select_triangles(const TriangleMesh& mesh, const std::vector<bool>& keep) {
+  std::vector<int> remap(mesh.vertices.size(), -1);
   TriangleMesh out;
-  for (const Vec3i& t : mesh.triangles) {
-    if (count[static_cast<std::size_t>(find_root(parent, t[0]))] < min_triangles) continue;
+  for (std::size_t t = 0; t < mesh.triangles.size(); ++t) {
+    if (!keep[t]) continue;
     Vec3i nt;
     for (int e = 0; e < 3; ++e) {
-      int& r = remap[static_cast<std::size_t>(t[e])];
+      int& r = remap[static_cast<std::size_t>(mesh.triangles[t][e])];
       if (r < 0) {
         r = static_cast<int>(out.vertices.size());
-        out.vertices.push_back(mesh.vertices[static_cast<std::size_t>(t[e])]);
+        out.vertices.push_back(mesh.vertices[static_cast<std::size_t>(mesh.triangles[t][e])]);
       }
       nt[e] = r;
     }
     out.triangles.push_back(nt);
   }
-  mesh = std::move(out);
+  return out;
 }
 
 }  // namespace dnmap

@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <limits>
 
+#include "dnmap/mesher.hpp"
 #include "dnmap/random.hpp"
 #include "dnmap/voxel_filter.hpp"
 
@@ -65,25 +66,14 @@ std::vector<Vec3f> sample_surface(const TriangleMesh& mesh, std::size_t count, s
 }
 
 TriangleMesh crop_mesh(const TriangleMesh& mesh, const Aabb& box) {
-  TriangleMesh out;
-  std::vector<int> remap(mesh.vertices.size(), -1);
-  for (const auto& t : mesh.triangles) {
-    bool inside = true;
-    for (int e = 0; e < 3; ++e)
-      inside = inside && box.contains(mesh.vertices[static_cast<std::size_t>(t[e])]);
-    if (!inside) continue;
-    Vec3i nt;
-    for (int e = 0; e < 3; ++e) {
-      int& r = remap[static_cast<std::size_t>(t[e])];
-      if (r < 0) {
-        r = static_cast<int>(out.vertices.size());
-        out.vertices.push_back(mesh.vertices[static_cast<std::size_t>(t[e])]);
-      }
-      nt[e] = r;
-    }
-    out.triangles.push_back(nt);
+  std::vector<bool> keep(mesh.triangles.size());
+  for (std::size_t t = 0; t < keep.size(); ++t) {
+    const auto& tri = mesh.triangles[t];
+    keep[t] = box.contains(mesh.vertices[static_cast<std::size_t>(tri[0])]) &&
+              box.contains(mesh.vertices[static_cast<std::size_t>(tri[1])]) &&
+              box.contains(mesh.vertices[static_cast<std::size_t>(tri[2])]);
   }
-  return out;
+  return select_triangles(mesh, keep);
 }
 
 std::vector<float> nearest_distances(std::span<const Vec3f> query, std::span<const Vec3f> reference) {

@@ -2,17 +2,11 @@
 
 #include <gtest/gtest.h>
 
+#include "pipeline_test_util.hpp"
+
 namespace dnmap {
 namespace {
-
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
+using test_util::error_of;
 
 TEST(Config, DefaultsAreThePapersMaiCityValues) {
   const PipelineConfig c;
@@ -49,7 +43,7 @@ TEST(Config, YamlRoundTripOfEveryKey) {
              "train:\n  iterations: 500\n  lr: 0.02\ndata:\n  pose_file: /tmp/p.txt\n  holdout: 5\n",
              "test.yaml");
   EXPECT_EQ(c.model.bits, 6);
-  EXPECT_EQ(c.model.mode, "shine");
+  EXPECT_EQ(c.model.mode, FeatureMode::kShine);
   EXPECT_FALSE(c.model.efficient);
   EXPECT_EQ(c.sampling.free_mode, FreeSpaceMode::kDepthRatio);
   EXPECT_FLOAT_EQ(c.sampling_config().sigma, 0.1f);
@@ -85,7 +79,7 @@ TEST(Config, EngineConfigsComeFromTheKeys) {
                          "train.beta2=0.95",
                          "train.eps=1e-8"})
     apply_override(c, kv);
-  const ModelConfig m = c.model_config();
+  const ModelConfig& m = c.model;
   EXPECT_EQ(m.mode, FeatureMode::kDnmapDiscrete);
   EXPECT_EQ(m.bits, 6);
   EXPECT_EQ(m.feature_dim, 4);
@@ -95,7 +89,7 @@ TEST(Config, EngineConfigsComeFromTheKeys) {
   EXPECT_EQ(m.hidden_dim, 16);
   EXPECT_EQ(m.seed, 9u);
   EXPECT_FALSE(m.efficient);
-  const TrainConfig t = c.train_config();
+  const TrainConfig& t = c.train;
   EXPECT_EQ(t.iterations, 77);
   EXPECT_EQ(t.batch, 512);
   EXPECT_FLOAT_EQ(t.lr, 0.02f);

@@ -1,7 +1,9 @@
 #include "dnmap/dataset.hpp"
 
 #include <gtest/gtest.h>
+
 #include <unistd.h>
+#include "pipeline_test_util.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -12,12 +14,9 @@
 
 namespace dnmap {
 namespace {
+using test_util::error_of;
+using test_util::kitti_dir;
 namespace fs = std::filesystem;
-
-fs::path kitti_dir() {
-  if (const char* env = std::getenv("DNMAP_KITTI_DIR")) return env;
-  return fs::path(DNMAP_SOURCE_DIR "/../shared/data/kitti-odometry-00");
-}
 
 // A fresh folder per test, removed at the end.
 struct TempDir {
@@ -50,15 +49,6 @@ void make_kitti(const fs::path& dir, int n) {
     poses << "1 0 0 " << i << " 0 1 0 0 0 0 1 0\n";
   }
   std::ofstream(dir / "calib.txt") << "P0: 1 0 0 0 0 1 0 0 0 0 1 0\nTr: " << kIdentity34 << "\n";
-}
-
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
 }
 
 TEST(Dataset, NaturalSortOrder) {

@@ -2,17 +2,15 @@
 
 #include <gtest/gtest.h>
 
+#include "pipeline_test_util.hpp"
+
 #include <cstdio>
 #include <cstdlib>
 
 namespace dnmap {
 namespace {
+using test_util::kitti_dir;
 namespace fs = std::filesystem;
-
-fs::path kitti_dir() {
-  if (const char* env = std::getenv("DNMAP_KITTI_DIR")) return env;
-  return fs::path(DNMAP_SOURCE_DIR "/../shared/data/kitti-odometry-00");
-}
 
 TEST(Mapping, HoldoutFrames) {
   EXPECT_FALSE(is_holdout_frame(3, 0));

@@ -37,37 +37,11 @@ struct DataSettings {
   PreprocessConfig preprocess;
 };
 
-struct ModelSettings {
-  float leaf_size = 0.2f;  // m, finest octree voxel
-  int feature_levels = 3;  // L
-  int feature_dim = 8;     // D
-  int bits = 8;            // B
-  std::string mode = "dnmap";
-  int hidden_dim = 32;  // decoder hidden layer width (two layers)
-  float sigma = 0.05f;  // s of Eq. 3 (m)
-  std::uint64_t seed = 42;
-  bool efficient = true;  // Eq. 14: interpolate codes, then apply the component set once
-};
-
-struct TrainSettings {
-  int iterations = 20000;
-  int batch = 8192;
-  float lr = 0.01f;
-  int lr_drop_iteration = 10000;
-  float lr_drop_factor = 0.1f;
-  float weight_decay = 1e-7f;  // decoder only
-  float eikonal_weight = 0.1f;
-  bool freeze_shared = false;
-  int threads = 0;  // 0: OpenMP default
-  std::uint64_t seed = 42;
-  float beta1 = 0.9f, beta2 = 0.99f, eps = 1e-15f;  // Adam, as the reference
-};
-
 struct PipelineConfig {
   DataSettings data;
   SamplingConfig sampling;  // sampling.sigma is not a key: it is model.sigma (see sampling_config())
-  ModelSettings model;
-  TrainSettings train;
+  ModelConfig model;        // the engine's own structs, so the keys bind to what the engine reads
+  TrainConfig train;
   MesherConfig mesh;  // mesh.box is a command-line option, not a key
   EvalConfig eval;
 
@@ -76,9 +50,6 @@ struct PipelineConfig {
   // Module views with the shared parameters filled in.
   SamplingConfig sampling_config() const;
   DatasetOptions dataset_options() const;
-  // The engine's configs: the one place where model.* and train.* keys reach the engine.
-  ModelConfig model_config() const;
-  TrainConfig train_config() const;
 };
 
 struct ConfigKey {

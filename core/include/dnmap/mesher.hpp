@@ -29,6 +29,9 @@ TriangleMesh extract_mesh(const SdfField& field, const MesherConfig& config = {}
 // Bounds of the union of allocated finest-level voxels (empty box when there are none).
 Aabb leaf_bounds(const SdfField& field);
 
+// The triangles with keep[t] set and only the vertices they use (in first-use order).
+TriangleMesh select_triangles(const TriangleMesh& mesh, const std::vector<bool>& keep);
+
 // Removes connected pieces (sharing vertices) with fewer than `min_triangles` triangles and the vertices
 // no triangle uses any more.
 void remove_small_components(TriangleMesh& mesh, int min_triangles);
