@@ -9,6 +9,7 @@
 namespace dnmap::cli {
 
 int cmd_eval(int argc, const char* const* argv);
+int cmd_map(int argc, const char* const* argv);
 
 int cmd_version(int, const char* const*) {
   std::cout << "dnmap 0.1.0\n";
@@ -17,6 +18,9 @@ int cmd_version(int, const char* const*) {
 
 const std::vector<Command>& commands() {
   static const std::vector<Command> table = {
+      {"map",
+       "map posed scans: train, bake, save OUT/map.dnm and OUT/mesh.ply (and evaluate held-out frames)",
+       cmd_map},
       {"eval", "compare a mesh to a ground-truth mesh or held-out scans (accuracy, completion, F-score)",
        cmd_eval},
       {"version", "print the version", cmd_version},

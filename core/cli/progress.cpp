@@ -42,10 +42,13 @@ void ProgressBar::update(long done, const std::string& status) {
 
 void ProgressBar::finish(const std::string& status) {
   if (!enabled_) return;
-  draw(last_done_ > 0 ? last_done_ : total_, status, true);
+  const long done = last_done_ > 0 ? last_done_ : total_;
+  if (!tty_ && drawn_done_ == done) return;
+  draw(done, status, true);
 }
 
 void ProgressBar::draw(long done, const std::string& status, bool final) {
+  drawn_done_ = done;
   const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
   const double frac = static_cast<double>(done) / static_cast<double>(total_);
   const double eta = done > 0 ? elapsed * (1.0 - frac) / frac : -1.0;

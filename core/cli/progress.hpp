@@ -22,6 +22,7 @@ class ProgressBar {
   std::chrono::steady_clock::time_point start_, last_draw_;
   int last_decile_ = -1;
   long last_done_ = 0;
+  long drawn_done_ = -1;  // what the last line showed, so finish() does not repeat it
 };
 
 std::string format_duration(double seconds);

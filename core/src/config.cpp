@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <functional>
 #include <limits>
@@ -24,9 +25,13 @@ struct KeyImpl {
   Getter get;
 };
 
+// The shortest text that reads back as the same float (keys are floats: 0.05, not 0.0500000007).
 std::string format_real(double v) {
   char buf[64];
-  std::snprintf(buf, sizeof(buf), "%.9g", v);
+  for (int precision = 6; precision <= 17; ++precision) {
+    std::snprintf(buf, sizeof(buf), "%.*g", precision, v);
+    if (static_cast<float>(std::strtod(buf, nullptr)) == static_cast<float>(v)) break;
+  }
   return buf;
 }
 
