@@ -32,8 +32,9 @@ void ProgressBar::update(long done, const std::string& status) {
   if (tty_) {
     if (now - last_draw_ < std::chrono::milliseconds(200)) return;  // at most 5 redraws a second
   } else {
+    // A line per 10 % (or per 30 s on long steps) keeps logs short but alive.
     const int decile = static_cast<int>(10 * done / total_);
-    if (decile == last_decile_) return;
+    if (decile == last_decile_ && now - last_draw_ < std::chrono::seconds(30)) return;
     last_decile_ = decile;
   }
   last_draw_ = now;

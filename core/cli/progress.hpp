@@ -1,6 +1,6 @@
 #pragma once
 // A progress bar on stderr: redrawn in place at most 5 times a second on a terminal, plain lines at
-// most every 10 % (and at the end) when stderr is a file or a pipe.
+// most every 10 % or 30 s (and at the end) when stderr is a file or a pipe.
 #include <chrono>
 #include <string>
 
