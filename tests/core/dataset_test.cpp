@@ -194,7 +194,7 @@ TEST(Dataset, PcdAndPlyFoldersWithCsvPoses) {
   EXPECT_EQ(p.points[1], Vec3f(4, 5, 6));
 }
 
-TEST(Dataset, MalformedPcdIsAnErrorNotACrash) {
+TEST(Dataset, MalformedScansAreErrorsNotCrashes) {
   TempDir tmp("badpcd");
   std::ofstream(tmp.path / "0.pcd") << "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\n"
                                        "COUNT 1 1 1\nWIDTH 1000\nHEIGHT 1\nPOINTS 1000\nDATA binary\nabc";
@@ -202,6 +202,20 @@ TEST(Dataset, MalformedPcdIsAnErrorNotACrash) {
   const Dataset ds = Dataset::open(tmp.path);
   const std::string msg = error_of([&] { ds.load(0); });
   EXPECT_NE(msg.find("0.pcd"), std::string::npos) << msg;
+
+  TempDir ply("badply");
+  std::ofstream(ply.path / "poses.txt") << kIdentity34 << "\n";
+  for (const std::string& body :
+       {std::string(
+            "ply\nformat binary_little_endian 1.0\nelement vertex 1000\nproperty float x\nproperty float y\n"
+            "property float z\nend_header\nabcdefgh"),
+        std::string("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nend_header\n1\n2\n"),
+        std::string("ply\nformat ascii 1.0\nelement vertex -5\nend_header\n"),
+        std::string("not a ply at all\n"), std::string("")}) {
+    std::ofstream(ply.path / "0.ply", std::ios::binary | std::ios::trunc) << body;
+    const std::string m = error_of([&] { Dataset::open(ply.path).load(0); });
+    EXPECT_NE(m.find("0.ply"), std::string::npos) << "body: " << body << " -> " << m;
+  }
 }
 
 TEST(Dataset, RealKittiFrames) {
