@@ -205,9 +205,13 @@ Pose read_kitti_calib(const fs::path& path) {
   std::vector<double> v;
   while (std::getline(in, line)) {
     ++line_no;
-    if (line.rfind("Tr:", 0) != 0) continue;
+    // Odometry calib files say "Tr:", the raw-data ones "Tr_velo_to_cam:".
+    std::size_t skip = 0;
+    if (line.rfind("Tr:", 0) == 0) skip = 3;
+    else if (line.rfind("Tr_velo_to_cam:", 0) == 0) skip = 15;
+    else continue;
     const std::string where = path.string() + ":" + std::to_string(line_no);
-    if (!parse_numbers(line.substr(3), v) || v.size() != 12) throw Error(where + ": Tr needs 12 numbers");
+    if (!parse_numbers(line.substr(skip), v) || v.size() != 12) throw Error(where + ": Tr needs 12 numbers");
     for (double x : v)
       if (!std::isfinite(x)) throw Error(where + ": Tr holds NaN or inf");
     Pose tr = pose_from_3x4(v);

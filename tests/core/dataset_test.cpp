@@ -159,6 +159,9 @@ TEST(Dataset, MissingCalibIsAnError) {
   std::ofstream(tmp.path / "calib.txt") << "P0: 1 0 0 0 0 1 0 0 0 0 1 0\n";
   msg = error_of([&] { Dataset::open(tmp.path); });
   EXPECT_NE(msg.find("no 'Tr:' line"), std::string::npos) << msg;
+  std::ofstream(tmp.path / "calib.txt") << "P0: 1 0 0 0 0 1 0 0 0 0 1 0\nTr: 1 0 0 0 0 1 0 0 0 0 1\n";
+  msg = error_of([&] { Dataset::open(tmp.path); });
+  EXPECT_NE(msg.find("calib.txt:2"), std::string::npos) << msg;
 }
 
 TEST(Dataset, PcdAndPlyFoldersWithCsvPoses) {
