@@ -9,7 +9,8 @@ namespace dnmap {
 namespace {
 
 std::filesystem::path temp_file(const std::string& name) {
-  return std::filesystem::temp_directory_path() / ("dnmap_mesh_test_" + std::to_string(::getpid()) + "_" + name);
+  return std::filesystem::temp_directory_path() /
+         ("dnmap_mesh_test_" + std::to_string(::getpid()) + "_" + name);
 }
 
 TriangleMesh unit_tetrahedron() {
@@ -64,9 +65,10 @@ TEST(Mesh, RejectsTruncatedAndOutOfRange) {
   std::filesystem::resize_file(path, size - 7);
   EXPECT_THROW(read_mesh(path), Error);
 
-  std::ofstream(path, std::ios::trunc) << "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n"
-                                          "property float y\nproperty float z\nelement face 1\n"
-                                          "property list uchar int vertex_indices\nend_header\n0 0 0\n3 0 1 2\n";
+  std::ofstream(path, std::ios::trunc)
+      << "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n"
+         "property float y\nproperty float z\nelement face 1\n"
+         "property list uchar int vertex_indices\nend_header\n0 0 0\n3 0 1 2\n";
   EXPECT_THROW(read_mesh(path), Error);
   EXPECT_THROW(read_mesh(temp_file("missing.ply")), Error);
   EXPECT_THROW(read_mesh(temp_file("x.stl")), Error);
