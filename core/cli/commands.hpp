@@ -14,6 +14,8 @@ struct Command {
   CommandFn run;
 };
 
+int cmd_bench(int argc, const char* const* argv);  // core/bench/bench_engine.cpp
+
 // The table lives in main.cpp; one line per subcommand.
 const std::vector<Command>& commands();
 

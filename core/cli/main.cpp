@@ -16,6 +16,7 @@ int cmd_version(int, const char* const*) {
 const std::vector<Command>& commands() {
   static const std::vector<Command> table = {
       {"version", "print the version", cmd_version},
+      {"bench", "engine benchmarks: bench train | bench query (JSON)", cmd_bench},
   };
   return table;
 }

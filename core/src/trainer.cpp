@@ -8,6 +8,12 @@
 
 #include "engine.hpp"
 
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+#define DNMAP_TRAINER_MULTIVERSION __attribute__((target_clones("arch=x86-64-v3", "default")))
+#else
+#define DNMAP_TRAINER_MULTIVERSION
+#endif
+
 namespace dnmap {
 
 using engine::kChunk;
@@ -61,9 +67,14 @@ struct Trainer::State {
   };
   std::vector<NeuralMap::ParamGroup> groups;
   std::vector<std::vector<float>> m, v, grad;
-  std::vector<std::vector<uint32_t>> stamp;
+  // Per table row: the pass that last touched it and its slot in the owning thread's compact gradient.
+  struct RowMark {
+    uint32_t pass = 0, slot = 0;
+  };
+  std::vector<std::vector<RowMark>> marks;
   uint32_t pass = 0;
-  std::vector<std::vector<std::vector<uint32_t>>> touched;  // [thread][layer]
+  std::vector<std::vector<std::vector<uint32_t>>> touched;  // [thread][layer] rows, in first-touch order
+  std::vector<std::vector<std::vector<float>>> row_grad;    // [thread][layer] slot x width code gradients
   Composition comp;
   engine::Model model;
   std::vector<LayerInfo> layers;
@@ -104,13 +115,18 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
   st.m.resize(G);
   st.v.resize(G);
   st.grad.resize(G);
-  st.stamp.resize(G);
+  st.marks.resize(G);
   for (size_t g = 0; g < G; ++g) {
     const size_t n = st.groups[g].values.size();
-    st.m[g].resize(n, 0.0f);
-    st.v[g].resize(n, 0.0f);
-    st.grad[g].resize(n, 0.0f);
-    if (st.groups[g].row_width > 0) st.stamp[g].resize(n / st.groups[g].row_width, 0);
+    if (st.groups[g].row_width > 0) {
+      // Tables: m and v interleaved per row (one cache line for W = 8), gradients kept compact per batch.
+      st.m[g].resize(2 * n, 0.0f);
+      st.marks[g].resize(n / st.groups[g].row_width);
+    } else {
+      st.m[g].resize(n, 0.0f);
+      st.v[g].resize(n, 0.0f);
+      st.grad[g].resize(n, 0.0f);
+    }
   }
   map_.build_model(st.comp, st.model, mc.efficient);
   const engine::Model& model = st.model;
@@ -135,10 +151,11 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
 
   // Near-surface samples first, so each chunk's Eikonal columns are a prefix.
   const size_t N = batch_in.size();
-  batch_.assign(batch_in.begin(), batch_in.end());
-  std::stable_partition(batch_.begin(), batch_.end(), [](const RaySample& r) { return r.near_surface != 0; });
   size_t n_near = 0;
-  while (n_near < N && batch_[n_near].near_surface) ++n_near;
+  for (const RaySample& r : batch_in) n_near += r.near_surface ? 1 : 0;
+  batch_.resize(N);
+  for (size_t i = 0, a = 0, b = n_near; i < N; ++i)
+    batch_[batch_in[i].near_surface ? a++ : b++] = batch_in[i];
 
   const size_t chunks = (N + kChunk - 1) / kChunk;
   st.chunk_shared.assign(chunks * st.shared_size, 0.0f);
@@ -155,6 +172,7 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
   st.R.resize(T);
   st.delta.resize(T);
   st.touched.resize(T);
+  st.row_grad.resize(T);
 
   const float sig = mc.sigma;
   const float inv_n = 1.0f / static_cast<float>(N);
@@ -170,7 +188,8 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
     R.assign(static_cast<size_t>(D) * kChunk, 0.0f);
     delta.assign(kChunk, 0.0f);
     std::vector<float> tmp(static_cast<size_t>(2) * std::max(D, 1 << (mc.has_codes() ? mc.bits : 0)) + 16);
-#pragma omp for schedule(static)
+    // Chunks are independent and write their own slots, so dynamic scheduling keeps determinism.
+#pragma omp for schedule(dynamic, 2)
     for (long long c = 0; c < static_cast<long long>(chunks); ++c) {
       const size_t first = static_cast<size_t>(c) * kChunk;
       ws.n = static_cast<int>(std::min<size_t>(kChunk, N - first));
@@ -318,26 +337,34 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
   {
     const int tid = omp_get_thread_num();
     auto& touched = st.touched[tid];
-    touched.assign(nl, {});
+    auto& row_grad = st.row_grad[tid];
+    touched.resize(nl);
+    row_grad.resize(nl);
     for (size_t li = 0; li < nl; ++li) {
       const int g = st.layers[li].group;
       const int W = st.layers[li].width;
-      float* grad = st.grad[g].data();
-      uint32_t* stamp = st.stamp[g].data();
+      State::RowMark* marks = st.marks[g].data();
       const uint32_t* rows = st.rows[li].data();
       const float* coef = st.coef[li].data();
       const float* gamma = st.gamma[li].data();
+      std::vector<uint32_t>& list = touched[li];
+      std::vector<float>& rg = row_grad[li];
+      list.clear();
+      rg.clear();
       for (size_t e = 0; e < N * 8; ++e) {
         const uint32_t row = rows[e];
         if (row == kNoRow || static_cast<int>((row >> 4) % static_cast<uint32_t>(T)) != tid) continue;
-        float* gr = grad + static_cast<size_t>(row) * W;
+        State::RowMark& mark = marks[row];
+        if (mark.pass != st.pass) {
+          mark.pass = st.pass;
+          mark.slot = static_cast<uint32_t>(list.size());
+          list.push_back(row);
+          rg.resize(rg.size() + W, 0.0f);
+        }
+        float* gr = rg.data() + static_cast<size_t>(mark.slot) * W;
         const float a = coef[e];
         const float* gm = gamma + (e >> 3) * W;
         for (int j = 0; j < W; ++j) gr[j] += a * gm[j];
-        if (stamp[row] != st.pass) {
-          stamp[row] = st.pass;
-          touched[li].push_back(row);
-        }
       }
     }
   }
@@ -356,13 +383,14 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
 }
 
 namespace {
+
 // Turns a row's accumulated code gradient into the gradient of its stored parameters.
 void chain_row(engine::CodeSource source, const float* values, float* grad, int W) {
   switch (source) {
     case engine::CodeSource::kLogitBits:
       // Eq. 12 straight-through: b = sg[1(v>0) - sigmoid(v)] + sigmoid(v), so db/dv = sigmoid'(v).
       for (int j = 0; j < W; ++j) {
-        const float p = engine::sigmoid(values[j]);
+        const float p = 1.0f / (1.0f + engine::exp_vectorizable(-values[j]));
         grad[j] *= p * (1.0f - p);
       }
       break;
@@ -383,6 +411,24 @@ void chain_row(engine::CodeSource source, const float* values, float* grad, int 
       break;
   }
 }
+
+struct AdamStep {
+  float b1, b2, eps, step, bc2_sqrt;
+};
+
+// One Adam update (torch.optim.Adam form, coupled L2 decay) of n parameters; clears the gradient.
+DNMAP_TRAINER_MULTIVERSION
+void adam_update(const AdamStep& a, float* __restrict p, float* __restrict g, float* __restrict m,
+                 float* __restrict v, size_t n, float wd) {
+  for (size_t i = 0; i < n; ++i) {
+    const float gi = g[i] + wd * p[i];
+    m[i] = a.b1 * m[i] + (1.0f - a.b1) * gi;
+    v[i] = a.b2 * v[i] + (1.0f - a.b2) * gi * gi;
+    p[i] -= a.step * m[i] / (std::sqrt(v[i]) / a.bc2_sqrt + a.eps);
+    g[i] = 0.0f;
+  }
+}
+
 }  // namespace
 
 TrainStats Trainer::loss_and_gradient(std::span<const RaySample> batch,
@@ -390,16 +436,21 @@ TrainStats Trainer::loss_and_gradient(std::span<const RaySample> batch,
   if (batch.empty()) throw Error("trainer: empty batch");
   TrainStats stats = compute(batch);
   State& st = *state_;
+  gradient.assign(st.grad.begin(), st.grad.end());
+  for (auto& g : st.grad) std::fill(g.begin(), g.end(), 0.0f);
   for (int t = 0; t < st.threads; ++t)
     for (size_t li = 0; li < st.layers.size(); ++li) {
       const auto& info = st.layers[li];
       const float* values = st.groups[info.group].values.data();
-      for (uint32_t row : st.touched[t][li])
-        chain_row(info.source, values + static_cast<size_t>(row) * info.width,
-                  st.grad[info.group].data() + static_cast<size_t>(row) * info.width, info.width);
+      std::vector<float>& out = gradient[info.group];
+      out.assign(st.groups[info.group].values.size(), 0.0f);
+      const auto& list = st.touched[t][li];
+      for (size_t i = 0; i < list.size(); ++i) {
+        float* g = st.row_grad[t][li].data() + i * info.width;
+        chain_row(info.source, values + static_cast<size_t>(list[i]) * info.width, g, info.width);
+        std::copy(g, g + info.width, out.data() + static_cast<size_t>(list[i]) * info.width);
+      }
     }
-  gradient.assign(st.grad.begin(), st.grad.end());
-  for (auto& g : st.grad) std::fill(g.begin(), g.end(), 0.0f);
   return stats;
 }
 
@@ -407,19 +458,12 @@ void Trainer::apply_adam() {
   State& st = *state_;
   const float lr = iteration_ >= config_.lr_drop_iteration ? config_.lr * config_.lr_drop_factor : config_.lr;
   const int t = iteration_ + 1;
-  const float b1 = config_.beta1, b2 = config_.beta2, eps = config_.eps;
-  const float bc1 = 1.0f - static_cast<float>(std::pow(static_cast<double>(b1), t));
-  const float bc2_sqrt = std::sqrt(1.0f - static_cast<float>(std::pow(static_cast<double>(b2), t)));
-  const float step = lr / bc1;
-  auto update = [&](float* p, float* g, float* m, float* v, size_t n, float wd) {
-    for (size_t i = 0; i < n; ++i) {
-      const float gi = g[i] + wd * p[i];
-      m[i] = b1 * m[i] + (1.0f - b1) * gi;
-      v[i] = b2 * v[i] + (1.0f - b2) * gi * gi;
-      p[i] -= step * m[i] / (std::sqrt(v[i]) / bc2_sqrt + eps);
-      g[i] = 0.0f;
-    }
-  };
+  AdamStep a;
+  a.b1 = config_.beta1;
+  a.b2 = config_.beta2;
+  a.eps = config_.eps;
+  a.step = lr / (1.0f - static_cast<float>(std::pow(static_cast<double>(a.b1), t)));
+  a.bc2_sqrt = std::sqrt(1.0f - static_cast<float>(std::pow(static_cast<double>(a.b2), t)));
   for (size_t g = 0; g < st.groups.size(); ++g) {
     auto& grp = st.groups[g];
     if (grp.row_width > 0) continue;
@@ -427,8 +471,8 @@ void Trainer::apply_adam() {
       std::fill(st.grad[g].begin(), st.grad[g].end(), 0.0f);
       continue;
     }
-    update(grp.values.data(), st.grad[g].data(), st.m[g].data(), st.v[g].data(), grp.values.size(),
-           grp.name == "decoder" ? config_.weight_decay : 0.0f);
+    adam_update(a, grp.values.data(), st.grad[g].data(), st.m[g].data(), st.v[g].data(), grp.values.size(),
+                grp.name == "decoder" ? config_.weight_decay : 0.0f);
   }
   // Lazy (sparse) Adam on the corner rows this batch touched; every row is owned by one thread.
 #pragma omp parallel num_threads(st.threads)
@@ -438,10 +482,19 @@ void Trainer::apply_adam() {
       const auto& info = st.layers[li];
       const int g = info.group, W = info.width;
       float* values = st.groups[g].values.data();
-      for (uint32_t row : st.touched[tid][li]) {
-        const size_t o = static_cast<size_t>(row) * W;
-        chain_row(info.source, values + o, st.grad[g].data() + o, W);
-        update(values + o, st.grad[g].data() + o, st.m[g].data() + o, st.v[g].data() + o, W, 0.0f);
+      float* mv = st.m[g].data();
+      const std::vector<uint32_t>& list = st.touched[tid][li];
+      float* rg = st.row_grad[tid][li].data();
+      for (size_t i = 0; i < list.size(); ++i) {
+        if (i + 8 < list.size()) {
+          // Rows are scattered over a large table: fetch a few ahead to overlap the cache misses.
+          __builtin_prefetch(values + static_cast<size_t>(list[i + 8]) * W, 1);
+          __builtin_prefetch(mv + static_cast<size_t>(list[i + 8]) * 2 * W, 1);
+        }
+        const size_t o = static_cast<size_t>(list[i]) * W;
+        float* row_g = rg + i * W;
+        chain_row(info.source, values + o, row_g, W);
+        adam_update(a, values + o, row_g, mv + 2 * o, mv + 2 * o + W, W, 0.0f);
       }
     }
   }
@@ -449,11 +502,16 @@ void Trainer::apply_adam() {
 
 TrainStats Trainer::step() {
   if (samples_.empty()) throw Error("trainer: set_samples() before step()");
-  std::vector<RaySample> drawn(config_.batch);
   // Uniform with replacement; the modulo bias is below 2^-40 for any realistic sample count.
   const uint64_t n = samples_.size();
-  for (int i = 0; i < config_.batch; ++i) drawn[i] = samples_[splitmix64(rng_state_) % n];
-  TrainStats stats = compute(drawn);
+  indices_.resize(config_.batch);
+  for (int i = 0; i < config_.batch; ++i) indices_[i] = splitmix64(rng_state_) % n;
+  drawn_.resize(config_.batch);
+  for (int i = 0; i < config_.batch; ++i) {
+    if (i + 16 < config_.batch) __builtin_prefetch(&samples_[indices_[i + 16]]);
+    drawn_[i] = samples_[indices_[i]];
+  }
+  TrainStats stats = compute(drawn_);
   apply_adam();
   ++iteration_;
   stats.iteration = iteration_;

@@ -65,7 +65,8 @@ class Trainer {
   NeuralMap& map_;
   TrainConfig config_;
   std::vector<RaySample> samples_;
-  std::vector<RaySample> batch_;
+  std::vector<RaySample> batch_, drawn_;
+  std::vector<uint64_t> indices_;
   uint64_t rng_state_;
   int iteration_ = 0;
   std::unique_ptr<State> state_;

@@ -1,0 +1,149 @@
+// `dnmap bench train|query`: training and query throughput of the engine on a generated street scene.
+// Prints one JSON object per run.
+#include <omp.h>
+
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <string>
+
+#include "commands.hpp"
+#include "dnmap/args.hpp"
+#include "dnmap/trainer.hpp"
+#include "synthetic_scene.hpp"
+
+namespace dnmap::cli {
+
+namespace {
+
+double peak_rss_mb() {
+  std::ifstream status("/proc/self/status");
+  std::string line;
+  while (std::getline(status, line))
+    if (line.rfind("VmHWM:", 0) == 0) return std::stod(line.substr(6)) / 1024.0;
+  return 0.0;
+}
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+struct Street {
+  SampleSet samples;
+  std::vector<Vec3f> near;
+};
+
+// About 1.2e6 samples over a 120 m x 20 m street with 8 m walls (several hundred thousand corners).
+Street make_street(size_t hits, uint64_t seed) {
+  Street s;
+  const auto h = synthetic::street_hits(60.0f, 10.0f, 8.0f, hits, seed);
+  s.samples = synthetic::ray_samples(h, {}, seed + 1);
+  s.near = synthetic::near_points(s.samples);
+  return s;
+}
+
+ModelConfig model_config(const Args& args) {
+  ModelConfig mc;
+  mc.mode = parse_feature_mode(args.get_or("method", "dnmap"));
+  mc.bits = static_cast<int>(args.get_int("bits", 8));
+  mc.feature_dim = static_cast<int>(args.get_int("dim", 8));
+  mc.validate();
+  return mc;
+}
+
+size_t total_corners(const NeuralMap& map) {
+  size_t n = 0;
+  for (int l = 0; l < map.config().feature_levels; ++l) n += map.num_corners(l);
+  return n;
+}
+
+int bench_train(const Args& args) {
+  const ModelConfig mc = model_config(args);
+  TrainConfig tc;
+  tc.batch = static_cast<int>(args.get_int("batch", 8192));
+  tc.threads = static_cast<int>(args.get_int("threads", 0));
+  tc.eikonal_weight = static_cast<float>(args.get_double("eikonal-weight", 0.1));
+  tc.validate();
+  const int iterations = static_cast<int>(args.get_int("iterations", 100));
+  const Street street = make_street(static_cast<size_t>(args.get_int("hits", 135000)), 1);
+  NeuralMap map(mc);
+  map.allocate(street.near);
+  Trainer trainer(map, tc);
+  trainer.set_samples(street.samples);
+  trainer.train(3);  // warm-up: first-touch allocation of optimiser state
+  const auto t0 = std::chrono::steady_clock::now();
+  const TrainStats stats = trainer.train(iterations);
+  const double secs = seconds_since(t0);
+  const int threads = tc.threads > 0 ? tc.threads : omp_get_max_threads();
+  std::printf(
+      "{\"bench\": \"train\", \"method\": \"%s\", \"bits\": %d, \"batch\": %d, \"threads\": %d, "
+      "\"iterations\": %d, "
+      "\"samples\": %zu, \"voxels_finest\": %zu, \"corners\": %zu, \"seconds\": %.3f, \"it_per_s\": %.2f, "
+      "\"samples_per_s\": %.0f, \"loss\": %.5f, \"peak_rss_mb\": %.1f}\n",
+      feature_mode_name(mc.mode), mc.bits, tc.batch, threads, iterations, street.samples.size(),
+      map.num_voxels(mc.feature_levels - 1), total_corners(map), secs, iterations / secs,
+      iterations * static_cast<double>(tc.batch) / secs, stats.loss, peak_rss_mb());
+  return kExitOk;
+}
+
+int bench_query(const Args& args) {
+  const ModelConfig mc = model_config(args);
+  const Street street = make_street(static_cast<size_t>(args.get_int("hits", 135000)), 2);
+  NeuralMap map(mc);
+  map.allocate(street.near);
+  TrainConfig tc;
+  tc.threads = static_cast<int>(args.get_int("threads", 0));
+  Trainer trainer(map, tc);
+  trainer.set_samples(street.samples);
+  trainer.train(static_cast<int>(args.get_int("train-iterations", 200)));
+  const std::vector<Vec3f>& pts = street.near;
+  std::vector<float> sdf(pts.size());
+  std::vector<Vec3f> grad(pts.size());
+  std::vector<uint8_t> obs(pts.size());
+  const int repeats = static_cast<int>(args.get_int("repeats", 5));
+  map.query(pts, sdf, obs);  // warm-up
+  auto t0 = std::chrono::steady_clock::now();
+  for (int r = 0; r < repeats; ++r) map.query(pts, sdf, obs);
+  const double q = repeats * static_cast<double>(pts.size()) / seconds_since(t0);
+  t0 = std::chrono::steady_clock::now();
+  for (int r = 0; r < repeats; ++r) map.query_gradient(pts, sdf, grad, obs);
+  const double g = repeats * static_cast<double>(pts.size()) / seconds_since(t0);
+  std::printf(
+      "{\"bench\": \"query\", \"method\": \"%s\", \"bits\": %d, \"threads\": %d, \"points\": %zu, "
+      "\"corners\": %zu, \"queries_per_s\": %.0f, \"grad_queries_per_s\": %.0f, \"peak_rss_mb\": %.1f}\n",
+      feature_mode_name(mc.mode), mc.bits, tc.threads > 0 ? tc.threads : omp_get_max_threads(), pts.size(),
+      total_corners(map), q, g, peak_rss_mb());
+  return kExitOk;
+}
+
+struct BenchEntry {
+  const char* name;
+  int (*run)(const Args&);
+};
+
+// One line per benchmark; other modules add theirs here.
+const BenchEntry kBenches[] = {
+    {"train", bench_train},
+    {"query", bench_query},
+};
+
+}  // namespace
+
+int cmd_bench(int argc, const char* const* argv) {
+  const Args args(argc, argv,
+                  {"method", "bits", "dim", "batch", "threads", "iterations", "hits", "eikonal-weight",
+                   "train-iterations", "repeats"},
+                  {"help"});
+  if (args.flag("help") || args.positional().empty()) {
+    std::cout << "usage: dnmap bench <train|query> [--method dnmap] [--bits 8] [--batch 8192] [--threads N]\n"
+                 "       [--iterations 100] [--hits 135000] [--train-iterations 200] [--repeats 5]\n";
+    return args.flag("help") ? kExitOk : kExitUsage;
+  }
+  for (const auto& b : kBenches)
+    if (args.positional()[0] == b.name) return b.run(args);
+  std::cerr << "dnmap bench: unknown benchmark '" << args.positional()[0] << "'\n";
+  return kExitUsage;
+}
+
+}  // namespace dnmap::cli
