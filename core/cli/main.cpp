@@ -24,6 +24,7 @@ const std::vector<Command>& commands() {
       {"eval", "compare a mesh to a ground-truth mesh or held-out scans (accuracy, completion, F-score)",
        cmd_eval},
       {"version", "print the version", cmd_version},
+      {"bench", "engine benchmarks: bench train | bench query (JSON)", cmd_bench},
   };
   return table;
 }
