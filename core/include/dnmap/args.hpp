@@ -14,7 +14,8 @@ namespace dnmap {
 class Args {
  public:
   // `flags` take no value; `options` take one. Throws dnmap::Error on an undeclared option.
-  Args(int argc, const char* const* argv, const std::set<std::string>& options, const std::set<std::string>& flags);
+  Args(int argc, const char* const* argv, const std::set<std::string>& options,
+       const std::set<std::string>& flags);
 
   bool has(const std::string& key) const { return values_.count(key) > 0; }
   bool flag(const std::string& key) const { return flags_.count(key) > 0; }

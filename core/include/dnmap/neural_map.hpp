@@ -7,6 +7,7 @@
 // query returns metric SDF d = s * y, positive in free space. Training labels (RaySample::sdf, positive
 // behind the surface) are converted once in the loss: target = sigmoid(-label / s).
 #include <cstdint>
+#include <filesystem>
 #include <functional>
 #include <random>
 #include <span>
@@ -94,6 +95,10 @@ class NeuralMap : public SdfField {
   std::vector<std::vector<float>> tables_;
   std::vector<float> continuous_;
 };
+
+// A SharedModel in its own file (magic, version, CRC32C); load throws dnmap::Error naming the file.
+void save_shared_model(const std::filesystem::path& path, const SharedModel& shared);
+SharedModel load_shared_model(const std::filesystem::path& path);
 
 // Derived composition per level: e_k = M code_k + beta (for dnmap: M = W1 - W0, beta = e'_b + W0 1).
 struct Composition {

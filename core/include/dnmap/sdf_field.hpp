@@ -16,7 +16,8 @@ class SdfField {
   // Signed distance in metres (positive in free space) for each point. observed[i] is 1 when the point
   // lies in an allocated voxel of the finest level (the field is defined there), else 0 and sdf[i] is
   // whatever the field gives without support (callers must not use it as geometry).
-  virtual void query(std::span<const Vec3f> points, std::span<float> sdf, std::span<uint8_t> observed) const = 0;
+  virtual void query(std::span<const Vec3f> points, std::span<float> sdf,
+                     std::span<uint8_t> observed) const = 0;
 
   // As query(), plus the spatial gradient of the SDF (not normalised).
   virtual void query_gradient(std::span<const Vec3f> points, std::span<float> sdf, std::span<Vec3f> gradient,

@@ -30,7 +30,9 @@ struct Aabb {
     max = max.cwiseMax(p);
   }
   bool empty() const { return (min.array() > max.array()).any(); }
-  bool contains(const Vec3f& p) const { return (p.array() >= min.array()).all() && (p.array() <= max.array()).all(); }
+  bool contains(const Vec3f& p) const {
+    return (p.array() >= min.array()).all() && (p.array() <= max.array()).all();
+  }
 };
 
 }  // namespace dnmap

@@ -1,0 +1,85 @@
+#pragma once
+// The baked map: what is stored and shipped after training (paper Sec. 4, "Implementation"). Logits become
+// packed B-bit codes, each level's W collapses to the D x B offsets W1 - W0 and the bias e'_b + W0 1 (vq
+// keeps its codebook and an argmax index per corner), continuous / shine features stay floats. Corner rows
+// are in canonical order (the octree rebuilt from the sorted leaf keys), so a decoded file is identical to
+// the map that was encoded.
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <span>
+#include <vector>
+
+#include "dnmap/feature_octree.hpp"
+#include "dnmap/model_config.hpp"
+#include "dnmap/sdf_field.hpp"
+
+namespace dnmap {
+
+class NeuralMap;
+namespace engine {
+struct Model;
+}
+
+class BakedMap : public SdfField {
+ public:
+  BakedMap() = default;
+
+  const ModelConfig& config() const { return config_; }
+  const FeatureOctree& octree() const { return tree_; }
+
+  void query(std::span<const Vec3f> points, std::span<float> sdf, std::span<uint8_t> observed) const override;
+  void query_gradient(std::span<const Vec3f> points, std::span<float> sdf, std::span<Vec3f> gradient,
+                      std::span<uint8_t> observed) const override;
+  float leaf_size() const override { return config_.leaf_size; }
+  void for_each_leaf(const std::function<void(const Vec3i&)>& visit) const override;
+
+  // The B-bit code of a corner row (bit j = composition indicator b_j; vq: the codebook index).
+  uint32_t code(int level, size_t row) const;
+  // Per level: packed codes (row r at bits [r B, (r + 1) B), LSB first), offsets (D x B row-major; vq:
+  // the 2^B x D codebook), bias (D; empty for vq) and shine features (rows x D).
+  std::span<const uint8_t> packed_codes(int level) const { return codes_[level]; }
+  std::span<const float> offsets(int level) const { return offsets_[level]; }
+  std::span<const float> bias(int level) const { return bias_[level]; }
+  std::span<const float> features(int level) const { return features_[level]; }
+  std::span<const float> continuous() const { return continuous_; }
+  std::span<const float> decoder() const { return decoder_; }
+
+ private:
+  friend BakedMap bake(const NeuralMap& map);
+  friend BakedMap decode_map(std::span<const uint8_t> bytes);
+  void resize_for_tree();
+  void build_model(engine::Model& model) const;
+  ModelConfig config_;
+  FeatureOctree tree_;
+  std::vector<std::vector<uint8_t>> codes_;
+  std::vector<std::vector<float>> offsets_, bias_, features_;
+  std::vector<float> continuous_;
+  std::vector<float> decoder_;
+};
+
+BakedMap bake(const NeuralMap& map);
+
+// What a map costs, as the paper counts it (Tab. 1-2) and as our file actually takes.
+struct StorageBreakdown {
+  size_t code_bytes = 0;        // B bits per corner row, per level
+  size_t component_bytes = 0;   // component sets: levels x (B + 1) x D floats (vq: 2^B x D codebooks)
+  size_t continuous_bytes = 0;  // dnmap's level-0 floats
+  size_t feature_bytes = 0;     // shine's floats at every level
+  size_t rep_bytes = 0;         // the neural representation: the four above
+  size_t octree_bytes = 0;  // 8 bytes per voxel Morton code, all feature levels (the paper's spatial model)
+  size_t total_bytes = 0;   // rep_bytes + octree_bytes (the paper's "Total"; the MLP is not counted)
+  size_t decoder_bytes = 0;
+  size_t own_bytes = 0;  // our .dnm encoding (leaf keys delta + zstd, codes packed, floats raw)
+  size_t voxels = 0, corners = 0;
+};
+StorageBreakdown storage(const BakedMap& map);
+
+// The .dnm body also carried by tiles. decode_map throws dnmap::Error on truncated or corrupt input.
+std::vector<uint8_t> encode_map(const BakedMap& map);
+BakedMap decode_map(std::span<const uint8_t> bytes);
+void save_map(const std::filesystem::path& path, const BakedMap& map);
+// Throws dnmap::Error naming the file on a missing, truncated or corrupt file.
+BakedMap load_map(const std::filesystem::path& path);
+
+}  // namespace dnmap

@@ -1,0 +1,167 @@
+#include "dnmap/baked_map.hpp"
+
+#include <algorithm>
+
+#include "dnmap/morton.hpp"
+#include "dnmap/neural_map.hpp"
+#include "engine.hpp"
+
+namespace dnmap {
+
+namespace {
+void put_code(std::vector<uint8_t>& packed, size_t row, int bits, uint32_t code) {
+  const uint64_t bit0 = static_cast<uint64_t>(row) * bits;
+  for (int j = 0; j < bits; ++j)
+    if ((code >> j) & 1u) packed[(bit0 + j) >> 3] |= static_cast<uint8_t>(1u << ((bit0 + j) & 7));
+}
+}  // namespace
+
+void BakedMap::resize_for_tree() {
+  const int L = config_.feature_levels, D = config_.feature_dim, B = config_.bits;
+  codes_.assign(L, {});
+  offsets_.assign(L, {});
+  bias_.assign(L, {});
+  features_.assign(L, {});
+  for (int l = 0; l < L; ++l) {
+    const size_t rows = tree_.num_corners(l);
+    if (config_.has_codes())
+      codes_[l].assign((rows * B + 7) / 8, 0);
+    else
+      features_[l].assign(rows * D, 0.0f);
+    if (config_.mode == FeatureMode::kVq) {
+      offsets_[l].assign(static_cast<size_t>(1 << B) * D, 0.0f);
+    } else if (config_.has_codes()) {
+      offsets_[l].assign(static_cast<size_t>(D) * B, 0.0f);
+      bias_[l].assign(D, 0.0f);
+    }
+  }
+  continuous_.assign(config_.has_continuous() ? tree_.num_corners(0) * D : 0, 0.0f);
+  decoder_.assign(config_.decoder_size(), 0.0f);
+}
+
+uint32_t BakedMap::code(int level, size_t row) const {
+  const uint64_t bit0 = static_cast<uint64_t>(row) * config_.bits;
+  uint32_t c = 0;
+  for (int j = 0; j < config_.bits; ++j) {
+    const uint64_t b = bit0 + j;
+    c |= static_cast<uint32_t>((codes_[level][b >> 3] >> (b & 7)) & 1u) << j;
+  }
+  return c;
+}
+
+BakedMap bake(const NeuralMap& map) {
+  const ModelConfig& mc = map.config();
+  const int L = mc.feature_levels, D = mc.feature_dim, B = mc.bits;
+  BakedMap out;
+  out.config_ = mc;
+  std::vector<uint64_t> keys = map.octree().voxel_keys(L - 1);
+  std::sort(keys.begin(), keys.end());
+  std::vector<Vec3i> leaves(keys.size());
+  std::transform(keys.begin(), keys.end(), leaves.begin(), morton_decode);
+  out.tree_ = FeatureOctree(mc.leaf_size, L);
+  out.tree_.allocate_leaves(leaves);
+  out.resize_for_tree();
+
+  Composition comp;
+  engine::Model model;
+  map.build_model(comp, model, true);
+  const int W = mc.table_width();
+  for (int l = 0; l < L; ++l) {
+    const std::span<const float> table = map.table(l);
+    const auto& corner_keys = out.tree_.corner_keys(l);
+    for (size_t r = 0; r < corner_keys.size(); ++r) {
+      const uint32_t src = map.octree().find_corner(l, morton_decode(corner_keys[r]));
+      const float* v = table.data() + static_cast<size_t>(src) * W;
+      if (mc.mode == FeatureMode::kShine) {
+        std::copy(v, v + D, out.features_[l].begin() + r * D);
+      } else if (mc.mode == FeatureMode::kVq) {
+        put_code(out.codes_[l], r, B, static_cast<uint32_t>(std::max_element(v, v + W) - v));  // hard index
+      } else {
+        uint32_t c = 0;
+        for (int j = 0; j < B; ++j) c |= (v[j] > 0.0f ? 1u : 0u) << j;  // b = 1(v > 0)
+        put_code(out.codes_[l], r, B, c);
+      }
+      if (l == 0 && mc.has_continuous())
+        std::copy(map.continuous().begin() + static_cast<size_t>(src) * D,
+                  map.continuous().begin() + static_cast<size_t>(src + 1) * D,
+                  out.continuous_.begin() + r * D);
+    }
+    if (mc.mode == FeatureMode::kVq) {
+      std::copy(map.components(l).begin(), map.components(l).end(), out.offsets_[l].begin());
+    } else if (mc.has_codes()) {
+      // W collapses to the D x B offsets W1 - W0 and the bias e'_b + W0 1 (Eq. 11).
+      out.offsets_[l] = comp.M[l];
+      out.bias_[l] = comp.beta[l];
+    }
+  }
+  std::copy(map.decoder().begin(), map.decoder().end(), out.decoder_.begin());
+  return out;
+}
+
+void BakedMap::build_model(engine::Model& model) const {
+  const int L = config_.feature_levels, D = config_.feature_dim;
+  model.tree = &tree_;
+  model.dim = D;
+  model.decoder = decoder_.data();
+  model.dims = engine::decoder_dims(D, config_.hidden_dim);
+  model.sigma = config_.sigma;
+  model.efficient = true;
+  model.layers.clear();
+  for (int l = 0; l < L; ++l) {
+    engine::Layer layer;
+    layer.level = l;
+    if (config_.mode == FeatureMode::kShine) {
+      layer.source = engine::CodeSource::kFloatRows;
+      layer.identity = true;
+      layer.width = D;
+      layer.table = features_[l].data();
+    } else if (config_.mode == FeatureMode::kVq) {
+      layer.source = engine::CodeSource::kCodebookIndex;
+      layer.identity = true;
+      layer.width = D;
+      layer.packed = codes_[l].data();
+      layer.bits = config_.bits;
+      layer.codebook = offsets_[l].data();
+    } else {
+      layer.source = engine::CodeSource::kPackedBits;
+      layer.identity = false;
+      layer.width = config_.bits;
+      layer.packed = codes_[l].data();
+      layer.bits = config_.bits;
+      layer.M = offsets_[l].data();
+      layer.beta = bias_[l].data();
+    }
+    model.layers.push_back(layer);
+  }
+  if (config_.has_continuous()) {
+    engine::Layer layer;
+    layer.level = 0;
+    layer.source = engine::CodeSource::kFloatRows;
+    layer.identity = true;
+    layer.width = D;
+    layer.table = continuous_.data();
+    model.layers.push_back(layer);
+  }
+}
+
+void BakedMap::query(std::span<const Vec3f> points, std::span<float> sdf, std::span<uint8_t> observed) const {
+  if (tree_.levels() == 0) throw Error("BakedMap::query: empty map");
+  engine::Model model;
+  build_model(model);
+  engine::evaluate(model, points, sdf, {}, observed, false);
+}
+
+void BakedMap::query_gradient(std::span<const Vec3f> points, std::span<float> sdf, std::span<Vec3f> gradient,
+                              std::span<uint8_t> observed) const {
+  if (tree_.levels() == 0) throw Error("BakedMap::query_gradient: empty map");
+  engine::Model model;
+  build_model(model);
+  engine::evaluate(model, points, sdf, gradient, observed, true);
+}
+
+void BakedMap::for_each_leaf(const std::function<void(const Vec3i&)>& visit) const {
+  if (tree_.levels() == 0) return;
+  for (uint64_t key : tree_.voxel_keys(config_.feature_levels - 1)) visit(morton_decode(key));
+}
+
+}  // namespace dnmap

@@ -1,0 +1,375 @@
+// The .dnm model file and the SharedModel file: little-endian, versioned, CRC32C-checked.
+//
+// .dnm layout: "DNMP" | u32 format version | u64 body length | u32 CRC32C(body) | body
+// body: config (leaf_size f32, levels u8, D u8, B u8, mode u8, H u16, sigma f32, efficient u8, seed u64)
+//       | u64 leaf count | u64 compressed length | zstd(varint deltas of the sorted finest-level Morton keys)
+//       | decoder floats | per level: offsets floats, bias floats, packed codes (or shine features)
+//       | continuous floats
+#include <zstd.h>
+
+#include <algorithm>
+#include <bit>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+#include "dnmap/baked_map.hpp"
+#include "dnmap/crc32c.hpp"
+#include "dnmap/morton.hpp"
+#include "dnmap/neural_map.hpp"
+
+namespace dnmap {
+
+static_assert(std::endian::native == std::endian::little, "the file formats are written in host order");
+
+namespace {
+
+constexpr char kMapMagic[4] = {'D', 'N', 'M', 'P'};
+constexpr char kSharedMagic[4] = {'D', 'N', 'S', 'M'};
+constexpr uint32_t kMapVersion = 1;
+constexpr uint32_t kSharedVersion = 1;
+constexpr size_t kHeaderSize = 4 + 4 + 8 + 4;
+
+class Writer {
+ public:
+  template <typename T>
+  void put(T v) {
+    append(&v, sizeof(T));
+  }
+  void put_bytes(std::span<const uint8_t> b) { append(b.data(), b.size()); }
+  void put_floats(std::span<const float> f) { append(f.data(), f.size() * sizeof(float)); }
+  // Out of line: GCC 12 inlines vector growth here and then warns falsely (-Wstringop-overflow, PR 106199).
+  [[gnu::noinline]] void append(const void* p, size_t n) {
+    if (n == 0) return;
+    const size_t o = bytes.size();
+    bytes.resize(o + n);
+    std::memcpy(bytes.data() + o, p, n);
+  }
+  std::vector<uint8_t> bytes;
+};
+
+class Reader {
+ public:
+  Reader(std::span<const uint8_t> b, std::string what) : bytes_(b), what_(std::move(what)) {}
+  template <typename T>
+  T get(const char* field) {
+    need(sizeof(T), field);
+    T v;
+    std::memcpy(&v, bytes_.data() + pos_, sizeof(T));
+    pos_ += sizeof(T);
+    return v;
+  }
+  std::span<const uint8_t> get_bytes(size_t n, const char* field) {
+    need(n, field);
+    auto s = bytes_.subspan(pos_, n);
+    pos_ += n;
+    return s;
+  }
+  void get_floats(std::span<float> out, const char* field) {
+    need(out.size() * sizeof(float), field);
+    std::memcpy(out.data(), bytes_.data() + pos_, out.size() * sizeof(float));
+    pos_ += out.size() * sizeof(float);
+  }
+  size_t remaining() const { return bytes_.size() - pos_; }
+  [[noreturn]] void fail(const std::string& why) const { throw Error(what_ + ": " + why); }
+
+ private:
+  void need(size_t n, const char* field) const {
+    if (n > remaining()) {
+      std::ostringstream msg;
+      msg << "truncated at byte " << pos_ << " reading " << field << " (" << n << " bytes needed, "
+          << remaining() << " left)";
+      fail(msg.str());
+    }
+  }
+  std::span<const uint8_t> bytes_;
+  size_t pos_ = 0;
+  std::string what_;
+};
+
+std::vector<uint8_t> wrap(const char* magic, uint32_t version, const std::vector<uint8_t>& body) {
+  Writer w;
+  w.put_bytes({reinterpret_cast<const uint8_t*>(magic), 4});
+  w.put(version);
+  w.put(static_cast<uint64_t>(body.size()));
+  w.put(crc32c(body));
+  w.put_bytes(body);
+  return w.bytes;
+}
+
+std::span<const uint8_t> unwrap(std::span<const uint8_t> bytes, const char* magic, uint32_t version,
+                                const std::string& what) {
+  Reader r(bytes, what);
+  const auto m = r.get_bytes(4, "magic");
+  if (std::memcmp(m.data(), magic, 4) != 0) r.fail("bad magic (not a " + std::string(magic, 4) + " file)");
+  const auto v = r.get<uint32_t>("format version");
+  if (v != version)
+    r.fail("unsupported format version " + std::to_string(v) + " (this build reads " +
+           std::to_string(version) + ")");
+  const auto len = r.get<uint64_t>("body length");
+  const auto crc = r.get<uint32_t>("checksum");
+  if (len != r.remaining()) {
+    std::ostringstream msg;
+    msg << "body length " << len << " does not match the " << r.remaining() << " bytes present (truncated?)";
+    r.fail(msg.str());
+  }
+  const auto body = bytes.subspan(kHeaderSize);
+  if (crc32c(body) != crc) r.fail("CRC32C mismatch: the data is corrupt");
+  return body;
+}
+
+void put_config(Writer& w, const ModelConfig& c) {
+  w.put(c.leaf_size);
+  w.put(static_cast<uint8_t>(c.feature_levels));
+  w.put(static_cast<uint8_t>(c.feature_dim));
+  w.put(static_cast<uint8_t>(c.bits));
+  w.put(static_cast<uint8_t>(c.mode));
+  w.put(static_cast<uint16_t>(c.hidden_dim));
+  w.put(c.sigma);
+  w.put(static_cast<uint8_t>(c.efficient));
+  w.put(c.seed);
+}
+
+ModelConfig get_config(Reader& r) {
+  ModelConfig c;
+  c.leaf_size = r.get<float>("leaf_size");
+  c.feature_levels = r.get<uint8_t>("feature_levels");
+  c.feature_dim = r.get<uint8_t>("feature_dim");
+  c.bits = r.get<uint8_t>("bits");
+  const auto mode = r.get<uint8_t>("mode");
+  if (mode > static_cast<uint8_t>(FeatureMode::kDecompositionNaive))
+    r.fail("unknown feature mode " + std::to_string(mode));
+  c.mode = static_cast<FeatureMode>(mode);
+  c.hidden_dim = r.get<uint16_t>("hidden_dim");
+  c.sigma = r.get<float>("sigma");
+  c.efficient = r.get<uint8_t>("efficient") != 0;
+  c.seed = r.get<uint64_t>("seed");
+  try {
+    c.validate();
+  } catch (const Error& e) {
+    r.fail(e.what());
+  }
+  return c;
+}
+
+void put_varint(std::vector<uint8_t>& out, uint64_t v) {
+  while (v >= 0x80) {
+    out.push_back(static_cast<uint8_t>(v | 0x80));
+    v >>= 7;
+  }
+  out.push_back(static_cast<uint8_t>(v));
+}
+
+}  // namespace
+
+std::vector<uint8_t> encode_map(const BakedMap& map) {
+  const ModelConfig& c = map.config();
+  const int L = c.feature_levels;
+  if (map.octree().levels() != L) throw Error("encode_map: the map is empty (not baked)");
+  Writer w;
+  put_config(w, c);
+  // Octree: sorted finest-level keys, delta-coded as varints, then zstd. Coarser levels are their parents.
+  std::vector<uint64_t> keys = map.octree().voxel_keys(L - 1);
+  std::sort(keys.begin(), keys.end());
+  std::vector<uint8_t> deltas;
+  uint64_t prev = 0;
+  for (uint64_t k : keys) {
+    put_varint(deltas, k - prev);
+    prev = k;
+  }
+  std::vector<uint8_t> packed(ZSTD_compressBound(deltas.size()));
+  const size_t zn = ZSTD_compress(packed.data(), packed.size(), deltas.data(), deltas.size(), 19);
+  if (ZSTD_isError(zn)) throw Error(std::string("encode_map: zstd: ") + ZSTD_getErrorName(zn));
+  w.put(static_cast<uint64_t>(keys.size()));
+  w.put(static_cast<uint64_t>(zn));
+  w.put_bytes({packed.data(), zn});
+  w.put_floats(map.decoder());
+  for (int l = 0; l < L; ++l) {
+    w.put_floats(map.offsets(l));
+    w.put_floats(map.bias(l));
+    w.put_bytes(map.packed_codes(l));
+    w.put_floats(map.features(l));
+  }
+  w.put_floats(map.continuous());
+  return wrap(kMapMagic, kMapVersion, w.bytes);
+}
+
+BakedMap decode_map(std::span<const uint8_t> bytes) {
+  const std::string what = "map data";
+  Reader r(unwrap(bytes, kMapMagic, kMapVersion, what), what);
+  BakedMap out;
+  out.config_ = get_config(r);
+  const ModelConfig& c = out.config_;
+  const auto count = r.get<uint64_t>("leaf count");
+  const auto zn = r.get<uint64_t>("octree length");
+  const auto z = r.get_bytes(zn, "octree");
+  // Every leaf is at least one varint byte and every row needs data below: bound before allocating.
+  if (count > bytes.size() * 64) r.fail("implausible leaf count " + std::to_string(count));
+  const unsigned long long raw_size = ZSTD_getFrameContentSize(z.data(), z.size());
+  if (raw_size == ZSTD_CONTENTSIZE_ERROR || raw_size == ZSTD_CONTENTSIZE_UNKNOWN || raw_size < count ||
+      raw_size > count * 10)
+    r.fail("corrupt octree block");
+  std::vector<uint8_t> deltas(raw_size);
+  const size_t dn = ZSTD_decompress(deltas.data(), deltas.size(), z.data(), z.size());
+  if (ZSTD_isError(dn) || dn != raw_size) r.fail("corrupt octree block (zstd)");
+  std::vector<Vec3i> leaves;
+  leaves.reserve(count);
+  uint64_t key = 0;
+  size_t pos = 0;
+  for (uint64_t i = 0; i < count; ++i) {
+    uint64_t v = 0;
+    for (int shift = 0;; shift += 7) {
+      if (pos >= deltas.size() || shift > 63) r.fail("corrupt octree varints");
+      const uint8_t b = deltas[pos++];
+      v |= static_cast<uint64_t>(b & 0x7f) << shift;
+      if (!(b & 0x80)) break;
+    }
+    if (i > 0 && v == 0) r.fail("repeated leaf key");
+    key += v;
+    if (key >> (3 * kMortonBits)) r.fail("leaf key out of range");
+    leaves.push_back(morton_decode(key));
+  }
+  if (pos != deltas.size()) r.fail("trailing bytes in the octree block");
+  out.tree_ = FeatureOctree(c.leaf_size, c.feature_levels);
+  try {
+    out.tree_.allocate_leaves(leaves);
+  } catch (const Error& e) {
+    r.fail(e.what());
+  }
+  out.resize_for_tree();
+  r.get_floats(out.decoder_, "decoder");
+  for (int l = 0; l < c.feature_levels; ++l) {
+    r.get_floats(out.offsets_[l], "offsets");
+    r.get_floats(out.bias_[l], "bias");
+    const auto codes = r.get_bytes(out.codes_[l].size(), "codes");
+    std::copy(codes.begin(), codes.end(), out.codes_[l].begin());
+    r.get_floats(out.features_[l], "features");
+  }
+  r.get_floats(out.continuous_, "continuous");
+  if (r.remaining() != 0) r.fail(std::to_string(r.remaining()) + " trailing bytes");
+  // vq indices must address the codebook; dnmap bits cannot be out of range by construction.
+  return out;
+}
+
+namespace {
+void write_file(const std::filesystem::path& path, const std::vector<uint8_t>& bytes) {
+  const std::filesystem::path tmp = path.string() + ".tmp";
+  {
+    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
+    if (!f) throw Error("cannot write " + path.string());
+    f.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
+    if (!f) throw Error("write failed: " + path.string());
+  }
+  std::filesystem::rename(tmp, path);  // readers never see a half-written file
+}
+
+std::vector<uint8_t> read_file(const std::filesystem::path& path) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) throw Error("cannot open " + path.string());
+  return std::vector<uint8_t>(std::istreambuf_iterator<char>(f), {});
+}
+}  // namespace
+
+void save_map(const std::filesystem::path& path, const BakedMap& map) {
+  write_file(path, encode_map(map));
+}
+
+BakedMap load_map(const std::filesystem::path& path) {
+  const auto bytes = read_file(path);
+  try {
+    return decode_map(bytes);
+  } catch (const Error& e) {
+    throw Error(path.string() + ": " + e.what());
+  }
+}
+
+StorageBreakdown storage(const BakedMap& map) {
+  const ModelConfig& c = map.config();
+  StorageBreakdown s;
+  for (int l = 0; l < c.feature_levels; ++l) {
+    s.code_bytes += map.packed_codes(l).size();
+    s.component_bytes += (map.offsets(l).size() + map.bias(l).size()) * sizeof(float);
+    s.feature_bytes += map.features(l).size() * sizeof(float);
+    s.voxels += map.octree().num_voxels(l);
+    s.corners += map.octree().num_corners(l);
+  }
+  s.continuous_bytes = map.continuous().size() * sizeof(float);
+  s.rep_bytes = s.code_bytes + s.component_bytes + s.continuous_bytes + s.feature_bytes;
+  s.octree_bytes = 8 * s.voxels;
+  s.total_bytes = s.rep_bytes + s.octree_bytes;
+  s.decoder_bytes = map.decoder().size() * sizeof(float);
+  s.own_bytes = encode_map(map).size();
+  return s;
+}
+
+std::vector<uint8_t> SharedModel::encode() const {
+  Writer w;
+  w.put(static_cast<uint8_t>(mode));
+  w.put(static_cast<uint8_t>(feature_levels));
+  w.put(static_cast<uint8_t>(feature_dim));
+  w.put(static_cast<uint8_t>(bits));
+  w.put(static_cast<uint16_t>(hidden_dim));
+  w.put(static_cast<uint32_t>(decoder.size()));
+  w.put_floats(decoder);
+  w.put(static_cast<uint32_t>(components.size()));
+  for (const auto& comp : components) {
+    w.put(static_cast<uint32_t>(comp.size()));
+    w.put_floats(comp);
+  }
+  return wrap(kSharedMagic, kSharedVersion, w.bytes);
+}
+
+SharedModel SharedModel::decode(std::span<const uint8_t> bytes) {
+  const std::string what = "shared model";
+  Reader r(unwrap(bytes, kSharedMagic, kSharedVersion, what), what);
+  SharedModel s;
+  const auto mode = r.get<uint8_t>("mode");
+  if (mode > static_cast<uint8_t>(FeatureMode::kDecompositionNaive)) r.fail("unknown feature mode");
+  s.mode = static_cast<FeatureMode>(mode);
+  s.feature_levels = r.get<uint8_t>("feature_levels");
+  s.feature_dim = r.get<uint8_t>("feature_dim");
+  s.bits = r.get<uint8_t>("bits");
+  s.hidden_dim = r.get<uint16_t>("hidden_dim");
+  ModelConfig c;
+  c.mode = s.mode;
+  c.feature_levels = s.feature_levels;
+  c.feature_dim = s.feature_dim;
+  c.bits = s.bits;
+  c.hidden_dim = s.hidden_dim;
+  try {
+    c.validate();
+  } catch (const Error& e) {
+    r.fail(e.what());
+  }
+  const auto nd = r.get<uint32_t>("decoder size");
+  if (nd != static_cast<uint32_t>(c.decoder_size())) r.fail("decoder size does not match its dimensions");
+  s.decoder.resize(nd);
+  r.get_floats(s.decoder, "decoder");
+  const auto nl = r.get<uint32_t>("level count");
+  if (nl != static_cast<uint32_t>(s.feature_levels)) r.fail("component set count does not match the levels");
+  s.components.resize(nl);
+  for (auto& comp : s.components) {
+    const auto n = r.get<uint32_t>("component size");
+    if (n != static_cast<uint32_t>(c.component_size()))
+      r.fail("component set size does not match its dimensions");
+    comp.resize(n);
+    r.get_floats(comp, "components");
+  }
+  if (r.remaining() != 0) r.fail("trailing bytes");
+  return s;
+}
+
+void save_shared_model(const std::filesystem::path& path, const SharedModel& shared) {
+  write_file(path, shared.encode());
+}
+
+SharedModel load_shared_model(const std::filesystem::path& path) {
+  const auto bytes = read_file(path);
+  try {
+    return SharedModel::decode(bytes);
+  } catch (const Error& e) {
+    throw Error(path.string() + ": " + e.what());
+  }
+}
+
+}  // namespace dnmap
