@@ -438,12 +438,12 @@ TrainStats Trainer::loss_and_gradient(std::span<const RaySample> batch,
   State& st = *state_;
   gradient.assign(st.grad.begin(), st.grad.end());
   for (auto& g : st.grad) std::fill(g.begin(), g.end(), 0.0f);
+  for (const auto& info : st.layers) gradient[info.group].assign(st.groups[info.group].values.size(), 0.0f);
   for (int t = 0; t < st.threads; ++t)
     for (size_t li = 0; li < st.layers.size(); ++li) {
       const auto& info = st.layers[li];
       const float* values = st.groups[info.group].values.data();
       std::vector<float>& out = gradient[info.group];
-      out.assign(st.groups[info.group].values.size(), 0.0f);
       const auto& list = st.touched[t][li];
       for (size_t i = 0; i < list.size(); ++i) {
         float* g = st.row_grad[t][li].data() + i * info.width;
