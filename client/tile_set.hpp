@@ -4,6 +4,7 @@
 // while another thread installs new versions.
 #include <atomic>
 #include <map>
+#include <mutex>
 #include <memory>
 
 #include "dnmap/region_grid.hpp"

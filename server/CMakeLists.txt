@@ -1,6 +1,14 @@
-# The mapping server: a library of its parts (store, ingest, regions, scheduler) and the daemon.
-file(GLOB DNMAP_SERVER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
-list(FILTER DNMAP_SERVER_SOURCES EXCLUDE REGEX ".*/main\\.cpp$")
-add_library(dnmap_server STATIC ${DNMAP_SERVER_SOURCES})
+# The mapping server: a library of its parts (store, ingest, regions, training) and the daemon.
+set(DNMAP_SERVER_CORE store.cpp ingest.cpp region_trainer.cpp server_config.cpp)
+add_library(dnmap_server STATIC ${DNMAP_SERVER_CORE})
 target_include_directories(dnmap_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(dnmap_server PUBLIC dnmap_core PRIVATE dnmap_warnings SQLite::SQLite3 PkgConfig::ZSTD)
+target_link_libraries(dnmap_server PUBLIC dnmap_core PRIVATE dnmap_warnings SQLite::SQLite3 PkgConfig::ZSTD yaml-cpp)
+
+# The daemon needs the transport (at least one DDS vendor).
+if(TARGET dnmap_wire)
+  add_library(dnmap_server_daemon STATIC mapping_server.cpp)
+  target_link_libraries(dnmap_server_daemon PUBLIC dnmap_server dnmap_wire PRIVATE dnmap_warnings)
+  target_compile_definitions(dnmap_server_daemon PRIVATE DNMAP_DDS_PROFILE_DIR="${DNMAP_DDS_PROFILE_DIR}")
+  add_executable(dnmap-server main.cpp)
+  target_link_libraries(dnmap-server PRIVATE dnmap_server_daemon dnmap_warnings)
+endif()

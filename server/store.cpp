@@ -283,6 +283,16 @@ void Store::put_tile(const TileRecord& t, uint64_t trained_generation) {
   }
 }
 
+void Store::mark_trained(const RegionKey& region, uint64_t trained_generation) {
+  Statement r(db_,
+              "UPDATE regions SET trained_generation = MAX(trained_generation, ?3),"
+              " dirty_since = CASE WHEN generation > MAX(trained_generation, ?3) THEN ?4 ELSE 0 END"
+              " WHERE rx = ?1 AND ry = ?2",
+              path_);
+  r.bind(1, int64_t{region.x}).bind(2, int64_t{region.y}).bind(3, static_cast<int64_t>(trained_generation));
+  r.bind(4, now_seconds()).step();
+}
+
 std::optional<TileRecord> Store::tile(const RegionKey& region) const {
   Statement s(db_, "SELECT version, model_version, payload FROM tiles WHERE rx = ?1 AND ry = ?2", path_);
   s.bind(1, int64_t{region.x}).bind(2, int64_t{region.y});

@@ -65,6 +65,9 @@ class Store {
 
   // Stores a region's new tile; the region stays dirty if submaps arrived after `trained_generation`.
   void put_tile(const TileRecord& tile, uint64_t trained_generation);
+  // Records that the region was trained on `trained_generation` without producing a tile (no samples
+  // fell inside it: only its margin was touched).
+  void mark_trained(const RegionKey& region, uint64_t trained_generation);
   std::optional<TileRecord> tile(const RegionKey& region) const;
   std::vector<TileRecord> tiles() const;
   std::vector<RegionState> regions() const;

@@ -53,3 +53,12 @@ endif()
 if(DNMAP_WITH_FASTDDS OR DNMAP_WITH_CYCLONEDDS)
   add_subdirectory(wire/smoke)
 endif()
+
+# Multi-process tests of the server and client (real dnmap-server processes over loopback DDS).
+if(TARGET dnmap-server AND TARGET dnmap_client_dds)
+  dnmap_test_suite(dnmap_integration_tests integration integration)
+  if(TARGET dnmap_integration_tests)
+    target_link_libraries(dnmap_integration_tests PRIVATE dnmap_client_dds dnmap_server dnmap_core)
+    add_dependencies(dnmap_integration_tests dnmap-server dnmap)
+  endif()
+endif()

@@ -1,0 +1,232 @@
+// dnmap-client: a robot (replay a KITTI-layout sequence as submaps), a follower (print tile updates),
+// local SDF queries and meshing of the map a server publishes. DDS over the loopback profiles.
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <thread>
+
+#include "dnmap/args.hpp"
+#include "dnmap/dataset.hpp"
+#include "dnmap/mesher.hpp"
+#include "submap_publisher.hpp"
+#include "tile_follower.hpp"
+
+namespace {
+
+using namespace dnmap;
+using namespace std::chrono_literals;
+using Clock = std::chrono::steady_clock;
+
+const std::set<std::string> kDdsOptions = {"vendor", "domain", "profile-dir"};
+
+std::set<std::string> with_dds(std::set<std::string> options) {
+  options.insert(kDdsOptions.begin(), kDdsOptions.end());
+  return options;
+}
+
+std::unique_ptr<transport::Participant> participant(const Args& args) {
+  const auto vendor = transport::parse_vendor(args.get_or("vendor", "fastdds"));
+  const int domain = static_cast<int>(args.get_int("domain", 0));
+  if (domain < 0 || domain > 232) throw Error("--domain must be in [0, 232]");
+  return transport::Participant::create(
+      transport::loopback_config(vendor, domain, args.get_or("profile-dir", DNMAP_DDS_PROFILE_DIR)));
+}
+
+RegionGrid grid(const Args& args) { return RegionGrid(args.get_double("region-size", 50.0), 0.0); }
+
+constexpr const char* kDdsHelp =
+    "  --vendor fastdds|cyclonedds   DDS implementation (default fastdds)\n"
+    "  --domain N                    DDS domain (default 0)\n"
+    "  --profile-dir DIR             loopback profiles (default: the project's deploy/dds)\n";
+
+int cmd_robot(int argc, char** argv) {
+  const Args args(argc, argv, with_dds({"data", "robot-id", "rate", "first", "last", "step", "resend-after", "timeout"}),
+                  {"help"});
+  if (args.flag("help")) {
+    std::cout << "usage: dnmap-client robot --data DIR --robot-id ID [--rate HZ] [--first N --last N --step N]\n"
+                 "Replays a KITTI-layout sequence (velodyne/*.bin, poses.txt, calib.txt) as a robot: one submap per scan\n"
+                 "(sequence number = frame index), re-sent until acknowledged. --rate 0 sends as fast as acks allow.\n"
+                 "Exit 0 when every submap was accepted (or already stored), 1 when any was rejected or unanswered.\n"
+              << kDdsHelp;
+    return 0;
+  }
+  DatasetOptions opts;
+  opts.first_frame = static_cast<int>(args.get_int("first", 0));
+  opts.last_frame = static_cast<int>(args.get_int("last", -1));
+  opts.step = static_cast<int>(args.get_int("step", 1));
+  const Dataset data = Dataset::open(args.require("data"), opts);
+  const double rate = args.get_double("rate", 2.0);
+  auto p = participant(args);
+  client::PublisherOptions po;
+  po.resend_after = std::chrono::milliseconds(args.get_int("resend-after", 1500));
+  client::SubmapPublisher robot(*p, args.require("robot-id"), po);
+  robot.on_ack([](const msg::SubmapAck& a) {
+    if (a.status == msg::AckStatus::rejected)
+      std::fprintf(stderr, "[robot %s] seq %llu rejected: %s\n", a.robot_id.c_str(),
+                   static_cast<unsigned long long>(a.seq), a.reason.c_str());
+  });
+  const auto start = Clock::now();
+  for (size_t i = 0; i < data.size(); ++i) {
+    const Scan scan = data.load(i);
+    msg::Submap s;
+    s.seq = static_cast<uint64_t>(data.frame_index(i));
+    const auto now = std::chrono::system_clock::now().time_since_epoch();
+    s.stamp.sec = static_cast<int32_t>(std::chrono::duration_cast<std::chrono::seconds>(now).count());
+    s.stamp.nanosec = static_cast<uint32_t>(std::chrono::duration_cast<std::chrono::nanoseconds>(now).count() % 1000000000);
+    s.frame_id = "lidar";
+    const Eigen::Quaterniond q(scan.pose.linear());
+    s.sensor_pose.position = {scan.pose.translation().x(), scan.pose.translation().y(), scan.pose.translation().z()};
+    s.sensor_pose.orientation = {q.x(), q.y(), q.z(), q.w()};
+    s.points.reserve(3 * scan.points.size());
+    for (const auto& v : scan.points) s.points.insert(s.points.end(), {v.x(), v.y(), v.z()});
+    robot.publish(std::move(s));
+    if (rate > 0) std::this_thread::sleep_until(start + std::chrono::duration<double>((i + 1) / rate));
+  }
+  const bool answered = robot.wait_all_answered(std::chrono::milliseconds(args.get_int("timeout", 120) * 1000));
+  const auto st = robot.stats();
+  std::printf("{\"robot\": \"%s\", \"published\": %llu, \"accepted\": %llu, \"duplicate\": %llu, \"rejected\": %llu, "
+              "\"resent\": %llu, \"unanswered\": %zu, \"seconds\": %.2f}\n",
+              args.require("robot-id").c_str(), static_cast<unsigned long long>(st.published),
+              static_cast<unsigned long long>(st.accepted), static_cast<unsigned long long>(st.duplicate),
+              static_cast<unsigned long long>(st.rejected), static_cast<unsigned long long>(st.resent), st.in_flight,
+              std::chrono::duration<double>(Clock::now() - start).count());
+  return answered && st.rejected == 0 ? 0 : 1;
+}
+
+// Waits until the follower has a model and no tile has arrived for `settle` seconds (or `timeout`).
+void wait_for_map(const client::TileFollower& f, double settle, double timeout, size_t min_tiles) {
+  const auto start = Clock::now();
+  uint64_t last = ~0ull;
+  auto last_change = Clock::now();
+  while (std::chrono::duration<double>(Clock::now() - start).count() < timeout) {
+    const auto st = f.stats();
+    if (st.tiles_installed != last) last = st.tiles_installed, last_change = Clock::now();
+    if (st.tiles_installed >= min_tiles && f.tiles().size() > 0 &&
+        std::chrono::duration<double>(Clock::now() - last_change).count() >= settle)
+      return;
+    std::this_thread::sleep_for(50ms);
+  }
+}
+
+int cmd_follow(int argc, char** argv) {
+  const Args args(argc, argv, with_dds({"region-size", "duration", "x", "y", "radius"}), {"help"});
+  if (args.flag("help")) {
+    std::cout << "usage: dnmap-client follow [--duration S] [--x X --y Y --radius R] [--region-size M]\n"
+                 "Prints one JSON line per tile update received (installed or rejected).\n"
+              << kDdsHelp;
+    return 0;
+  }
+  auto p = participant(args);
+  client::TileFollower f(*p, grid(args));
+  f.set_area({args.get_double("x", 0), args.get_double("y", 0), args.get_double("radius", 0)});
+  f.on_tile([](const RegionKey& k, uint64_t v, const std::string& error) {
+    std::printf("{\"region\": [%d, %d], \"tile_version\": %llu, \"status\": \"%s\"%s%s%s}\n", k.x, k.y,
+                static_cast<unsigned long long>(v), error.empty() ? "installed" : "rejected",
+                error.empty() ? "" : ", \"error\": \"", error.c_str(), error.empty() ? "" : "\"");
+    std::fflush(stdout);
+  });
+  std::this_thread::sleep_for(std::chrono::duration<double>(args.get_double("duration", 10.0)));
+  return 0;
+}
+
+int cmd_query(int argc, char** argv) {
+  const Args args(argc, argv, with_dds({"region-size", "points", "settle", "timeout"}), {"help"});
+  if (args.flag("help")) {
+    std::cout << "usage: dnmap-client query [--points FILE] [--settle S] [--timeout S]\n"
+                 "Reads 'x y z' lines (from FILE or stdin), waits for the map, prints 'x y z sdf gx gy gz observed'.\n"
+              << kDdsHelp;
+    return 0;
+  }
+  std::vector<Vec3f> pts;
+  std::ifstream file;
+  std::istream* in = &std::cin;
+  if (auto path = args.get("points")) {
+    file.open(*path);
+    if (!file) throw Error("cannot read points file '" + *path + "'");
+    in = &file;
+  }
+  std::string line;
+  for (int n = 1; std::getline(*in, line); ++n) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream ls(line);
+    Vec3f v;
+    if (!(ls >> v.x() >> v.y() >> v.z()) || !v.allFinite()) throw Error("points line " + std::to_string(n) + ": expected 'x y z'");
+    pts.push_back(v);
+  }
+  auto p = participant(args);
+  client::TileFollower f(*p, grid(args));
+  wait_for_map(f, args.get_double("settle", 1.0), args.get_double("timeout", 30.0), 1);
+  std::vector<float> d(pts.size());
+  std::vector<Vec3f> g(pts.size());
+  std::vector<uint8_t> o(pts.size());
+  f.tiles().query_gradient(pts, d, g, o);
+  for (size_t i = 0; i < pts.size(); ++i)
+    std::printf("%.4f %.4f %.4f %.5f %.5f %.5f %.5f %d\n", pts[i].x(), pts[i].y(), pts[i].z(), d[i], g[i].x(), g[i].y(),
+                g[i].z(), o[i]);
+  return 0;
+}
+
+int cmd_mesh(int argc, char** argv) {
+  const Args args(argc, argv, with_dds({"region-size", "out", "resolution", "box", "settle", "timeout", "min-tiles"}),
+                  {"help"});
+  if (args.flag("help")) {
+    std::cout << "usage: dnmap-client mesh --out FILE.ply [--resolution M] [--box x0,y0,z0,x1,y1,z1] [--settle S]\n"
+                 "Follows the map until no tile arrived for --settle seconds, then meshes it (or a box) to PLY.\n"
+              << kDdsHelp;
+    return 0;
+  }
+  auto p = participant(args);
+  client::TileFollower f(*p, grid(args));
+  wait_for_map(f, args.get_double("settle", 3.0), args.get_double("timeout", 60.0),
+               static_cast<size_t>(args.get_int("min-tiles", 1)));
+  if (f.tiles().size() == 0) throw Error("no tile arrived: is a server publishing on this domain?");
+  MesherConfig mc;
+  mc.resolution = static_cast<float>(args.get_double("resolution", 0.1));
+  if (auto box = args.get("box")) {
+    float v[6];
+    if (std::sscanf(box->c_str(), "%f,%f,%f,%f,%f,%f", v, v + 1, v + 2, v + 3, v + 4, v + 5) != 6)
+      throw Error("--box takes x0,y0,z0,x1,y1,z1");
+    Aabb b;
+    b.min = Vec3f(v[0], v[1], v[2]);
+    b.max = Vec3f(v[3], v[4], v[5]);
+    mc.box = b;
+  }
+  const TriangleMesh mesh = extract_mesh(f.tiles(), mc);
+  write_ply(args.require("out"), mesh);
+  const auto st = f.stats();
+  std::printf("{\"tiles\": %zu, \"tile_bytes\": %llu, \"triangles\": %zu, \"out\": \"%s\"}\n", f.tiles().size(),
+              static_cast<unsigned long long>(st.tile_bytes), mesh.triangles.size(), args.require("out").c_str());
+  return 0;
+}
+
+void usage() {
+  std::cout << "usage: dnmap-client <robot|follow|query|mesh> [options]   (--help on each)\n";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 2 || std::string(argv[1]) == "--help") {
+    usage();
+    return argc < 2 ? 2 : 0;
+  }
+  const std::string cmd = argv[1];
+  try {
+    if (cmd == "robot") return cmd_robot(argc - 2, argv + 2);
+    if (cmd == "follow") return cmd_follow(argc - 2, argv + 2);
+    if (cmd == "query") return cmd_query(argc - 2, argv + 2);
+    if (cmd == "mesh") return cmd_mesh(argc - 2, argv + 2);
+    std::cerr << "dnmap-client: unknown command '" << cmd << "'\n";
+    usage();
+    return 2;
+  } catch (const Error& e) {
+    std::cerr << "dnmap-client " << cmd << ": error: " << e.what() << "\n";
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << "dnmap-client " << cmd << ": internal error: " << e.what() << "\n";
+    return 1;
+  }
+}

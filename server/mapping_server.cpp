@@ -1,0 +1,291 @@
+#include "mapping_server.hpp"
+
+#include <chrono>
+#include <cstdio>
+#include <thread>
+
+#include "dnmap/tile_codec.hpp"
+
+namespace dnmap::server {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+using namespace std::chrono_literals;
+
+double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+double unix_now() {
+  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+
+// Tile bodies are the engine's .dnm map encoding (docs/protocol.md, "Tile envelope").
+constexpr uint32_t kBodyDnmMap = 1;
+
+void log_line(const std::string& text) {
+  std::fprintf(stderr, "[dnmap-server] %s\n", text.c_str());
+  std::fflush(stderr);
+}
+
+}  // namespace
+
+std::unique_ptr<transport::Participant> make_participant(const ServerConfig& config) {
+  const auto vendor = transport::parse_vendor(config.vendor);
+  const std::string dir = config.profile_dir.empty() ? std::string(DNMAP_DDS_PROFILE_DIR) : config.profile_dir;
+  return transport::Participant::create(transport::loopback_config(vendor, config.domain, dir));
+}
+
+MappingServer::MappingServer(const ServerConfig& config, std::unique_ptr<transport::Participant> participant)
+    : config_(config),
+      store_(config.store),
+      grid_(config.region_size, config.region_margin),
+      ingest_(store_, grid_, config.limits),
+      participant_(std::move(participant)),
+      submaps_(participant_->create_reader<msg::Submap>(transport::kSubmapTopic, transport::submap_qos())),
+      acks_(participant_->create_writer<msg::SubmapAck>(transport::kSubmapAckTopic, transport::ack_qos())),
+      tiles_(participant_->create_writer<msg::TileUpdate>(transport::kTileTopic, transport::map_qos())),
+      models_(participant_->create_writer<msg::GlobalModel>(transport::kModelTopic, transport::map_qos())),
+      status_(participant_->create_writer<msg::ServerStatus>(transport::kStatusTopic, transport::status_qos())) {
+  config_.validate();
+  training_.model = config_.mapping.model;
+  training_.train = config_.mapping.train;
+  training_.preprocess = config_.mapping.data.preprocess;
+  training_.sampling = config_.mapping.sampling_config();
+  training_.max_samples = config_.replay_samples;
+}
+
+MappingServer::~MappingServer() = default;
+
+ServerCounters MappingServer::counters() const {
+  std::lock_guard lock(counters_mutex_);
+  return counters_;
+}
+
+void MappingServer::ingest_loop(const std::atomic<bool>& stop) {
+  while (!stop) {
+    auto submap = submaps_.take(50ms);
+    if (!submap) continue;
+    msg::SubmapAck ack = ingest_.handle(*submap);
+    if (ack.status == msg::AckStatus::accepted && first_submap_time_ == 0.0) first_submap_time_ = unix_now();
+    log_line(ack.robot_id + " seq " + std::to_string(ack.seq) + " " +
+             (ack.status == msg::AckStatus::accepted    ? "accepted"
+              : ack.status == msg::AckStatus::duplicate ? "duplicate"
+                                                        : "rejected: " + ack.reason));
+    try {
+      std::lock_guard lock(ack_mutex_);
+      acks_.write(ack);
+    } catch (const std::exception& e) {
+      // The robot re-sends what is not acknowledged; a stored submap then answers as a duplicate.
+      log_line(std::string("could not write an acknowledgement: ") + e.what());
+    }
+  }
+}
+
+void MappingServer::publish_model(uint64_t version, const std::vector<uint8_t>& payload) {
+  models_.write(msg::GlobalModel{config_.id, version, payload});
+  std::lock_guard lock(counters_mutex_);
+  ++counters_.models_published;
+}
+
+void MappingServer::republish_stored() {
+  if (auto model = store_.latest_model()) {
+    shared_ = SharedModel::decode(model->second);
+    model_version_ = model->first;
+    publish_model(model->first, model->second);
+  }
+  size_t n = 0, bytes = 0;
+  for (const auto& t : store_.tiles()) {
+    tiles_.write(msg::TileUpdate{t.region.x, t.region.y, t.tile_version, t.model_version, msg::TileOp::update,
+                                 t.payload});
+    ++n;
+    bytes += t.payload.size();
+  }
+  if (model_version_ || n)
+    log_line("republished model v" + std::to_string(model_version_) + " and " + std::to_string(n) + " tiles (" +
+             std::to_string(bytes / 1024) + " kB) from " + config_.store);
+}
+
+bool MappingServer::ensure_shared_model() {
+  if (shared_) return true;
+  if (!config_.model_file.empty()) {
+    const auto shared = load_shared_model(config_.model_file);
+    const auto payload = shared.encode();
+    store_.put_model(1, payload);
+    shared_ = shared;
+    model_version_ = 1;
+    publish_model(1, payload);
+    log_line("shared model v1 loaded from " + config_.model_file);
+    return true;
+  }
+  const uint64_t stored = store_.submap_count();
+  const bool waited = first_submap_time_ > 0.0 && unix_now() - first_submap_time_ > config_.bootstrap_wait;
+  if (stored >= static_cast<uint64_t>(config_.bootstrap_submaps) || (stored > 0 && waited)) {
+    bootstrap_shared_model();
+    return true;
+  }
+  return false;
+}
+
+// Joint training of every parameter on the first submaps (all regions), then the decoder and component
+// sets are frozen for good: every tile names this version (paper Sec. 5.3 trains them elsewhere instead).
+void MappingServer::bootstrap_shared_model() {
+  const auto start = Clock::now();
+  NeuralMap map(training_.model);
+  SampleSet samples;
+  std::set<SubmapKey> keys;
+  for (const auto& r : store_.regions())
+    for (const auto& k : store_.submaps_in_region(r.region)) keys.insert(k);
+  size_t used = 0;
+  for (const auto& k : keys) {
+    if (used++ >= static_cast<size_t>(config_.bootstrap_submaps)) break;
+    const auto submap = store_.get_submap(k.robot_id, k.sequence);
+    if (!submap) continue;
+    const SampleSet s = sample_submap(*submap, training_.preprocess, training_.sampling);
+    samples.insert(samples.end(), s.begin(), s.end());
+  }
+  if (samples.empty()) throw Error("bootstrap: the first submaps gave no samples (all points cropped?)");
+  std::vector<Vec3f> surface;
+  for (const auto& s : samples)
+    if (s.near_surface) surface.push_back(s.position());
+  map.allocate(surface);
+  TrainConfig tc = training_.train;
+  tc.freeze_shared = false;
+  Trainer trainer(map, tc);
+  trainer.set_samples(samples);
+  const TrainStats stats = trainer.train(config_.bootstrap_iterations);
+  shared_ = map.shared_model();
+  model_version_ = 1;
+  const auto payload = shared_->encode();
+  store_.put_model(model_version_, payload);
+  publish_model(model_version_, payload);
+  {
+    std::lock_guard lock(counters_mutex_);
+    counters_.training_iterations += static_cast<uint64_t>(config_.bootstrap_iterations);
+  }
+  char line[256];
+  std::snprintf(line, sizeof(line), "shared model v1 bootstrapped from %zu submaps (%zu samples, %d it, loss %.4f) in %.1f s",
+                std::min(used, keys.size()), samples.size(), config_.bootstrap_iterations, stats.loss, seconds_since(start));
+  log_line(line);
+}
+
+RegionTrainer& MappingServer::trainer_for(const RegionKey& region) {
+  auto& r = regions_[region];
+  if (!r.trainer)
+    r.trainer = std::make_unique<RegionTrainer>(region, grid_.bounds_with_margin(region), training_, &*shared_);
+  return *r.trainer;
+}
+
+void MappingServer::update_region(const RegionState& state, int iterations) {
+  const auto start = Clock::now();
+  RegionTrainer& trainer = trainer_for(state.region);
+  auto& replayed = regions_[state.region].replayed;
+  size_t added = 0;
+  for (const auto& key : store_.submaps_in_region(state.region)) {
+    if (replayed.count(key)) continue;
+    const auto submap = store_.get_submap(key.robot_id, key.sequence);
+    if (!submap) continue;
+    trainer.add_samples(sample_submap(*submap, training_.preprocess, training_.sampling));
+    replayed.insert(key);
+    ++added;
+  }
+  if (trainer.num_samples() == 0) {
+    // Only the margin of this region was touched and no sample landed in it: nothing to map yet.
+    store_.mark_trained(state.region, state.generation);
+    return;
+  }
+  const double loss = trainer.train(iterations);
+  const BakedMap baked = trainer.bake();
+  const auto body = encode_map(baked);
+  TileHeader header;
+  header.region_x = state.region.x;
+  header.region_y = state.region.y;
+  header.tile_version = state.tile_version + 1;
+  header.model_version = model_version_;
+  header.body_format = kBodyDnmMap;
+  TileRecord record{state.region, header.tile_version, model_version_, encode_tile(header, body)};
+  store_.put_tile(record, state.generation);
+  tiles_.write(msg::TileUpdate{state.region.x, state.region.y, record.tile_version, record.model_version,
+                               msg::TileOp::update, record.payload});
+  {
+    std::lock_guard lock(counters_mutex_);
+    ++counters_.tiles_published;
+    counters_.tile_bytes_published += record.payload.size();
+    counters_.training_iterations += static_cast<uint64_t>(iterations);
+  }
+  char line[256];
+  std::snprintf(line, sizeof(line), "tile (%d,%d) v%llu model v%llu: +%zu submaps, %zu samples, %d it (loss %.4f), %.1f kB, %.2f s",
+                state.region.x, state.region.y, static_cast<unsigned long long>(record.tile_version),
+                static_cast<unsigned long long>(model_version_), added, trainer.num_samples(), iterations, loss,
+                static_cast<double>(record.payload.size()) / 1024.0, seconds_since(start));
+  log_line(line);
+}
+
+void MappingServer::publish_status(double iterations_per_s) {
+  msg::ServerStatus status;
+  status.server_id = config_.id;
+  const double now = unix_now();
+  status.stamp.sec = static_cast<int32_t>(now);
+  status.stamp.nanosec = static_cast<uint32_t>((now - std::floor(now)) * 1e9);
+  for (const auto& [robot, t] : ingest_.tallies())
+    status.robots.push_back({robot, t.accepted, t.duplicate, t.rejected, t.points, t.last_seq});
+  status.queue_depth = static_cast<uint32_t>(store_.dirty_regions().size());
+  status.training_rate = iterations_per_s;
+  status.model_version = model_version_;
+  status_.write(status);
+}
+
+void MappingServer::run(const std::atomic<bool>& stop) {
+  republish_stored();
+  std::atomic<bool> ingest_stop{false};
+  std::thread ingest([&] { ingest_loop(ingest_stop); });
+  // The ingest thread holds references into this object: it ends before run() returns, error or not.
+  struct Joiner {
+    std::atomic<bool>& flag;
+    std::thread& thread;
+    ~Joiner() {
+      flag = true;
+      thread.join();
+    }
+  } joiner{ingest_stop, ingest};
+  auto last_status = Clock::now();
+  uint64_t last_iterations = counters().training_iterations;
+  {
+    while (!stop) {
+      bool worked = false;
+      if (ensure_shared_model()) {
+        const auto dirty = store_.dirty_regions();  // most stale first
+        if (!dirty.empty()) {
+          update_region(dirty.front(), config_.update_iterations);
+          worked = true;
+        } else {
+          // Idle: refine the least trained region until it has had its share.
+          for (const auto& r : store_.regions()) {
+            auto it = regions_.find(r.region);
+            const uint64_t done = it == regions_.end() || !it->second.trainer ? 0 : it->second.trainer->iterations();
+            if (done < static_cast<uint64_t>(config_.refine_iterations) && r.tile_version > 0) {
+              update_region(r, config_.update_iterations);
+              worked = true;
+              break;
+            }
+          }
+        }
+      }
+      if (seconds_since(last_status) >= config_.status_period) {
+        const uint64_t it = counters().training_iterations;
+        const double rate = static_cast<double>(it - last_iterations) / seconds_since(last_status);
+        publish_status(rate);
+        const auto c = counters();
+        char line[200];
+        std::snprintf(line, sizeof(line), "status: %llu submaps stored, %zu dirty regions, %.0f it/s, %llu tiles (%llu kB) published",
+                      static_cast<unsigned long long>(store_.submap_count()), store_.dirty_regions().size(), rate,
+                      static_cast<unsigned long long>(c.tiles_published),
+                      static_cast<unsigned long long>(c.tile_bytes_published / 1024));
+        log_line(line);
+        last_status = Clock::now();
+        last_iterations = it;
+      }
+      if (!worked) std::this_thread::sleep_for(20ms);
+    }
+  }
+}
+
+}  // namespace dnmap::server

@@ -1,0 +1,72 @@
+#pragma once
+// dnmap-server's core: ingest submaps from DDS, keep them durable, train one tile per region against one
+// frozen shared model (decoder + component sets), publish tiles and the model. Thin over the store,
+// the engine and the transport; the daemon (main.cpp) only parses the configuration and runs it.
+#include <atomic>
+#include <map>
+#include <memory>
+#include <optional>
+#include <set>
+
+#include "dnmap/transport/transport.hpp"
+#include "ingest.hpp"
+#include "region_trainer.hpp"
+#include "server_config.hpp"
+#include "store.hpp"
+
+namespace dnmap::server {
+
+struct ServerCounters {
+  uint64_t tiles_published = 0, tile_bytes_published = 0, models_published = 0;
+  uint64_t training_iterations = 0;
+};
+
+class MappingServer {
+ public:
+  MappingServer(const ServerConfig& config, std::unique_ptr<transport::Participant> participant);
+  ~MappingServer();
+
+  // Serves until `stop` is set: the ingest thread answers submaps, this thread trains and publishes.
+  void run(const std::atomic<bool>& stop);
+  ServerCounters counters() const;
+
+ private:
+  void ingest_loop(const std::atomic<bool>& stop);
+  void republish_stored();
+  bool ensure_shared_model();
+  void bootstrap_shared_model();
+  void publish_model(uint64_t version, const std::vector<uint8_t>& payload);
+  // One tile update of `region`: replay its new submaps, train, bake, store, publish.
+  void update_region(const RegionState& state, int iterations);
+  RegionTrainer& trainer_for(const RegionKey& region);
+  void publish_status(double iterations_per_s);
+
+  ServerConfig config_;
+  Store store_;
+  RegionGrid grid_;
+  Ingest ingest_;
+  RegionTrainingConfig training_;
+  std::unique_ptr<transport::Participant> participant_;
+  transport::Reader<msg::Submap> submaps_;
+  transport::Writer<msg::SubmapAck> acks_;
+  transport::Writer<msg::TileUpdate> tiles_;
+  transport::Writer<msg::GlobalModel> models_;
+  transport::Writer<msg::ServerStatus> status_;
+  std::mutex ack_mutex_;
+
+  std::optional<SharedModel> shared_;
+  uint64_t model_version_ = 0;
+  struct Region {
+    std::unique_ptr<RegionTrainer> trainer;
+    std::set<SubmapKey> replayed;
+  };
+  std::map<RegionKey, Region> regions_;
+  double first_submap_time_ = 0.0;
+  mutable std::mutex counters_mutex_;
+  ServerCounters counters_;
+};
+
+// The participant the configuration asks for, in the loopback profiles of `dds.profile_dir`.
+std::unique_ptr<transport::Participant> make_participant(const ServerConfig& config);
+
+}  // namespace dnmap::server

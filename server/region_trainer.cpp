@@ -1,0 +1,66 @@
+#include "region_trainer.hpp"
+
+#include "ingest.hpp"
+
+namespace dnmap::server {
+
+SampleSet sample_submap(const msg::Submap& submap, const PreprocessConfig& preprocess,
+                        const SamplingConfig& sampling) {
+  Scan scan;
+  scan.pose = sensor_pose(submap);
+  scan.frame = static_cast<int>(submap.seq & 0x7fffffff);
+  scan.points.resize(submap.point_count());
+  for (size_t i = 0; i < scan.points.size(); ++i)
+    scan.points[i] = Vec3f(submap.points[3 * i], submap.points[3 * i + 1], submap.points[3 * i + 2]);
+  SampleSet out;
+  RaySampler(sampling).sample(dnmap::preprocess(scan, preprocess), out);
+  return out;
+}
+
+RegionTrainer::RegionTrainer(const RegionKey& region, const Aabb& box, const RegionTrainingConfig& config,
+                             const SharedModel* shared)
+    : region_(region), box_(box), config_(config), rng_(config.model.seed ^ (uint64_t(uint32_t(region.x)) << 32 | uint32_t(region.y))) {
+  ModelConfig mc = config_.model;
+  mc.seed ^= std::hash<int64_t>{}((int64_t{region.x} << 32) ^ int64_t{region.y});
+  map_ = std::make_unique<NeuralMap>(mc);
+  TrainConfig tc = config_.train;
+  if (shared) {
+    map_->set_shared_model(*shared);
+    tc.freeze_shared = true;
+  }
+  trainer_ = std::make_unique<Trainer>(*map_, tc);
+}
+
+size_t RegionTrainer::add_samples(const SampleSet& samples) {
+  std::vector<Vec3f> surface;
+  size_t kept = 0;
+  for (const auto& s : samples) {
+    if (s.x < box_.min.x() || s.x >= box_.max.x() || s.y < box_.min.y() || s.y >= box_.max.y()) continue;
+    ++kept;
+    if (s.near_surface) surface.push_back(s.position());
+    ++seen_;
+    if (samples_.size() < config_.max_samples) {
+      samples_.push_back(s);
+    } else {
+      // Reservoir sampling keeps a uniform sample of everything the region has seen.
+      const uint64_t j = std::uniform_int_distribution<uint64_t>(0, seen_ - 1)(rng_);
+      if (j < samples_.size()) samples_[j] = s;
+    }
+  }
+  if (!surface.empty()) map_->allocate(surface);
+  if (kept) samples_changed_ = true;
+  return kept;
+}
+
+double RegionTrainer::train(int iterations) {
+  if (samples_.empty()) throw Error("region has no samples to train on");
+  if (samples_changed_) {
+    trainer_->set_samples(samples_);
+    samples_changed_ = false;
+  }
+  TrainStats stats = trainer_->train(iterations);
+  iterations_ += static_cast<uint64_t>(iterations);
+  return stats.loss;
+}
+
+}  // namespace dnmap::server

@@ -1,0 +1,60 @@
+#pragma once
+// One region's tile while the server maps: its neural map (octree over the region plus its margin),
+// the replay buffer of the region's ray samples, and its trainer. Submaps add samples and voxels;
+// each update trains a few hundred iterations against the frozen shared model, then bakes.
+#include <memory>
+#include <random>
+
+#include "dnmap/baked_map.hpp"
+#include "dnmap/messages.hpp"
+#include "dnmap/neural_map.hpp"
+#include "dnmap/ray_sampler.hpp"
+#include "dnmap/region_grid.hpp"
+#include "dnmap/trainer.hpp"
+
+namespace dnmap::server {
+
+struct RegionTrainingConfig {
+  ModelConfig model;
+  TrainConfig train;  // batch, learning rate, Eikonal weight; freeze_shared is forced on for tiles
+  PreprocessConfig preprocess;
+  SamplingConfig sampling;
+  size_t max_samples = 2'000'000;  // replay buffer bound per region (reservoir sampling beyond it)
+};
+
+// Preprocessing and ray sampling of one submap in the map frame (the same as the offline pipeline).
+SampleSet sample_submap(const msg::Submap& submap, const PreprocessConfig& preprocess,
+                        const SamplingConfig& sampling);
+
+class RegionTrainer {
+ public:
+  // `shared` (decoder + component sets) is applied and frozen; null trains everything (bootstrap).
+  RegionTrainer(const RegionKey& region, const Aabb& box, const RegionTrainingConfig& config,
+                const SharedModel* shared);
+
+  // Keeps the samples inside the region's box (x-y, with margin) and allocates their voxels.
+  // Returns how many samples were kept.
+  size_t add_samples(const SampleSet& samples);
+  // Trains `iterations` steps; returns the mean loss of the last step.
+  double train(int iterations);
+  BakedMap bake() const { return dnmap::bake(*map_); }
+
+  const RegionKey& region() const { return region_; }
+  NeuralMap& map() { return *map_; }
+  size_t num_samples() const { return samples_.size(); }
+  uint64_t iterations() const { return iterations_; }
+
+ private:
+  RegionKey region_;
+  Aabb box_;
+  RegionTrainingConfig config_;
+  std::unique_ptr<NeuralMap> map_;
+  std::unique_ptr<Trainer> trainer_;
+  SampleSet samples_;
+  bool samples_changed_ = false;
+  uint64_t seen_ = 0;  // samples offered so far (reservoir)
+  uint64_t iterations_ = 0;
+  std::mt19937_64 rng_;
+};
+
+}  // namespace dnmap::server

@@ -1,0 +1,214 @@
+#include "server_config.hpp"
+
+#include <yaml-cpp/yaml.h>
+
+#include <cmath>
+#include <fstream>
+#include <functional>
+#include <sstream>
+
+#include "dnmap/args.hpp"
+
+namespace dnmap::server {
+namespace {
+
+struct Key {
+  ServerKey info;
+  std::function<void(ServerConfig&, const std::string&)> set;
+  std::function<std::string(const ServerConfig&)> get;
+};
+
+[[noreturn]] void out_of_range(const std::string& key, const std::string& value, const std::string& range) {
+  throw Error("config key " + key + ": value '" + value + "' is out of range (allowed: " + range + ")");
+}
+
+std::string show(double v) {
+  std::ostringstream o;
+  o << v;
+  return o.str();
+}
+
+template <class T>
+Key real(const std::string& name, T ServerConfig::*field, double lo, double hi, const std::string& help) {
+  const std::string range = "(" + show(lo) + ", " + show(hi) + "]";
+  return {{name, range, help},
+          [=](ServerConfig& c, const std::string& t) {
+            const double v = parse_double(t, "config key " + name);
+            if (!(v > lo && v <= hi)) out_of_range(name, t, range);
+            c.*field = static_cast<T>(v);
+          },
+          [=](const ServerConfig& c) { return show(static_cast<double>(c.*field)); }};
+}
+
+template <class T>
+Key integer(const std::string& name, T ServerConfig::*field, long long lo, long long hi, const std::string& help) {
+  const std::string range = "integer in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]";
+  return {{name, range, help},
+          [=](ServerConfig& c, const std::string& t) {
+            const long long v = parse_int(t, "config key " + name);
+            if (v < lo || v > hi) out_of_range(name, t, range);
+            c.*field = static_cast<T>(v);
+          },
+          [=](const ServerConfig& c) { return std::to_string(c.*field); }};
+}
+
+Key text(const std::string& name, std::string ServerConfig::*field, const std::string& help,
+         std::vector<std::string> choices = {}) {
+  std::string range = "text";
+  if (!choices.empty()) {
+    range.clear();
+    for (const auto& c : choices) range += (range.empty() ? "" : " | ") + c;
+  }
+  return {{name, range, help},
+          [=](ServerConfig& c, const std::string& t) {
+            if (!choices.empty() && std::find(choices.begin(), choices.end(), t) == choices.end())
+              out_of_range(name, t, range);
+            if (choices.empty() && name == "server.id" && (t.empty() || t.size() > 64)) out_of_range(name, t, "1..64 characters");
+            c.*field = t;
+          },
+          [=](const ServerConfig& c) { return c.*field; }};
+}
+
+template <class T>
+Key limit(const std::string& name, T msg::SubmapLimits::*field, double lo, double hi, const std::string& help) {
+  const std::string range = "(" + show(lo) + ", " + show(hi) + "]";
+  return {{name, range, help},
+          [=](ServerConfig& c, const std::string& t) {
+            const double v = parse_double(t, "config key " + name);
+            if (!(v > lo && v <= hi)) out_of_range(name, t, range);
+            c.limits.*field = static_cast<T>(v);
+          },
+          [=](const ServerConfig& c) { return show(static_cast<double>(c.limits.*field)); }};
+}
+
+const std::vector<Key>& table() {
+  static const std::vector<Key> keys = {
+      text("server.id", &ServerConfig::id, "name in the status topic"),
+      text("server.store", &ServerConfig::store, "SQLite database (WAL) holding submaps, models and tiles"),
+      real("server.status_period", &ServerConfig::status_period, 0.0, 3600.0, "seconds between status samples"),
+      text("server.model_file", &ServerConfig::model_file,
+           "shared model (decoder + component sets) trained elsewhere; empty: bootstrap from the first submaps"),
+      text("dds.vendor", &ServerConfig::vendor, "DDS implementation", {"fastdds", "cyclonedds"}),
+      integer("dds.domain", &ServerConfig::domain, 0, 232, "DDS domain id"),
+      text("dds.profile_dir", &ServerConfig::profile_dir,
+           "folder with fastdds-loopback.xml and cyclonedds-loopback.xml (empty: the installed deploy/dds)"),
+      real("regions.size", &ServerConfig::region_size, 1.0, 10000.0, "edge of a square region (m)"),
+      {{"regions.margin", "[0, regions.size / 2)", "overlap of a tile beyond its region (m)"},
+       [](ServerConfig& c, const std::string& t) {
+         const double v = parse_double(t, "config key regions.margin");
+         if (!(v >= 0.0 && std::isfinite(v))) out_of_range("regions.margin", t, "[0, regions.size / 2)");
+         c.region_margin = v;
+       },
+       [](const ServerConfig& c) { return show(c.region_margin); }},
+      integer("update.iterations", &ServerConfig::update_iterations, 1, 1000000, "training steps per tile update"),
+      integer("update.replay_samples", &ServerConfig::replay_samples, 1000, 100000000, "samples kept per region"),
+      integer("update.refine_iterations", &ServerConfig::refine_iterations, 0, 100000000,
+              "steps a region keeps getting while the server is idle"),
+      integer("bootstrap.submaps", &ServerConfig::bootstrap_submaps, 1, 100000,
+              "accepted submaps before the shared model is trained"),
+      integer("bootstrap.iterations", &ServerConfig::bootstrap_iterations, 1, 1000000,
+              "joint training steps of the shared model"),
+      real("bootstrap.wait", &ServerConfig::bootstrap_wait, 0.0, 86400.0,
+           "seconds after the first submap before bootstrapping with fewer submaps"),
+      limit("limits.max_points", &msg::SubmapLimits::max_points, 0.0, 1e8, "points per submap"),
+      limit("limits.max_id_length", &msg::SubmapLimits::max_id_length, 0.0, 1024.0, "robot id length"),
+      limit("limits.max_range", &msg::SubmapLimits::max_range, 0.0, 1e5, "largest point range (m)"),
+      limit("limits.max_position", &msg::SubmapLimits::max_abs_position, 0.0, 1e9,
+            "largest sensor distance from the map origin per axis (m)"),
+  };
+  return keys;
+}
+
+bool is_server_section(const std::string& section) {
+  for (const auto& k : table())
+    if (k.info.name.compare(0, section.size() + 1, section + ".") == 0) return true;
+  return false;
+}
+
+}  // namespace
+
+ServerConfig::ServerConfig() {
+  limits.max_abs_position = 20000.0;
+  limits.max_range = 300.0;
+  mapping.train.batch = 4096;  // tile updates are small and frequent: see docs/benchmarks.md
+}
+
+void ServerConfig::validate() const {
+  if (!(region_margin < region_size / 2))
+    throw Error("config key regions.margin: " + show(region_margin) + " must be below regions.size / 2 (" +
+                show(region_size / 2) + ")");
+  mapping.validate();
+}
+
+const std::vector<ServerKey>& server_keys() {
+  static const std::vector<ServerKey> keys = [] {
+    std::vector<ServerKey> out;
+    for (const auto& k : table()) out.push_back(k.info);
+    return out;
+  }();
+  return keys;
+}
+
+void set_server_value(ServerConfig& config, const std::string& key, const std::string& value) {
+  for (const auto& k : table())
+    if (k.info.name == key) return k.set(config, value);
+  const auto dot = key.find('.');
+  if (dot != std::string::npos && is_server_section(key.substr(0, dot)))
+    throw Error("unknown config key " + key + " (see dnmap-server --print-config)");
+  set_config_value(config.mapping, key, value);  // the pipeline's keys, or its error naming the key
+}
+
+void apply_server_yaml(ServerConfig& config, const std::string& yaml_text, const std::string& source) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(yaml_text);
+  } catch (const YAML::Exception& e) {
+    throw Error(source + ":" + std::to_string(e.mark.line + 1) + ": " + e.msg);
+  }
+  if (!root || root.IsNull()) return;
+  if (!root.IsMap()) throw Error(source + ": expected sections of key: value");
+  for (const auto& section : root) {
+    const std::string name = section.first.as<std::string>();
+    if (!section.second.IsMap())
+      throw Error(source + ":" + std::to_string(section.first.Mark().line + 1) + ": section '" + name +
+                  "' must hold key: value pairs");
+    for (const auto& kv : section.second) {
+      const std::string key = name + "." + kv.first.as<std::string>();
+      if (!kv.second.IsScalar())
+        throw Error(source + ":" + std::to_string(kv.first.Mark().line + 1) + ": " + key + " must be a scalar");
+      try {
+        set_server_value(config, key, kv.second.as<std::string>());
+      } catch (const Error& e) {
+        throw Error(source + ":" + std::to_string(kv.first.Mark().line + 1) + ": " + e.what());
+      }
+    }
+  }
+}
+
+ServerConfig load_server_config(const std::filesystem::path& path) {
+  std::ifstream in(path);
+  if (!in) throw Error("cannot read config file '" + path.string() + "'");
+  std::stringstream text;
+  text << in.rdbuf();
+  ServerConfig config;
+  apply_server_yaml(config, text.str(), path.string());
+  return config;
+}
+
+std::string to_yaml(const ServerConfig& config) {
+  std::ostringstream out;
+  std::string section;
+  for (const auto& k : table()) {
+    const std::string s = k.info.name.substr(0, k.info.name.find('.'));
+    if (s != section) out << (section.empty() ? "" : "\n") << s << ":\n", section = s;
+    std::string v = k.get(config);
+    if (v.empty()) v = "\"\"";
+    out << "  " << k.info.name.substr(s.size() + 1) << ": " << v << "  # " << k.info.range << ": " << k.info.help
+        << "\n";
+  }
+  out << "\n# mapping sections (data, sampling, model, train) as in `dnmap map --print-config`:\n"
+      << to_yaml(config.mapping);
+  return out.str();
+}
+
+}  // namespace dnmap::server

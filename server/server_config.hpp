@@ -1,0 +1,55 @@
+#pragma once
+// dnmap-server's configuration: one YAML file (sections of key: value) plus `--set section.key=value`
+// overrides. Server sections are below; every other section (data, sampling, model, train) is the
+// offline pipeline's (dnmap/config.hpp), so a tile is mapped exactly as `dnmap map` would map it.
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "dnmap/config.hpp"
+#include "dnmap/messages.hpp"
+
+namespace dnmap::server {
+
+struct ServerConfig {
+  // server.*
+  std::string id = "dnmap-server";
+  std::string store = "dnmap-server.db";
+  double status_period = 1.0;  // s
+  std::string model_file;      // a shared model trained elsewhere (dnmap map --shared-out); empty: bootstrap
+  // dds.*
+  std::string vendor = "fastdds";
+  int domain = 0;
+  std::string profile_dir;  // folder with fastdds-loopback.xml / cyclonedds-loopback.xml; empty: built-in
+  // regions.*
+  double region_size = 50.0;
+  double region_margin = 3.0;
+  // update.*
+  int update_iterations = 100;          // training steps per tile update
+  size_t replay_samples = 1'500'000;    // replay buffer per region
+  int refine_iterations = 3000;         // a region keeps training while idle until it has had this many
+  // bootstrap.*
+  int bootstrap_submaps = 6;            // accepted submaps before the shared model is trained
+  int bootstrap_iterations = 1500;
+  double bootstrap_wait = 10.0;         // s after the first submap: bootstrap with what there is
+  // limits.*
+  msg::SubmapLimits limits;
+
+  PipelineConfig mapping;  // data.preprocess, sampling, model, train
+
+  ServerConfig();
+  void validate() const;
+};
+
+struct ServerKey {
+  std::string name, range, help;
+};
+const std::vector<ServerKey>& server_keys();
+
+// Sets a key (server sections, or the pipeline's); throws dnmap::Error naming the key and its range.
+void set_server_value(ServerConfig& config, const std::string& key, const std::string& value);
+void apply_server_yaml(ServerConfig& config, const std::string& yaml_text, const std::string& source);
+ServerConfig load_server_config(const std::filesystem::path& path);
+std::string to_yaml(const ServerConfig& config);
+
+}  // namespace dnmap::server

@@ -1,0 +1,258 @@
+// The server as a real process: three simulated robots (the benchmark city) and a subscriber talk to
+// it over DDS (loopback profiles, a domain of this test's own); duplicates and malformed submaps are
+// answered while it keeps serving; kill -9 during ingest and restart, repeated, loses nothing that was
+// acknowledged, and the republished tiles are byte-identical to the stored ones. Both vendors serve.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <map>
+#include <set>
+#include <thread>
+
+#include "dnmap/dataset.hpp"
+#include "store.hpp"
+#include "submap_publisher.hpp"
+#include "tile_follower.hpp"
+
+namespace dnmap {
+namespace {
+
+using server::Store;
+
+using namespace std::chrono_literals;
+namespace fs = std::filesystem;
+
+const fs::path kBin = DNMAP_BINARY_DIR;
+
+int domain_for(int salt) { return 20 + static_cast<int>((getpid() * 7 + salt) % 180); }
+
+// One small simulated city, shared by the tests of this binary.
+const fs::path& city() {
+  static const fs::path dir = [] {
+    fs::path d = fs::temp_directory_path() / ("dnmap_itest_city_" + std::to_string(getpid()));
+    fs::remove_all(d);
+    const std::string cmd = (kBin / "core/dnmap").string() + " sim --out " + d.string() +
+                            " --robots 3 --scans 6 --beams 32 --columns 512 --blocks 2 --seed 3 > /dev/null";
+    if (std::system(cmd.c_str()) != 0) throw std::runtime_error("dnmap sim failed: " + cmd);
+    return d;
+  }();
+  return dir;
+}
+
+std::vector<msg::Submap> robot_submaps(int robot) {
+  const Dataset data = Dataset::open(city() / ("robot_" + std::to_string(robot)));
+  std::vector<msg::Submap> out;
+  for (size_t i = 0; i < data.size(); ++i) {
+    const Scan scan = data.load(i);
+    msg::Submap s;
+    s.robot_id = "robot_" + std::to_string(robot);
+    s.seq = static_cast<uint64_t>(data.frame_index(i));
+    s.frame_id = "lidar";
+    const Eigen::Quaterniond q(scan.pose.linear());
+    s.sensor_pose.position = {scan.pose.translation().x(), scan.pose.translation().y(), scan.pose.translation().z()};
+    s.sensor_pose.orientation = {q.x(), q.y(), q.z(), q.w()};
+    for (const auto& v : scan.points) s.points.insert(s.points.end(), {v.x(), v.y(), v.z()});
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
+class ServerProcess {
+ public:
+  ServerProcess(const fs::path& store, const std::string& vendor, int domain) {
+    pid_ = ::fork();
+    if (pid_ == 0) {
+      const std::string exe = (kBin / "server/dnmap-server").string();
+      const std::string log = (store.parent_path() / "server.log").string();
+      if (!std::freopen(log.c_str(), "a", stderr)) ::_exit(126);
+      const std::string d = std::to_string(domain);
+      std::vector<std::string> a = {exe, "--store", store.string(), "--vendor", vendor, "--domain", d,
+                                    "--set", "bootstrap.submaps=3", "--set", "bootstrap.iterations=150",
+                                    "--set", "update.iterations=20", "--set", "update.refine_iterations=0",
+                                    "--set", "regions.size=40", "--set", "server.status_period=0.5",
+                                    "--set", "train.batch=2048"};
+      std::vector<char*> argv;
+      for (auto& s : a) argv.push_back(s.data());
+      argv.push_back(nullptr);
+      ::execv(exe.c_str(), argv.data());
+      ::_exit(127);
+    }
+  }
+  ~ServerProcess() { stop(SIGTERM); }
+  void stop(int sig) {
+    if (pid_ <= 0) return;
+    ::kill(pid_, sig);
+    int status = 0;
+    for (int i = 0; i < 200 && ::waitpid(pid_, &status, WNOHANG) == 0; ++i) std::this_thread::sleep_for(50ms);
+    if (::waitpid(pid_, &status, WNOHANG) == 0) {
+      ::kill(pid_, SIGKILL);
+      ::waitpid(pid_, &status, 0);
+    }
+    pid_ = -1;
+  }
+  bool alive() const { return pid_ > 0 && ::kill(pid_, 0) == 0; }
+
+ private:
+  pid_t pid_ = -1;
+};
+
+std::unique_ptr<transport::Participant> participant(const std::string& vendor, int domain) {
+  return transport::Participant::create(
+      transport::loopback_config(transport::parse_vendor(vendor), domain, DNMAP_DDS_PROFILE_DIR));
+}
+
+fs::path fresh_dir(const std::string& name) {
+  fs::path d = fs::temp_directory_path() / ("dnmap_itest_" + name + "_" + std::to_string(getpid()));
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+struct Pair {
+  std::string server, robots;
+};
+
+class ServerProcessTest : public ::testing::TestWithParam<Pair> {};
+
+TEST_P(ServerProcessTest, ThreeRobotsDuplicatesMalformedAndASubscriber) {
+  const auto dir = fresh_dir("serve_" + GetParam().server);
+  const int domain = domain_for(GetParam().server == "fastdds" ? 1 : 2);
+  ServerProcess server(dir / "map.db", GetParam().server, domain);
+  auto p = participant(GetParam().robots, domain);
+  client::TileFollower follower(*p, RegionGrid(40.0, 0.0));
+  std::vector<std::unique_ptr<client::SubmapPublisher>> robots;
+  size_t sent = 0;
+  for (int r = 0; r < 3; ++r) robots.push_back(std::make_unique<client::SubmapPublisher>(*p, "robot_" + std::to_string(r)));
+  for (int r = 0; r < 3; ++r)
+    for (auto& s : robot_submaps(r)) {
+      robots[static_cast<size_t>(r)]->publish(s);
+      ++sent;
+    }
+  for (auto& r : robots) ASSERT_TRUE(r->wait_all_answered(90s)) << "server log: " << (dir / "server.log");
+  uint64_t accepted = 0;
+  for (auto& r : robots) {
+    accepted += r->stats().accepted;
+    EXPECT_EQ(r->stats().rejected, 0u);
+  }
+  EXPECT_EQ(accepted, sent);
+
+  // A re-sent submap is a duplicate; a malformed one is rejected with its reason; the server serves on.
+  auto again = robot_submaps(0).front();
+  robots[0]->publish(again);
+  auto bad = robot_submaps(0).back();
+  bad.seq = 1000;
+  bad.points[4] = std::nanf("");
+  robots[0]->publish(bad);
+  auto bad_pose = robot_submaps(0).back();
+  bad_pose.seq = 1001;
+  bad_pose.sensor_pose.orientation = {0, 0, 0, 3};
+  robots[0]->publish(bad_pose);
+  ASSERT_TRUE(robots[0]->wait_all_answered(30s));
+  EXPECT_EQ(robots[0]->stats().duplicate, 1u);
+  const auto rej = robots[0]->rejections();
+  ASSERT_EQ(rej.size(), 2u);
+  EXPECT_NE(rej[0].reason.find("point 1 is not finite"), std::string::npos) << rej[0].reason;
+  EXPECT_NE(rej[1].reason.find("unit quaternion"), std::string::npos) << rej[1].reason;
+  EXPECT_TRUE(server.alive());
+
+  // The subscriber receives decodable tiles of the regions the robots saw.
+  ASSERT_TRUE(follower.wait_until([](const client::FollowStats& s) { return s.tiles_installed >= 2; }, 120s))
+      << "server log: " << (dir / "server.log");
+  EXPECT_EQ(follower.stats().tiles_rejected, 0u) << follower.stats().last_error;
+  server.stop(SIGTERM);
+  fs::remove_all(dir);
+}
+
+INSTANTIATE_TEST_SUITE_P(Vendors, ServerProcessTest,
+                         ::testing::Values(Pair{"fastdds", "cyclonedds"}, Pair{"cyclonedds", "fastdds"}),
+                         [](const auto& param_info) { return param_info.param.server + "_server"; });
+
+TEST(ServerKillNine, NothingAcknowledgedIsLostAndTilesRepublishIdentically) {
+  const auto dir = fresh_dir("kill");
+  const int domain = domain_for(3);
+  auto p = participant("fastdds", domain);
+  std::map<std::string, std::set<uint64_t>> acked;
+  std::mutex acked_mutex;
+  std::vector<msg::Submap> all;
+  for (int r = 0; r < 3; ++r)
+    for (auto& s : robot_submaps(r)) all.push_back(std::move(s));
+  size_t next = 0, acked_before = 0;
+  for (int round = 0; round < 3; ++round) {
+    ServerProcess server(dir / "map.db", "cyclonedds", domain);
+    client::PublisherOptions po;
+    po.resend_after = 700ms;
+    std::map<std::string, std::unique_ptr<client::SubmapPublisher>> robots;
+    for (int r = 0; r < 3; ++r) {
+      const std::string id = "robot_" + std::to_string(r);
+      robots[id] = std::make_unique<client::SubmapPublisher>(*p, id, po);
+      robots[id]->on_ack([&](const msg::SubmapAck& a) {
+        if (a.status != msg::AckStatus::rejected) {
+          std::lock_guard lock(acked_mutex);
+          acked[a.robot_id].insert(a.seq);
+        }
+      });
+    }
+    // Send a third of the submaps, plus everything again (re-sends are idempotent), and kill the server
+    // while it is ingesting.
+    const size_t end = std::min(all.size(), next + all.size() / 3 + 1);
+    for (size_t i = 0; i < end; ++i) robots[all[i].robot_id]->publish(all[i]);
+    next = end;
+    std::this_thread::sleep_for(std::chrono::milliseconds(1500 + 700 * round));
+    server.stop(SIGKILL);
+    robots.clear();
+    Store store(dir / "map.db");
+    std::lock_guard lock(acked_mutex);
+    size_t total = 0;
+    for (const auto& [robot, seqs] : acked) {
+      total += seqs.size();
+      for (uint64_t s : seqs) ASSERT_TRUE(store.has_submap(robot, s)) << robot << " " << s << " round " << round;
+    }
+    EXPECT_GT(total, acked_before) << "round " << round << " was killed before anything was acknowledged";
+    acked_before = total;
+  }
+  // Restart once more and let it finish: every submap is acknowledged, and the tiles a late subscriber
+  // receives are the stored ones, byte for byte.
+  {
+    ServerProcess server(dir / "map.db", "fastdds", domain);
+    std::map<std::string, std::unique_ptr<client::SubmapPublisher>> robots;
+    for (int r = 0; r < 3; ++r) {
+      const std::string id = "robot_" + std::to_string(r);
+      robots[id] = std::make_unique<client::SubmapPublisher>(*p, id);
+    }
+    for (const auto& s : all) robots[s.robot_id]->publish(s);
+    for (auto& [id, r] : robots) {
+      ASSERT_TRUE(r->wait_all_answered(90s));
+      EXPECT_EQ(r->stats().rejected, 0u);
+    }
+    // Wait until the server has no dirty region left.
+    Store reader(dir / "map.db");
+    for (int i = 0; i < 1200 && !(reader.dirty_regions().empty() && !reader.tiles().empty()); ++i)
+      std::this_thread::sleep_for(100ms);
+    ASSERT_TRUE(reader.dirty_regions().empty()) << "server log: " << (dir / "server.log");
+    server.stop(SIGKILL);
+  }
+  {
+    ServerProcess server(dir / "map.db", "cyclonedds", domain);
+    auto late = participant("fastdds", domain);
+    auto tiles = late->create_reader<msg::TileUpdate>(transport::kTileTopic, transport::map_qos());
+    Store store(dir / "map.db");
+    const auto stored = store.tiles();
+    ASSERT_FALSE(stored.empty());
+    std::map<RegionKey, std::vector<uint8_t>> got;
+    const auto deadline = std::chrono::steady_clock::now() + 60s;
+    while (got.size() < stored.size() && std::chrono::steady_clock::now() < deadline)
+      if (auto t = tiles.take(200ms)) got[{t->region_x, t->region_y}] = t->payload;
+    ASSERT_EQ(got.size(), stored.size());
+    for (const auto& t : stored) EXPECT_EQ(got[t.region], t.payload) << t.region.x << "," << t.region.y;
+    EXPECT_EQ(store.submap_count(), all.size());
+  }
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace dnmap
