@@ -69,6 +69,7 @@ int cmd_robot(int argc, char** argv) {
                    static_cast<unsigned long long>(a.seq), a.reason.c_str());
   });
   const auto start = Clock::now();
+  uint64_t bytes = 0;
   for (size_t i = 0; i < data.size(); ++i) {
     const Scan scan = data.load(i);
     msg::Submap s;
@@ -82,17 +83,18 @@ int cmd_robot(int argc, char** argv) {
     s.sensor_pose.orientation = {q.x(), q.y(), q.z(), q.w()};
     s.points.reserve(3 * scan.points.size());
     for (const auto& v : scan.points) s.points.insert(s.points.end(), {v.x(), v.y(), v.z()});
+    bytes += 4 * (s.points.size() + s.intensity.size());
     robot.publish(std::move(s));
     if (rate > 0) std::this_thread::sleep_until(start + std::chrono::duration<double>((i + 1) / rate));
   }
   const bool answered = robot.wait_all_answered(std::chrono::milliseconds(args.get_int("timeout", 120) * 1000));
   const auto st = robot.stats();
   std::printf("{\"robot\": \"%s\", \"published\": %llu, \"accepted\": %llu, \"duplicate\": %llu, \"rejected\": %llu, "
-              "\"resent\": %llu, \"unanswered\": %zu, \"seconds\": %.2f}\n",
+              "\"resent\": %llu, \"unanswered\": %zu, \"point_bytes\": %llu, \"seconds\": %.2f}\n",
               args.require("robot-id").c_str(), static_cast<unsigned long long>(st.published),
               static_cast<unsigned long long>(st.accepted), static_cast<unsigned long long>(st.duplicate),
               static_cast<unsigned long long>(st.rejected), static_cast<unsigned long long>(st.resent), st.in_flight,
-              std::chrono::duration<double>(Clock::now() - start).count());
+              static_cast<unsigned long long>(bytes), std::chrono::duration<double>(Clock::now() - start).count());
   return answered && st.rejected == 0 ? 0 : 1;
 }
 
@@ -170,11 +172,12 @@ int cmd_query(int argc, char** argv) {
 }
 
 int cmd_mesh(int argc, char** argv) {
-  const Args args(argc, argv, with_dds({"region-size", "out", "resolution", "box", "settle", "timeout", "min-tiles"}),
+  const Args args(argc, argv, with_dds({"region-size", "out", "resolution", "box", "settle", "timeout", "min-tiles", "query-bench"}),
                   {"help"});
   if (args.flag("help")) {
     std::cout << "usage: dnmap-client mesh --out FILE.ply [--resolution M] [--box x0,y0,z0,x1,y1,z1] [--settle S]\n"
                  "Follows the map until no tile arrived for --settle seconds, then meshes it (or a box) to PLY.\n"
+                 "--query-bench N then times N SDF queries (and N with gradient) at points near the mesh.\n"
               << kDdsHelp;
     return 0;
   }
@@ -197,8 +200,39 @@ int cmd_mesh(int argc, char** argv) {
   const TriangleMesh mesh = extract_mesh(f.tiles(), mc);
   write_ply(args.require("out"), mesh);
   const auto st = f.stats();
-  std::printf("{\"tiles\": %zu, \"tile_bytes\": %llu, \"triangles\": %zu, \"out\": \"%s\"}\n", f.tiles().size(),
-              static_cast<unsigned long long>(st.tile_bytes), mesh.triangles.size(), args.require("out").c_str());
+  double qps = 0, gqps = 0;
+  if (const auto n = static_cast<size_t>(args.get_int("query-bench", 0)); n > 0 && !mesh.vertices.empty()) {
+    // Points within 10 cm of the surface, batches of 64k as a planner would send them.
+    std::vector<Vec3f> pts(n);
+    uint64_t x = 12345;
+    auto next = [&x] {
+      x ^= x << 13, x ^= x >> 7, x ^= x << 17;
+      return static_cast<float>(x % 2001) / 10000.0f - 0.1f;
+    };
+    for (size_t i = 0; i < n; ++i) pts[i] = mesh.vertices[i % mesh.vertices.size()] + Vec3f(next(), next(), next());
+    std::vector<float> d(n);
+    std::vector<Vec3f> g(n);
+    std::vector<uint8_t> o(n);
+    const size_t batch = 65536;
+    auto t0 = Clock::now();
+    for (size_t i = 0; i < n; i += batch) {
+      const size_t m = std::min(batch, n - i);
+      f.tiles().query(std::span(pts).subspan(i, m), std::span(d).subspan(i, m), std::span(o).subspan(i, m));
+    }
+    qps = static_cast<double>(n) / std::chrono::duration<double>(Clock::now() - t0).count();
+    t0 = Clock::now();
+    for (size_t i = 0; i < n; i += batch) {
+      const size_t m = std::min(batch, n - i);
+      f.tiles().query_gradient(std::span(pts).subspan(i, m), std::span(d).subspan(i, m), std::span(g).subspan(i, m),
+                               std::span(o).subspan(i, m));
+    }
+    gqps = static_cast<double>(n) / std::chrono::duration<double>(Clock::now() - t0).count();
+  }
+  std::printf("{\"tiles\": %zu, \"tile_bytes\": %llu, \"tiles_received\": %llu, \"tiles_rejected\": %llu, "
+              "\"triangles\": %zu, \"queries_per_s\": %.0f, \"grad_queries_per_s\": %.0f, \"out\": \"%s\"}\n",
+              f.tiles().size(), static_cast<unsigned long long>(st.tile_bytes),
+              static_cast<unsigned long long>(st.tiles_installed), static_cast<unsigned long long>(st.tiles_rejected),
+              mesh.triangles.size(), qps, gqps, args.require("out").c_str());
   return 0;
 }
 

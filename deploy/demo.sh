@@ -1,15 +1,79 @@
 #!/usr/bin/env bash
-# One command on a fresh Debian machine: installs what is missing, builds, and runs the main job on
-# embedded defaults, then says where its results are.
-# The job grows with the project; today it is the most complete real job there is (see README).
+# The whole product on one machine, on embedded defaults, over loopback DDS only:
+# a simulated city with exact ground truth, dnmap-server, three robots on different routes (one of them
+# on Cyclone DDS, the others on Fast DDS: the vendors interoperate), and a client that follows the tiles,
+# meshes the merged map and times local SDF queries. Exits 0 only if the map is complete and correct
+# to the thresholds printed at the end.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 "$root/deploy/install-deps.sh"
 "$root/deploy/build.sh"
-build_dir=${BUILD_DIR:-$root/build}
+bin=${BUILD_DIR:-$root/build}
 out=${DEMO_OUT:-$root/out/demo}
-mkdir -p "$out"
+scans=${DEMO_SCANS:-40}                   # scans per robot (1 m apart)
+domain=${DEMO_DOMAIN:-$((30 + $$ % 150))}  # a domain of this run's own
+min_fscore=${DEMO_MIN_FSCORE:-0.80}
+max_chamfer=${DEMO_MAX_CHAMFER_M:-0.15}
 export FASTRTPS_DEFAULT_PROFILES_FILE="$root/deploy/dds/fastdds-loopback.xml"
 export CYCLONEDDS_URI="file://$root/deploy/dds/cyclonedds-loopback.xml"
-"$build_dir/core/dnmap" version
-echo "demo: results in $out"
+dnmap="$bin/core/dnmap"
+server="$bin/server/dnmap-server"
+client="$bin/client/dnmap-client"
+
+rm -rf "$out"
+mkdir -p "$out"
+pids=()
+cleanup() { for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done; wait 2>/dev/null || true; }
+trap cleanup EXIT
+start=$(date +%s)
+say() { echo "[demo $(( $(date +%s) - start ))s] $*"; }
+
+say "1/5 simulating the benchmark city and three robots ($scans scans each, 64 x 1024 beams)"
+"$dnmap" sim --out "$out/city" --robots 3 --scans "$scans" --seed 1 | tail -n 1
+
+say "2/5 starting dnmap-server (store $out/server.db, DDS domain $domain)"
+"$server" --store "$out/server.db" --domain "$domain" --vendor fastdds --config "$root/deploy/config/demo-server.yaml" \
+  > "$out/server.log" 2>&1 &
+pids+=($!)
+
+say "3/5 robots publish their scans at 2 Hz each"
+robot_pids=()
+for k in 0 1 2; do
+  vendor=fastdds
+  [[ $k == 2 ]] && vendor=cyclonedds
+  "$client" robot --data "$out/city/robot_$k" --robot-id "robot_$k" --vendor "$vendor" --domain "$domain" \
+    --rate 2 > "$out/robot_$k.json" 2> "$out/robot_$k.log" &
+  robot_pids+=($!)
+done
+while kill -0 "${robot_pids[@]}" 2>/dev/null; do
+  sleep 5
+  say "   server: $(grep 'status:' "$out/server.log" | tail -n 1 | sed 's/.*status: //')"
+done
+for p in "${robot_pids[@]}"; do wait "$p" || { echo "demo: a robot failed: see $out/robot_*.log"; exit 1; }; done
+cat "$out"/robot_*.json
+
+say "4/5 the client follows the map until the server has finished training, then meshes it"
+"$client" mesh --out "$out/merged_mesh.ply" --domain "$domain" --vendor cyclonedds --settle 10 --timeout 1200 \
+  --query-bench 4000000 > "$out/client.json"
+cat "$out/client.json"
+
+say "5/5 evaluating the merged mesh against the city's ground truth (observed surfaces)"
+"$dnmap" eval "$out/merged_mesh.ply" --gt "$out/city/gt_observed.ply" --json > "$out/eval.json"
+
+python3 - "$out" "$min_fscore" "$max_chamfer" <<'PY'
+import json, sys, glob
+out, min_f, max_c = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
+ev = json.load(open(f"{out}/eval.json"))
+cl = json.load(open(f"{out}/client.json"))
+sub = sum(json.load(open(p))["point_bytes"] for p in glob.glob(f"{out}/robot_*.json"))
+f, c = ev["f_score"], ev["chamfer_l1_m"]
+print(f"\nmerged mesh        {out}/merged_mesh.ply ({cl['triangles']} triangles, {cl['tiles']} tiles)")
+print(f"F-score            {100 * f:.2f} %   (threshold {100 * min_f:.0f} %, at 10 cm)")
+print(f"Chamfer-L1         {100 * c:.2f} cm  (threshold {100 * max_c:.0f} cm); accuracy {ev['accuracy_cm']:.2f} cm, completion {ev['completion_cm']:.2f} cm")
+print(f"tiles streamed     {cl['tile_bytes'] / 1e6:.2f} MB for {sub / 1e6:.1f} MB of submaps received ({100 * cl['tile_bytes'] / sub:.2f} %)")
+print(f"client queries     {cl['queries_per_s'] / 1e6:.1f} M SDF/s, {cl['grad_queries_per_s'] / 1e6:.1f} M SDF+gradient/s")
+print(f"logs and results   {out}/ (server.log, robot_*.json, client.json, eval.json)")
+ok = f >= min_f and c <= max_c and cl["tiles_rejected"] == 0
+print("demo: PASS" if ok else "demo: FAIL (below the thresholds)")
+sys.exit(0 if ok else 1)
+PY
