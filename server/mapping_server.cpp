@@ -177,14 +177,20 @@ RegionTrainer& MappingServer::trainer_for(const RegionKey& region) {
 void MappingServer::update_region(const RegionState& state, int iterations) {
   const auto start = Clock::now();
   RegionTrainer& trainer = trainer_for(state.region);
-  auto& replayed = regions_[state.region].replayed;
   size_t added = 0;
   for (const auto& key : store_.submaps_in_region(state.region)) {
-    if (replayed.count(key)) continue;
+    if (regions_[state.region].replayed.count(key)) continue;
     const auto submap = store_.get_submap(key.robot_id, key.sequence);
     if (!submap) continue;
-    trainer.add_samples(sample_submap(*submap, training_.preprocess, training_.sampling));
-    replayed.insert(key);
+    // Sample a submap once and feed every region it touches, so a scan spanning many regions is
+    // preprocessed and sampled once, not once per region.
+    const SampleSet samples = sample_submap(*submap, training_.preprocess, training_.sampling);
+    for (const auto& region : grid_.regions_covering(world_points(*submap))) {
+      auto& r = regions_[region];
+      if (r.replayed.count(key)) continue;
+      trainer_for(region).add_samples(samples);
+      r.replayed.insert(key);
+    }
     ++added;
   }
   if (trainer.num_samples() == 0) {
@@ -229,8 +235,33 @@ void MappingServer::publish_status(double iterations_per_s) {
     status.robots.push_back({robot, t.accepted, t.duplicate, t.rejected, t.points, t.last_seq});
   status.queue_depth = static_cast<uint32_t>(store_.dirty_regions().size());
   status.training_rate = iterations_per_s;
-  status.model_version = model_version_;
+  status.model_version = model_version_.load();
   status_.write(status);
+}
+
+void MappingServer::status_loop(const std::atomic<bool>& stop) {
+  auto last = Clock::now();
+  uint64_t last_iterations = counters().training_iterations;
+  while (!stop) {
+    std::this_thread::sleep_for(20ms);
+    if (seconds_since(last) < config_.status_period) continue;
+    const auto c = counters();
+    const double rate = static_cast<double>(c.training_iterations - last_iterations) / seconds_since(last);
+    last = Clock::now();
+    last_iterations = c.training_iterations;
+    try {
+      publish_status(rate);
+      char line[220];
+      std::snprintf(line, sizeof(line),
+                    "status: %llu submaps stored, %zu dirty regions, %.0f it/s, %llu tiles (%llu kB) published",
+                    static_cast<unsigned long long>(store_.submap_count()), store_.dirty_regions().size(), rate,
+                    static_cast<unsigned long long>(c.tiles_published),
+                    static_cast<unsigned long long>(c.tile_bytes_published / 1024));
+      log_line(line);
+    } catch (const std::exception& e) {
+      log_line(std::string("status: ") + e.what());
+    }
+  }
 }
 
 void MappingServer::run(const std::atomic<bool>& stop) {
@@ -246,8 +277,9 @@ void MappingServer::run(const std::atomic<bool>& stop) {
       thread.join();
     }
   } joiner{ingest_stop, ingest};
-  auto last_status = Clock::now();
-  uint64_t last_iterations = counters().training_iterations;
+  // Status on its own thread, so it keeps its period while a long training step runs.
+  std::thread status([&] { status_loop(ingest_stop); });
+  Joiner status_joiner{ingest_stop, status};
   {
     while (!stop) {
       bool worked = false;
@@ -268,20 +300,6 @@ void MappingServer::run(const std::atomic<bool>& stop) {
             }
           }
         }
-      }
-      if (seconds_since(last_status) >= config_.status_period) {
-        const uint64_t it = counters().training_iterations;
-        const double rate = static_cast<double>(it - last_iterations) / seconds_since(last_status);
-        publish_status(rate);
-        const auto c = counters();
-        char line[200];
-        std::snprintf(line, sizeof(line), "status: %llu submaps stored, %zu dirty regions, %.0f it/s, %llu tiles (%llu kB) published",
-                      static_cast<unsigned long long>(store_.submap_count()), store_.dirty_regions().size(), rate,
-                      static_cast<unsigned long long>(c.tiles_published),
-                      static_cast<unsigned long long>(c.tile_bytes_published / 1024));
-        log_line(line);
-        last_status = Clock::now();
-        last_iterations = it;
       }
       if (!worked) std::this_thread::sleep_for(20ms);
     }

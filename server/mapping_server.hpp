@@ -40,6 +40,7 @@ class MappingServer {
   void update_region(const RegionState& state, int iterations);
   RegionTrainer& trainer_for(const RegionKey& region);
   void publish_status(double iterations_per_s);
+  void status_loop(const std::atomic<bool>& stop);
 
   ServerConfig config_;
   Store store_;
@@ -55,13 +56,13 @@ class MappingServer {
   std::mutex ack_mutex_;
 
   std::optional<SharedModel> shared_;
-  uint64_t model_version_ = 0;
+  std::atomic<uint64_t> model_version_{0};
   struct Region {
     std::unique_ptr<RegionTrainer> trainer;
     std::set<SubmapKey> replayed;
   };
   std::map<RegionKey, Region> regions_;
-  double first_submap_time_ = 0.0;
+  std::atomic<double> first_submap_time_{0.0};
   mutable std::mutex counters_mutex_;
   ServerCounters counters_;
 };

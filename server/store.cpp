@@ -151,6 +151,7 @@ void Store::exec(const char* sql) const {
 }
 
 Store::PutResult Store::put_submap(const msg::Submap& s, const std::vector<RegionKey>& regions) {
+  std::lock_guard lock(mutex_);
   exec("BEGIN IMMEDIATE");
   try {
     if (has_submap(s.robot_id, s.seq)) {
@@ -192,12 +193,14 @@ Store::PutResult Store::put_submap(const msg::Submap& s, const std::vector<Regio
 }
 
 bool Store::has_submap(const std::string& robot_id, uint64_t sequence) const {
+  std::lock_guard lock(mutex_);
   Statement s(db_, "SELECT 1 FROM submaps WHERE robot_id = ?1 AND seq = ?2", path_);
   s.bind(1, robot_id).bind(2, static_cast<int64_t>(sequence));
   return s.step();
 }
 
 std::optional<msg::Submap> Store::get_submap(const std::string& robot_id, uint64_t sequence) const {
+  std::lock_guard lock(mutex_);
   Statement s(db_,
               "SELECT stamp_sec, stamp_nsec, frame_id, px, py, pz, qx, qy, qz, qw, num_points, points, intensity"
               " FROM submaps WHERE robot_id = ?1 AND seq = ?2",
@@ -229,6 +232,7 @@ std::optional<msg::Submap> Store::get_submap(const std::string& robot_id, uint64
 }
 
 std::vector<SubmapKey> Store::submaps_in_region(const RegionKey& region) const {
+  std::lock_guard lock(mutex_);
   Statement s(db_, "SELECT robot_id, seq FROM submap_regions WHERE rx = ?1 AND ry = ?2 ORDER BY robot_id, seq",
               path_);
   s.bind(1, int64_t{region.x}).bind(2, int64_t{region.y});
@@ -238,12 +242,14 @@ std::vector<SubmapKey> Store::submaps_in_region(const RegionKey& region) const {
 }
 
 uint64_t Store::submap_count() const {
+  std::lock_guard lock(mutex_);
   Statement s(db_, "SELECT COUNT(*) FROM submaps", path_);
   s.step();
   return static_cast<uint64_t>(s.i64(0));
 }
 
 std::vector<RobotCounts> Store::robot_counts() const {
+  std::lock_guard lock(mutex_);
   Statement s(db_, "SELECT robot_id, COUNT(*), MAX(seq) FROM submaps GROUP BY robot_id ORDER BY robot_id", path_);
   std::vector<RobotCounts> out;
   while (s.step()) out.push_back({s.text(0), static_cast<uint64_t>(s.i64(1)), static_cast<uint64_t>(s.i64(2))});
@@ -251,18 +257,21 @@ std::vector<RobotCounts> Store::robot_counts() const {
 }
 
 void Store::put_model(uint64_t version, const std::vector<uint8_t>& payload) {
+  std::lock_guard lock(mutex_);
   Statement s(db_, "INSERT OR REPLACE INTO models VALUES (?1, ?2, ?3)", path_);
   s.bind(1, static_cast<int64_t>(version)).bind_blob(2, payload.data(), payload.size()).bind(3, now_seconds());
   s.step();
 }
 
 std::optional<std::pair<uint64_t, std::vector<uint8_t>>> Store::latest_model() const {
+  std::lock_guard lock(mutex_);
   Statement s(db_, "SELECT version, payload FROM models ORDER BY version DESC LIMIT 1", path_);
   if (!s.step()) return std::nullopt;
   return std::make_pair(static_cast<uint64_t>(s.i64(0)), s.blob(1));
 }
 
 void Store::put_tile(const TileRecord& t, uint64_t trained_generation) {
+  std::lock_guard lock(mutex_);
   exec("BEGIN IMMEDIATE");
   try {
     Statement s(db_, "INSERT OR REPLACE INTO tiles VALUES (?1, ?2, ?3, ?4, ?5)", path_);
@@ -284,6 +293,7 @@ void Store::put_tile(const TileRecord& t, uint64_t trained_generation) {
 }
 
 void Store::mark_trained(const RegionKey& region, uint64_t trained_generation) {
+  std::lock_guard lock(mutex_);
   Statement r(db_,
               "UPDATE regions SET trained_generation = MAX(trained_generation, ?3),"
               " dirty_since = CASE WHEN generation > MAX(trained_generation, ?3) THEN ?4 ELSE 0 END"
@@ -294,6 +304,7 @@ void Store::mark_trained(const RegionKey& region, uint64_t trained_generation) {
 }
 
 std::optional<TileRecord> Store::tile(const RegionKey& region) const {
+  std::lock_guard lock(mutex_);
   Statement s(db_, "SELECT version, model_version, payload FROM tiles WHERE rx = ?1 AND ry = ?2", path_);
   s.bind(1, int64_t{region.x}).bind(2, int64_t{region.y});
   if (!s.step()) return std::nullopt;
@@ -301,6 +312,7 @@ std::optional<TileRecord> Store::tile(const RegionKey& region) const {
 }
 
 std::vector<TileRecord> Store::tiles() const {
+  std::lock_guard lock(mutex_);
   Statement s(db_, "SELECT rx, ry, version, model_version, payload FROM tiles ORDER BY rx, ry", path_);
   std::vector<TileRecord> out;
   while (s.step())
@@ -312,6 +324,7 @@ std::vector<TileRecord> Store::tiles() const {
 }
 
 std::vector<RegionState> Store::regions() const {
+  std::lock_guard lock(mutex_);
   Statement s(db_,
               "SELECT r.rx, r.ry, r.generation, r.trained_generation, r.dirty_since, COALESCE(t.version, 0)"
               " FROM regions r LEFT JOIN tiles t ON t.rx = r.rx AND t.ry = r.ry"
@@ -328,6 +341,7 @@ std::vector<RegionState> Store::regions() const {
 }
 
 std::vector<RegionState> Store::dirty_regions() const {
+  std::lock_guard lock(mutex_);
   std::vector<RegionState> out;
   for (auto& r : regions())
     if (r.dirty()) out.push_back(r);

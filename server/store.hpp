@@ -2,8 +2,10 @@
 // The server's durable state in one SQLite database (WAL mode, synchronous=FULL): every accepted submap,
 // the regions each one touches, the shared model versions, and the latest tile of each region.
 // A submap is committed before put_submap() returns, so the server acknowledges only what is on disk.
+// Thread-safe: one connection, and every method holds the store's lock (transactions never interleave).
 #include <cstdint>
 #include <filesystem>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
@@ -76,6 +78,7 @@ class Store {
  private:
   void exec(const char* sql) const;
   sqlite3* db_ = nullptr;
+  mutable std::recursive_mutex mutex_;
   std::string path_;
 };
 

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <cmath>
 #include <random>
+#include <thread>
 
 namespace dnmap::server {
 namespace {
@@ -113,6 +114,36 @@ TEST(Store, RejectsAFileThatIsNotADatabase) {
     std::fclose(f);
   }
   EXPECT_THROW(Store(dir / "map.db"), Error);
+  std::filesystem::remove_all(dir);
+}
+
+// The server writes submaps (ingest thread), tiles (training thread) and reads status concurrently.
+TEST(Store, ConcurrentWritersDoNotInterleaveTransactions) {
+  const auto dir = fresh_dir("threads");
+  Store store(dir / "map.db");
+  std::atomic<bool> failed{false};
+  std::thread ingest([&] {
+    try {
+      for (uint64_t s = 0; s < 60; ++s) store.put_submap(make_submap("r", s, 50), {{static_cast<int32_t>(s % 4), 0}});
+    } catch (const std::exception&) {
+      failed = true;
+    }
+  });
+  std::thread train([&] {
+    try {
+      for (uint64_t v = 1; v <= 60; ++v) {
+        store.put_tile({{static_cast<int32_t>(v % 4), 0}, v, 1, std::vector<uint8_t>(100, 7)}, v / 2);
+        store.dirty_regions();
+      }
+    } catch (const std::exception&) {
+      failed = true;
+    }
+  });
+  ingest.join();
+  train.join();
+  EXPECT_FALSE(failed);
+  EXPECT_EQ(store.submap_count(), 60u);
+  EXPECT_EQ(store.tiles().size(), 4u);
   std::filesystem::remove_all(dir);
 }
 
