@@ -20,7 +20,7 @@ if(DNMAP_WITH_CYCLONEDDS)
 endif()
 
 # The library the server, the client and the tools link: picks a backend at run time.
-add_library(dnmap_wire STATIC transport/src/participant.cpp)
+add_library(dnmap_wire STATIC transport/src/participant.cpp transport/src/submap_link.cpp)
 target_link_libraries(dnmap_wire PUBLIC dnmap_wire_common PRIVATE ${backends} dnmap_warnings)
 if(DNMAP_WITH_FASTDDS)
   target_compile_definitions(dnmap_wire PRIVATE DNMAP_WITH_FASTDDS)

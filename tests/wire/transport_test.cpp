@@ -10,6 +10,7 @@
 #include <map>
 #include <thread>
 
+#include "dnmap/tile_codec.hpp"
 #include "wire_test_util.hpp"
 
 extern char** environ;
@@ -22,50 +23,11 @@ using wiretest::make_submap;
 using wiretest::make_tile;
 using wiretest::test_domain;
 
-struct Pair {
-  Vendor writer;
-  Vendor reader;
-};
-
-std::string pair_name(const testing::TestParamInfo<Pair>& info) {
-  return std::string(vendor_name(info.param.writer)) + "_to_" + vendor_name(info.param.reader);
-}
-
-std::vector<Pair> all_pairs() {
-  std::vector<Pair> pairs;
-  for (const Vendor w : available_vendors()) {
-    for (const Vendor r : available_vendors()) pairs.push_back({w, r});
-  }
-  return pairs;
-}
-
-// Two participants per vendor for the whole binary, like two processes: writers live on slot 0,
-// readers on slot 1. A late joiner is a new reader. (Fast DDS gives every participant a fresh id
-// within a process, and the loopback profile only probes the first 20 ids.)
-class Participants : public testing::Environment {
- public:
-  static Participant& get(Vendor vendor, int slot) {
-    auto& p = all()[{vendor, slot}];
-    if (!p) p = Participant::create(loopback_config(vendor, test_domain(), DNMAP_DDS_PROFILE_DIR));
-    return *p;
-  }
-  // Before static destruction: the vendors' own singletons may be gone by then.
-  void TearDown() override { all().clear(); }
-
- private:
-  static std::map<std::pair<Vendor, int>, std::unique_ptr<Participant>>& all() {
-    static std::map<std::pair<Vendor, int>, std::unique_ptr<Participant>> participants;
-    return participants;
-  }
-};
-const auto* const kParticipants = testing::AddGlobalTestEnvironment(new Participants);
-
-Participant& writer_side(Vendor v) {
-  return Participants::get(v, 0);
-}
-Participant& reader_side(Vendor v) {
-  return Participants::get(v, 1);
-}
+using wiretest::all_pairs;
+using wiretest::Pair;
+using wiretest::pair_name;
+using wiretest::reader_side;
+using wiretest::writer_side;
 
 // Each test gets its own topic names: transient-local data must never leak between tests.
 std::string unique_topic(const std::string& base) {
@@ -270,13 +232,18 @@ INSTANTIATE_TEST_SUITE_P(Pairs, TransportPair, testing::ValuesIn(all_pairs()), p
 
 class TransportProcessPair : public testing::TestWithParam<Pair> {};
 
-TEST_P(TransportProcessPair, TilesReachAnotherProcessByteIdentical) {
+TEST_P(TransportProcessPair, TilesDecodeInAnotherProcessByteIdentical) {
   auto& wp = writer_side(GetParam().writer);
   const std::string topic = unique_topic(kTileTopic);
   auto writer = wp.create_writer<msg::TileUpdate>(topic, map_qos());
+  // Payloads are tile envelopes around 4 MB bodies; the peer decodes them with its own vendor.
   std::vector<msg::TileUpdate> sent;
+  std::vector<std::vector<uint8_t>> bodies;
   for (int i = 0; i < 3; ++i) {
-    sent.push_back(make_tile(i + 1, 40 - i, 2, (4 << 20) - 7 * i));
+    msg::TileUpdate t = make_tile(i + 1, 40 - i, 2, (4 << 20) - 7 * i);
+    bodies.push_back(t.payload);
+    t.payload = encode_tile({t.region_x, t.region_y, t.tile_version, t.model_version, 0}, bodies.back());
+    sent.push_back(std::move(t));
     writer.write(sent.back());
   }
   const auto dir = std::filesystem::temp_directory_path() /
@@ -300,15 +267,16 @@ TEST_P(TransportProcessPair, TilesReachAnotherProcessByteIdentical) {
   ASSERT_TRUE(WIFEXITED(status));
   ASSERT_EQ(WEXITSTATUS(status), 0) << "peer reader did not receive every tile";
 
-  for (const auto& t : sent) {
+  for (size_t i = 0; i < sent.size(); ++i) {
+    const auto& t = sent[i];
     const auto file =
         dir / (std::to_string(t.region_x) + "_" + std::to_string(t.region_y) + "_v" +
                std::to_string(t.tile_version) + "_m" + std::to_string(t.model_version) + ".bin");
     std::ifstream f(file, std::ios::binary);
     ASSERT_TRUE(f) << file;
     const std::vector<uint8_t> bytes((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
-    EXPECT_EQ(bytes.size(), t.payload.size()) << file;
-    EXPECT_TRUE(bytes == t.payload) << file << " differs";
+    EXPECT_EQ(bytes.size(), bodies[i].size()) << file;
+    EXPECT_TRUE(bytes == bodies[i]) << file << " differs";
   }
   std::filesystem::remove_all(dir);
 }

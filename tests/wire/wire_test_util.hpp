@@ -1,8 +1,11 @@
 #pragma once
-// Shared by the wire tests and their peer process: deterministic samples and vendor pairs.
+// Shared by the wire tests: deterministic samples, vendor pairs, the participants of the binary.
+#include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <cstdint>
+#include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -28,6 +31,54 @@ inline std::vector<uint8_t> pattern_bytes(size_t n, uint64_t seed) {
     for (size_t b = 0; b < 8 && i + b < n; ++b) out[i + b] = static_cast<uint8_t>(z >> (8 * b));
   }
   return out;
+}
+
+struct Pair {
+  transport::Vendor writer;
+  transport::Vendor reader;
+};
+
+inline std::string pair_name(const testing::TestParamInfo<Pair>& info) {
+  return std::string(transport::vendor_name(info.param.writer)) + "_to_" +
+         transport::vendor_name(info.param.reader);
+}
+
+inline std::vector<Pair> all_pairs() {
+  std::vector<Pair> pairs;
+  for (const auto w : transport::available_vendors()) {
+    for (const auto r : transport::available_vendors()) pairs.push_back({w, r});
+  }
+  return pairs;
+}
+
+// Two participants per vendor for the whole binary, like two processes: writers live on slot 0,
+// readers on slot 1. A late joiner is a new reader. (Fast DDS gives every participant a fresh id
+// within a process, and the loopback profile only probes the first 20 ids.)
+class Participants : public testing::Environment {
+ public:
+  static transport::Participant& get(transport::Vendor vendor, int slot) {
+    auto& p = all()[{vendor, slot}];
+    if (!p)
+      p = transport::Participant::create(
+          transport::loopback_config(vendor, test_domain(), DNMAP_DDS_PROFILE_DIR));
+    return *p;
+  }
+  // Before static destruction: the vendors' own singletons may be gone by then.
+  void TearDown() override { all().clear(); }
+
+ private:
+  static std::map<std::pair<transport::Vendor, int>, std::unique_ptr<transport::Participant>>& all() {
+    static std::map<std::pair<transport::Vendor, int>, std::unique_ptr<transport::Participant>> participants;
+    return participants;
+  }
+};
+inline const auto* const kParticipants = testing::AddGlobalTestEnvironment(new Participants);
+
+inline transport::Participant& writer_side(transport::Vendor v) {
+  return Participants::get(v, 0);
+}
+inline transport::Participant& reader_side(transport::Vendor v) {
+  return Participants::get(v, 1);
 }
 
 inline msg::TileUpdate make_tile(int32_t x, int32_t y, uint64_t version, size_t bytes) {

@@ -1,6 +1,6 @@
 // A reader in its own process for the wire tests: takes tiles from the tile topic until it has
-// `--count` regions, writes each payload to --out/<x>_<y>_v<tile version>_m<model version>.bin
-// and prints one JSON line.
+// `--count` regions, decodes each payload's tile envelope, writes the body to
+// --out/<x>_<y>_v<tile version>_m<model version>.bin and prints one JSON line.
 #include <chrono>
 #include <cstdio>
 #include <fstream>
@@ -8,6 +8,7 @@
 #include <utility>
 
 #include "dnmap/args.hpp"
+#include "dnmap/tile_codec.hpp"
 #include "dnmap/transport/transport.hpp"
 
 using namespace dnmap;
@@ -30,13 +31,21 @@ int main(int argc, char** argv) {
     while (latest.size() < count && std::chrono::steady_clock::now() < deadline) {
       if (auto t = reader.take(100ms)) latest[{t->region_x, t->region_y}] = std::move(*t);
     }
+    // Payloads are tile envelopes: decode each (checksums, sizes) and check it names its sample.
     for (const auto& [region, tile] : latest) {
+      const DecodedTile decoded = decode_tile(tile.payload);
+      if (decoded.header.region_x != tile.region_x || decoded.header.region_y != tile.region_y ||
+          decoded.header.tile_version != tile.tile_version ||
+          decoded.header.model_version != tile.model_version) {
+        throw Error("tile envelope of region " + std::to_string(region.first) + "," +
+                    std::to_string(region.second) + " disagrees with its sample");
+      }
       std::ofstream f(out + "/" + std::to_string(region.first) + "_" + std::to_string(region.second) + "_v" +
                           std::to_string(tile.tile_version) + "_m" + std::to_string(tile.model_version) +
                           ".bin",
                       std::ios::binary);
-      f.write(reinterpret_cast<const char*>(tile.payload.data()),
-              static_cast<std::streamsize>(tile.payload.size()));
+      f.write(reinterpret_cast<const char*>(decoded.body.data()),
+              static_cast<std::streamsize>(decoded.body.size()));
       if (!f) throw Error("cannot write into " + out);
     }
     std::printf("{\"vendor\": \"%s\", \"received\": %zu, \"expected\": %zu}\n",
