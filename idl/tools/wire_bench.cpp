@@ -4,6 +4,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <optional>
@@ -66,8 +67,9 @@ transport::TopicQos stream_qos(int32_t window) {
   qos.durability = transport::Durability::volatile_;
   qos.keep_all = true;
   qos.max_instances = 1;
-  qos.max_samples = window;
+  qos.max_samples = 2 * window;
   qos.max_blocking = 30s;
+  qos.heartbeat = std::chrono::milliseconds(5);
   return qos;
 }
 
@@ -98,7 +100,7 @@ int main(int argc, char** argv) {
       std::puts(
           "dnmap_wire_bench --pair fast-cyclone|fast-fast|cyclone-fast|cyclone-cyclone --size 4MB --count "
           "50\n"
-          "  [--window 16] [--same-process] [--domain D] [--profile-dir deploy/dds]");
+          "  [--window clamp(64MB / size, 2, 64)] [--same-process] [--domain D] [--profile-dir deploy/dds]");
       return 0;
     }
     const std::string pair = args.get_or("pair", "fast-cyclone");
@@ -108,13 +110,17 @@ int main(int argc, char** argv) {
     const auto rv = side(pair.substr(dash + 1));
     const size_t size = parse_size(args.get_or("size", "4MB"));
     const int64_t count = args.get_int("count", 50);
-    const int64_t window = args.get_int("window", 16);
+    // About 64 MB in flight by default, at most 64 samples: bounded memory for any sample size.
+    const auto default_window = static_cast<long long>(std::clamp<size_t>((64u << 20) / size, 2, 64));
+    const int64_t window = args.get_int("window", default_window);
     if (count <= 0 || window <= 0 || window > 4096)
       throw Error("--count must be positive, --window in 1..4096");
     const int domain = static_cast<int>(args.get_int("domain", 10 + getpid() % 200));
     const std::string profiles = args.get_or("profile-dir", DNMAP_DDS_PROFILE_DIR);
     const std::string topic = "dnmap/bench_" + std::to_string(getpid());
     const auto qos = stream_qos(static_cast<int32_t>(window));
+    // The reader holds more than the writer: its history never refuses a sample.
+    const auto reader_qos = stream_qos(static_cast<int32_t>(8 * window));
     const bool same_process = args.flag("same-process");
 
     // The reader process is forked before any DDS entity exists in this one.
@@ -129,7 +135,7 @@ int main(int argc, char** argv) {
         ReaderResult r;
         try {
           auto rp = transport::Participant::create(transport::loopback_config(rv, domain, profiles));
-          auto reader = rp->create_reader<msg::TileUpdate>(topic, qos);
+          auto reader = rp->create_reader<msg::TileUpdate>(topic, reader_qos);
           r = run_reader(reader, count, size);
         } catch (const std::exception& e) {
           std::fprintf(stderr, "dnmap_wire_bench reader: %s\n", e.what());
@@ -145,7 +151,7 @@ int main(int argc, char** argv) {
     std::optional<transport::Reader<msg::TileUpdate>> reader;
     if (same_process) {
       rp = transport::Participant::create(transport::loopback_config(rv, domain, profiles));
-      reader.emplace(rp->create_reader<msg::TileUpdate>(topic, qos));
+      reader.emplace(rp->create_reader<msg::TileUpdate>(topic, reader_qos));
     }
     auto writer = wp->create_writer<msg::TileUpdate>(topic, qos);
     if (!writer.wait_matched(1, 15s)) throw Error("writer and reader did not match within 15 s");
@@ -161,10 +167,22 @@ int main(int argc, char** argv) {
     std::thread consumer;
     if (same_process) consumer = std::thread([&] { result = run_reader(*reader, count, size); });
     const int64_t start = now_ns();
-    for (int64_t i = 1; i <= count; ++i) {
-      tile.tile_version = static_cast<uint64_t>(i);
-      writer.write(tile);
+    // Paced by acknowledgements every `window` samples, in a history of twice that: a Fast DDS
+    // keep-all writer whose history fills up stalled until max_blocking with small samples (measured).
+    // Cyclone writers block correctly on a full history and are not paced.
+    const bool pace = wv == transport::Vendor::fastdds;
+    bool paced_ok = true;
+    try {
+      for (int64_t i = 1; i <= count && paced_ok; ++i) {
+        tile.tile_version = static_cast<uint64_t>(i);
+        writer.write(tile);
+        if (pace && i % window == 0) paced_ok = writer.wait_for_acknowledgments(30s);
+      }
+    } catch (...) {
+      if (consumer.joinable()) consumer.join();
+      throw;
     }
+    if (!paced_ok) std::fprintf(stderr, "dnmap_wire_bench: acknowledgements stalled\n");
     if (same_process) {
       consumer.join();
     } else {

@@ -12,8 +12,9 @@ function(dnmap_fuzzer name)
   target_compile_options(${name} PRIVATE ${fuzz_flags})
   target_link_options(${name} PRIVATE ${fuzz_flags})
   target_link_libraries(${name} PRIVATE dnmap_warnings Eigen3::Eigen)
+  target_compile_features(${name} PRIVATE cxx_std_20)
   if(DNMAP_BUILD_TESTS)
-    # Bounded run in CI: a fresh corpus directory, 30 s, fail on any crash or leak.
+    # Bounded run (30 s) under ctest -L fuzz; deploy/fuzz.sh is what CI runs.
     add_test(NAME ${name}
       COMMAND ${CMAKE_COMMAND} -E env ASAN_OPTIONS=detect_leaks=1
               $<TARGET_FILE:${name}> -max_total_time=30 -rss_limit_mb=2048 -max_len=4096)
@@ -22,4 +23,4 @@ function(dnmap_fuzzer name)
 endfunction()
 
 dnmap_fuzzer(dnmap_fuzz_tile_decode tile_decode_fuzz.cpp ${core_src}/tile_codec.cpp ${core_src}/crc32c.cpp)
-dnmap_fuzzer(dnmap_fuzz_submap_validate submap_validate_fuzz.cpp ${core_src}/messages.cpp)
+dnmap_fuzzer(dnmap_fuzz_submap_validate submap_validate_fuzz.cpp ${core_src}/submap.cpp)

@@ -3,7 +3,6 @@
 // and lost deliveries are recovered by re-sending.
 #include <gtest/gtest.h>
 
-#include <cmath>
 #include <limits>
 #include <map>
 #include <set>
@@ -30,52 +29,57 @@ class SubmapLink : public testing::TestWithParam<Pair> {
   }
 };
 
+// A stand-in for the server's ingest: validation by check_submap, de-duplication in memory.
+struct TestIngest {
+  std::map<uint64_t, int> integrated;
+  std::set<uint64_t> seen;
+  std::optional<msg::SubmapAck> operator()(const Submap& s) {
+    if (!seen.insert(s.sequence).second)
+      return msg::SubmapAck{"", 0, msg::AckStatus::duplicate, "already received"};
+    if (auto why = check_submap(s, {})) return msg::SubmapAck{"", 0, msg::AckStatus::rejected, *why};
+    ++integrated[s.sequence];
+    return msg::SubmapAck{"", 0, msg::AckStatus::accepted, ""};
+  }
+};
+
 TEST_P(SubmapLink, EverySubmapIntegratedOnceAndInvalidOnesRejected) {
-  SubmapReceiver receiver(server());
+  TestIngest ingest;
+  SubmapReceiver receiver(server(), [&](const Submap& s) { return ingest(s); });
   SubmapSender sender(robot(), robot_id("once"), {300ms, 64});
-  // Both directions matched before the first submap: otherwise it would just be re-sent.
-  const std::string id = sender.robot_id();
   constexpr int kCount = 6, kBad = 4;
   for (int i = 0; i < kCount; ++i) {
-    msg::Submap s = make_submap(id, 0, 200'000);
-    if (i == kBad) s.points[5] = std::numeric_limits<float>::quiet_NaN();
+    Submap s = make_submap("ignored", 99, 200'000);  // the sender stamps id and sequence
+    if (i == kBad) s.points[5].y() = std::numeric_limits<float>::quiet_NaN();
     EXPECT_EQ(sender.submit(std::move(s)), static_cast<uint64_t>(i));
   }
-  std::map<uint64_t, int> integrated;
   std::vector<msg::SubmapAck> acks;
   const auto deadline = std::chrono::steady_clock::now() + 20s;
-  while ((sender.pending() > 0 || integrated.size() < kCount - 1) &&
-         std::chrono::steady_clock::now() < deadline) {
+  while (sender.pending() > 0 && std::chrono::steady_clock::now() < deadline) {
     receiver.wait_for_data(20ms);
-    for (const auto& s : receiver.poll()) {
-      EXPECT_EQ(s.robot_id, id);
-      ++integrated[s.seq];
-    }
+    receiver.poll();
     for (auto& a : sender.poll()) acks.push_back(std::move(a));
   }
   EXPECT_EQ(sender.pending(), 0u);
-  ASSERT_EQ(integrated.size(), static_cast<size_t>(kCount - 1));
-  for (const auto& [seq, times] : integrated) {
+  ASSERT_EQ(ingest.integrated.size(), static_cast<size_t>(kCount - 1));
+  for (const auto& [seq, times] : ingest.integrated) {
     EXPECT_NE(seq, static_cast<uint64_t>(kBad));
     EXPECT_EQ(times, 1) << "seq " << seq;
   }
   bool saw_reject = false;
   for (const auto& a : acks) {
+    EXPECT_EQ(a.robot_id, sender.robot_id());  // filled in by the receiver, not the handler
     if (a.seq == kBad && a.status == msg::AckStatus::rejected) {
       saw_reject = true;
-      EXPECT_NE(a.reason.find("not finite"), std::string::npos) << a.reason;
+      EXPECT_NE(a.reason.find("point 5 is not finite"), std::string::npos) << a.reason;
     }
   }
   EXPECT_TRUE(saw_reject);
-  const auto& counts = receiver.counts().at(id);
-  EXPECT_EQ(counts.submaps_accepted, static_cast<uint64_t>(kCount - 1));
-  EXPECT_EQ(counts.submaps_rejected, 1u);
-  EXPECT_EQ(counts.last_seq, static_cast<uint64_t>(kCount - 1));
 }
 
 TEST_P(SubmapLink, LostDeliveriesAreResent) {
-  // A server that silently drops the first copy of every submap, as a lost sample would.
-  auto submaps = server().create_reader<msg::Submap>(kSubmapTopic, submap_qos());
+  // A server that silently drops the first copy of every submap, as a lost sample would, and
+  // acknowledges the second.
+  auto submaps = server().create_reader<Submap>(kSubmapTopic, submap_qos());
   auto acks = server().create_writer<msg::SubmapAck>(kSubmapAckTopic, ack_qos());
   SubmapSender sender(robot(), robot_id("lossy"), {200ms, 64});
   const std::string id = sender.robot_id();
@@ -86,7 +90,7 @@ TEST_P(SubmapLink, LostDeliveriesAreResent) {
   while (sender.pending() > 0 && std::chrono::steady_clock::now() < deadline) {
     if (auto s = submaps.take(20ms)) {
       if (s->robot_id != id) continue;
-      if (++copies[s->seq] >= 2) acks.write({id, s->seq, msg::AckStatus::accepted, ""});
+      if (++copies[s->sequence] >= 2) acks.write({id, s->sequence, msg::AckStatus::accepted, ""});
     }
     sender.poll();
   }

@@ -43,23 +43,23 @@ TEST_P(TransportPair, SubmapsOfOneAndAHalfMegabytesAllArrive) {
     auto& wp = writer_side(GetParam().writer);
     auto& rp = reader_side(GetParam().reader);
     const std::string topic = unique_topic(kSubmapTopic);
-    auto reader = rp.create_reader<msg::Submap>(topic, submap_qos());
-    auto writer = wp.create_writer<msg::Submap>(topic, submap_qos());
+    auto reader = rp.create_reader<Submap>(topic, submap_qos());
+    auto writer = wp.create_writer<Submap>(topic, submap_qos());
     ASSERT_TRUE(writer.wait_matched(1, 10s)) << "run " << run;
     ASSERT_TRUE(reader.wait_matched(1, 10s)) << "run " << run;
-    std::vector<msg::Submap> sent;
+    std::vector<Submap> sent;
     for (int i = 0; i < kCount; ++i) {
       sent.push_back(make_submap("robot_a", static_cast<uint64_t>(i), 1'500'000));
       writer.write(sent.back());
     }
-    std::map<uint64_t, msg::Submap> got;
+    std::map<uint64_t, Submap> got;
     const auto deadline = std::chrono::steady_clock::now() + 20s;
     while (got.size() < sent.size() && std::chrono::steady_clock::now() < deadline) {
-      if (auto s = reader.take(200ms)) got[s->seq] = std::move(*s);
+      if (auto s = reader.take(200ms)) got[s->sequence] = std::move(*s);
     }
     ASSERT_EQ(got.size(), sent.size()) << "run " << run << ": submaps lost";
     for (const auto& s : sent)
-      EXPECT_TRUE(wiretest::same(got.at(s.seq), s)) << "run " << run << " seq " << s.seq;
+      EXPECT_TRUE(wiretest::same(got.at(s.sequence), s)) << "run " << run << " seq " << s.sequence;
     EXPECT_TRUE(writer.wait_for_acknowledgments(10s));
   }
 }

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "dnmap/messages.hpp"
+#include "dnmap/submap.hpp"
 #include "dnmap/transport/transport.hpp"
 
 namespace dnmap::wiretest {
@@ -94,30 +95,30 @@ inline msg::TileUpdate make_tile(int32_t x, int32_t y, uint64_t version, size_t 
 }
 
 // A submap whose point array is about `bytes` long, with intensities.
-inline msg::Submap make_submap(const std::string& robot, uint64_t seq, size_t bytes) {
-  msg::Submap s;
+inline Submap make_submap(const std::string& robot, uint64_t seq, size_t bytes) {
+  Submap s;
   s.robot_id = robot;
-  s.seq = seq;
-  s.stamp = {1700000000 + static_cast<int32_t>(seq), 250'000'000};
+  s.sequence = seq;
+  s.stamp = 1700000000.25 + static_cast<double>(seq);  // exact in binary: survives sec + nanosec
   s.frame_id = "lidar";
-  s.sensor_pose.position = {1.5 * static_cast<double>(seq), -2.0, 0.25};
-  s.sensor_pose.orientation = {0.0, 0.0, 0.38268343236508984, 0.9238795325112867};
+  s.position = {1.5 * static_cast<double>(seq), -2.0, 0.25};
+  s.orientation = Eigen::Quaterniond(0.9238795325112867, 0.0, 0.0, 0.38268343236508984);
   const size_t n = bytes / 12;
   const auto raw = pattern_bytes(n * 3 * 2, seq + 17);
-  s.points.resize(n * 3);
+  s.points.resize(n);
   for (size_t i = 0; i < n * 3; ++i) {
-    s.points[i] = static_cast<float>(raw[2 * i] | (raw[2 * i + 1] << 8)) / 655.36f - 50.0f;
+    s.points[i / 3][static_cast<Eigen::Index>(i % 3)] =
+        static_cast<float>(raw[2 * i] | (raw[2 * i + 1] << 8)) / 655.36f - 50.0f;
   }
   s.intensity.resize(n);
   for (size_t i = 0; i < n; ++i) s.intensity[i] = static_cast<float>(raw[i]) / 255.0f;
   return s;
 }
 
-inline bool same(const msg::Submap& a, const msg::Submap& b) {
-  return a.robot_id == b.robot_id && a.seq == b.seq && a.stamp.sec == b.stamp.sec &&
-         a.stamp.nanosec == b.stamp.nanosec && a.frame_id == b.frame_id &&
-         a.sensor_pose.position == b.sensor_pose.position &&
-         a.sensor_pose.orientation == b.sensor_pose.orientation && a.points == b.points &&
+inline bool same(const Submap& a, const Submap& b) {
+  return a.robot_id == b.robot_id && a.sequence == b.sequence && a.stamp == b.stamp &&
+         a.frame_id == b.frame_id && a.position == b.position &&
+         a.orientation.coeffs() == b.orientation.coeffs() && a.points == b.points &&
          a.intensity == b.intensity;
 }
 

@@ -1,11 +1,14 @@
 #pragma once
 // Plain C++ mirrors of the wire types in idl/dnmap.idl. The server and the client work with these;
-// only the transport backends convert them to and from the vendors' generated types.
-#include <array>
+// only the transport backends convert them to and from the vendors' generated types. The submap
+// itself is dnmap::Submap (dnmap/submap.hpp).
+#include <cmath>
 #include <cstdint>
-#include <optional>
+#include <limits>
 #include <string>
 #include <vector>
+
+#include "dnmap/types.hpp"
 
 namespace dnmap::msg {
 
@@ -14,21 +17,24 @@ struct Time {
   uint32_t nanosec = 0;
 };
 
-struct Pose3d {
-  std::array<double, 3> position{0.0, 0.0, 0.0};          // metres, map frame
-  std::array<double, 4> orientation{0.0, 0.0, 0.0, 1.0};  // unit quaternion x, y, z, w
-};
-
-struct Submap {
-  std::string robot_id;
-  uint64_t seq = 0;
-  Time stamp;
-  std::string frame_id;
-  Pose3d sensor_pose;            // sensor frame -> map frame
-  std::vector<float> points;     // packed x, y, z in the sensor frame
-  std::vector<float> intensity;  // empty or one per point
-  size_t point_count() const { return points.size() / 3; }
-};
+// dnmap::Submap keeps its stamp in seconds; the wire in seconds + nanoseconds.
+inline Time to_time(double seconds) {
+  if (!std::isfinite(seconds) || seconds < 0.0 ||
+      seconds >= static_cast<double>(std::numeric_limits<int32_t>::max())) {
+    throw Error("stamp " + std::to_string(seconds) + " s does not fit the wire Time (0 .. 2^31 s)");
+  }
+  const double whole = std::floor(seconds);
+  auto ns = static_cast<int64_t>(std::llround((seconds - whole) * 1e9));
+  auto sec = static_cast<int64_t>(whole);
+  if (ns >= 1'000'000'000) {
+    ns -= 1'000'000'000;
+    ++sec;
+  }
+  return {static_cast<int32_t>(sec), static_cast<uint32_t>(ns)};
+}
+inline double to_seconds(const Time& t) {
+  return static_cast<double>(t.sec) + 1e-9 * static_cast<double>(t.nanosec);
+}
 
 enum class AckStatus : uint32_t { accepted = 0, duplicate = 1, rejected = 2 };
 
@@ -73,18 +79,5 @@ struct ServerStatus {
   double training_rate = 0.0;
   uint64_t model_version = 0;
 };
-
-// Limits a server enforces on incoming submaps (docs/protocol.md, "Submap validation").
-struct SubmapLimits {
-  size_t max_points = 4'000'000;
-  size_t max_id_length = 128;
-  float max_range = 1000.0f;           // metres, largest |p| of a point in the sensor frame
-  double max_abs_position = 1.0e6;     // metres
-  double quaternion_tolerance = 1e-3;  // allowed | |q| - 1 |
-};
-
-// Why a submap must be rejected, or nullopt when it is acceptable. Never throws: the input
-// comes from the network.
-std::optional<std::string> validate_submap(const Submap& submap, const SubmapLimits& limits = {});
 
 }  // namespace dnmap::msg

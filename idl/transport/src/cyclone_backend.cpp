@@ -1,16 +1,20 @@
 // Cyclone DDS 0.10 backend (C API). The only file (with its generated types) that sees Cyclone headers.
 #include <dds/dds.h>
 
+#include <cstring>
 #include <filesystem>
 #include <map>
 #include <mutex>
 
 #include "backends.hpp"
 #include "dnmap.h"
+#include "dnmap/submap.hpp"
 #include "dnmap/types.hpp"
 
 namespace dnmap::transport {
 namespace {
+
+static_assert(sizeof(Vec3f) == 3 * sizeof(float), "points cross the wire as packed floats");
 
 [[noreturn]] void fail(const std::string& what, dds_return_t rc) {
   throw Error("cyclonedds: " + what + ": " + dds_strretcode(rc));
@@ -48,34 +52,43 @@ template <class Plain>
 struct CycloneType;
 
 template <>
-struct CycloneType<msg::Submap> {
+struct CycloneType<Submap> {
   using Wire = dnmap_msgs_Submap;
   static const dds_topic_descriptor_t* desc() { return &dnmap_msgs_Submap_desc; }
   struct Holder {
     Wire wire{};
   };
-  static void to(const msg::Submap& in, Holder& h) {
+  static void to(const Submap& in, Holder& h) {
     Wire& w = h.wire;
     w.robot_id = borrow(in.robot_id);
-    w.seq = in.seq;
-    w.stamp = {in.stamp.sec, in.stamp.nanosec};
+    w.seq = in.sequence;
+    const msg::Time t = msg::to_time(in.stamp);
+    w.stamp = {t.sec, t.nanosec};
     w.frame_id = borrow(in.frame_id);
-    w.sensor_pose.position = {in.sensor_pose.position[0], in.sensor_pose.position[1],
-                              in.sensor_pose.position[2]};
-    w.sensor_pose.orientation = {in.sensor_pose.orientation[0], in.sensor_pose.orientation[1],
-                                 in.sensor_pose.orientation[2], in.sensor_pose.orientation[3]};
-    w.points = borrow_seq<dds_sequence_float>(in.points);
+    w.sensor_pose.position = {in.position.x(), in.position.y(), in.position.z()};
+    w.sensor_pose.orientation = {in.orientation.x(), in.orientation.y(), in.orientation.z(),
+                                 in.orientation.w()};
+    w.points._maximum = w.points._length = static_cast<uint32_t>(3 * in.points.size());
+    w.points._buffer = in.points.empty() ? nullptr : const_cast<float*>(in.points.front().data());
+    w.points._release = false;
     w.intensity = borrow_seq<dds_sequence_float>(in.intensity);
   }
-  static void from(const Wire& w, msg::Submap& out) {
+  static void from(const Wire& w, Submap& out) {
+    if (w.points._length % 3 != 0) {
+      throw MalformedSubmap(
+          copy_str(w.robot_id), w.seq,
+          "points has " + std::to_string(w.points._length) + " floats, not a multiple of 3");
+    }
     out.robot_id = copy_str(w.robot_id);
-    out.seq = w.seq;
-    out.stamp = {w.stamp.sec, w.stamp.nanosec};
+    out.sequence = w.seq;
+    out.stamp = msg::to_seconds({w.stamp.sec, w.stamp.nanosec});
     out.frame_id = copy_str(w.frame_id);
-    out.sensor_pose.position = {w.sensor_pose.position.x, w.sensor_pose.position.y, w.sensor_pose.position.z};
-    out.sensor_pose.orientation = {w.sensor_pose.orientation.x, w.sensor_pose.orientation.y,
-                                   w.sensor_pose.orientation.z, w.sensor_pose.orientation.w};
-    out.points = copy_seq<std::vector<float>>(w.points);
+    out.position = {w.sensor_pose.position.x, w.sensor_pose.position.y, w.sensor_pose.position.z};
+    out.orientation.coeffs() << w.sensor_pose.orientation.x, w.sensor_pose.orientation.y,
+        w.sensor_pose.orientation.z, w.sensor_pose.orientation.w;
+    out.points.resize(w.points._length / 3);
+    if (!out.points.empty())
+      std::memcpy(out.points.front().data(), w.points._buffer, sizeof(Vec3f) * out.points.size());
     out.intensity = copy_seq<std::vector<float>>(w.intensity);
   }
 };
@@ -333,9 +346,14 @@ class CycloneReader final : public detail::ReaderImpl {
       const dds_return_t n = dds_take(reader_, samples, info, 1, 1);
       if (n <= 0) return false;
       const bool valid = info[0].valid_data;
-      if (valid) {
-        CycloneType<Plain>::from(*static_cast<const typename CycloneType<Plain>::Wire*>(samples[0]),
-                                 *static_cast<Plain*>(message));
+      try {
+        if (valid) {
+          CycloneType<Plain>::from(*static_cast<const typename CycloneType<Plain>::Wire*>(samples[0]),
+                                   *static_cast<Plain*>(message));
+        }
+      } catch (...) {
+        dds_return_loan(reader_, samples, n);  // a malformed sample is consumed, never leaked
+        throw;
       }
       dds_return_loan(reader_, samples, n);
       if (valid) return true;  // otherwise an instance state change: look further
@@ -379,7 +397,7 @@ class CycloneParticipant final : public Participant {
                                                   const TopicQos& qos) override {
     switch (type) {
       case MessageType::submap:
-        return std::make_unique<CycloneWriter<msg::Submap>>(core_, topic, qos);
+        return std::make_unique<CycloneWriter<Submap>>(core_, topic, qos);
       case MessageType::submap_ack:
         return std::make_unique<CycloneWriter<msg::SubmapAck>>(core_, topic, qos);
       case MessageType::global_model:
@@ -395,7 +413,7 @@ class CycloneParticipant final : public Participant {
                                                   const TopicQos& qos) override {
     switch (type) {
       case MessageType::submap:
-        return std::make_unique<CycloneReader<msg::Submap>>(core_, topic, qos);
+        return std::make_unique<CycloneReader<Submap>>(core_, topic, qos);
       case MessageType::submap_ack:
         return std::make_unique<CycloneReader<msg::SubmapAck>>(core_, topic, qos);
       case MessageType::global_model:

@@ -1,4 +1,5 @@
 // Fast DDS 2.9 backend. The only file (with its generated types) that sees Fast DDS headers.
+#include <cstring>
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/publisher/DataWriter.hpp>
@@ -15,6 +16,7 @@
 #include <set>
 
 #include "backends.hpp"
+#include "dnmap/submap.hpp"
 #include "dnmap/types.hpp"
 #include "dnmapPubSubTypes.h"
 
@@ -22,6 +24,7 @@ namespace dnmap::transport {
 namespace {
 
 namespace fdds = eprosima::fastdds::dds;
+static_assert(sizeof(Vec3f) == 3 * sizeof(float), "points cross the wire as packed floats");
 using eprosima::fastrtps::Duration_t;
 using eprosima::fastrtps::types::ReturnCode_t;
 
@@ -40,45 +43,48 @@ msg::Time from_wire(const dnmap_msgs::Time& in) {
   return {in.sec(), in.nanosec()};
 }
 
-void to_wire(const msg::Pose3d& in, dnmap_msgs::Pose3d& out) {
-  out.position().x(in.position[0]);
-  out.position().y(in.position[1]);
-  out.position().z(in.position[2]);
-  out.orientation().x(in.orientation[0]);
-  out.orientation().y(in.orientation[1]);
-  out.orientation().z(in.orientation[2]);
-  out.orientation().w(in.orientation[3]);
-}
-msg::Pose3d from_wire(const dnmap_msgs::Pose3d& in) {
-  msg::Pose3d p;
-  p.position = {in.position().x(), in.position().y(), in.position().z()};
-  p.orientation = {in.orientation().x(), in.orientation().y(), in.orientation().z(), in.orientation().w()};
-  return p;
-}
-
 template <class Plain>
 struct FastType;
 
 template <>
-struct FastType<msg::Submap> {
+struct FastType<Submap> {
   using Wire = dnmap_msgs::Submap;
   using PubSub = dnmap_msgs::SubmapPubSubType;
-  static void to(const msg::Submap& in, Wire& out) {
+  static void to(const Submap& in, Wire& out) {
     out.robot_id(in.robot_id);
-    out.seq(in.seq);
-    to_wire(in.stamp, out.stamp());
+    out.seq(in.sequence);
+    to_wire(msg::to_time(in.stamp), out.stamp());
     out.frame_id(in.frame_id);
-    to_wire(in.sensor_pose, out.sensor_pose());
-    out.points(in.points);
+    auto& pose = out.sensor_pose();
+    pose.position().x(in.position.x());
+    pose.position().y(in.position.y());
+    pose.position().z(in.position.z());
+    pose.orientation().x(in.orientation.x());
+    pose.orientation().y(in.orientation.y());
+    pose.orientation().z(in.orientation.z());
+    pose.orientation().w(in.orientation.w());
+    out.points().resize(3 * in.points.size());
+    if (!in.points.empty())
+      std::memcpy(out.points().data(), in.points.front().data(), sizeof(Vec3f) * in.points.size());
     out.intensity(in.intensity);
   }
-  static void from(Wire& in, msg::Submap& out) {
+  static void from(Wire& in, Submap& out) {
+    if (in.points().size() % 3 != 0) {
+      throw MalformedSubmap(
+          in.robot_id(), in.seq(),
+          "points has " + std::to_string(in.points().size()) + " floats, not a multiple of 3");
+    }
     out.robot_id = std::move(in.robot_id());
-    out.seq = in.seq();
-    out.stamp = from_wire(in.stamp());
+    out.sequence = in.seq();
+    out.stamp = msg::to_seconds(from_wire(in.stamp()));
     out.frame_id = std::move(in.frame_id());
-    out.sensor_pose = from_wire(in.sensor_pose());
-    out.points = std::move(in.points());
+    const auto& pose = in.sensor_pose();
+    out.position = {pose.position().x(), pose.position().y(), pose.position().z()};
+    out.orientation.coeffs() << pose.orientation().x(), pose.orientation().y(), pose.orientation().z(),
+        pose.orientation().w();
+    out.points.resize(in.points().size() / 3);
+    if (!out.points.empty())
+      std::memcpy(out.points.front().data(), in.points().data(), sizeof(Vec3f) * out.points.size());
     out.intensity = std::move(in.intensity());
   }
 };
@@ -336,7 +342,7 @@ class FastParticipant final : public Participant {
                                                   const TopicQos& qos) override {
     switch (type) {
       case MessageType::submap:
-        return std::make_unique<FastWriter<msg::Submap>>(core_, topic, qos);
+        return std::make_unique<FastWriter<Submap>>(core_, topic, qos);
       case MessageType::submap_ack:
         return std::make_unique<FastWriter<msg::SubmapAck>>(core_, topic, qos);
       case MessageType::global_model:
@@ -352,7 +358,7 @@ class FastParticipant final : public Participant {
                                                   const TopicQos& qos) override {
     switch (type) {
       case MessageType::submap:
-        return std::make_unique<FastReader<msg::Submap>>(core_, topic, qos);
+        return std::make_unique<FastReader<Submap>>(core_, topic, qos);
       case MessageType::submap_ack:
         return std::make_unique<FastReader<msg::SubmapAck>>(core_, topic, qos);
       case MessageType::global_model:

@@ -1,26 +1,25 @@
 #include "dnmap/transport/submap_link.hpp"
 
-#include <thread>
-
 namespace dnmap::transport {
 
 SubmapSender::SubmapSender(Participant& participant, std::string robot_id, SubmapSenderConfig config)
     : robot_id_(std::move(robot_id)),
       config_(config),
-      writer_(participant.create_writer<msg::Submap>(kSubmapTopic, submap_qos())),
+      writer_(participant.create_writer<Submap>(kSubmapTopic, submap_qos())),
       acks_(participant.create_reader<msg::SubmapAck>(kSubmapAckTopic, ack_qos())) {
   if (robot_id_.empty()) throw Error("SubmapSender: robot_id must not be empty");
 }
 
-uint64_t SubmapSender::submit(msg::Submap submap) {
+uint64_t SubmapSender::submit(Submap submap) {
   if (pending_.size() >= config_.max_pending) {
     throw Error("SubmapSender: " + std::to_string(pending_.size()) + " submaps of robot " + robot_id_ +
                 " still unacknowledged (max_pending)");
   }
   submap.robot_id = robot_id_;
-  submap.seq = next_seq_++;
+  submap.sequence = next_seq_;
   writer_.write(submap);
-  const uint64_t seq = submap.seq;
+  ++next_seq_;
+  const uint64_t seq = submap.sequence;
   pending_.emplace(seq, Pending{std::move(submap), std::chrono::steady_clock::now()});
   return seq;
 }
@@ -52,46 +51,32 @@ bool SubmapSender::flush(std::chrono::milliseconds timeout) {
   }
 }
 
-void SubmapReceiver::Seen::insert(uint64_t seq) {
-  above.insert(seq);
-  // Keep the set small: fold the contiguous run at the bottom into `floor`.
-  while (!above.empty() && *above.begin() == floor) {
-    above.erase(above.begin());
-    ++floor;
-  }
+SubmapReceiver::SubmapReceiver(Participant& participant, Handler handler)
+    : handler_(std::move(handler)),
+      submaps_(participant.create_reader<Submap>(kSubmapTopic, submap_qos())),
+      acks_(participant.create_writer<msg::SubmapAck>(kSubmapAckTopic, ack_qos())) {
+  if (!handler_) throw Error("SubmapReceiver: a handler is required");
 }
 
-SubmapReceiver::SubmapReceiver(Participant& participant, msg::SubmapLimits limits)
-    : limits_(limits),
-      submaps_(participant.create_reader<msg::Submap>(kSubmapTopic, submap_qos())),
-      acks_(participant.create_writer<msg::SubmapAck>(kSubmapAckTopic, ack_qos())) {}
-
-std::vector<msg::Submap> SubmapReceiver::poll() {
-  std::vector<msg::Submap> accepted;
-  while (auto s = submaps_.take()) {
-    msg::SubmapAck ack{s->robot_id, s->seq, msg::AckStatus::accepted, ""};
-    auto& counts = counts_[s->robot_id];
-    counts.robot_id = s->robot_id;
-    Seen& seen = seen_[s->robot_id];
-    if (seen.contains(s->seq)) {
-      ack.status = msg::AckStatus::duplicate;
-      ack.reason = "seq " + std::to_string(s->seq) + " already received";
-      ++counts.submaps_duplicate;
-    } else if (auto error = msg::validate_submap(*s, limits_)) {
-      ack.status = msg::AckStatus::rejected;
-      ack.reason = std::move(*error);
-      ++counts.submaps_rejected;
-      seen.insert(s->seq);  // a re-sent copy gets "duplicate", not a second validation
-    } else {
-      seen.insert(s->seq);
-      ++counts.submaps_accepted;
-      counts.points_accepted += s->point_count();
-      counts.last_seq = std::max(counts.last_seq, s->seq);
-      accepted.push_back(std::move(*s));
+size_t SubmapReceiver::poll() {
+  size_t handled = 0;
+  for (;;) {
+    std::optional<msg::SubmapAck> ack;
+    try {
+      auto s = submaps_.take();
+      if (!s) break;
+      ack = handler_(*s);
+      if (ack) {
+        ack->robot_id = s->robot_id;
+        ack->seq = s->sequence;
+      }
+    } catch (const MalformedSubmap& e) {
+      ack = msg::SubmapAck{e.robot_id, e.seq, msg::AckStatus::rejected, e.reason};
     }
-    acks_.write(ack);
+    if (ack) acks_.write(*ack);
+    ++handled;
   }
-  return accepted;
+  return handled;
 }
 
 }  // namespace dnmap::transport

@@ -1,7 +1,7 @@
 #pragma once
 // The transport: one participant per process, typed writers and readers of the plain message
-// structs (dnmap/messages.hpp), match status, acknowledgement waits. The DDS vendor is chosen at
-// run time; no vendor header is reachable from here.
+// structs (dnmap/messages.hpp, dnmap/submap.hpp), match status, acknowledgement waits. The DDS vendor is
+// chosen at run time; no vendor header is reachable from here.
 #include <chrono>
 #include <cstdint>
 #include <functional>
@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "dnmap/messages.hpp"
+#include "dnmap/submap.hpp"
 #include "dnmap/types.hpp"
 
 namespace dnmap::transport {
@@ -86,7 +87,7 @@ enum class MessageType { submap, submap_ack, global_model, tile_update, server_s
 template <class T>
 struct MessageTraits;
 template <>
-struct MessageTraits<msg::Submap> {
+struct MessageTraits<Submap> {
   static constexpr MessageType type = MessageType::submap;
 };
 template <>
@@ -104,6 +105,20 @@ struct MessageTraits<msg::TileUpdate> {
 template <>
 struct MessageTraits<msg::ServerStatus> {
   static constexpr MessageType type = MessageType::server_status;
+};
+
+// A submap that arrived but cannot be represented (e.g. a point array that is not x, y, z
+// triples). Thrown by Reader<Submap>::take(); the sample is consumed.
+class MalformedSubmap : public Error {
+ public:
+  MalformedSubmap(std::string robot, uint64_t sequence, const std::string& why)
+      : Error("submap " + robot + "#" + std::to_string(sequence) + ": " + why),
+        robot_id(std::move(robot)),
+        seq(sequence),
+        reason(why) {}
+  std::string robot_id;
+  uint64_t seq;
+  std::string reason;
 };
 
 // Fills current_count_change against the count seen at the previous call.
