@@ -25,15 +25,19 @@ class SubmapLink : public testing::TestWithParam<Pair> {
   Participant& robot() { return wiretest::writer_side(GetParam().writer); }
   Participant& server() { return wiretest::reader_side(GetParam().reader); }
   std::string robot_id(const char* test) const {
-    return std::string(test) + "_" + vendor_name(GetParam().writer) + "_" + vendor_name(GetParam().reader);
+    // The pid too: another test process may share the domain (pid % 200) and the fixed topics.
+    return std::string(test) + "_" + vendor_name(GetParam().writer) + "_" + vendor_name(GetParam().reader) +
+           "_" + std::to_string(getpid());
   }
 };
 
 // A stand-in for the server's ingest: validation by check_submap, de-duplication in memory.
 struct TestIngest {
+  std::string robot;
   std::map<uint64_t, int> integrated;
   std::set<uint64_t> seen;
   std::optional<msg::SubmapAck> operator()(const Submap& s) {
+    if (s.robot_id != robot) return std::nullopt;  // not this test's robot
     if (!seen.insert(s.sequence).second)
       return msg::SubmapAck{"", 0, msg::AckStatus::duplicate, "already received"};
     if (auto why = check_submap(s, {})) return msg::SubmapAck{"", 0, msg::AckStatus::rejected, *why};
@@ -43,9 +47,9 @@ struct TestIngest {
 };
 
 TEST_P(SubmapLink, EverySubmapIntegratedOnceAndInvalidOnesRejected) {
-  TestIngest ingest;
+  TestIngest ingest{robot_id("once"), {}, {}};
   SubmapReceiver receiver(server(), [&](const Submap& s) { return ingest(s); });
-  SubmapSender sender(robot(), robot_id("once"), {300ms, 64});
+  SubmapSender sender(robot(), ingest.robot, {300ms, 64});
   constexpr int kCount = 6, kBad = 4;
   for (int i = 0; i < kCount; ++i) {
     Submap s = make_submap("ignored", 99, 200'000);  // the sender stamps id and sequence
