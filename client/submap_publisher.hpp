@@ -1,21 +1,19 @@
 #pragma once
-// Publishes a robot's submaps and makes sure each one reaches the server's store: every submap is
-// re-sent until the server acknowledges it (DDS reliability alone can lose a first fragmented sample
-// between vendors: docs/protocol.md), and rejections reach the caller with the server's reason.
+// A robot's submap publisher for applications: the transport's SubmapSender (keep every submap until
+// the server answers, re-send when the answer is late) driven by a thread of its own, with blocking
+// back-pressure, statistics, and the server's rejections and their reasons handed to the caller.
 #include <atomic>
 #include <condition_variable>
 #include <functional>
-#include <map>
 #include <mutex>
 #include <thread>
 
-#include "dnmap/messages.hpp"
-#include "dnmap/transport/transport.hpp"
+#include "dnmap/transport/submap_link.hpp"
 
 namespace dnmap::client {
 
 struct PublisherOptions {
-  std::chrono::milliseconds resend_after{1500};  // re-send a submap not acknowledged by then
+  std::chrono::milliseconds resend_after{1500};  // re-send a submap not answered by then
   size_t max_in_flight = 32;                     // publish() blocks while this many await an answer
 };
 
@@ -36,9 +34,9 @@ class SubmapPublisher {
   SubmapPublisher(const SubmapPublisher&) = delete;
   SubmapPublisher& operator=(const SubmapPublisher&) = delete;
 
-  // Sends the submap (its robot_id is set to this robot's); the caller picks `submap.seq`, unique per
-  // robot (re-using one makes the server answer "duplicate"). Blocks while max_in_flight are unanswered.
-  void publish(msg::Submap submap);
+  // Sends the submap under this robot's id with the caller's `submap.sequence` (unique per robot; a
+  // re-used one is answered "duplicate"). Blocks while max_in_flight submaps await an answer.
+  void publish(Submap submap);
   // Waits until every published submap has an answer; false on timeout.
   bool wait_all_answered(std::chrono::milliseconds timeout);
   PublisherStats stats() const;
@@ -48,19 +46,10 @@ class SubmapPublisher {
 
  private:
   void loop();
-  using Clock = std::chrono::steady_clock;
-  struct Pending {
-    msg::Submap submap;
-    Clock::time_point sent;
-  };
-  std::string robot_id_;
-  PublisherOptions options_;
-  transport::Writer<msg::Submap> writer_;
-  transport::Reader<msg::SubmapAck> acks_;
   mutable std::mutex mutex_;
   std::condition_variable changed_;
-  std::mutex write_mutex_;
-  std::map<uint64_t, Pending> pending_;
+  transport::SubmapSender sender_;  // guarded by mutex_
+  PublisherOptions options_;
   PublisherStats stats_;
   std::vector<Rejection> rejections_;
   std::function<void(const msg::SubmapAck&)> callback_;

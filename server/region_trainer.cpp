@@ -1,17 +1,14 @@
 #include "region_trainer.hpp"
 
-#include "ingest.hpp"
 
 namespace dnmap::server {
 
-SampleSet sample_submap(const msg::Submap& submap, const PreprocessConfig& preprocess,
+SampleSet sample_submap(const Submap& submap, const PreprocessConfig& preprocess,
                         const SamplingConfig& sampling) {
   Scan scan;
-  scan.pose = sensor_pose(submap);
-  scan.frame = static_cast<int>(submap.seq & 0x7fffffff);
-  scan.points.resize(submap.point_count());
-  for (size_t i = 0; i < scan.points.size(); ++i)
-    scan.points[i] = Vec3f(submap.points[3 * i], submap.points[3 * i + 1], submap.points[3 * i + 2]);
+  scan.pose = submap.pose();
+  scan.frame = static_cast<int>(submap.sequence & 0x7fffffff);  // seeds the sampler: re-sampling is identical
+  scan.points = submap.points;
   SampleSet out;
   RaySampler(sampling).sample(dnmap::preprocess(scan, preprocess), out);
   return out;

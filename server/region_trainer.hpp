@@ -6,7 +6,7 @@
 #include <random>
 
 #include "dnmap/baked_map.hpp"
-#include "dnmap/messages.hpp"
+#include "dnmap/submap.hpp"
 #include "dnmap/neural_map.hpp"
 #include "dnmap/ray_sampler.hpp"
 #include "dnmap/region_grid.hpp"
@@ -23,7 +23,7 @@ struct RegionTrainingConfig {
 };
 
 // Preprocessing and ray sampling of one submap in the map frame (the same as the offline pipeline).
-SampleSet sample_submap(const msg::Submap& submap, const PreprocessConfig& preprocess,
+SampleSet sample_submap(const Submap& submap, const PreprocessConfig& preprocess,
                         const SamplingConfig& sampling);
 
 class RegionTrainer {

@@ -1,0 +1,110 @@
+// The submap protocol between a robot (SubmapSender) and a server (SubmapReceiver) for every
+// vendor pair: each submap is integrated exactly once, invalid ones are rejected with a reason,
+// and lost deliveries are recovered by re-sending.
+#include <gtest/gtest.h>
+
+#include <limits>
+#include <map>
+#include <set>
+
+#include "dnmap/transport/submap_link.hpp"
+#include "wire_test_util.hpp"
+
+namespace dnmap::transport {
+namespace {
+
+using namespace std::chrono_literals;
+using wiretest::all_pairs;
+using wiretest::make_submap;
+using wiretest::Pair;
+using wiretest::pair_name;
+
+class SubmapLink : public testing::TestWithParam<Pair> {
+ protected:
+  // The robot writes, the server reads; each test uses its own robot id.
+  Participant& robot() { return wiretest::writer_side(GetParam().writer); }
+  Participant& server() { return wiretest::reader_side(GetParam().reader); }
+  std::string robot_id(const char* test) const {
+    // The pid too: another test process may share the domain (pid % 200) and the fixed topics.
+    return std::string(test) + "_" + vendor_name(GetParam().writer) + "_" + vendor_name(GetParam().reader) +
+           "_" + std::to_string(getpid());
+  }
+};
+
+// A stand-in for the server's ingest: validation by check_submap, de-duplication in memory.
+struct TestIngest {
+  std::string robot;
+  std::map<uint64_t, int> integrated;
+  std::set<uint64_t> seen;
+  std::optional<msg::SubmapAck> operator()(const Submap& s) {
+    if (s.robot_id != robot) return std::nullopt;  // not this test's robot
+    if (!seen.insert(s.sequence).second)
+      return msg::SubmapAck{"", 0, msg::AckStatus::duplicate, "already received"};
+    if (auto why = check_submap(s, {})) return msg::SubmapAck{"", 0, msg::AckStatus::rejected, *why};
+    ++integrated[s.sequence];
+    return msg::SubmapAck{"", 0, msg::AckStatus::accepted, ""};
+  }
+};
+
+TEST_P(SubmapLink, EverySubmapIntegratedOnceAndInvalidOnesRejected) {
+  TestIngest ingest{robot_id("once"), {}, {}};
+  SubmapReceiver receiver(server(), [&](const Submap& s) { return ingest(s); });
+  SubmapSender sender(robot(), ingest.robot, {300ms, 64});
+  constexpr int kCount = 6, kBad = 4;
+  for (int i = 0; i < kCount; ++i) {
+    Submap s = make_submap("ignored", 99, 200'000);  // the sender stamps id and sequence
+    if (i == kBad) s.points[5].y() = std::numeric_limits<float>::quiet_NaN();
+    EXPECT_EQ(sender.submit(std::move(s)), static_cast<uint64_t>(i));
+  }
+  std::vector<msg::SubmapAck> acks;
+  const auto deadline = std::chrono::steady_clock::now() + 20s;
+  while (sender.pending() > 0 && std::chrono::steady_clock::now() < deadline) {
+    receiver.wait_for_data(20ms);
+    receiver.poll();
+    for (auto& a : sender.poll()) acks.push_back(std::move(a));
+  }
+  EXPECT_EQ(sender.pending(), 0u);
+  ASSERT_EQ(ingest.integrated.size(), static_cast<size_t>(kCount - 1));
+  for (const auto& [seq, times] : ingest.integrated) {
+    EXPECT_NE(seq, static_cast<uint64_t>(kBad));
+    EXPECT_EQ(times, 1) << "seq " << seq;
+  }
+  bool saw_reject = false;
+  for (const auto& a : acks) {
+    EXPECT_EQ(a.robot_id, sender.robot_id());  // filled in by the receiver, not the handler
+    if (a.seq == kBad && a.status == msg::AckStatus::rejected) {
+      saw_reject = true;
+      EXPECT_NE(a.reason.find("point 5 is not finite"), std::string::npos) << a.reason;
+    }
+  }
+  EXPECT_TRUE(saw_reject);
+}
+
+TEST_P(SubmapLink, LostDeliveriesAreResent) {
+  // A server that silently drops the first copy of every submap, as a lost sample would, and
+  // acknowledges the second.
+  auto submaps = server().create_reader<Submap>(kSubmapTopic, submap_qos());
+  auto acks = server().create_writer<msg::SubmapAck>(kSubmapAckTopic, ack_qos());
+  SubmapSender sender(robot(), robot_id("lossy"), {200ms, 64});
+  const std::string id = sender.robot_id();
+  constexpr uint64_t kCount = 4;
+  for (uint64_t i = 0; i < kCount; ++i) sender.submit(make_submap(id, 0, 50'000));
+  std::map<uint64_t, int> copies;
+  const auto deadline = std::chrono::steady_clock::now() + 20s;
+  while (sender.pending() > 0 && std::chrono::steady_clock::now() < deadline) {
+    if (auto s = submaps.take(20ms)) {
+      if (s->robot_id != id) continue;
+      if (++copies[s->sequence] >= 2) acks.write({id, s->sequence, msg::AckStatus::accepted, ""});
+    }
+    sender.poll();
+  }
+  EXPECT_EQ(sender.pending(), 0u);
+  EXPECT_GE(sender.resends(), kCount);
+  ASSERT_EQ(copies.size(), kCount);
+  for (const auto& [seq, n] : copies) EXPECT_GE(n, 2) << "seq " << seq;
+}
+
+INSTANTIATE_TEST_SUITE_P(Pairs, SubmapLink, testing::ValuesIn(all_pairs()), pair_name);
+
+}  // namespace
+}  // namespace dnmap::transport
