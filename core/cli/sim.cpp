@@ -1,6 +1,7 @@
 // dnmap sim: a procedural city (or a given mesh) scanned by simulated robots, written as KITTI sequences
 // with the ground-truth mesh beside them.
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -36,6 +37,8 @@ scene:
   --seed N            city layout, routes and noise (default 1)
   --blocks N          city blocks per side (default 3: about 150 x 150 m)
   --mesh FILE         scan this PLY/OBJ mesh instead; robots circle its bounding box
+  --mesh-scale S      multiply the mesh's coordinates by S (e.g. 0.001 for millimetres)
+  --y-up              the mesh has y up (as assimp exports): turn it to z up
 robots:
   --robots K          number of robots (default 1); routes share the central streets
   --scans N           scans per robot (default 100)
@@ -87,8 +90,8 @@ struct RobotStats {
 int cmd_sim(int argc, const char* const* argv) {
   const Args args(argc, argv,
                   {"out", "seed", "blocks", "mesh", "robots", "scans", "spacing", "speed", "beams", "columns",
-                   "rate", "max-range", "noise", "dropout"},
-                  {"motion-distortion", "bench", "help"});
+                   "rate", "max-range", "noise", "dropout", "mesh-scale"},
+                  {"motion-distortion", "bench", "help", "y-up"});
   if (args.flag("help")) {
     std::cout << kUsage;
     return kExitOk;
@@ -130,8 +133,16 @@ int cmd_sim(int argc, const char* const* argv) {
     if (args.has("blocks")) throw Error("--blocks and --mesh exclude each other");
     mesh = read_mesh(*file);
     if (mesh.empty()) throw Error(*file + ": the mesh has no triangles");
+    const double scale = args.get_double("mesh-scale", 1.0);
+    if (!(scale > 0.0) || !std::isfinite(scale)) throw Error("--mesh-scale must be > 0");
+    const bool y_up = args.flag("y-up");
+    for (Vec3f& v : mesh.vertices) {
+      if (y_up) v = Vec3f(v.x(), -v.z(), v.y());  // +90 deg about x: keeps the winding
+      v *= static_cast<float>(scale);
+    }
     source = "mesh:" + *file;
   } else {
+    if (args.has("mesh-scale") || args.flag("y-up")) throw Error("--mesh-scale and --y-up need --mesh");
     CityConfig city_cfg;
     city_cfg.seed = seed;
     city_cfg.blocks_x = city_cfg.blocks_y = int_option(args, "blocks", city_cfg.blocks_x, 1, 50);
