@@ -29,8 +29,27 @@ if(TARGET dnmap_core_tests)
 endif()
 
 if(TARGET dnmap_wire)
+  # The reader process of the cross-process wire tests.
+  add_executable(dnmap_wire_peer wire/peer/wire_peer.cpp)
+  target_link_libraries(dnmap_wire_peer PRIVATE dnmap_wire dnmap_core dnmap_warnings)
   dnmap_test_suite(dnmap_wire_tests wire dds)
   if(TARGET dnmap_wire_tests)
     target_link_libraries(dnmap_wire_tests PRIVATE dnmap_wire dnmap_core)
+    target_compile_definitions(dnmap_wire_tests PRIVATE DNMAP_WIRE_PEER="$<TARGET_FILE:dnmap_wire_peer>")
+    add_dependencies(dnmap_wire_tests dnmap_wire_peer)
   endif()
+endif()
+
+dnmap_test_suite(dnmap_server_tests server unit)
+if(TARGET dnmap_server_tests)
+  target_link_libraries(dnmap_server_tests PRIVATE dnmap_server dnmap_core)
+endif()
+
+dnmap_test_suite(dnmap_client_tests client unit)
+if(TARGET dnmap_client_tests)
+  target_link_libraries(dnmap_client_tests PRIVATE dnmap_client dnmap_core)
+endif()
+
+if(DNMAP_WITH_FASTDDS OR DNMAP_WITH_CYCLONEDDS)
+  add_subdirectory(wire/smoke)
 endif()
