@@ -200,10 +200,22 @@ int cmd_sim(int argc, const char* const* argv) {
     total_points += s.points;
   }
   if (out) {
+    // Only the observed triangles, with only the vertices they use.
     TriangleMesh seen;
-    seen.vertices = mesh.vertices;
-    for (size_t i = 0; i < mesh.triangles.size(); ++i)
-      if (observed[i]) seen.triangles.push_back(mesh.triangles[i]);
+    std::vector<int> remap(mesh.vertices.size(), -1);
+    for (size_t i = 0; i < mesh.triangles.size(); ++i) {
+      if (!observed[i]) continue;
+      Eigen::Vector3i t;
+      for (int c = 0; c < 3; ++c) {
+        int& r = remap[mesh.triangles[i][c]];
+        if (r < 0) {
+          r = static_cast<int>(seen.vertices.size());
+          seen.vertices.push_back(mesh.vertices[mesh.triangles[i][c]]);
+        }
+        t[c] = r;
+      }
+      seen.triangles.push_back(t);
+    }
     write_ply(*out / "gt_observed.ply", seen);
     std::ofstream js(*out / "sim.json");
     js << "{\n  \"source\": " << json_string(source) << ",\n  \"seed\": " << seed

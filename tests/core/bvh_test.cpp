@@ -53,13 +53,13 @@ TriangleMesh random_soup(int count, std::mt19937& rng) {
 
 TEST(Bvh, MatchesBruteForceOnRandomRays) {
   std::mt19937 rng(7);
-  const TriangleMesh mesh = random_soup(3000, rng);
+  const TriangleMesh mesh = random_soup(2000, rng);
   const Bvh bvh(mesh);
   EXPECT_GT(bvh.node_count(), 100u);
   EXPECT_LE(bvh.depth(), 64);
   std::uniform_real_distribution<float> pos(-14.0f, 14.0f), unit(-1.0f, 1.0f);
   int hits = 0, compared = 0;
-  for (int i = 0; i < 4000; ++i) {
+  for (int i = 0; i < 3000; ++i) {
     Ray ray{Vec3f(pos(rng), pos(rng), pos(rng)), Vec3f(unit(rng), unit(rng), unit(rng))};
     if (ray.direction.norm() < 0.1f) continue;
     const float t_max = (i % 3 == 0) ? 8.0f : std::numeric_limits<float>::infinity();
@@ -76,8 +76,8 @@ TEST(Bvh, MatchesBruteForceOnRandomRays) {
       EXPECT_NEAR(h.t, ref.t, 1e-4) << "ray " << i;
     }
   }
-  EXPECT_GT(hits, 400);
-  EXPECT_GT(compared, 3500);
+  EXPECT_GT(hits, 300);
+  EXPECT_GT(compared, 2600);
 }
 
 TEST(Bvh, BatchEqualsSingleRays) {

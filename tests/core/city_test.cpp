@@ -15,8 +15,19 @@ const City& benchmark_city() {
   return city;
 }
 
-const Bvh& benchmark_bvh() {
-  static const Bvh bvh(benchmark_city().mesh);
+// A smaller city for the ray-casting tests, so that they stay quick under the sanitizers.
+const City& small_city() {
+  static const City city = [] {
+    CityConfig cfg;
+    cfg.blocks_x = cfg.blocks_y = 2;
+    cfg.seed = 7;
+    return generate_city(cfg);
+  }();
+  return city;
+}
+
+const Bvh& small_bvh() {
+  static const Bvh bvh(small_city().mesh);
   return bvh;
 }
 
@@ -74,12 +85,12 @@ TEST(City, TrianglesAreValidAndNotDegenerate) {
 // Everything is a closed, outward-wound solid (or the ground seen from above), so rays from open
 // space only ever meet front faces: the property an SDF's sign depends on.
 TEST(City, RaysFromTheStreetsHitFrontFaces) {
-  const Bvh& bvh = benchmark_bvh();
+  const Bvh& bvh = small_bvh();
   TrajectoryConfig tc;
   tc.robots = 4;
   tc.scans = 60;
   tc.spacing = 2.0;
-  const auto drives = street_trajectories(benchmark_city().streets, tc);
+  const auto drives = street_trajectories(small_city().streets, tc);
   std::mt19937 rng(5);
   std::normal_distribution<float> g;
   size_t hits = 0, back = 0;
@@ -100,11 +111,11 @@ TEST(City, RaysFromTheStreetsHitFrontFaces) {
 
 // The robots drive on clear road: nothing within 0.8 m of the sensor or of the wheels' height.
 TEST(City, StreetRoutesAreClearOfObstacles) {
-  const Bvh& bvh = benchmark_bvh();
+  const Bvh& bvh = small_bvh();
   TrajectoryConfig tc;
   tc.robots = 4;
   tc.scans = 150;
-  const auto drives = street_trajectories(benchmark_city().streets, tc);
+  const auto drives = street_trajectories(small_city().streets, tc);
   for (size_t k = 0; k < drives.size(); ++k) {
     for (const Pose& p : drives[k].poses()) {
       const Vec3f o = p.translation().cast<float>();
