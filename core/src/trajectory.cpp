@@ -11,6 +11,15 @@ namespace {
 
 constexpr double kStep = 0.05;  // metres between path samples
 
+// The path runs on this far before the first scan and after the last one (at least half a second of
+// driving), so that motion distortion has poses for sweeps of up to a second around every scan.
+double lead_distance(const TrajectoryConfig& c) {
+  return std::max(1.0, 0.5 * c.speed);
+}
+double path_needed(const TrajectoryConfig& c) {
+  return 2.0 * lead_distance(c) + (c.scans - 1) * c.spacing + 1.0;
+}
+
 using Vec2d = Eigen::Vector2d;
 
 Vec2d right_of(const Vec2d& d) {
@@ -131,8 +140,7 @@ std::vector<Trajectory> street_trajectories(const StreetGrid& streets, const Tra
   const double radius =
       std::min(config.turn_radius, 0.45 * std::min(streets.x_streets[1] - streets.x_streets[0],
                                                    streets.y_streets[1] - streets.y_streets[0]));
-  // Far enough for every scan, plus a lead-in and the tail of the last sweep.
-  const double lead = 1.0, needed = lead + (config.scans - 1) * config.spacing + 5.0;
+  const double lead = lead_distance(config), needed = path_needed(config);
   auto node = [&](int i, int j) { return Vec2d(streets.x_streets[i], streets.y_streets[j]); };
   const int dirs[4][2] = {{1, 0}, {0, 1}, {-1, 0}, {0, -1}};  // E, N, W, S (counter-clockwise)
 
@@ -159,8 +167,8 @@ std::vector<Trajectory> street_trajectories(const StreetGrid& streets, const Tra
     }
     std::vector<std::pair<Vec2d, int>> route = {{node(i, j), dir}};  // node and the heading leaving it
     bool crossing = true;  // straight on until the far side of the city
-    double approx = 0.0;
-    while (approx < needed + 10.0) {
+    double approx = 0.0;   // a lower bound of the lane path's length so far
+    while (approx < needed) {
       const int ni = i + dirs[dir][0], nj = j + dirs[dir][1];
       approx += (node(ni, nj) - node(i, j)).norm();
       i = ni;
@@ -176,7 +184,10 @@ std::vector<Trajectory> street_trajectories(const StreetGrid& streets, const Tra
         continue;
       }
       crossing = false;
+      const int before = dir;
       dir = options[rng.next() % options.size()];
+      // In the lane a turn cuts at most 2 * lane off the corner (a right turn), the arc less than 2 * radius.
+      if (dir != before) approx -= 2.0 * lane + 2.0 * radius;
       route.emplace_back(node(i, j), dir);
     }
 
@@ -200,6 +211,8 @@ std::vector<Trajectory> street_trajectories(const StreetGrid& streets, const Tra
     const Vec2d dl(dirs[route.back().second][0], dirs[route.back().second][1]);
     path.line(cursor, route.back().first + right_of(dl) * lane);
     Trajectory t(path.sample(config.sensor_height), kStep, config.speed);
+    if (t.length() < needed - 1e-6)
+      throw Error("street_trajectories: planned path too short (internal error)");
     t.place_scans(config.scans, config.spacing, lead);
     out.push_back(std::move(t));
   }
@@ -224,7 +237,7 @@ std::vector<Trajectory> orbit_trajectories(const Bvh& scene, const TrajectoryCon
     if (i > 0) arc[i] = arc[i - 1] + (ring[i] - ring[i - 1]).norm();
   }
   const double circumference = arc[n];
-  const double lead = 1.0, needed = lead + (config.scans - 1) * config.spacing + 5.0;
+  const double lead = lead_distance(config), needed = path_needed(config);
   const int samples = static_cast<int>(std::ceil(needed / kStep)) + 1;
 
   // Ground under a point: the lowest structure near the bottom of the scene, else the scene's floor.

@@ -58,7 +58,7 @@ TEST(Trajectory, StreetDrivesKeepRightAtSensorHeightAndSpacing) {
   // width (the middle of the driving lane beside the parking lane) south of it.
   const Pose& p = drives[0].poses()[10];
   EXPECT_NEAR(p.translation().y(), 25.0 - 2.0, 1e-9);
-  EXPECT_NEAR(p.translation().x(), -75.0 + 1.0 + 10.0, 1e-9);
+  EXPECT_NEAR(p.translation().x(), -75.0 + 0.5 * cfg.speed + 10.0, 1e-9);  // after the lead-in
   EXPECT_GT(p.linear().col(0).x(), 0.999);
 }
 
@@ -93,6 +93,22 @@ TEST(Trajectory, RobotsTakeDifferentRoutesThatOverlap) {
   EXPECT_GT(differ, 0);
 }
 
+// Long drives with many turns still reach their last scan (the planner does not run short).
+TEST(Trajectory, LongDrivesAreNeverCutShort) {
+  TrajectoryConfig cfg;
+  cfg.robots = 4;
+  cfg.scans = 2000;
+  for (uint64_t seed = 1; seed <= 4; ++seed) {
+    cfg.seed = seed;
+    for (const auto& d : street_trajectories(grid(), cfg)) {
+      const auto& p = d.poses();
+      EXPECT_GT((p[p.size() - 1].translation() - p[p.size() - 2].translation()).norm(), 0.99)
+          << "seed " << seed;
+      EXPECT_GE(d.length(), (cfg.scans - 1) * cfg.spacing);
+    }
+  }
+}
+
 TEST(Trajectory, ContinuousPoseMatchesScansAndMoves) {
   TrajectoryConfig cfg;
   cfg.scans = 50;
@@ -100,9 +116,15 @@ TEST(Trajectory, ContinuousPoseMatchesScansAndMoves) {
   const auto d = street_trajectories(grid(), cfg).front();
   for (size_t i = 0; i < d.poses().size(); ++i)
     EXPECT_TRUE(d.pose_at(d.times()[i]).isApprox(d.poses()[i], 1e-9));
-  // Half a sweep at 5 m/s over 0.05 s is 0.25 m, also before the first scan.
+  // Half a sweep at 5 m/s over 0.05 s is 0.25 m, also before the first scan; the path extends half a
+  // second of driving beyond both ends.
   EXPECT_NEAR((d.pose_at(0.05).translation() - d.pose_at(0.0).translation()).norm(), 0.25, 1e-6);
   EXPECT_NEAR((d.pose_at(-0.05).translation() - d.pose_at(0.0).translation()).norm(), 0.25, 1e-6);
+  EXPECT_NEAR((d.pose_at(-0.5).translation() - d.pose_at(0.0).translation()).norm(), 2.5, 1e-6);
+  const double end = d.times().back();
+  const double tail = (d.pose_at(end + 0.5).translation() - d.pose_at(end).translation()).norm();
+  EXPECT_GT(tail, 2.4);  // a chord: a little shorter than 2.5 m if the path is turning there
+  EXPECT_LE(tail, 2.5 + 1e-6);
   EXPECT_GE(d.length(), 49.0);
 }
 

@@ -35,7 +35,8 @@ class Trajectory {
   const std::vector<double>& times() const { return times_; }
   const std::vector<Pose>& poses() const { return poses_; }
   // The sensor pose at any time, for motion distortion (times before the first scan are on the path
-  // too: it starts `lead` metres before the first scan). Clamped to the ends of the path.
+  // too: the path starts max(1 m, half a second of driving) before the first scan and runs as far past
+  // the last one). Clamped to the ends of the path.
   Pose pose_at(double time) const;
   double length() const { return step_ * (samples_.size() > 1 ? samples_.size() - 1 : 0); }
 
