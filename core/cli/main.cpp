@@ -8,6 +8,8 @@
 
 namespace dnmap::cli {
 
+int cmd_eval(int argc, const char* const* argv);
+int cmd_map(int argc, const char* const* argv);
 int cmd_sim(int argc, const char* const* argv);
 
 int cmd_version(int, const char* const*) {
@@ -17,9 +19,15 @@ int cmd_version(int, const char* const*) {
 
 const std::vector<Command>& commands() {
   static const std::vector<Command> table = {
+      {"map",
+       "map posed scans: train, bake, save OUT/map.dnm and OUT/mesh.ply (and evaluate held-out frames)",
+       cmd_map},
+      {"eval", "compare a mesh to a ground-truth mesh or held-out scans (accuracy, completion, F-score)",
+       cmd_eval},
       {"sim", "simulate LiDAR robots in a procedural city or a mesh; write KITTI sequences and ground truth",
        cmd_sim},
       {"version", "print the version", cmd_version},
+      {"bench", "engine benchmarks: bench train | bench query (JSON)", cmd_bench},
   };
   return table;
 }
