@@ -52,6 +52,8 @@ LiDAR:
   --noise SIGMA       Gaussian range noise in metres (default 0)
   --dropout P         probability of losing a return (default 0)
   --motion-distortion each column fires from the pose at its time in the sweep
+  --observed-range M  gt_observed.ply counts returns up to M metres (default: the max range); match it
+                      to the mapper's data.max_range for a fair recall
 other:
   --bench             print one JSON line with the simulation throughput (--out optional then)
   --help
@@ -90,7 +92,7 @@ struct RobotStats {
 int cmd_sim(int argc, const char* const* argv) {
   const Args args(argc, argv,
                   {"out", "seed", "blocks", "mesh", "robots", "scans", "spacing", "speed", "beams", "columns",
-                   "rate", "max-range", "noise", "dropout", "mesh-scale"},
+                   "rate", "max-range", "noise", "dropout", "mesh-scale", "observed-range"},
                   {"motion-distortion", "bench", "help", "y-up"});
   if (args.flag("help")) {
     std::cout << kUsage;
@@ -115,6 +117,9 @@ int cmd_sim(int argc, const char* const* argv) {
   lidar.motion_distortion = args.flag("motion-distortion");
   lidar.seed = seed;
   lidar.validate();
+  const double observed_range = args.get_double("observed-range", lidar.max_range);
+  if (!(observed_range > 0.0)) throw Error("--observed-range must be > 0");
+  const float observed_sq = static_cast<float>(observed_range * observed_range);
 
   TrajectoryConfig route;
   route.robots = int_option(args, "robots", 1, 1, 64);
@@ -183,7 +188,10 @@ int cmd_sim(int argc, const char* const* argv) {
                                                                    drive.pose_at(t + sweep / 2), stream)
                                                      : sensor.scan(drive.poses()[i], stream);
       sim_s += seconds_since(ts);
-      for (int32_t tri : scan.triangle) observed[tri] = 1;
+      for (size_t p = 0; p < scan.points.size(); ++p) {
+        const LidarPoint& q = scan.points[p];
+        if (q.x * q.x + q.y * q.y + q.z * q.z <= observed_sq) observed[scan.triangle[p]] = 1;
+      }
       stats[k].points += scan.points.size();
       ++stats[k].scans;
       if (writer) writer->add(scan.points, drive.poses()[i], t);
@@ -220,7 +228,8 @@ int cmd_sim(int argc, const char* const* argv) {
     std::ofstream js(*out / "sim.json");
     js << "{\n  \"source\": " << json_string(source) << ",\n  \"seed\": " << seed
        << ",\n  \"triangles\": " << mesh.triangles.size() << ",\n  \"observed_triangles\": " << observed_count
-       << ",\n  \"bounds\": {\"min\": " << json_vec(box.min) << ", \"max\": " << json_vec(box.max) << "}"
+       << ",\n  \"observed_range\": " << observed_range << ",\n  \"bounds\": {\"min\": " << json_vec(box.min)
+       << ", \"max\": " << json_vec(box.max) << "}"
        << ",\n  \"lidar\": {\"beams\": " << lidar.beams << ", \"columns\": " << lidar.columns
        << ", \"rate_hz\": " << lidar.rate_hz << ", \"max_range\": " << lidar.max_range
        << ", \"noise_sigma\": " << lidar.range_noise_sigma << ", \"dropout\": " << lidar.dropout
