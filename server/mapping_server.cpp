@@ -50,6 +50,10 @@ MappingServer::MappingServer(const ServerConfig& config, std::unique_ptr<transpo
   training_.preprocess = config_.mapping.data.preprocess;
   training_.sampling = config_.mapping.sampling_config();
   training_.max_samples = config_.replay_samples;
+  if (!config_.latency_log.empty()) {
+    latency_log_.reset(std::fopen(config_.latency_log.c_str(), "a"));
+    if (!latency_log_) throw Error("server.latency_log: cannot open '" + config_.latency_log + "' for appending");
+  }
 }
 
 MappingServer::~MappingServer() = default;
@@ -192,6 +196,7 @@ void MappingServer::update_region(const RegionState& state, int iterations) {
       if (r.replayed.count(key)) continue;
       trainer_for(region).add_samples(samples);
       r.replayed.insert(key);
+      r.unpublished.push_back({key, submap->stamp});
     }
     ++added;
   }
@@ -213,6 +218,7 @@ void MappingServer::update_region(const RegionState& state, int iterations) {
   store_.put_tile(record, state.generation);
   tiles_.write(msg::TileUpdate{state.region.x, state.region.y, record.tile_version, record.model_version,
                                msg::TileOp::update, record.payload});
+  log_latency(state.region, record.tile_version);
   {
     std::lock_guard lock(counters_mutex_);
     ++counters_.tiles_published;
@@ -225,6 +231,23 @@ void MappingServer::update_region(const RegionState& state, int iterations) {
                 static_cast<unsigned long long>(model_version_), added, trainer.num_samples(), iterations, loss,
                 static_cast<double>(record.payload.size()) / 1024.0, seconds_since(start));
   log_line(line);
+}
+
+// One JSON line per submap a published tile includes for the first time: the submap's stamp (the robot
+// sets it at publication) and the tile's publication time, both unix seconds (docs/benchmarks.md).
+void MappingServer::log_latency(const RegionKey& region, uint64_t tile_version) {
+  auto& pending = regions_[region].unpublished;
+  if (latency_log_) {
+    const double now = unix_now();
+    for (const auto& [key, stamp] : pending)
+      std::fprintf(latency_log_.get(),
+                   "{\"robot\": \"%s\", \"seq\": %llu, \"region\": [%d, %d], \"tile_version\": %llu, "
+                   "\"stamp\": %.6f, \"published\": %.6f, \"latency_s\": %.6f}\n",
+                   key.robot_id.c_str(), static_cast<unsigned long long>(key.sequence), region.x, region.y,
+                   static_cast<unsigned long long>(tile_version), stamp, now, now - stamp);
+    std::fflush(latency_log_.get());
+  }
+  pending.clear();
 }
 
 void MappingServer::publish_status(double iterations_per_s) {

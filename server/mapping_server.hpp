@@ -3,6 +3,7 @@
 // frozen shared model (decoder + component sets), publish tiles and the model. Thin over the store,
 // the engine and the transport; the daemon (main.cpp) only parses the configuration and runs it.
 #include <atomic>
+#include <cstdio>
 #include <map>
 #include <memory>
 #include <optional>
@@ -43,6 +44,7 @@ class MappingServer {
   RegionTrainer& trainer_for(const RegionKey& region);
   void publish_status(double iterations_per_s);
   void status_loop(const std::atomic<bool>& stop);
+  void log_latency(const RegionKey& region, uint64_t tile_version);
 
   ServerConfig config_;
   Store store_;
@@ -60,9 +62,11 @@ class MappingServer {
   struct Region {
     std::unique_ptr<RegionTrainer> trainer;
     std::set<SubmapKey> replayed;
+    std::vector<std::pair<SubmapKey, double>> unpublished;  // fed since the last tile, with their stamps
   };
   std::map<RegionKey, Region> regions_;
   std::atomic<double> first_submap_time_{0.0};
+  std::unique_ptr<std::FILE, int (*)(std::FILE*)> latency_log_{nullptr, &std::fclose};
   mutable std::mutex counters_mutex_;
   ServerCounters counters_;
 };

@@ -88,6 +88,8 @@ const std::vector<Key>& table() {
       real("server.status_period", &ServerConfig::status_period, 0.0, 3600.0, "seconds between status samples"),
       text("server.model_file", &ServerConfig::model_file,
            "shared model (decoder + component sets) trained elsewhere; empty: bootstrap from the first submaps"),
+      text("server.latency_log", &ServerConfig::latency_log,
+           "append one JSON line per submap when a tile first includes it (empty: off)"),
       text("dds.vendor", &ServerConfig::vendor, "DDS implementation", {"fastdds", "cyclonedds"}),
       integer("dds.domain", &ServerConfig::domain, 0, 232, "DDS domain id"),
       text("dds.profile_dir", &ServerConfig::profile_dir,

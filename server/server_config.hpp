@@ -16,7 +16,8 @@ struct ServerConfig {
   std::string id = "dnmap-server";
   std::string store = "dnmap-server.db";
   double status_period = 1.0;  // s
-  std::string model_file;      // a shared model trained elsewhere (dnmap map --shared-out); empty: bootstrap
+  std::string model_file;
+  std::string latency_log;     // JSON lines: publication-to-tile latency of every submap (benchmarks)      // a shared model trained elsewhere (dnmap map --shared-out); empty: bootstrap
   // dds.*
   std::string vendor = "fastdds";
   int domain = 0;

@@ -1,0 +1,61 @@
+#include "server_config.hpp"
+
+#include <gtest/gtest.h>
+
+namespace dnmap::server {
+namespace {
+
+TEST(ServerConfig, YamlAndOverridesReachServerAndPipelineKeys) {
+  ServerConfig c;
+  apply_server_yaml(c,
+                    "server:\n  store: /tmp/x.db\nregions:\n  size: 40\n  margin: 2.5\n"
+                    "dds:\n  vendor: cyclonedds\n  domain: 7\nmodel:\n  bits: 6\ntrain:\n  batch: 1024\n",
+                    "test.yaml");
+  set_server_value(c, "update.iterations", "55");
+  EXPECT_EQ(c.store, "/tmp/x.db");
+  EXPECT_DOUBLE_EQ(c.region_size, 40.0);
+  EXPECT_DOUBLE_EQ(c.region_margin, 2.5);
+  EXPECT_EQ(c.vendor, "cyclonedds");
+  EXPECT_EQ(c.domain, 7);
+  EXPECT_EQ(c.mapping.model.bits, 6);
+  EXPECT_EQ(c.mapping.train.batch, 1024);
+  EXPECT_EQ(c.update_iterations, 55);
+  c.validate();
+  // The effective configuration reads back to the same values.
+  ServerConfig d;
+  const std::string yaml = to_yaml(c);
+  apply_server_yaml(d, yaml.substr(0, yaml.find("# mapping sections")), "round trip");
+  EXPECT_EQ(d.store, c.store);
+  EXPECT_EQ(d.update_iterations, 55);
+}
+
+TEST(ServerConfig, ErrorsNameTheKeyAndRange) {
+  ServerConfig c;
+  auto message = [&](const std::string& key, const std::string& value) {
+    try {
+      set_server_value(c, key, value);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(message("dds.vendor", "opensplice").find("dds.vendor"), std::string::npos);
+  EXPECT_NE(message("dds.domain", "999").find("[0, 232]"), std::string::npos);
+  EXPECT_NE(message("regions.size", "-1").find("regions.size"), std::string::npos);
+  EXPECT_NE(message("server.colour", "red").find("unknown config key server.colour"), std::string::npos);
+  EXPECT_NE(message("model.bits", "99").find("model.bits"), std::string::npos);
+  EXPECT_NE(message("update.iterations", "ten").find("update.iterations"), std::string::npos);
+  ServerConfig m;
+  set_server_value(m, "regions.margin", "30");
+  EXPECT_THROW(m.validate(), Error);  // margin must stay below half the region size
+  EXPECT_THROW(apply_server_yaml(m, "regions: [1, 2]\n", "bad.yaml"), Error);
+  try {
+    apply_server_yaml(m, "regions:\n  size: 10\n  bogus: 1\n", "bad.yaml");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("bad.yaml:3"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace dnmap::server
