@@ -9,6 +9,7 @@
 #include "commands.hpp"
 #include "dnmap/mapping.hpp"
 #include "progress.hpp"
+#include "storage_report.hpp"
 
 namespace dnmap::cli {
 
@@ -70,7 +71,9 @@ int cmd_map(int argc, const char* const* argv) {
   };
   const MappingResult r = run_mapping(dataset, config, cb);
 
+  save_map(out / "map.dnm", r.map);
   write_ply(out / "mesh.ply", r.mesh);
+  const StorageBreakdown st = storage(r.map);
 
   std::cout << "frames      " << r.data.training_frames << " trained, " << r.data.holdout_frames
             << " held out (" << r.data.dropped_nonfinite << " non-finite points dropped)\n"
@@ -78,12 +81,13 @@ int cmd_map(int argc, const char* const* argv) {
             << r.data.rays *
                    static_cast<std::size_t>(config.sampling.surface_samples + config.sampling.free_samples)
             << " from " << r.data.rays << " rays\n";
-  std::printf("time        prepare %.1f s, train %.1f s (%.1f it/s), mesh %.1f s, eval %.1f s\n",
+  std::printf("time        prepare %.1f s, train %.1f s (%.1f it/s), bake %.1f s, mesh %.1f s, eval %.1f s\n",
               r.prepare_seconds, r.train_seconds,
-              r.train_seconds > 0 ? config.train.iterations / r.train_seconds : 0.0, r.mesh_seconds,
-              r.eval_seconds);
+              r.train_seconds > 0 ? config.train.iterations / r.train_seconds : 0.0, r.bake_seconds,
+              r.mesh_seconds, r.eval_seconds);
   std::printf("final loss  %.5f\nmesh        %zu vertices, %zu triangles -> %s\n", r.last.loss,
               r.mesh.vertices.size(), r.mesh.triangles.size(), (out / "mesh.ply").c_str());
+  std::cout << storage_table(st) << "map         " << (out / "map.dnm").string() << "\n";
   if (r.holdout) {
     std::cout << "held-out frames:\n" << to_table(*r.holdout);
     std::ofstream(out / "eval.json") << to_json(*r.holdout) << "\n";
@@ -91,13 +95,11 @@ int cmd_map(int argc, const char* const* argv) {
   if (args.flag("json")) {
     std::printf(
         "{\"training_frames\": %zu, \"holdout_frames\": %zu, \"rays\": %zu, \"iterations\": %d, "
-        "\"final_loss\": "
-        "%.6f, \"prepare_s\": %.3f, \"train_s\": %.3f, \"mesh_s\": %.3f, \"eval_s\": %.3f, \"triangles\": "
-        "%zu, "
-        "\"holdout\": %s}\n",
+        "\"final_loss\": %.6f, \"prepare_s\": %.3f, \"train_s\": %.3f, \"bake_s\": %.3f, \"mesh_s\": %.3f, "
+        "\"eval_s\": %.3f, \"triangles\": %zu, \"storage\": %s, \"holdout\": %s}\n",
         r.data.training_frames, r.data.holdout_frames, r.data.rays, config.train.iterations, r.last.loss,
-        r.prepare_seconds, r.train_seconds, r.mesh_seconds, r.eval_seconds, r.mesh.triangles.size(),
-        r.holdout ? to_json(*r.holdout).c_str() : "null");
+        r.prepare_seconds, r.train_seconds, r.bake_seconds, r.mesh_seconds, r.eval_seconds,
+        r.mesh.triangles.size(), storage_json(st).c_str(), r.holdout ? to_json(*r.holdout).c_str() : "null");
   }
   return kExitOk;
 }

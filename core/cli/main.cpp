@@ -10,6 +10,8 @@ namespace dnmap::cli {
 
 int cmd_eval(int argc, const char* const* argv);
 int cmd_map(int argc, const char* const* argv);
+int cmd_mesh(int argc, const char* const* argv);
+int cmd_info(int argc, const char* const* argv);
 
 int cmd_version(int, const char* const*) {
   std::cout << "dnmap 0.1.0\n";
@@ -23,6 +25,8 @@ const std::vector<Command>& commands() {
        cmd_map},
       {"eval", "compare a mesh to a ground-truth mesh or held-out scans (accuracy, completion, F-score)",
        cmd_eval},
+      {"mesh", "extract a PLY mesh from a model file (--resolution, --box)", cmd_mesh},
+      {"info", "what a model file holds and its storage (paper's Rep./Total, own bytes)", cmd_info},
       {"version", "print the version", cmd_version},
       {"bench", "engine benchmarks: bench train | bench query (JSON)", cmd_bench},
   };

@@ -69,15 +69,15 @@ MappingResult run_mapping(const Dataset& dataset, const PipelineConfig& config,
   auto t0 = std::chrono::steady_clock::now();
   stage("prepare");
   r.data = prepare_data(dataset, config, callbacks.frame);
-  r.map = std::make_unique<NeuralMap>(config.model);
-  r.map->allocate(r.data.surface_points);
+  NeuralMap trained(config.model);
+  trained.allocate(r.data.surface_points);
   r.data.surface_points = {};
   r.prepare_seconds = seconds_since(t0);
 
   t0 = std::chrono::steady_clock::now();
   stage("train");
   {
-    Trainer trainer(*r.map, config.train);
+    Trainer trainer(trained, config.train);
     trainer.set_samples(r.data.samples);
     r.data.samples = {};  // the trainer holds its own copy
     r.last = trainer.train(config.train.iterations, callbacks.step);
@@ -85,8 +85,13 @@ MappingResult run_mapping(const Dataset& dataset, const PipelineConfig& config,
   r.train_seconds = seconds_since(t0);
 
   t0 = std::chrono::steady_clock::now();
+  stage("bake");
+  r.map = bake(trained);
+  r.bake_seconds = seconds_since(t0);
+
+  t0 = std::chrono::steady_clock::now();
   stage("mesh");
-  r.mesh = extract_mesh(*r.map, config.mesh);
+  r.mesh = extract_mesh(r.map, config.mesh);
   r.mesh_seconds = seconds_since(t0);
 
   if (!r.data.holdout_points.empty()) {

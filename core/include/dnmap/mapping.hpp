@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "dnmap/baked_map.hpp"
 #include "dnmap/config.hpp"
 #include "dnmap/dataset.hpp"
 #include "dnmap/metrics.hpp"
@@ -39,22 +40,22 @@ PreparedData prepare_data(const Dataset& dataset, const PipelineConfig& config,
                           const std::function<void(std::size_t, std::size_t)>& progress = {});
 
 struct MappingCallbacks {
-  std::function<void(const std::string&)> stage;        // "prepare", "train", "mesh", "eval"
+  std::function<void(const std::string&)> stage;        // "prepare", "train", "bake", "mesh", "eval"
   std::function<void(std::size_t, std::size_t)> frame;  // frames prepared of total
   std::function<void(const TrainStats&)> step;          // after every training step
 };
 
 struct MappingResult {
   PreparedData data;  // samples released after training; counts kept
-  std::unique_ptr<NeuralMap> map;
+  BakedMap map;       // the trained map, baked (what map.dnm holds and what was meshed)
   TriangleMesh mesh;
   std::optional<Metrics> holdout;  // mesh vs held-out frames, when data.holdout > 1
   TrainStats last;
-  double prepare_seconds = 0, train_seconds = 0, mesh_seconds = 0, eval_seconds = 0;
+  double prepare_seconds = 0, train_seconds = 0, bake_seconds = 0, mesh_seconds = 0, eval_seconds = 0;
 };
 
 // The whole offline pipeline: prepare, allocate the octree on the near-surface samples, train for
-// train.iterations, mesh the trained field, and evaluate against held-out frames.
+// train.iterations, bake, mesh the baked field, and evaluate against held-out frames.
 MappingResult run_mapping(const Dataset& dataset, const PipelineConfig& config,
                           const MappingCallbacks& callbacks = {});
 
