@@ -35,6 +35,11 @@ TEST(Mapping, KittiEndToEndShortSchedule) {
   EXPECT_EQ(r.data.training_frames, 9u);
   EXPECT_EQ(r.data.holdout_frames, 2u);  // frames 4 and 9
   EXPECT_GT(r.mesh.triangles.size(), 100000u);
+  // The baked map is what was meshed and what the file holds; its file beats the paper's Total.
+  const StorageBreakdown st = storage(r.map);
+  EXPECT_GT(st.voxels, 10000u);
+  EXPECT_LT(st.own_bytes, st.total_bytes);
+  EXPECT_EQ(decode_map(encode_map(r.map)).octree().num_voxels(2), r.map.octree().num_voxels(2));
   // Thresholds for 300 steps on 9 frames (measured: accuracy 9.4 cm, completion 8.7 cm, recall 0.76).
   // Held-out LiDAR rings are sparse, so the mesh-to-scan direction (accuracy, precision) also counts
   // true surface between rings as error: completion and recall are the sharper checks.
