@@ -12,6 +12,7 @@ int cmd_eval(int argc, const char* const* argv);
 int cmd_map(int argc, const char* const* argv);
 int cmd_mesh(int argc, const char* const* argv);
 int cmd_info(int argc, const char* const* argv);
+int cmd_sim(int argc, const char* const* argv);
 
 int cmd_version(int, const char* const*) {
   std::cout << "dnmap 0.1.0\n";
@@ -27,6 +28,8 @@ const std::vector<Command>& commands() {
        cmd_eval},
       {"mesh", "extract a PLY mesh from a model file (--resolution, --box)", cmd_mesh},
       {"info", "what a model file holds and its storage (paper's Rep./Total, own bytes)", cmd_info},
+      {"sim", "simulate LiDAR robots in a procedural city or a mesh; write KITTI sequences and ground truth",
+       cmd_sim},
       {"version", "print the version", cmd_version},
       {"bench", "engine benchmarks: bench train | bench query (JSON)", cmd_bench},
   };
