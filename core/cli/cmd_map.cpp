@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <optional>
 
 #include "cli_config.hpp"
 #include "commands.hpp"
@@ -25,6 +26,9 @@ constexpr const char* kMapHelp =
     "  --data DIR             posed scans\n"
     "  --out OUT              output folder (created)\n"
     "  --holdout K            hold out every K-th frame for evaluation (same as --set data.holdout=K)\n"
+    "  --shared-in FILE       start from this shared model (decoder + component sets; frozen with\n"
+    "                         --set train.freeze_shared=true)\n"
+    "  --shared-out FILE      also write the trained shared model (for dnmap-server's server.model_file)\n"
     "  --print-config         print the effective configuration as YAML and exit\n"
     "  --quiet                no progress output\n"
     "  --json                 print a JSON summary on stdout\n";
@@ -32,7 +36,7 @@ constexpr const char* kMapHelp =
 }  // namespace
 
 int cmd_map(int argc, const char* const* argv) {
-  const Args args(argc, argv, with_config_options({"data", "out", "holdout"}),
+  const Args args(argc, argv, with_config_options({"data", "out", "holdout", "shared-in", "shared-out"}),
                   {"print-config", "quiet", "json", "help"});
   if (args.flag("help")) {
     std::cout << kMapHelp << kConfigHelp;
@@ -69,10 +73,13 @@ int cmd_map(int argc, const char* const* argv) {
     steps.update(s.iteration, status);
     if (s.iteration == config.train.iterations) steps.finish(status);
   };
-  const MappingResult r = run_mapping(dataset, config, cb);
+  std::optional<SharedModel> shared_in;
+  if (args.has("shared-in")) shared_in = load_shared_model(args.require("shared-in"));
+  const MappingResult r = run_mapping(dataset, config, cb, shared_in ? &*shared_in : nullptr);
 
   save_map(out / "map.dnm", r.map);
   write_ply(out / "mesh.ply", r.mesh);
+  if (args.has("shared-out")) save_shared_model(args.require("shared-out"), r.shared);
   const StorageBreakdown st = storage(r.map);
 
   std::cout << "frames      " << r.data.training_frames << " trained, " << r.data.holdout_frames

@@ -60,7 +60,7 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
 }  // namespace
 
 MappingResult run_mapping(const Dataset& dataset, const PipelineConfig& config,
-                          const MappingCallbacks& callbacks) {
+                          const MappingCallbacks& callbacks, const SharedModel* shared) {
   config.validate();
   auto stage = [&](const char* name) {
     if (callbacks.stage) callbacks.stage(name);
@@ -70,6 +70,7 @@ MappingResult run_mapping(const Dataset& dataset, const PipelineConfig& config,
   stage("prepare");
   r.data = prepare_data(dataset, config, callbacks.frame);
   NeuralMap trained(config.model);
+  if (shared) trained.set_shared_model(*shared);
   trained.allocate(r.data.surface_points);
   r.data.surface_points = {};
   r.prepare_seconds = seconds_since(t0);
@@ -87,6 +88,7 @@ MappingResult run_mapping(const Dataset& dataset, const PipelineConfig& config,
   t0 = std::chrono::steady_clock::now();
   stage("bake");
   r.map = bake(trained);
+  r.shared = trained.shared_model();
   r.bake_seconds = seconds_since(t0);
 
   t0 = std::chrono::steady_clock::now();

@@ -55,3 +55,33 @@ TEST(Mapping, KittiEndToEndShortSchedule) {
 
 }  // namespace
 }  // namespace dnmap
+
+namespace dnmap {
+namespace {
+
+TEST(Mapping, FrozenSharedModelIsKept) {
+  const auto dir = test_util::kitti_dir();
+  if (!std::filesystem::exists(dir / "poses.txt")) GTEST_SKIP() << "KITTI frames not found at " << dir;
+  PipelineConfig cfg;
+  cfg.data.last_frame = 2;
+  cfg.data.preprocess.max_range = 8.0f;
+  cfg.train.iterations = 20;
+  cfg.train.batch = 2048;
+  cfg.eval.sample_count = 10000;
+  const Dataset ds = Dataset::open(dir, cfg.dataset_options());
+  const MappingResult first = run_mapping(ds, cfg);
+  ASSERT_FALSE(first.shared.decoder.empty());
+  // A second map from the first one's shared model, frozen: the decoder and component sets stay.
+  cfg.train.freeze_shared = true;
+  cfg.model.seed = 99;
+  const MappingResult second = run_mapping(ds, cfg, {}, &first.shared);
+  EXPECT_EQ(second.shared.decoder, first.shared.decoder);
+  EXPECT_EQ(second.shared.components, first.shared.components);
+  // Not frozen: training moves them.
+  cfg.train.freeze_shared = false;
+  const MappingResult third = run_mapping(ds, cfg, {}, &first.shared);
+  EXPECT_NE(third.shared.decoder, first.shared.decoder);
+}
+
+}  // namespace
+}  // namespace dnmap

@@ -46,8 +46,9 @@ struct MappingCallbacks {
 };
 
 struct MappingResult {
-  PreparedData data;  // samples released after training; counts kept
-  BakedMap map;       // the trained map, baked (what map.dnm holds and what was meshed)
+  PreparedData data;   // samples released after training; counts kept
+  BakedMap map;        // the trained map, baked (what map.dnm holds and what was meshed)
+  SharedModel shared;  // its decoder and component sets, for other maps and the server
   TriangleMesh mesh;
   std::optional<Metrics> holdout;  // mesh vs held-out frames, when data.holdout > 1
   TrainStats last;
@@ -56,7 +57,9 @@ struct MappingResult {
 
 // The whole offline pipeline: prepare, allocate the octree on the near-surface samples, train for
 // train.iterations, bake, mesh the baked field, and evaluate against held-out frames.
+// With `shared`, the map starts from that decoder and those component sets (frozen with
+// train.freeze_shared), as the server's regions do.
 MappingResult run_mapping(const Dataset& dataset, const PipelineConfig& config,
-                          const MappingCallbacks& callbacks = {});
+                          const MappingCallbacks& callbacks = {}, const SharedModel* shared = nullptr);
 
 }  // namespace dnmap
