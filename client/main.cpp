@@ -72,18 +72,14 @@ int cmd_robot(int argc, char** argv) {
   uint64_t bytes = 0;
   for (size_t i = 0; i < data.size(); ++i) {
     const Scan scan = data.load(i);
-    msg::Submap s;
-    s.seq = static_cast<uint64_t>(data.frame_index(i));
-    const auto now = std::chrono::system_clock::now().time_since_epoch();
-    s.stamp.sec = static_cast<int32_t>(std::chrono::duration_cast<std::chrono::seconds>(now).count());
-    s.stamp.nanosec = static_cast<uint32_t>(std::chrono::duration_cast<std::chrono::nanoseconds>(now).count() % 1000000000);
+    Submap s;
+    s.sequence = static_cast<uint64_t>(data.frame_index(i));
+    s.stamp = std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
     s.frame_id = "lidar";
-    const Eigen::Quaterniond q(scan.pose.linear());
-    s.sensor_pose.position = {scan.pose.translation().x(), scan.pose.translation().y(), scan.pose.translation().z()};
-    s.sensor_pose.orientation = {q.x(), q.y(), q.z(), q.w()};
-    s.points.reserve(3 * scan.points.size());
-    for (const auto& v : scan.points) s.points.insert(s.points.end(), {v.x(), v.y(), v.z()});
-    bytes += 4 * (s.points.size() + s.intensity.size());
+    s.position = scan.pose.translation();
+    s.orientation = Eigen::Quaterniond(scan.pose.linear());
+    s.points = scan.points;
+    bytes += sizeof(Vec3f) * s.points.size() + sizeof(float) * s.intensity.size();
     robot.publish(std::move(s));
     if (rate > 0) std::this_thread::sleep_until(start + std::chrono::duration<double>((i + 1) / rate));
   }

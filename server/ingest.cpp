@@ -1,31 +1,25 @@
 #include "ingest.hpp"
 
+#include <cstdio>
+
 namespace dnmap::server {
 
-Pose sensor_pose(const msg::Submap& s) {
-  const auto& q = s.sensor_pose.orientation;
-  Pose p = Pose::Identity();
-  p.linear() = Eigen::Quaterniond(q[3], q[0], q[1], q[2]).normalized().toRotationMatrix();
-  p.translation() = Vec3d(s.sensor_pose.position[0], s.sensor_pose.position[1], s.sensor_pose.position[2]);
-  return p;
-}
-
-std::vector<Vec3f> world_points(const msg::Submap& s) {
-  const Eigen::Isometry3f pose = sensor_pose(s).cast<float>();
-  std::vector<Vec3f> out(s.point_count());
-  for (size_t i = 0; i < out.size(); ++i) out[i] = pose * Vec3f(s.points[3 * i], s.points[3 * i + 1], s.points[3 * i + 2]);
+std::vector<Vec3f> world_points(const Submap& s) {
+  const Eigen::Isometry3f pose = s.pose().cast<float>();
+  std::vector<Vec3f> out(s.points.size());
+  for (size_t i = 0; i < out.size(); ++i) out[i] = pose * s.points[i];
   return out;
 }
 
-Ingest::Ingest(Store& store, const RegionGrid& grid, const msg::SubmapLimits& limits)
+Ingest::Ingest(Store& store, const RegionGrid& grid, const SubmapLimits& limits)
     : store_(store), grid_(grid), limits_(limits) {}
 
-msg::SubmapAck Ingest::handle(const msg::Submap& s) {
-  msg::SubmapAck ack{s.robot_id, s.seq, msg::AckStatus::rejected, ""};
+std::optional<msg::SubmapAck> Ingest::handle(const Submap& s) {
+  msg::SubmapAck ack{s.robot_id, s.sequence, msg::AckStatus::rejected, ""};
   std::lock_guard lock(mutex_);
   // Tally under a bounded key: a rejected submap may carry a garbage robot id.
-  const auto why = msg::validate_submap(s, limits_);
-  const std::string tally_key = why && why->rfind("robot_id", 0) == 0 ? std::string("<invalid>") : s.robot_id;
+  const auto why = check_submap(s, limits_);
+  const std::string tally_key = why && why->rfind("robot id", 0) == 0 ? std::string("<invalid>") : s.robot_id;
   if (why) {
     ack.reason = *why;
     ++tallies_[tally_key].rejected;
@@ -39,13 +33,15 @@ msg::SubmapAck Ingest::handle(const msg::Submap& s) {
       ++tallies_[tally_key].duplicate;
     } else {
       ack.status = msg::AckStatus::accepted;
-      ++tallies_[tally_key].accepted;
-      tallies_[tally_key].points += s.point_count();
-      tallies_[tally_key].last_seq = std::max(tallies_[tally_key].last_seq, s.seq);
+      auto& t = tallies_[tally_key];
+      ++t.accepted;
+      t.points += s.points.size();
+      t.last_seq = std::max(t.last_seq, s.sequence);
     }
   } catch (const std::exception& e) {
-    ack.reason = std::string("server could not store the submap, re-send later: ") + e.what();
-    ++tallies_[tally_key].rejected;
+    std::fprintf(stderr, "[dnmap-server] could not store %s/%llu, not acknowledged (the robot re-sends): %s\n",
+                 s.robot_id.c_str(), static_cast<unsigned long long>(s.sequence), e.what());
+    return std::nullopt;
   }
   return ack;
 }

@@ -40,8 +40,7 @@ MappingServer::MappingServer(const ServerConfig& config, std::unique_ptr<transpo
       grid_(config.region_size, config.region_margin),
       ingest_(store_, grid_, config.limits),
       participant_(std::move(participant)),
-      submaps_(participant_->create_reader<msg::Submap>(transport::kSubmapTopic, transport::submap_qos())),
-      acks_(participant_->create_writer<msg::SubmapAck>(transport::kSubmapAckTopic, transport::ack_qos())),
+      receiver_(*participant_, [this](const Submap& s) { return answer(s); }),
       tiles_(participant_->create_writer<msg::TileUpdate>(transport::kTileTopic, transport::map_qos())),
       models_(participant_->create_writer<msg::GlobalModel>(transport::kModelTopic, transport::map_qos())),
       status_(participant_->create_writer<msg::ServerStatus>(transport::kStatusTopic, transport::status_qos())) {
@@ -60,22 +59,25 @@ ServerCounters MappingServer::counters() const {
   return counters_;
 }
 
+std::optional<msg::SubmapAck> MappingServer::answer(const Submap& submap) {
+  auto ack = ingest_.handle(submap);
+  if (!ack) return ack;
+  if (ack->status == msg::AckStatus::accepted && first_submap_time_ == 0.0) first_submap_time_ = unix_now();
+  log_line(ack->robot_id + " seq " + std::to_string(ack->seq) + " " +
+           (ack->status == msg::AckStatus::accepted    ? "accepted"
+            : ack->status == msg::AckStatus::duplicate ? "duplicate"
+                                                       : "rejected: " + ack->reason));
+  return ack;
+}
+
 void MappingServer::ingest_loop(const std::atomic<bool>& stop) {
   while (!stop) {
-    auto submap = submaps_.take(50ms);
-    if (!submap) continue;
-    msg::SubmapAck ack = ingest_.handle(*submap);
-    if (ack.status == msg::AckStatus::accepted && first_submap_time_ == 0.0) first_submap_time_ = unix_now();
-    log_line(ack.robot_id + " seq " + std::to_string(ack.seq) + " " +
-             (ack.status == msg::AckStatus::accepted    ? "accepted"
-              : ack.status == msg::AckStatus::duplicate ? "duplicate"
-                                                        : "rejected: " + ack.reason));
+    if (!receiver_.wait_for_data(50ms)) continue;
     try {
-      std::lock_guard lock(ack_mutex_);
-      acks_.write(ack);
+      receiver_.poll();
     } catch (const std::exception& e) {
-      // The robot re-sends what is not acknowledged; a stored submap then answers as a duplicate.
-      log_line(std::string("could not write an acknowledgement: ") + e.what());
+      // An ack that could not be written is repaired by the robot's re-send (answered as a duplicate).
+      log_line(std::string("ingest: ") + e.what());
     }
   }
 }

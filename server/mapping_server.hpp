@@ -8,6 +8,7 @@
 #include <optional>
 #include <set>
 
+#include "dnmap/transport/submap_link.hpp"
 #include "dnmap/transport/transport.hpp"
 #include "ingest.hpp"
 #include "region_trainer.hpp"
@@ -32,6 +33,7 @@ class MappingServer {
 
  private:
   void ingest_loop(const std::atomic<bool>& stop);
+  std::optional<msg::SubmapAck> answer(const Submap& submap);
   void republish_stored();
   bool ensure_shared_model();
   void bootstrap_shared_model();
@@ -48,12 +50,10 @@ class MappingServer {
   Ingest ingest_;
   RegionTrainingConfig training_;
   std::unique_ptr<transport::Participant> participant_;
-  transport::Reader<msg::Submap> submaps_;
-  transport::Writer<msg::SubmapAck> acks_;
+  transport::SubmapReceiver receiver_;  // answers every copy through ingest_
   transport::Writer<msg::TileUpdate> tiles_;
   transport::Writer<msg::GlobalModel> models_;
   transport::Writer<msg::ServerStatus> status_;
-  std::mutex ack_mutex_;
 
   std::optional<SharedModel> shared_;
   std::atomic<uint64_t> model_version_{0};

@@ -70,7 +70,7 @@ Key text(const std::string& name, std::string ServerConfig::*field, const std::s
 }
 
 template <class T>
-Key limit(const std::string& name, T msg::SubmapLimits::*field, double lo, double hi, const std::string& help) {
+Key limit(const std::string& name, T SubmapLimits::*field, double lo, double hi, const std::string& help) {
   const std::string range = "(" + show(lo) + ", " + show(hi) + "]";
   return {{name, range, help},
           [=](ServerConfig& c, const std::string& t) {
@@ -110,11 +110,11 @@ const std::vector<Key>& table() {
               "joint training steps of the shared model"),
       real("bootstrap.wait", &ServerConfig::bootstrap_wait, 0.0, 86400.0,
            "seconds after the first submap before bootstrapping with fewer submaps"),
-      limit("limits.max_points", &msg::SubmapLimits::max_points, 0.0, 1e8, "points per submap"),
-      limit("limits.max_id_length", &msg::SubmapLimits::max_id_length, 0.0, 1024.0, "robot id length"),
-      limit("limits.max_range", &msg::SubmapLimits::max_range, 0.0, 1e5, "largest point range (m)"),
-      limit("limits.max_position", &msg::SubmapLimits::max_abs_position, 0.0, 1e9,
-            "largest sensor distance from the map origin per axis (m)"),
+      limit("limits.max_points", &SubmapLimits::max_points, 0.0, 1e8, "points per submap"),
+      limit("limits.max_robot_id_length", &SubmapLimits::max_robot_id_length, 0.0, 1024.0, "robot id length"),
+      limit("limits.max_point_range", &SubmapLimits::max_point_range, 0.0, 1e5, "largest point range (m)"),
+      limit("limits.max_distance_from_origin", &SubmapLimits::max_distance_from_origin, 0.0, 1e9,
+            "largest sensor distance from the map origin (m)"),
   };
   return keys;
 }
@@ -128,8 +128,6 @@ bool is_server_section(const std::string& section) {
 }  // namespace
 
 ServerConfig::ServerConfig() {
-  limits.max_abs_position = 20000.0;
-  limits.max_range = 300.0;
   mapping.train.batch = 4096;  // tile updates are small and frequent: see docs/benchmarks.md
 }
 

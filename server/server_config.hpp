@@ -7,7 +7,7 @@
 #include <vector>
 
 #include "dnmap/config.hpp"
-#include "dnmap/messages.hpp"
+#include "dnmap/submap.hpp"
 
 namespace dnmap::server {
 
@@ -33,7 +33,7 @@ struct ServerConfig {
   int bootstrap_iterations = 1500;
   double bootstrap_wait = 10.0;         // s after the first submap: bootstrap with what there is
   // limits.*
-  msg::SubmapLimits limits;
+  SubmapLimits limits;
 
   PipelineConfig mapping;  // data.preprocess, sampling, model, train
 

@@ -1,6 +1,7 @@
 // dnmap sim: a procedural city (or a given mesh) scanned by simulated robots, written as KITTI sequences
 // with the ground-truth mesh beside them.
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -36,6 +37,8 @@ scene:
   --seed N            city layout, routes and noise (default 1)
   --blocks N          city blocks per side (default 3: about 150 x 150 m)
   --mesh FILE         scan this PLY/OBJ mesh instead; robots circle its bounding box
+  --mesh-scale S      multiply the mesh's coordinates by S (e.g. 0.001 for millimetres)
+  --y-up              the mesh has y up (as assimp exports): turn it to z up
 robots:
   --robots K          number of robots (default 1); routes share the central streets
   --scans N           scans per robot (default 100)
@@ -49,6 +52,8 @@ LiDAR:
   --noise SIGMA       Gaussian range noise in metres (default 0)
   --dropout P         probability of losing a return (default 0)
   --motion-distortion each column fires from the pose at its time in the sweep
+  --observed-range M  gt_observed.ply counts returns up to M metres (default: the max range); match it
+                      to the mapper's data.max_range for a fair recall
 other:
   --bench             print one JSON line with the simulation throughput (--out optional then)
   --help
@@ -87,8 +92,8 @@ struct RobotStats {
 int cmd_sim(int argc, const char* const* argv) {
   const Args args(argc, argv,
                   {"out", "seed", "blocks", "mesh", "robots", "scans", "spacing", "speed", "beams", "columns",
-                   "rate", "max-range", "noise", "dropout"},
-                  {"motion-distortion", "bench", "help"});
+                   "rate", "max-range", "noise", "dropout", "mesh-scale", "observed-range"},
+                  {"motion-distortion", "bench", "help", "y-up"});
   if (args.flag("help")) {
     std::cout << kUsage;
     return kExitOk;
@@ -112,6 +117,9 @@ int cmd_sim(int argc, const char* const* argv) {
   lidar.motion_distortion = args.flag("motion-distortion");
   lidar.seed = seed;
   lidar.validate();
+  const double observed_range = args.get_double("observed-range", lidar.max_range);
+  if (!(observed_range > 0.0)) throw Error("--observed-range must be > 0");
+  const float observed_sq = static_cast<float>(observed_range * observed_range);
 
   TrajectoryConfig route;
   route.robots = int_option(args, "robots", 1, 1, 64);
@@ -130,8 +138,16 @@ int cmd_sim(int argc, const char* const* argv) {
     if (args.has("blocks")) throw Error("--blocks and --mesh exclude each other");
     mesh = read_mesh(*file);
     if (mesh.empty()) throw Error(*file + ": the mesh has no triangles");
+    const double scale = args.get_double("mesh-scale", 1.0);
+    if (!(scale > 0.0) || !std::isfinite(scale)) throw Error("--mesh-scale must be > 0");
+    const bool y_up = args.flag("y-up");
+    for (Vec3f& v : mesh.vertices) {
+      if (y_up) v = Vec3f(v.x(), -v.z(), v.y());  // +90 deg about x: keeps the winding
+      v *= static_cast<float>(scale);
+    }
     source = "mesh:" + *file;
   } else {
+    if (args.has("mesh-scale") || args.flag("y-up")) throw Error("--mesh-scale and --y-up need --mesh");
     CityConfig city_cfg;
     city_cfg.seed = seed;
     city_cfg.blocks_x = city_cfg.blocks_y = int_option(args, "blocks", city_cfg.blocks_x, 1, 50);
@@ -172,7 +188,10 @@ int cmd_sim(int argc, const char* const* argv) {
                                                                    drive.pose_at(t + sweep / 2), stream)
                                                      : sensor.scan(drive.poses()[i], stream);
       sim_s += seconds_since(ts);
-      for (int32_t tri : scan.triangle) observed[tri] = 1;
+      for (size_t p = 0; p < scan.points.size(); ++p) {
+        const LidarPoint& q = scan.points[p];
+        if (q.x * q.x + q.y * q.y + q.z * q.z <= observed_sq) observed[scan.triangle[p]] = 1;
+      }
       stats[k].points += scan.points.size();
       ++stats[k].scans;
       if (writer) writer->add(scan.points, drive.poses()[i], t);
@@ -189,15 +208,28 @@ int cmd_sim(int argc, const char* const* argv) {
     total_points += s.points;
   }
   if (out) {
+    // Only the observed triangles, with only the vertices they use.
     TriangleMesh seen;
-    seen.vertices = mesh.vertices;
-    for (size_t i = 0; i < mesh.triangles.size(); ++i)
-      if (observed[i]) seen.triangles.push_back(mesh.triangles[i]);
+    std::vector<int> remap(mesh.vertices.size(), -1);
+    for (size_t i = 0; i < mesh.triangles.size(); ++i) {
+      if (!observed[i]) continue;
+      Eigen::Vector3i t;
+      for (int c = 0; c < 3; ++c) {
+        int& r = remap[mesh.triangles[i][c]];
+        if (r < 0) {
+          r = static_cast<int>(seen.vertices.size());
+          seen.vertices.push_back(mesh.vertices[mesh.triangles[i][c]]);
+        }
+        t[c] = r;
+      }
+      seen.triangles.push_back(t);
+    }
     write_ply(*out / "gt_observed.ply", seen);
     std::ofstream js(*out / "sim.json");
     js << "{\n  \"source\": " << json_string(source) << ",\n  \"seed\": " << seed
        << ",\n  \"triangles\": " << mesh.triangles.size() << ",\n  \"observed_triangles\": " << observed_count
-       << ",\n  \"bounds\": {\"min\": " << json_vec(box.min) << ", \"max\": " << json_vec(box.max) << "}"
+       << ",\n  \"observed_range\": " << observed_range << ",\n  \"bounds\": {\"min\": " << json_vec(box.min)
+       << ", \"max\": " << json_vec(box.max) << "}"
        << ",\n  \"lidar\": {\"beams\": " << lidar.beams << ", \"columns\": " << lidar.columns
        << ", \"rate_hz\": " << lidar.rate_hz << ", \"max_range\": " << lidar.max_range
        << ", \"noise_sigma\": " << lidar.range_noise_sigma << ", \"dropout\": " << lidar.dropout

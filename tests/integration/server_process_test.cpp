@@ -44,19 +44,19 @@ const fs::path& city() {
   return dir;
 }
 
-std::vector<msg::Submap> robot_submaps(int robot) {
+std::vector<Submap> robot_submaps(int robot) {
   const Dataset data = Dataset::open(city() / ("robot_" + std::to_string(robot)));
-  std::vector<msg::Submap> out;
+  std::vector<Submap> out;
   for (size_t i = 0; i < data.size(); ++i) {
     const Scan scan = data.load(i);
-    msg::Submap s;
+    Submap s;
     s.robot_id = "robot_" + std::to_string(robot);
-    s.seq = static_cast<uint64_t>(data.frame_index(i));
+    s.sequence = static_cast<uint64_t>(data.frame_index(i));
+    s.stamp = 100.0 + static_cast<double>(i);
     s.frame_id = "lidar";
-    const Eigen::Quaterniond q(scan.pose.linear());
-    s.sensor_pose.position = {scan.pose.translation().x(), scan.pose.translation().y(), scan.pose.translation().z()};
-    s.sensor_pose.orientation = {q.x(), q.y(), q.z(), q.w()};
-    for (const auto& v : scan.points) s.points.insert(s.points.end(), {v.x(), v.y(), v.z()});
+    s.position = scan.pose.translation();
+    s.orientation = Eigen::Quaterniond(scan.pose.linear());
+    s.points = scan.points;
     out.push_back(std::move(s));
   }
   return out;
@@ -145,12 +145,12 @@ TEST_P(ServerProcessTest, ThreeRobotsDuplicatesMalformedAndASubscriber) {
   auto again = robot_submaps(0).front();
   robots[0]->publish(again);
   auto bad = robot_submaps(0).back();
-  bad.seq = 1000;
-  bad.points[4] = std::nanf("");
+  bad.sequence = 1000;
+  bad.points[1].y() = std::nanf("");
   robots[0]->publish(bad);
   auto bad_pose = robot_submaps(0).back();
-  bad_pose.seq = 1001;
-  bad_pose.sensor_pose.orientation = {0, 0, 0, 3};
+  bad_pose.sequence = 1001;
+  bad_pose.orientation.coeffs() << 0, 0, 0, 3;
   robots[0]->publish(bad_pose);
   ASSERT_TRUE(robots[0]->wait_all_answered(30s));
   EXPECT_EQ(robots[0]->stats().duplicate, 1u);
@@ -178,7 +178,7 @@ TEST(ServerKillNine, NothingAcknowledgedIsLostAndTilesRepublishIdentically) {
   auto p = participant("fastdds", domain);
   std::map<std::string, std::set<uint64_t>> acked;
   std::mutex acked_mutex;
-  std::vector<msg::Submap> all;
+  std::vector<Submap> all;
   for (int r = 0; r < 3; ++r)
     for (auto& s : robot_submaps(r)) all.push_back(std::move(s));
   size_t next = 0, acked_before = 0;

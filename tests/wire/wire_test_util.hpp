@@ -1,12 +1,16 @@
 #pragma once
-// Shared by the wire tests and their peer process: deterministic samples and vendor pairs.
+// Shared by the wire tests: deterministic samples, vendor pairs, the participants of the binary.
+#include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <cstdint>
+#include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "dnmap/messages.hpp"
+#include "dnmap/submap.hpp"
 #include "dnmap/transport/transport.hpp"
 
 namespace dnmap::wiretest {
@@ -30,6 +34,54 @@ inline std::vector<uint8_t> pattern_bytes(size_t n, uint64_t seed) {
   return out;
 }
 
+struct Pair {
+  transport::Vendor writer;
+  transport::Vendor reader;
+};
+
+inline std::string pair_name(const testing::TestParamInfo<Pair>& info) {
+  return std::string(transport::vendor_name(info.param.writer)) + "_to_" +
+         transport::vendor_name(info.param.reader);
+}
+
+inline std::vector<Pair> all_pairs() {
+  std::vector<Pair> pairs;
+  for (const auto w : transport::available_vendors()) {
+    for (const auto r : transport::available_vendors()) pairs.push_back({w, r});
+  }
+  return pairs;
+}
+
+// Two participants per vendor for the whole binary, like two processes: writers live on slot 0,
+// readers on slot 1. A late joiner is a new reader. (Fast DDS gives every participant a fresh id
+// within a process, and the loopback profile only probes the first 20 ids.)
+class Participants : public testing::Environment {
+ public:
+  static transport::Participant& get(transport::Vendor vendor, int slot) {
+    auto& p = all()[{vendor, slot}];
+    if (!p)
+      p = transport::Participant::create(
+          transport::loopback_config(vendor, test_domain(), DNMAP_DDS_PROFILE_DIR));
+    return *p;
+  }
+  // Before static destruction: the vendors' own singletons may be gone by then.
+  void TearDown() override { all().clear(); }
+
+ private:
+  static std::map<std::pair<transport::Vendor, int>, std::unique_ptr<transport::Participant>>& all() {
+    static std::map<std::pair<transport::Vendor, int>, std::unique_ptr<transport::Participant>> participants;
+    return participants;
+  }
+};
+inline const auto* const kParticipants = testing::AddGlobalTestEnvironment(new Participants);
+
+inline transport::Participant& writer_side(transport::Vendor v) {
+  return Participants::get(v, 0);
+}
+inline transport::Participant& reader_side(transport::Vendor v) {
+  return Participants::get(v, 1);
+}
+
 inline msg::TileUpdate make_tile(int32_t x, int32_t y, uint64_t version, size_t bytes) {
   msg::TileUpdate t;
   t.region_x = x;
@@ -43,30 +95,30 @@ inline msg::TileUpdate make_tile(int32_t x, int32_t y, uint64_t version, size_t 
 }
 
 // A submap whose point array is about `bytes` long, with intensities.
-inline msg::Submap make_submap(const std::string& robot, uint64_t seq, size_t bytes) {
-  msg::Submap s;
+inline Submap make_submap(const std::string& robot, uint64_t seq, size_t bytes) {
+  Submap s;
   s.robot_id = robot;
-  s.seq = seq;
-  s.stamp = {1700000000 + static_cast<int32_t>(seq), 250'000'000};
+  s.sequence = seq;
+  s.stamp = 1700000000.25 + static_cast<double>(seq);  // exact in binary: survives sec + nanosec
   s.frame_id = "lidar";
-  s.sensor_pose.position = {1.5 * static_cast<double>(seq), -2.0, 0.25};
-  s.sensor_pose.orientation = {0.0, 0.0, 0.38268343236508984, 0.9238795325112867};
+  s.position = {1.5 * static_cast<double>(seq), -2.0, 0.25};
+  s.orientation = Eigen::Quaterniond(0.9238795325112867, 0.0, 0.0, 0.38268343236508984);
   const size_t n = bytes / 12;
   const auto raw = pattern_bytes(n * 3 * 2, seq + 17);
-  s.points.resize(n * 3);
+  s.points.resize(n);
   for (size_t i = 0; i < n * 3; ++i) {
-    s.points[i] = static_cast<float>(raw[2 * i] | (raw[2 * i + 1] << 8)) / 655.36f - 50.0f;
+    s.points[i / 3][static_cast<Eigen::Index>(i % 3)] =
+        static_cast<float>(raw[2 * i] | (raw[2 * i + 1] << 8)) / 655.36f - 50.0f;
   }
   s.intensity.resize(n);
   for (size_t i = 0; i < n; ++i) s.intensity[i] = static_cast<float>(raw[i]) / 255.0f;
   return s;
 }
 
-inline bool same(const msg::Submap& a, const msg::Submap& b) {
-  return a.robot_id == b.robot_id && a.seq == b.seq && a.stamp.sec == b.stamp.sec &&
-         a.stamp.nanosec == b.stamp.nanosec && a.frame_id == b.frame_id &&
-         a.sensor_pose.position == b.sensor_pose.position &&
-         a.sensor_pose.orientation == b.sensor_pose.orientation && a.points == b.points &&
+inline bool same(const Submap& a, const Submap& b) {
+  return a.robot_id == b.robot_id && a.sequence == b.sequence && a.stamp == b.stamp &&
+         a.frame_id == b.frame_id && a.position == b.position &&
+         a.orientation.coeffs() == b.orientation.coeffs() && a.points == b.points &&
          a.intensity == b.intensity;
 }
 
