@@ -4,11 +4,13 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <optional>
 
 #include "cli_config.hpp"
 #include "commands.hpp"
 #include "dnmap/mapping.hpp"
 #include "progress.hpp"
+#include "storage_report.hpp"
 
 namespace dnmap::cli {
 
@@ -24,6 +26,9 @@ constexpr const char* kMapHelp =
     "  --data DIR             posed scans\n"
     "  --out OUT              output folder (created)\n"
     "  --holdout K            hold out every K-th frame for evaluation (same as --set data.holdout=K)\n"
+    "  --shared-in FILE       start from this shared model (decoder + component sets; frozen with\n"
+    "                         --set train.freeze_shared=true)\n"
+    "  --shared-out FILE      also write the trained shared model (for dnmap-server's server.model_file)\n"
     "  --print-config         print the effective configuration as YAML and exit\n"
     "  --quiet                no progress output\n"
     "  --json                 print a JSON summary on stdout\n";
@@ -31,7 +36,7 @@ constexpr const char* kMapHelp =
 }  // namespace
 
 int cmd_map(int argc, const char* const* argv) {
-  const Args args(argc, argv, with_config_options({"data", "out", "holdout"}),
+  const Args args(argc, argv, with_config_options({"data", "out", "holdout", "shared-in", "shared-out"}),
                   {"print-config", "quiet", "json", "help"});
   if (args.flag("help")) {
     std::cout << kMapHelp << kConfigHelp;
@@ -68,9 +73,14 @@ int cmd_map(int argc, const char* const* argv) {
     steps.update(s.iteration, status);
     if (s.iteration == config.train.iterations) steps.finish(status);
   };
-  const MappingResult r = run_mapping(dataset, config, cb);
+  std::optional<SharedModel> shared_in;
+  if (args.has("shared-in")) shared_in = load_shared_model(args.require("shared-in"));
+  const MappingResult r = run_mapping(dataset, config, cb, shared_in ? &*shared_in : nullptr);
 
+  save_map(out / "map.dnm", r.map);
   write_ply(out / "mesh.ply", r.mesh);
+  if (args.has("shared-out")) save_shared_model(args.require("shared-out"), r.shared);
+  const StorageBreakdown st = storage(r.map);
 
   std::cout << "frames      " << r.data.training_frames << " trained, " << r.data.holdout_frames
             << " held out (" << r.data.dropped_nonfinite << " non-finite points dropped)\n"
@@ -78,12 +88,13 @@ int cmd_map(int argc, const char* const* argv) {
             << r.data.rays *
                    static_cast<std::size_t>(config.sampling.surface_samples + config.sampling.free_samples)
             << " from " << r.data.rays << " rays\n";
-  std::printf("time        prepare %.1f s, train %.1f s (%.1f it/s), mesh %.1f s, eval %.1f s\n",
+  std::printf("time        prepare %.1f s, train %.1f s (%.1f it/s), bake %.1f s, mesh %.1f s, eval %.1f s\n",
               r.prepare_seconds, r.train_seconds,
-              r.train_seconds > 0 ? config.train.iterations / r.train_seconds : 0.0, r.mesh_seconds,
-              r.eval_seconds);
+              r.train_seconds > 0 ? config.train.iterations / r.train_seconds : 0.0, r.bake_seconds,
+              r.mesh_seconds, r.eval_seconds);
   std::printf("final loss  %.5f\nmesh        %zu vertices, %zu triangles -> %s\n", r.last.loss,
               r.mesh.vertices.size(), r.mesh.triangles.size(), (out / "mesh.ply").c_str());
+  std::cout << storage_table(st) << "map         " << (out / "map.dnm").string() << "\n";
   if (r.holdout) {
     std::cout << "held-out frames:\n" << to_table(*r.holdout);
     std::ofstream(out / "eval.json") << to_json(*r.holdout) << "\n";
@@ -91,13 +102,11 @@ int cmd_map(int argc, const char* const* argv) {
   if (args.flag("json")) {
     std::printf(
         "{\"training_frames\": %zu, \"holdout_frames\": %zu, \"rays\": %zu, \"iterations\": %d, "
-        "\"final_loss\": "
-        "%.6f, \"prepare_s\": %.3f, \"train_s\": %.3f, \"mesh_s\": %.3f, \"eval_s\": %.3f, \"triangles\": "
-        "%zu, "
-        "\"holdout\": %s}\n",
+        "\"final_loss\": %.6f, \"prepare_s\": %.3f, \"train_s\": %.3f, \"bake_s\": %.3f, \"mesh_s\": %.3f, "
+        "\"eval_s\": %.3f, \"triangles\": %zu, \"storage\": %s, \"holdout\": %s}\n",
         r.data.training_frames, r.data.holdout_frames, r.data.rays, config.train.iterations, r.last.loss,
-        r.prepare_seconds, r.train_seconds, r.mesh_seconds, r.eval_seconds, r.mesh.triangles.size(),
-        r.holdout ? to_json(*r.holdout).c_str() : "null");
+        r.prepare_seconds, r.train_seconds, r.bake_seconds, r.mesh_seconds, r.eval_seconds,
+        r.mesh.triangles.size(), storage_json(st).c_str(), r.holdout ? to_json(*r.holdout).c_str() : "null");
   }
   return kExitOk;
 }

@@ -35,6 +35,11 @@ TEST(Mapping, KittiEndToEndShortSchedule) {
   EXPECT_EQ(r.data.training_frames, 9u);
   EXPECT_EQ(r.data.holdout_frames, 2u);  // frames 4 and 9
   EXPECT_GT(r.mesh.triangles.size(), 100000u);
+  // The baked map is what was meshed and what the file holds; its file beats the paper's Total.
+  const StorageBreakdown st = storage(r.map);
+  EXPECT_GT(st.voxels, 10000u);
+  EXPECT_LT(st.own_bytes, st.total_bytes);
+  EXPECT_EQ(decode_map(encode_map(r.map)).octree().num_voxels(2), r.map.octree().num_voxels(2));
   // Thresholds for 300 steps on 9 frames (measured: accuracy 9.4 cm, completion 8.7 cm, recall 0.76).
   // Held-out LiDAR rings are sparse, so the mesh-to-scan direction (accuracy, precision) also counts
   // true surface between rings as error: completion and recall are the sharper checks.
@@ -46,6 +51,36 @@ TEST(Mapping, KittiEndToEndShortSchedule) {
       "frames %zu+%zu rays %zu prepare %.1fs train %.1fs mesh %.1fs eval %.1fs loss %.4f tris %zu\n%s\n",
       r.data.training_frames, r.data.holdout_frames, r.data.rays, r.prepare_seconds, r.train_seconds,
       r.mesh_seconds, r.eval_seconds, r.last.loss, r.mesh.triangles.size(), to_json(*r.holdout).c_str());
+}
+
+}  // namespace
+}  // namespace dnmap
+
+namespace dnmap {
+namespace {
+
+TEST(Mapping, FrozenSharedModelIsKept) {
+  const auto dir = test_util::kitti_dir();
+  if (!std::filesystem::exists(dir / "poses.txt")) GTEST_SKIP() << "KITTI frames not found at " << dir;
+  PipelineConfig cfg;
+  cfg.data.last_frame = 2;
+  cfg.data.preprocess.max_range = 8.0f;
+  cfg.train.iterations = 20;
+  cfg.train.batch = 2048;
+  cfg.eval.sample_count = 10000;
+  const Dataset ds = Dataset::open(dir, cfg.dataset_options());
+  const MappingResult first = run_mapping(ds, cfg);
+  ASSERT_FALSE(first.shared.decoder.empty());
+  // A second map from the first one's shared model, frozen: the decoder and component sets stay.
+  cfg.train.freeze_shared = true;
+  cfg.model.seed = 99;
+  const MappingResult second = run_mapping(ds, cfg, {}, &first.shared);
+  EXPECT_EQ(second.shared.decoder, first.shared.decoder);
+  EXPECT_EQ(second.shared.components, first.shared.components);
+  // Not frozen: training moves them.
+  cfg.train.freeze_shared = false;
+  const MappingResult third = run_mapping(ds, cfg, {}, &first.shared);
+  EXPECT_NE(third.shared.decoder, first.shared.decoder);
 }
 
 }  // namespace
