@@ -10,6 +10,7 @@
 
 #include "commands.hpp"
 #include "dnmap/args.hpp"
+#include "dnmap/baked_map.hpp"
 #include "dnmap/trainer.hpp"
 #include "synthetic_scene.hpp"
 
@@ -97,23 +98,27 @@ int bench_query(const Args& args) {
   Trainer trainer(map, tc);
   trainer.set_samples(street.samples);
   trainer.train(static_cast<int>(args.get_int("train-iterations", 200)));
+  const BakedMap baked = bake(map);
+  const SdfField& field = args.flag("trainable") ? static_cast<const SdfField&>(map) : baked;
   const std::vector<Vec3f>& pts = street.near;
   std::vector<float> sdf(pts.size());
   std::vector<Vec3f> grad(pts.size());
   std::vector<uint8_t> obs(pts.size());
   const int repeats = static_cast<int>(args.get_int("repeats", 5));
-  map.query(pts, sdf, obs);  // warm-up
+  field.query(pts, sdf, obs);  // warm-up
   auto t0 = std::chrono::steady_clock::now();
-  for (int r = 0; r < repeats; ++r) map.query(pts, sdf, obs);
+  for (int r = 0; r < repeats; ++r) field.query(pts, sdf, obs);
   const double q = repeats * static_cast<double>(pts.size()) / seconds_since(t0);
   t0 = std::chrono::steady_clock::now();
-  for (int r = 0; r < repeats; ++r) map.query_gradient(pts, sdf, grad, obs);
+  for (int r = 0; r < repeats; ++r) field.query_gradient(pts, sdf, grad, obs);
   const double g = repeats * static_cast<double>(pts.size()) / seconds_since(t0);
   std::printf(
-      "{\"bench\": \"query\", \"method\": \"%s\", \"bits\": %d, \"threads\": %d, \"points\": %zu, "
+      "{\"bench\": \"query\", \"field\": \"%s\", \"method\": \"%s\", \"bits\": %d, \"threads\": %d, "
+      "\"points\": %zu, "
       "\"corners\": %zu, \"queries_per_s\": %.0f, \"grad_queries_per_s\": %.0f, \"peak_rss_mb\": %.1f}\n",
-      feature_mode_name(mc.mode), mc.bits, tc.threads > 0 ? tc.threads : omp_get_max_threads(), pts.size(),
-      total_corners(map), q, g, peak_rss_mb());
+      args.flag("trainable") ? "trainable" : "baked", feature_mode_name(mc.mode), mc.bits,
+      tc.threads > 0 ? tc.threads : omp_get_max_threads(), pts.size(), total_corners(map), q, g,
+      peak_rss_mb());
   return kExitOk;
 }
 
@@ -134,10 +139,11 @@ int cmd_bench(int argc, const char* const* argv) {
   const Args args(argc, argv,
                   {"method", "bits", "dim", "batch", "threads", "iterations", "hits", "eikonal-weight",
                    "train-iterations", "repeats"},
-                  {"help"});
+                  {"help", "trainable"});
   if (args.flag("help") || args.positional().empty()) {
-    std::cout << "usage: dnmap bench <train|query> [--method dnmap] [--bits 8] [--batch 8192] [--threads N]\n"
-                 "       [--iterations 100] [--hits 135000] [--train-iterations 200] [--repeats 5]\n";
+    std::cout
+        << "usage: dnmap bench <train|query> [--method dnmap] [--bits 8] [--batch 8192] [--threads N]\n"
+           "       [--iterations 100] [--hits 135000] [--train-iterations 200] [--repeats 5] [--trainable]\n";
     return args.flag("help") ? kExitOk : kExitUsage;
   }
   for (const auto& b : kBenches)

@@ -95,7 +95,15 @@ BakedMap bake(const NeuralMap& map) {
     }
   }
   std::copy(map.decoder().begin(), map.decoder().end(), out.decoder_.begin());
+  out.derive();
   return out;
+}
+
+void BakedMap::derive() {
+  offsets_t_.assign(config_.feature_levels, {});
+  if (config_.mode == FeatureMode::kVq || !config_.has_codes()) return;
+  for (int l = 0; l < config_.feature_levels; ++l)
+    offsets_t_[l] = engine::transposed(offsets_[l], config_.feature_dim, config_.bits);
 }
 
 void BakedMap::build_model(engine::Model& model) const {
@@ -120,6 +128,7 @@ void BakedMap::build_model(engine::Model& model) const {
       layer.identity = true;
       layer.width = D;
       layer.packed = codes_[l].data();
+      layer.packed_size = codes_[l].size();
       layer.bits = config_.bits;
       layer.codebook = offsets_[l].data();
     } else {
@@ -127,8 +136,10 @@ void BakedMap::build_model(engine::Model& model) const {
       layer.identity = false;
       layer.width = config_.bits;
       layer.packed = codes_[l].data();
+      layer.packed_size = codes_[l].size();
       layer.bits = config_.bits;
       layer.M = offsets_[l].data();
+      layer.Mt = offsets_t_[l].data();
       layer.beta = bias_[l].data();
     }
     model.layers.push_back(layer);

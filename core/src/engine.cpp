@@ -55,11 +55,12 @@ void Workspace::resize(const Model& model) {
   for (const Layer& l : model.layers) {
     code_off.push_back(co);
     gamma_off.push_back(go);
-    co += static_cast<size_t>(kChunk) * 8 * l.width;
+    co += static_cast<size_t>(kChunk) * 8 * code_stride(l);
     go += static_cast<size_t>(kChunk) * l.width;
     max_width = std::max(max_width, l.width);
   }
   codes.assign(co, 0.0f);
+  code_ptr.assign(model.layers.size() * kChunk * 8, nullptr);
   gamma.assign(go, 0.0f);
   const size_t D = static_cast<size_t>(model.dim) * kChunk,
                H = static_cast<size_t>(model.dims.hidden) * kChunk;
@@ -78,7 +79,31 @@ void Workspace::resize(const Model& model) {
   scratch.assign(static_cast<size_t>(max_width) + model.dim, 0.0f);
 }
 
-const float* read_code(const Layer& layer, uint32_t row, int dim, float* scratch) {
+namespace {
+// Bits of a byte as 8 floats (LSB first): expands packed codes with plain copies instead of per-bit converts.
+struct BitTable {
+  float v[256][8];
+  constexpr BitTable() : v() {
+    for (int c = 0; c < 256; ++c)
+      for (int j = 0; j < 8; ++j) v[c][j] = static_cast<float>((c >> j) & 1);
+  }
+};
+constexpr BitTable kBits;
+
+// The B-bit code of a row: one unaligned 64-bit load (B <= 16 bits never straddle more than 3 bytes).
+inline uint32_t packed_code(const Layer& layer, uint32_t row) {
+  const uint64_t bit0 = static_cast<uint64_t>(row) * layer.bits;
+  const size_t byte = bit0 >> 3;
+  uint64_t word = 0;
+  if (byte + 8 <= layer.packed_size)
+    std::memcpy(&word, layer.packed + byte, 8);
+  else
+    std::memcpy(&word, layer.packed + byte, layer.packed_size - byte);
+  return static_cast<uint32_t>(word >> (bit0 & 7)) & ((1u << layer.bits) - 1u);
+}
+}  // namespace
+
+inline const float* read_code(const Layer& layer, uint32_t row, int dim, float* scratch) {
   const int w = layer.width;
   switch (layer.source) {
     case CodeSource::kFloatRows:
@@ -99,69 +124,111 @@ const float* read_code(const Layer& layer, uint32_t row, int dim, float* scratch
       return scratch;
     }
     case CodeSource::kPackedBits: {
-      const uint64_t bit0 = static_cast<uint64_t>(row) * layer.bits;
-      for (int j = 0; j < w; ++j) {
-        const uint64_t b = bit0 + j;
-        scratch[j] = static_cast<float>((layer.packed[b >> 3] >> (b & 7)) & 1u);
-      }
+      // Up to 8 bits the code's float expansion is a row of the table itself: no copy at all. Wider codes
+      // are copied a byte at a time (scratch holds the width rounded up to 8 floats, Workspace::resize).
+      const uint32_t code = packed_code(layer, row);
+      if (w <= 8) return kBits.v[code];
+      for (int j = 0; j < w; j += 8)
+        std::memcpy(scratch + j, kBits.v[(code >> j) & 0xffu], 8 * sizeof(float));
       return scratch;
     }
-    case CodeSource::kCodebookIndex: {
-      const uint64_t bit0 = static_cast<uint64_t>(row) * layer.bits;
-      uint32_t index = 0;
-      for (int j = 0; j < layer.bits; ++j) {
-        const uint64_t b = bit0 + j;
-        index |= static_cast<uint32_t>((layer.packed[b >> 3] >> (b & 7)) & 1u) << j;
-      }
-      return layer.codebook + static_cast<size_t>(index) * dim;
-    }
+    case CodeSource::kCodebookIndex:
+      return layer.codebook + static_cast<size_t>(packed_code(layer, row)) * dim;
   }
   return scratch;
 }
 
 void locate_chunk(const Model& model, Workspace& ws, bool with_gradient) {
   const int levels = model.tree->levels();
-  for (int l = 0; l < levels; ++l)
-    for (int s = 0; s < kChunk; ++s)
-      ws.valid[l * kChunk + s] =
-          s < ws.n && model.tree->locate(l, ws.pts[s], ws.cw[l * kChunk + s], with_gradient) ? 1 : 0;
+  for (int l = 0; l < levels; ++l) {
+    uint8_t* valid = ws.valid.data() + l * kChunk;
+    model.tree->locate_batch(l, ws.pts.data(), ws.n, ws.cw.data() + l * kChunk, valid, with_gradient);
+    std::fill(valid + ws.n, valid + kChunk, 0);
+  }
 }
 
+namespace {
+
+// Per-sample layer kernels with compile-time sizes (the defaults D = 8, B = 8) and a generic fallback.
+// Mt is M transposed (W x D), so the composition runs as W vector updates of length D.
+template <int W, int D>
+inline void compose_fixed(const float* const* codes, const float* w, const float* Mt, const float* beta,
+                          float* z) {
+  float cbar[W] = {};
+  for (int k = 0; k < 8; ++k)
+    for (int j = 0; j < W; ++j) cbar[j] += w[k] * codes[k][j];
+  float acc[D];
+  for (int d = 0; d < D; ++d) acc[d] = beta ? beta[d] : 0.0f;
+  for (int j = 0; j < W; ++j)
+    for (int d = 0; d < D; ++d) acc[d] += Mt[j * D + d] * cbar[j];
+  for (int d = 0; d < D; ++d) z[d * kChunk] += acc[d];
+}
+
+template <int D>
+inline void interpolate_fixed(const float* const* codes, const float* w, float* z) {
+  float acc[D] = {};
+  for (int k = 0; k < 8; ++k)
+    for (int d = 0; d < D; ++d) acc[d] += w[k] * codes[k][d];
+  for (int d = 0; d < D; ++d) z[d * kChunk] += acc[d];
+}
+
+}  // namespace
+
+DNMAP_MULTIVERSION
 void features_chunk(const Model& model, Workspace& ws) {
   const int D = model.dim;
   std::fill(ws.z.begin(), ws.z.end(), 0.0f);
   float* scratch = ws.scratch.data();
   float* e = ws.scratch.data() + (ws.scratch.size() - D);
-  for (size_t li = 0; li < model.layers.size(); ++li) {
-    const Layer& layer = model.layers[li];
-    const int W = layer.width;
+  // Start loading every corner row of the chunk (tables are far larger than the caches).
+  for (const Layer& layer : model.layers)
     for (int s = 0; s < ws.n; ++s) {
       if (!ws.valid[layer.level * kChunk + s]) continue;
       const CornerWeights& cw = ws.cw[layer.level * kChunk + s];
-      float* codes = ws.codes.data() + ws.code_off[li] + static_cast<size_t>(s) * 8 * W;
       for (int k = 0; k < 8; ++k) {
-        const float* c = read_code(layer, cw.row[k], D, scratch);
-        std::memcpy(codes + k * W, c, sizeof(float) * W);
+        if (layer.table)
+          __builtin_prefetch(layer.table + static_cast<size_t>(cw.row[k]) * layer.width);
+        else if (layer.packed)
+          __builtin_prefetch(layer.packed + ((static_cast<size_t>(cw.row[k]) * layer.bits) >> 3));
       }
+    }
+  for (size_t li = 0; li < model.layers.size(); ++li) {
+    const Layer& layer = model.layers[li];
+    const int W = layer.width;
+    const int stride = code_stride(layer);
+    const bool fixed = D == 8 && W == 8 && layer.Mt;
+    for (int s = 0; s < ws.n; ++s) {
+      if (!ws.valid[layer.level * kChunk + s]) continue;
+      const CornerWeights& cw = ws.cw[layer.level * kChunk + s];
+      float* decoded = ws.codes.data() + ws.code_off[li] + static_cast<size_t>(s) * 8 * stride;
+      const float** codes = ws.code_ptr.data() + (li * kChunk + s) * 8;
+      for (int k = 0; k < 8; ++k) codes[k] = read_code(layer, cw.row[k], D, decoded + k * stride);
+      float* zs = ws.z.data() + s;
       if (layer.identity) {
+        if (D == 8) {
+          interpolate_fixed<8>(codes, cw.w.data(), zs);
+          continue;
+        }
         for (int d = 0; d < D; ++d) {
           float acc = 0.0f;
-          for (int k = 0; k < 8; ++k) acc += cw.w[k] * codes[k * W + d];
-          ws.z[d * kChunk + s] += acc;
+          for (int k = 0; k < 8; ++k) acc += cw.w[k] * codes[k][d];
+          zs[d * kChunk] += acc;
         }
       } else if (model.efficient) {
         // Eq. 14: interpolate the codes first, then compose once: z_l = M interp(code) + beta.
-        float* cbar = scratch;
-        for (int j = 0; j < W; ++j) {
-          float acc = 0.0f;
-          for (int k = 0; k < 8; ++k) acc += cw.w[k] * codes[k * W + j];
-          cbar[j] = acc;
+        if (fixed) {
+          compose_fixed<8, 8>(codes, cw.w.data(), layer.Mt, layer.beta, zs);
+          continue;
         }
+        float* cbar = scratch;
+        for (int j = 0; j < W; ++j) cbar[j] = 0.0f;
+        for (int k = 0; k < 8; ++k)
+          for (int j = 0; j < W; ++j) cbar[j] += cw.w[k] * codes[k][j];
         for (int d = 0; d < D; ++d) {
           const float* m = layer.M + static_cast<size_t>(d) * W;
           float acc = layer.beta ? layer.beta[d] : 0.0f;
           for (int j = 0; j < W; ++j) acc += m[j] * cbar[j];
-          ws.z[d * kChunk + s] += acc;
+          zs[d * kChunk] += acc;
         }
       } else {
         // Basic path (Fig. 3a): compose every corner's embedding (Eq. 13), then interpolate.
@@ -169,10 +236,10 @@ void features_chunk(const Model& model, Workspace& ws) {
           for (int d = 0; d < D; ++d) {
             const float* m = layer.M + static_cast<size_t>(d) * W;
             float acc = layer.beta ? layer.beta[d] : 0.0f;
-            for (int j = 0; j < W; ++j) acc += m[j] * codes[k * W + j];
+            for (int j = 0; j < W; ++j) acc += m[j] * codes[k][j];
             e[d] = acc;
           }
-          for (int d = 0; d < D; ++d) ws.z[d * kChunk + s] += cw.w[k] * e[d];
+          for (int d = 0; d < D; ++d) zs[d * kChunk] += cw.w[k] * e[d];
         }
       }
     }
@@ -278,6 +345,7 @@ void mlp_input_gradient(const float* p, const DecoderDims& d, Workspace& ws) {
   dense_transposed(p + d.a1, d.hidden, d.in, ws.u1.data(), ws.gz.data(), nullptr);
 }
 
+DNMAP_MULTIVERSION
 void spatial_gradient_chunk(const Model& model, Workspace& ws, int cols) {
   const int D = model.dim;
   std::fill(ws.grad.begin(), ws.grad.end(), 0.0f);
@@ -300,19 +368,30 @@ void spatial_gradient_chunk(const Model& model, Workspace& ws, int cols) {
           if (layer.beta) bg += layer.beta[d] * g;
         }
       }
-      // d(output)/dx = sum_k (e_k . g_z) grad w_k, with e_k . g_z = code_k . gamma + beta . g_z.
-      const float* codes = ws.codes.data() + ws.code_off[li] + static_cast<size_t>(s) * 8 * W;
-      float gx = 0.0f, gy = 0.0f, gzz = 0.0f;
-      for (int k = 0; k < 8; ++k) {
-        float dk = bg;
-        for (int j = 0; j < W; ++j) dk += codes[k * W + j] * gamma[j];
-        gx += dk * cw.dw[k][0];
-        gy += dk * cw.dw[k][1];
-        gzz += dk * cw.dw[k][2];
+      // d(output)/dx = sum_k (e_k . g_z) grad w_k with e_k . g_z = code_k . gamma + beta . g_z, evaluated as
+      // gamma . (sum_k code_k grad w_k^T) so that the inner loops run over the code (vectorisable).
+      const float* const* codes = corner_codes(ws, li, s);
+      float g3[3] = {0.0f, 0.0f, 0.0f};
+      if (W == 8) {
+        float G[3][8] = {};
+        for (int k = 0; k < 8; ++k)
+          for (int a = 0; a < 3; ++a)
+            for (int j = 0; j < 8; ++j) G[a][j] += codes[k][j] * cw.dw[k][a];
+        for (int a = 0; a < 3; ++a)
+          for (int j = 0; j < 8; ++j) g3[a] += gamma[j] * G[a][j];
+      } else {
+        for (int k = 0; k < 8; ++k) {
+          float dk = 0.0f;
+          for (int j = 0; j < W; ++j) dk += codes[k][j] * gamma[j];
+          for (int a = 0; a < 3; ++a) g3[a] += dk * cw.dw[k][a];
+        }
       }
-      ws.grad[s] += gx;
-      ws.grad[kChunk + s] += gy;
-      ws.grad[2 * kChunk + s] += gzz;
+      if (bg != 0.0f)
+        for (int k = 0; k < 8; ++k)
+          for (int a = 0; a < 3; ++a) g3[a] += bg * cw.dw[k][a];
+      ws.grad[s] += g3[0];
+      ws.grad[kChunk + s] += g3[1];
+      ws.grad[2 * kChunk + s] += g3[2];
     }
   }
 }

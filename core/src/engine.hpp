@@ -42,11 +42,22 @@ struct Layer {
   bool identity = true;
   const float* table = nullptr;  // rows x width logits or floats
   const uint8_t* packed = nullptr;
+  size_t packed_size = 0;
   int bits = 0;
   const float* codebook = nullptr;  // (1 << bits) x D
   const float* M = nullptr;
+  const float* Mt = nullptr;  // M transposed (width x D), optional: enables the fixed-size kernels
   const float* beta = nullptr;
 };
+
+// Row-major rows x cols -> cols x rows.
+inline std::vector<float> transposed(const std::vector<float>& m, int rows, int cols) {
+  std::vector<float> t(m.size());
+  for (int r = 0; r < rows; ++r)
+    for (int c = 0; c < cols; ++c)
+      t[static_cast<size_t>(c) * rows + r] = m[static_cast<size_t>(r) * cols + c];
+  return t;
+}
 
 struct Model {
   const FeatureOctree* tree = nullptr;
@@ -63,9 +74,10 @@ struct Workspace {
   std::array<Vec3f, kChunk> pts;
   std::vector<CornerWeights> cw;  // [level][kChunk]
   std::vector<uint8_t> valid;     // [level][kChunk]
-  std::vector<float> codes;       // per layer [kChunk][8][width], offsets in code_off
+  std::vector<float> codes;       // per layer [kChunk][8][width] decoded codes, offsets in code_off
   std::vector<size_t> code_off;
-  std::vector<float> gamma;  // per layer [kChunk][width]: M^T g_z, offsets in gamma_off
+  std::vector<const float*> code_ptr;  // [layer][kChunk][8]: each corner's code (into codes or a table)
+  std::vector<float> gamma;            // per layer [kChunk][width]: M^T g_z, offsets in gamma_off
   std::vector<size_t> gamma_off;
   std::vector<float> z, h1, h2, y, u1, u2, gz;  // [D|H][kChunk], y [kChunk]
   std::vector<float> v1, v2, w1, t2;            // [H][kChunk] backward temporaries
@@ -78,8 +90,14 @@ inline float* col(std::vector<float>& v, int row) {
   return v.data() + static_cast<size_t>(row) * kChunk;
 }
 
-// Reads one corner's code into scratch (or returns a pointer into the table).
-const float* read_code(const Layer& layer, uint32_t row, int dim, float* scratch);
+// Floats reserved per decoded corner code: the width rounded up to whole bytes of bits.
+inline int code_stride(const Layer& layer) {
+  return (layer.width + 7) / 8 * 8;
+}
+
+inline const float* const* corner_codes(const Workspace& ws, size_t layer, int s) {
+  return ws.code_ptr.data() + (layer * kChunk + s) * 8;
+}
 
 // Octree look-up for ws.pts[0..n) at every level; padding columns are marked invalid.
 void locate_chunk(const Model& model, Workspace& ws, bool with_gradient);

@@ -1,5 +1,6 @@
 #include "dnmap/feature_octree.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 
@@ -8,12 +9,11 @@
 namespace dnmap {
 
 uint32_t FlatHashMap::insert(uint64_t key, uint32_t value) {
-  if ((size_ + 1) * 2 > keys_.size()) rehash(keys_.empty() ? 64 : keys_.size() * 2);
+  if ((size_ + 1) * 2 > slots_.size()) rehash(slots_.empty() ? 64 : slots_.size() * 2);
   for (size_t i = slot(key);; i = (i + 1) & mask_) {
-    if (keys_[i] == key) return values_[i];
-    if (keys_[i] == kEmpty) {
-      keys_[i] = key;
-      values_[i] = value;
+    if (slots_[i].key == key) return slots_[i].value;
+    if (slots_[i].key == kEmpty) {
+      slots_[i] = {key, value};
       ++size_;
       return value;
     }
@@ -23,28 +23,25 @@ uint32_t FlatHashMap::insert(uint64_t key, uint32_t value) {
 void FlatHashMap::reserve(size_t n) {
   size_t capacity = 64;
   while (capacity < 2 * n) capacity *= 2;
-  if (capacity > keys_.size()) rehash(capacity);
+  if (capacity > slots_.size()) rehash(capacity);
 }
 
 void FlatHashMap::clear() {
-  keys_.clear();
-  values_.clear();
+  slots_.clear();
   mask_ = 0;
   shift_ = 64;
   size_ = 0;
 }
 
 void FlatHashMap::rehash(size_t capacity) {
-  std::vector<uint64_t> old_keys = std::move(keys_);
-  std::vector<uint32_t> old_values = std::move(values_);
-  keys_.assign(capacity, kEmpty);
-  values_.assign(capacity, 0);
+  std::vector<Slot> old = std::move(slots_);
+  slots_.assign(capacity, Slot{kEmpty, 0});
   mask_ = capacity - 1;
   shift_ = 64;
   for (size_t c = capacity; c > 1; c >>= 1) --shift_;
   size_ = 0;
-  for (size_t i = 0; i < old_keys.size(); ++i)
-    if (old_keys[i] != kEmpty) insert(old_keys[i], old_values[i]);
+  for (const Slot& s : old)
+    if (s.key != kEmpty) insert(s.key, s.value);
 }
 
 FeatureOctree::FeatureOctree(float leaf_size, int levels) : leaf_size_(leaf_size), levels_(levels) {
@@ -122,22 +119,14 @@ uint32_t FeatureOctree::find_corner(int level, const Vec3i& c) const {
   return levels_[level].corners.find(morton_encode(c));
 }
 
-bool FeatureOctree::locate(int level, const Vec3f& p, CornerWeights& out, bool with_gradient) const {
-  const Level& lv = levels_[level];
-  const float gx = p.x() * lv.inv_size, gy = p.y() * lv.inv_size, gz = p.z() * lv.inv_size;
-  const float fx = std::floor(gx), fy = std::floor(gy), fz = std::floor(gz);
-  if (!(std::fabs(fx) < kMortonOffset && std::fabs(fy) < kMortonOffset && std::fabs(fz) < kMortonOffset))
-    return false;
-  const Vec3i v(static_cast<int>(fx), static_cast<int>(fy), static_cast<int>(fz));
-  const uint32_t voxel = lv.voxels.find(morton_encode(v));
-  if (voxel == FlatHashMap::kMissing) return false;
-  out.row = lv.voxel_corners[voxel];
-  const float t[3] = {gx - fx, gy - fy, gz - fz};
+namespace {
+// Smoothstep weights of the 8 corners (and their gradient) from the fractional position t in the voxel.
+inline void corner_weights(const float t[3], float inv_size, CornerWeights& out, bool with_gradient) {
   float s1[3], s0[3], d1[3];
   for (int a = 0; a < 3; ++a) {
     s1[a] = smoothstep(t[a]);
     s0[a] = 1.0f - s1[a];
-    d1[a] = smoothstep_derivative(t[a]) * lv.inv_size;
+    d1[a] = smoothstep_derivative(t[a]) * inv_size;
   }
   for (int k = 0; k < 8; ++k) {
     const int bx = (k >> 2) & 1, by = (k >> 1) & 1, bz = k & 1;
@@ -148,7 +137,55 @@ bool FeatureOctree::locate(int level, const Vec3f& p, CornerWeights& out, bool w
       out.dw[k] = {dx * wy * wz, wx * dy * wz, wx * wy * dz};
     }
   }
-  return true;
+}
+}  // namespace
+
+bool FeatureOctree::locate(int level, const Vec3f& p, CornerWeights& out, bool with_gradient) const {
+  uint8_t found = 0;
+  locate_batch(level, &p, 1, &out, &found, with_gradient);
+  return found != 0;
+}
+
+void FeatureOctree::locate_batch(int level, const Vec3f* points, int n, CornerWeights* out, uint8_t* found,
+                                 bool with_gradient) const {
+  const Level& lv = levels_[level];
+  constexpr int kMax = 64;
+  uint64_t keys[kMax];
+  float frac[kMax][3];
+  uint32_t voxel[kMax];
+  for (int first = 0; first < n; first += kMax) {
+    const int m = std::min(kMax, n - first);
+    // Stage 1: keys, and start loading every hash slot.
+    for (int i = 0; i < m; ++i) {
+      const Vec3f& p = points[first + i];
+      const float g[3] = {p.x() * lv.inv_size, p.y() * lv.inv_size, p.z() * lv.inv_size};
+      const float f[3] = {std::floor(g[0]), std::floor(g[1]), std::floor(g[2])};
+      if (!(std::fabs(f[0]) < kMortonOffset && std::fabs(f[1]) < kMortonOffset &&
+            std::fabs(f[2]) < kMortonOffset)) {
+        keys[i] = ~0ULL;  // outside the Morton range (or not finite): never allocated
+        continue;
+      }
+      for (int a = 0; a < 3; ++a) frac[i][a] = g[a] - f[a];
+      keys[i] = morton_encode(Vec3i(static_cast<int>(f[0]), static_cast<int>(f[1]), static_cast<int>(f[2])));
+      lv.voxels.prefetch(keys[i]);
+    }
+    // Stage 2: probe, and start loading each voxel's corner rows.
+    for (int i = 0; i < m; ++i) {
+      if (i > 0 && keys[i] == keys[i - 1]) {  // queries are often coherent: same voxel as the previous point
+        voxel[i] = voxel[i - 1];
+        continue;
+      }
+      voxel[i] = keys[i] == ~0ULL ? FlatHashMap::kMissing : lv.voxels.find(keys[i]);
+      if (voxel[i] != FlatHashMap::kMissing) __builtin_prefetch(&lv.voxel_corners[voxel[i]]);
+    }
+    // Stage 3: rows and interpolation weights.
+    for (int i = 0; i < m; ++i) {
+      found[first + i] = voxel[i] != FlatHashMap::kMissing;
+      if (!found[first + i]) continue;
+      out[first + i].row = lv.voxel_corners[voxel[i]];
+      corner_weights(frac[i], lv.inv_size, out[first + i], with_gradient);
+    }
+  }
 }
 
 bool FeatureOctree::observed(const Vec3f& p) const {

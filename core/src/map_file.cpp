@@ -247,7 +247,7 @@ BakedMap decode_map(std::span<const uint8_t> bytes) {
   }
   r.get_floats(out.continuous_, "continuous");
   if (r.remaining() != 0) r.fail(std::to_string(r.remaining()) + " trailing bytes");
-  // vq indices must address the codebook; dnmap bits cannot be out of range by construction.
+  out.derive();  // B-bit vq indices always address the 2^B-row codebook: nothing else to check
   return out;
 }
 

@@ -66,6 +66,7 @@ void NeuralMap::build_model(Composition& comp, engine::Model& model, bool effici
   model.layers.clear();
   comp.M.assign(L, {});
   comp.beta.assign(L, {});
+  comp.Mt.assign(L, {});
   for (int l = 0; l < L; ++l) {
     engine::Layer layer;
     layer.level = l;
@@ -111,7 +112,9 @@ void NeuralMap::build_model(Composition& comp, engine::Model& model, bool effici
         }
         break;
     }
+    if (!M.empty()) comp.Mt[l] = engine::transposed(M, D, layer.width);
     layer.M = M.empty() ? nullptr : M.data();
+    layer.Mt = M.empty() ? nullptr : comp.Mt[l].data();
     layer.beta = beta.empty() ? nullptr : beta.data();
     model.layers.push_back(layer);
   }

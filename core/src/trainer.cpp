@@ -73,8 +73,10 @@ struct Trainer::State {
   };
   std::vector<std::vector<RowMark>> marks;
   uint32_t pass = 0;
-  std::vector<std::vector<std::vector<uint32_t>>> touched;  // [thread][layer] rows, in first-touch order
-  std::vector<std::vector<std::vector<float>>> row_grad;    // [thread][layer] slot x width code gradients
+  // Per table group, one bit per row touched by the batch. Rows are owned in blocks of 64 (one word) by
+  // thread (row >> 6) % T, so the optimiser walks each thread's rows in ascending (memory) order.
+  std::vector<std::vector<uint64_t>> touched;
+  std::vector<std::vector<std::vector<float>>> row_grad;  // [thread][layer] slot x width code gradients
   Composition comp;
   engine::Model model;
   std::vector<LayerInfo> layers;
@@ -116,12 +118,14 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
   st.v.resize(G);
   st.grad.resize(G);
   st.marks.resize(G);
+  st.touched.resize(G);
   for (size_t g = 0; g < G; ++g) {
     const size_t n = st.groups[g].values.size();
     if (st.groups[g].row_width > 0) {
       // Tables: m and v interleaved per row (one cache line for W = 8), gradients kept compact per batch.
       st.m[g].resize(2 * n, 0.0f);
       st.marks[g].resize(n / st.groups[g].row_width);
+      st.touched[g].resize((n / st.groups[g].row_width + 63) / 64, 0);
     } else {
       st.m[g].resize(n, 0.0f);
       st.v[g].resize(n, 0.0f);
@@ -171,7 +175,6 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
   st.ws.resize(T);
   st.R.resize(T);
   st.delta.resize(T);
-  st.touched.resize(T);
   st.row_grad.resize(T);
 
   const float sig = mc.sigma;
@@ -234,7 +237,7 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
           if (!ws.valid[layer.level * kChunk + s]) continue;
           const size_t slot = first + s;
           const CornerWeights& cw = ws.cw[layer.level * kChunk + s];
-          const float* codes = ws.codes.data() + ws.code_off[li] + static_cast<size_t>(s) * 8 * W;
+          const float* const* codes = engine::corner_codes(ws, li, s);
           float ck[8] = {}, ak[8];
           float kappa = 0.0f, asum = 0.0f;
           for (int k = 0; k < 8; ++k) {
@@ -252,7 +255,7 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
             // r = J q = sum_k c_k e_k: the Eikonal error pushed back to z (second-order path).
             for (int j = 0; j < W; ++j) {
               float acc = 0.0f;
-              for (int k = 0; k < 8; ++k) acc += ck[k] * codes[k * W + j];
+              for (int k = 0; k < 8; ++k) acc += ck[k] * codes[k][j];
               ctil[j] = acc;
             }
             for (int d = 0; d < D; ++d) {
@@ -271,7 +274,7 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
             // dL/dM = g_z (sum_k a_k code_k)^T, dL/dbeta = g_z sum_k a_k.
             for (int j = 0; j < W; ++j) {
               float acc = 0.0f;
-              for (int k = 0; k < 8; ++k) acc += ak[k] * codes[k * W + j];
+              for (int k = 0; k < 8; ++k) acc += ak[k] * codes[k][j];
               atil[j] = acc;
             }
             float* dbeta = dM + static_cast<size_t>(D) * W;
@@ -336,9 +339,7 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
 #pragma omp parallel num_threads(T)
   {
     const int tid = omp_get_thread_num();
-    auto& touched = st.touched[tid];
     auto& row_grad = st.row_grad[tid];
-    touched.resize(nl);
     row_grad.resize(nl);
     for (size_t li = 0; li < nl; ++li) {
       const int g = st.layers[li].group;
@@ -347,18 +348,18 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
       const uint32_t* rows = st.rows[li].data();
       const float* coef = st.coef[li].data();
       const float* gamma = st.gamma[li].data();
-      std::vector<uint32_t>& list = touched[li];
+      uint64_t* touched = st.touched[g].data();
       std::vector<float>& rg = row_grad[li];
-      list.clear();
       rg.clear();
+      uint32_t slots = 0;
       for (size_t e = 0; e < N * 8; ++e) {
         const uint32_t row = rows[e];
-        if (row == kNoRow || static_cast<int>((row >> 4) % static_cast<uint32_t>(T)) != tid) continue;
+        if (row == kNoRow || static_cast<int>((row >> 6) % static_cast<uint32_t>(T)) != tid) continue;
         State::RowMark& mark = marks[row];
         if (mark.pass != st.pass) {
           mark.pass = st.pass;
-          mark.slot = static_cast<uint32_t>(list.size());
-          list.push_back(row);
+          mark.slot = slots++;
+          touched[row >> 6] |= 1ULL << (row & 63);
           rg.resize(rg.size() + W, 0.0f);
         }
         float* gr = rg.data() + static_cast<size_t>(mark.slot) * W;
@@ -385,6 +386,7 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
 namespace {
 
 // Turns a row's accumulated code gradient into the gradient of its stored parameters.
+DNMAP_TRAINER_MULTIVERSION
 void chain_row(engine::CodeSource source, const float* values, float* grad, int W) {
   switch (source) {
     case engine::CodeSource::kLogitBits:
@@ -438,19 +440,23 @@ TrainStats Trainer::loss_and_gradient(std::span<const RaySample> batch,
   State& st = *state_;
   gradient.assign(st.grad.begin(), st.grad.end());
   for (auto& g : st.grad) std::fill(g.begin(), g.end(), 0.0f);
-  for (const auto& info : st.layers) gradient[info.group].assign(st.groups[info.group].values.size(), 0.0f);
-  for (int t = 0; t < st.threads; ++t)
-    for (size_t li = 0; li < st.layers.size(); ++li) {
-      const auto& info = st.layers[li];
-      const float* values = st.groups[info.group].values.data();
-      std::vector<float>& out = gradient[info.group];
-      const auto& list = st.touched[t][li];
-      for (size_t i = 0; i < list.size(); ++i) {
-        float* g = st.row_grad[t][li].data() + i * info.width;
-        chain_row(info.source, values + static_cast<size_t>(list[i]) * info.width, g, info.width);
-        std::copy(g, g + info.width, out.data() + static_cast<size_t>(list[i]) * info.width);
+  for (const auto& info : st.layers) {
+    const int g = info.group, W = info.width;
+    const float* values = st.groups[g].values.data();
+    std::vector<float>& out = gradient[g];
+    out.assign(st.groups[g].values.size(), 0.0f);
+    std::vector<uint64_t>& touched = st.touched[g];
+    for (size_t w = 0; w < touched.size(); ++w)
+      for (uint64_t bits = touched[w]; bits; bits &= bits - 1) {
+        const size_t row = w * 64 + static_cast<size_t>(__builtin_ctzll(bits));
+        const size_t li = &info - st.layers.data();
+        float* rg =
+            st.row_grad[(row >> 6) % st.threads][li].data() + static_cast<size_t>(st.marks[g][row].slot) * W;
+        chain_row(info.source, values + row * W, rg, W);
+        std::copy(rg, rg + W, out.data() + row * W);
       }
-    }
+    std::fill(touched.begin(), touched.end(), 0);
+  }
   return stats;
 }
 
@@ -483,18 +489,27 @@ void Trainer::apply_adam() {
       const int g = info.group, W = info.width;
       float* values = st.groups[g].values.data();
       float* mv = st.m[g].data();
-      const std::vector<uint32_t>& list = st.touched[tid][li];
       float* rg = st.row_grad[tid][li].data();
-      for (size_t i = 0; i < list.size(); ++i) {
-        if (i + 8 < list.size()) {
-          // Rows are scattered over a large table: fetch a few ahead to overlap the cache misses.
-          __builtin_prefetch(values + static_cast<size_t>(list[i + 8]) * W, 1);
-          __builtin_prefetch(mv + static_cast<size_t>(list[i + 8]) * 2 * W, 1);
+      const State::RowMark* marks = st.marks[g].data();
+      std::vector<uint64_t>& touched = st.touched[g];
+      const size_t ahead = 2 * static_cast<size_t>(st.threads);
+      for (size_t w = tid; w < touched.size(); w += st.threads) {
+        if (w + ahead < touched.size())
+          for (uint64_t bits = touched[w + ahead]; bits; bits &= bits - 1) {
+            // Load the rows this thread reaches two words from now.
+            const size_t row = (w + ahead) * 64 + static_cast<size_t>(__builtin_ctzll(bits));
+            __builtin_prefetch(values + row * W, 1);
+            __builtin_prefetch(mv + row * 2 * W, 1);
+            __builtin_prefetch(rg + static_cast<size_t>(marks[row].slot) * W, 1);
+          }
+        for (uint64_t bits = touched[w]; bits; bits &= bits - 1) {
+          const size_t row = w * 64 + static_cast<size_t>(__builtin_ctzll(bits));
+          const size_t o = row * W;
+          float* row_g = rg + static_cast<size_t>(marks[row].slot) * W;
+          chain_row(info.source, values + o, row_g, W);
+          adam_update(a, values + o, row_g, mv + 2 * o, mv + 2 * o + W, W, 0.0f);
         }
-        const size_t o = static_cast<size_t>(list[i]) * W;
-        float* row_g = rg + i * W;
-        chain_row(info.source, values + o, row_g, W);
-        adam_update(a, values + o, row_g, mv + 2 * o, mv + 2 * o + W, W, 0.0f);
+        touched[w] = 0;
       }
     }
   }

@@ -54,6 +54,8 @@ class BakedMap : public SdfField {
   FeatureOctree tree_;
   std::vector<std::vector<uint8_t>> codes_;
   std::vector<std::vector<float>> offsets_, bias_, features_;
+  std::vector<std::vector<float>> offsets_t_;  // offsets transposed (B x D), derived, for the fast kernels
+  void derive();
   std::vector<float> continuous_;
   std::vector<float> decoder_;
 };

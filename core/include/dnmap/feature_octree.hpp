@@ -16,11 +16,15 @@ class FlatHashMap {
  public:
   static constexpr uint32_t kMissing = 0xffffffffu;
   uint32_t find(uint64_t key) const {
-    if (keys_.empty()) return kMissing;
+    if (slots_.empty()) return kMissing;
     for (size_t i = slot(key);; i = (i + 1) & mask_) {
-      if (keys_[i] == key) return values_[i];
-      if (keys_[i] == kEmpty) return kMissing;
+      if (slots_[i].key == key) return slots_[i].value;
+      if (slots_[i].key == kEmpty) return kMissing;
     }
+  }
+  // Starts loading the key's home slot (to overlap the cache misses of many look-ups).
+  void prefetch(uint64_t key) const {
+    if (!slots_.empty()) __builtin_prefetch(&slots_[slot(key)]);
   }
   // Inserts key -> value unless present; returns the stored value.
   uint32_t insert(uint64_t key, uint32_t value);
@@ -30,12 +34,15 @@ class FlatHashMap {
 
  private:
   static constexpr uint64_t kEmpty = ~0ULL;
+  struct Slot {
+    uint64_t key;
+    uint32_t value;
+  };
   size_t slot(uint64_t key) const {
     return static_cast<size_t>((key * 0x9E3779B97F4A7C15ULL) >> shift_) & mask_;
   }
   void rehash(size_t capacity);
-  std::vector<uint64_t> keys_;
-  std::vector<uint32_t> values_;
+  std::vector<Slot> slots_;  // key and value side by side: one cache line per probe
   size_t mask_ = 0;
   int shift_ = 64;
   size_t size_ = 0;
@@ -78,6 +85,9 @@ class FeatureOctree {
   // Fills `out` for point p at `level`; false when that voxel is not allocated. `with_gradient` also fills
   // dw.
   bool locate(int level, const Vec3f& p, CornerWeights& out, bool with_gradient) const;
+  // locate() for n <= 64 points at once, with the hash probes of all points in flight together.
+  void locate_batch(int level, const Vec3f* points, int n, CornerWeights* out, uint8_t* found,
+                    bool with_gradient) const;
   // True when p lies in an allocated finest-level voxel.
   bool observed(const Vec3f& p) const;
 

@@ -102,7 +102,7 @@ SharedModel load_shared_model(const std::filesystem::path& path);
 
 // Derived composition per level: e_k = M code_k + beta (for dnmap: M = W1 - W0, beta = e'_b + W0 1).
 struct Composition {
-  std::vector<std::vector<float>> M, beta;
+  std::vector<std::vector<float>> M, Mt, beta;  // Mt = M transposed, for the fixed-size kernels
 };
 
 }  // namespace dnmap
