@@ -150,26 +150,49 @@ void locate_chunk(const Model& model, Workspace& ws, bool with_gradient) {
 namespace {
 
 // Per-sample layer kernels with compile-time sizes (the defaults D = 8, B = 8) and a generic fallback.
-// Mt is M transposed (W x D), so the composition runs as W vector updates of length D.
-template <int W, int D>
-inline void compose_fixed(const float* const* codes, const float* w, const float* Mt, const float* beta,
-                          float* z) {
-  float cbar[W] = {};
-  for (int k = 0; k < 8; ++k)
-    for (int j = 0; j < W; ++j) cbar[j] += w[k] * codes[k][j];
-  float acc[D];
-  for (int d = 0; d < D; ++d) acc[d] = beta ? beta[d] : 0.0f;
-  for (int j = 0; j < W; ++j)
-    for (int d = 0; d < D; ++d) acc[d] += Mt[j * D + d] * cbar[j];
-  for (int d = 0; d < D; ++d) z[d * kChunk] += acc[d];
+// Eight floats as one value: GCC/Clang vector extensions compile to one ymm register in the x86-64-v3
+// clone and to two xmm registers in the baseline one, without intrinsics or non-portable flags.
+// These helpers are internal and always inlined, so the vector-ABI note (-Wpsabi) does not apply.
+#pragma GCC diagnostic ignored "-Wpsabi"
+typedef float V8 __attribute__((vector_size(32)));
+inline V8 load8(const float* p) {
+  V8 v;
+  std::memcpy(&v, p, sizeof(v));
+  return v;
+}
+inline float hsum8(V8 v) { return ((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7])); }
+
+// Mt is M transposed (8 x 8): z += M (sum_k w_k code_k) + beta as 16 vector FMAs.
+inline void compose8(const float* const* codes, const float* w, const float* Mt, const float* beta, float* z) {
+  V8 cbar = w[0] * load8(codes[0]);
+  for (int k = 1; k < 8; ++k) cbar += w[k] * load8(codes[k]);
+  V8 acc = beta ? load8(beta) : V8{};
+  for (int j = 0; j < 8; ++j) acc += cbar[j] * load8(Mt + 8 * j);
+  for (int d = 0; d < 8; ++d) z[d * kChunk] += acc[d];
 }
 
-template <int D>
-inline void interpolate_fixed(const float* const* codes, const float* w, float* z) {
-  float acc[D] = {};
-  for (int k = 0; k < 8; ++k)
-    for (int d = 0; d < D; ++d) acc[d] += w[k] * codes[k][d];
-  for (int d = 0; d < D; ++d) z[d * kChunk] += acc[d];
+inline void interpolate8(const float* const* codes, const float* w, float* z) {
+  V8 acc = w[0] * load8(codes[0]);
+  for (int k = 1; k < 8; ++k) acc += w[k] * load8(codes[k]);
+  for (int d = 0; d < 8; ++d) z[d * kChunk] += acc[d];
+}
+
+// d(output)/dx of one 8-wide layer: gamma . (sum_k code_k grad w_k^T) + (beta . g_z) sum_k grad w_k.
+inline void spatial8(const float* const* codes, const CornerWeights& cw, const float* gamma, float bg, float* g3) {
+  const V8 gm = load8(gamma);
+  V8 G0 = cw.dw[0][0] * load8(codes[0]), G1 = cw.dw[0][1] * load8(codes[0]), G2 = cw.dw[0][2] * load8(codes[0]);
+  for (int k = 1; k < 8; ++k) {
+    const V8 c = load8(codes[k]);
+    G0 += cw.dw[k][0] * c;
+    G1 += cw.dw[k][1] * c;
+    G2 += cw.dw[k][2] * c;
+  }
+  g3[0] += hsum8(gm * G0);
+  g3[1] += hsum8(gm * G1);
+  g3[2] += hsum8(gm * G2);
+  if (bg != 0.0f)
+    for (int k = 0; k < 8; ++k)
+      for (int a = 0; a < 3; ++a) g3[a] += bg * cw.dw[k][a];
 }
 
 }  // namespace
@@ -206,7 +229,7 @@ void features_chunk(const Model& model, Workspace& ws) {
       float* zs = ws.z.data() + s;
       if (layer.identity) {
         if (D == 8) {
-          interpolate_fixed<8>(codes, cw.w.data(), zs);
+          interpolate8(codes, cw.w.data(), zs);
           continue;
         }
         for (int d = 0; d < D; ++d) {
@@ -217,7 +240,7 @@ void features_chunk(const Model& model, Workspace& ws) {
       } else if (model.efficient) {
         // Eq. 14: interpolate the codes first, then compose once: z_l = M interp(code) + beta.
         if (fixed) {
-          compose_fixed<8, 8>(codes, cw.w.data(), layer.Mt, layer.beta, zs);
+          compose8(codes, cw.w.data(), layer.Mt, layer.beta, zs);
           continue;
         }
         float* cbar = scratch;
@@ -360,12 +383,20 @@ void spatial_gradient_chunk(const Model& model, Workspace& ws, int cols) {
       if (layer.identity) {
         for (int d = 0; d < D; ++d) gamma[d] = ws.gz[d * kChunk + s];
       } else {
-        for (int j = 0; j < W; ++j) gamma[j] = 0.0f;
-        for (int d = 0; d < D; ++d) {
-          const float g = ws.gz[d * kChunk + s];
-          const float* m = layer.M + static_cast<size_t>(d) * W;
-          for (int j = 0; j < W; ++j) gamma[j] += m[j] * g;
-          if (layer.beta) bg += layer.beta[d] * g;
+        if (W == 8 && D == 8) {
+          V8 gm{}, g{};
+          for (int d = 0; d < 8; ++d) g[d] = ws.gz[d * kChunk + s];
+          for (int d = 0; d < 8; ++d) gm += g[d] * load8(layer.M + 8 * d);
+          std::memcpy(gamma, &gm, sizeof(gm));
+          if (layer.beta) bg = hsum8(g * load8(layer.beta));
+        } else {
+          for (int j = 0; j < W; ++j) gamma[j] = 0.0f;
+          for (int d = 0; d < D; ++d) {
+            const float g = ws.gz[d * kChunk + s];
+            const float* m = layer.M + static_cast<size_t>(d) * W;
+            for (int j = 0; j < W; ++j) gamma[j] += m[j] * g;
+            if (layer.beta) bg += layer.beta[d] * g;
+          }
         }
       }
       // d(output)/dx = sum_k (e_k . g_z) grad w_k with e_k . g_z = code_k . gamma + beta . g_z, evaluated as
@@ -373,12 +404,8 @@ void spatial_gradient_chunk(const Model& model, Workspace& ws, int cols) {
       const float* const* codes = corner_codes(ws, li, s);
       float g3[3] = {0.0f, 0.0f, 0.0f};
       if (W == 8) {
-        float G[3][8] = {};
-        for (int k = 0; k < 8; ++k)
-          for (int a = 0; a < 3; ++a)
-            for (int j = 0; j < 8; ++j) G[a][j] += codes[k][j] * cw.dw[k][a];
-        for (int a = 0; a < 3; ++a)
-          for (int j = 0; j < 8; ++j) g3[a] += gamma[j] * G[a][j];
+        spatial8(codes, cw, gamma, bg, g3);
+        bg = 0.0f;  // included
       } else {
         for (int k = 0; k < 8; ++k) {
           float dk = 0.0f;
