@@ -150,20 +150,9 @@ void locate_chunk(const Model& model, Workspace& ws, bool with_gradient) {
 namespace {
 
 // Per-sample layer kernels with compile-time sizes (the defaults D = 8, B = 8) and a generic fallback.
-// Eight floats as one value: GCC/Clang vector extensions compile to one ymm register in the x86-64-v3
-// clone and to two xmm registers in the baseline one, without intrinsics or non-portable flags.
-// These helpers are internal and always inlined, so the vector-ABI note (-Wpsabi) does not apply.
-#pragma GCC diagnostic ignored "-Wpsabi"
-typedef float V8 __attribute__((vector_size(32)));
-inline V8 load8(const float* p) {
-  V8 v;
-  std::memcpy(&v, p, sizeof(v));
-  return v;
-}
-inline float hsum8(V8 v) { return ((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7])); }
-
 // Mt is M transposed (8 x 8): z += M (sum_k w_k code_k) + beta as 16 vector FMAs.
-inline void compose8(const float* const* codes, const float* w, const float* Mt, const float* beta, float* z) {
+inline void compose8(const float* const* codes, const float* w, const float* Mt, const float* beta,
+                     float* z) {
   V8 cbar = w[0] * load8(codes[0]);
   for (int k = 1; k < 8; ++k) cbar += w[k] * load8(codes[k]);
   V8 acc = beta ? load8(beta) : V8{};
@@ -178,9 +167,11 @@ inline void interpolate8(const float* const* codes, const float* w, float* z) {
 }
 
 // d(output)/dx of one 8-wide layer: gamma . (sum_k code_k grad w_k^T) + (beta . g_z) sum_k grad w_k.
-inline void spatial8(const float* const* codes, const CornerWeights& cw, const float* gamma, float bg, float* g3) {
+inline void spatial8(const float* const* codes, const CornerWeights& cw, const float* gamma, float bg,
+                     float* g3) {
   const V8 gm = load8(gamma);
-  V8 G0 = cw.dw[0][0] * load8(codes[0]), G1 = cw.dw[0][1] * load8(codes[0]), G2 = cw.dw[0][2] * load8(codes[0]);
+  V8 G0 = cw.dw[0][0] * load8(codes[0]), G1 = cw.dw[0][1] * load8(codes[0]),
+     G2 = cw.dw[0][2] * load8(codes[0]);
   for (int k = 1; k < 8; ++k) {
     const V8 c = load8(codes[k]);
     G0 += cw.dw[k][0] * c;

@@ -50,6 +50,24 @@ struct Layer {
   const float* beta = nullptr;
 };
 
+// Eight floats as one value: GCC/Clang vector extensions compile to one ymm register in the x86-64-v3
+// clones and to two xmm registers in the baseline ones, without intrinsics or non-portable flags.
+// They never cross a library boundary, so the vector-ABI note (-Wpsabi) does not apply to the engine's
+// translation units (the only includers of this internal header).
+#pragma GCC diagnostic ignored "-Wpsabi"
+typedef float V8 __attribute__((vector_size(32)));
+inline V8 load8(const float* p) {
+  V8 v;
+  std::memcpy(&v, p, sizeof(v));
+  return v;
+}
+inline void store8(float* p, V8 v) {
+  std::memcpy(p, &v, sizeof(v));
+}
+inline float hsum8(V8 v) {
+  return ((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7]));
+}
+
 // Row-major rows x cols -> cols x rows.
 inline std::vector<float> transposed(const std::vector<float>& m, int rows, int cols) {
   std::vector<float> t(m.size());

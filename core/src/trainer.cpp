@@ -108,6 +108,121 @@ void Trainer::set_samples(std::span<const RaySample> samples) {
   samples_.assign(samples.begin(), samples.end());
 }
 
+namespace {
+
+// Everything the per-layer backward pass of one chunk reads and writes.
+struct LayerBackprop {
+  const engine::Model& model;
+  const engine::Workspace& ws;
+  size_t first;         // batch slot of the chunk's first sample
+  int ec;               // Eikonal columns (near-surface prefix)
+  const float* delta;   // dL/dy per column
+  const float (*q)[3];  // dE/d(grad y) per Eikonal column
+  float* R;             // [D][kChunk] out: J q, the Eikonal error at z
+  float* shared;        // per-chunk dM / dbeta blocks
+  const std::vector<size_t>& shared_off;
+  std::vector<std::vector<uint32_t>>& rows;
+  std::vector<std::vector<float>>& coef;
+  std::vector<std::vector<float>>& gamma;
+  float* tmp;
+};
+
+// For each layer and sample: per-corner coefficients a_k = delta w_k + q . grad w_k and gamma (for the row
+// scatter), r = J q (second-order Eikonal path), and the component-set gradients dM, dbeta.
+DNMAP_TRAINER_MULTIVERSION
+void backprop_layers(const LayerBackprop& b) {
+  const engine::Model& model = b.model;
+  const engine::Workspace& ws = b.ws;
+  const int D = model.dim;
+  for (size_t li = 0; li < model.layers.size(); ++li) {
+    const engine::Layer& layer = model.layers[li];
+    const int W = layer.width;
+    const bool fast = W == 8 && D == 8 && (layer.identity || layer.Mt);
+    float* ctil = b.tmp;
+    float* atil = b.tmp + W;
+    float* dM = b.shared_off[li] != SIZE_MAX ? b.shared + b.shared_off[li] : nullptr;
+    for (int s = 0; s < ws.n; ++s) {
+      if (!ws.valid[layer.level * kChunk + s]) continue;
+      const size_t slot = b.first + s;
+      const CornerWeights& cw = ws.cw[layer.level * kChunk + s];
+      const float* const* codes = engine::corner_codes(ws, li, s);
+      float ck[8] = {}, ak[8];
+      float kappa = 0.0f, asum = 0.0f;
+      for (int k = 0; k < 8; ++k) {
+        if (s < b.ec) ck[k] = b.q[s][0] * cw.dw[k][0] + b.q[s][1] * cw.dw[k][1] + b.q[s][2] * cw.dw[k][2];
+        // Per-corner coefficient of the code gradient: SDF loss through w_k, Eikonal through grad w_k.
+        ak[k] = b.delta[s] * cw.w[k] + ck[k];
+        kappa += ck[k];
+        asum += ak[k];
+        b.rows[li][slot * 8 + k] = cw.row[k];
+        b.coef[li][slot * 8 + k] = ak[k];
+      }
+      const float* gamma = ws.gamma.data() + ws.gamma_off[li] + static_cast<size_t>(s) * W;
+      std::copy(gamma, gamma + W, b.gamma[li].data() + slot * W);
+      if (fast) {
+        using engine::load8;
+        using engine::V8;
+        if (s < b.ec) {
+          // r = J q = sum_k c_k e_k = M (sum_k c_k code_k) + beta sum_k c_k.
+          V8 ct = ck[0] * load8(codes[0]);
+          for (int k = 1; k < 8; ++k) ct += ck[k] * load8(codes[k]);
+          V8 r = ct;
+          if (!layer.identity) {
+            r = layer.beta ? kappa * load8(layer.beta) : V8{};
+            for (int j = 0; j < 8; ++j) r += ct[j] * load8(layer.Mt + 8 * j);
+          }
+          for (int d = 0; d < 8; ++d) b.R[d * kChunk + s] += r[d];
+        }
+        if (dM) {
+          V8 at = ak[0] * load8(codes[0]);
+          for (int k = 1; k < 8; ++k) at += ak[k] * load8(codes[k]);
+          V8 g;
+          for (int d = 0; d < 8; ++d) g[d] = ws.gz[d * kChunk + s];
+          for (int d = 0; d < 8; ++d) engine::store8(dM + 8 * d, load8(dM + 8 * d) + g[d] * at);
+          engine::store8(dM + 64, load8(dM + 64) + asum * g);
+        }
+        continue;
+      }
+      if (s < b.ec) {
+        // r = J q = sum_k c_k e_k: the Eikonal error pushed back to z (second-order path).
+        for (int j = 0; j < W; ++j) {
+          float acc = 0.0f;
+          for (int k = 0; k < 8; ++k) acc += ck[k] * codes[k][j];
+          ctil[j] = acc;
+        }
+        for (int d = 0; d < D; ++d) {
+          float r;
+          if (layer.identity) {
+            r = ctil[d];
+          } else {
+            r = layer.beta ? layer.beta[d] * kappa : 0.0f;
+            const float* m = layer.M + static_cast<size_t>(d) * W;
+            for (int j = 0; j < W; ++j) r += m[j] * ctil[j];
+          }
+          b.R[d * kChunk + s] += r;
+        }
+      }
+      if (dM) {
+        // dL/dM = g_z (sum_k a_k code_k)^T, dL/dbeta = g_z sum_k a_k.
+        for (int j = 0; j < W; ++j) {
+          float acc = 0.0f;
+          for (int k = 0; k < 8; ++k) acc += ak[k] * codes[k][j];
+          atil[j] = acc;
+        }
+        float* dbeta = dM + static_cast<size_t>(D) * W;
+        for (int d = 0; d < D; ++d) {
+          const float g = ws.gz[d * kChunk + s];
+          float* row = dM + static_cast<size_t>(d) * W;
+          for (int j = 0; j < W; ++j) row[j] += g * atil[j];
+          dbeta[d] += g * asum;
+        }
+      }
+    }
+  }
+}
+
+}  // namespace
+
 TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
   State& st = *state_;
   const ModelConfig& mc = map_.config();
@@ -227,66 +342,8 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
       }
       std::fill(R.begin(), R.end(), 0.0f);
       float* shared = st.chunk_shared.data() + static_cast<size_t>(c) * st.shared_size;
-      for (size_t li = 0; li < nl; ++li) {
-        const engine::Layer& layer = model.layers[li];
-        const int W = layer.width;
-        float* ctil = tmp.data();
-        float* atil = tmp.data() + W;
-        float* dM = st.shared_off[li] != SIZE_MAX ? shared + st.shared_off[li] : nullptr;
-        for (int s = 0; s < ws.n; ++s) {
-          if (!ws.valid[layer.level * kChunk + s]) continue;
-          const size_t slot = first + s;
-          const CornerWeights& cw = ws.cw[layer.level * kChunk + s];
-          const float* const* codes = engine::corner_codes(ws, li, s);
-          float ck[8] = {}, ak[8];
-          float kappa = 0.0f, asum = 0.0f;
-          for (int k = 0; k < 8; ++k) {
-            if (s < ec) ck[k] = q[s][0] * cw.dw[k][0] + q[s][1] * cw.dw[k][1] + q[s][2] * cw.dw[k][2];
-            // Per-corner coefficient of the code gradient: SDF loss through w_k, Eikonal through grad w_k.
-            ak[k] = delta[s] * cw.w[k] + ck[k];
-            kappa += ck[k];
-            asum += ak[k];
-            st.rows[li][slot * 8 + k] = cw.row[k];
-            st.coef[li][slot * 8 + k] = ak[k];
-          }
-          const float* gamma = ws.gamma.data() + ws.gamma_off[li] + static_cast<size_t>(s) * W;
-          std::copy(gamma, gamma + W, st.gamma[li].data() + slot * W);
-          if (s < ec) {
-            // r = J q = sum_k c_k e_k: the Eikonal error pushed back to z (second-order path).
-            for (int j = 0; j < W; ++j) {
-              float acc = 0.0f;
-              for (int k = 0; k < 8; ++k) acc += ck[k] * codes[k][j];
-              ctil[j] = acc;
-            }
-            for (int d = 0; d < D; ++d) {
-              float r;
-              if (layer.identity) {
-                r = ctil[d];
-              } else {
-                r = layer.beta ? layer.beta[d] * kappa : 0.0f;
-                const float* m = layer.M + static_cast<size_t>(d) * W;
-                for (int j = 0; j < W; ++j) r += m[j] * ctil[j];
-              }
-              R[d * kChunk + s] += r;
-            }
-          }
-          if (dM) {
-            // dL/dM = g_z (sum_k a_k code_k)^T, dL/dbeta = g_z sum_k a_k.
-            for (int j = 0; j < W; ++j) {
-              float acc = 0.0f;
-              for (int k = 0; k < 8; ++k) acc += ak[k] * codes[k][j];
-              atil[j] = acc;
-            }
-            float* dbeta = dM + static_cast<size_t>(D) * W;
-            for (int d = 0; d < D; ++d) {
-              const float g = ws.gz[d * kChunk + s];
-              float* row = dM + static_cast<size_t>(d) * W;
-              for (int j = 0; j < W; ++j) row[j] += g * atil[j];
-              dbeta[d] += g * asum;
-            }
-          }
-        }
-      }
+      backprop_layers({model, ws, first, ec, delta.data(), q, R.data(), shared, st.shared_off, st.rows,
+                       st.coef, st.gamma, tmp.data()});
       engine::mlp_weight_gradient(model.decoder, model.dims, ws, delta.data(), R.data(), ec, shared);
       st.chunk_loss[2 * c] = bce;
       st.chunk_loss[2 * c + 1] = eik;
