@@ -110,6 +110,70 @@ void Trainer::set_samples(std::span<const RaySample> samples) {
 
 namespace {
 
+// Turns a row's accumulated code gradient into the gradient of its stored parameters.
+DNMAP_TRAINER_MULTIVERSION
+void chain_row(engine::CodeSource source, const float* values, float* grad, int W) {
+  switch (source) {
+    case engine::CodeSource::kLogitBits:
+      // Eq. 12 straight-through: b = sg[1(v>0) - sigmoid(v)] + sigmoid(v), so db/dv = sigmoid'(v).
+      for (int j = 0; j < W; ++j) {
+        const float p = 1.0f / (1.0f + engine::exp_vectorizable(-values[j]));
+        grad[j] *= p * (1.0f - p);
+      }
+      break;
+    case engine::CodeSource::kLogitSoftmax: {
+      float m = values[0];
+      for (int j = 1; j < W; ++j) m = std::max(m, values[j]);
+      double sum = 0.0;
+      for (int j = 0; j < W; ++j) sum += std::exp(static_cast<double>(values[j] - m));
+      double dot = 0.0;
+      for (int j = 0; j < W; ++j) dot += std::exp(static_cast<double>(values[j] - m)) / sum * grad[j];
+      for (int j = 0; j < W; ++j) {
+        const auto p = static_cast<float>(std::exp(static_cast<double>(values[j] - m)) / sum);
+        grad[j] = p * (grad[j] - static_cast<float>(dot));
+      }
+      break;
+    }
+    default:
+      break;
+  }
+}
+
+struct AdamStep {
+  float b1, b2, eps, step, bc2_sqrt;
+};
+
+// One Adam update (torch.optim.Adam form, coupled L2 decay) of n parameters; clears the gradient.
+DNMAP_TRAINER_MULTIVERSION
+void adam_update(const AdamStep& a, float* __restrict p, float* __restrict g, float* __restrict m,
+                 float* __restrict v, size_t n, float wd) {
+  for (size_t i = 0; i < n; ++i) {
+    const float gi = g[i] + wd * p[i];
+    m[i] = a.b1 * m[i] + (1.0f - a.b1) * gi;
+    v[i] = a.b2 * v[i] + (1.0f - a.b2) * gi * gi;
+    p[i] -= a.step * m[i] / (std::sqrt(v[i]) / a.bc2_sqrt + a.eps);
+    g[i] = 0.0f;
+  }
+}
+
+}  // namespace
+
+namespace {
+AdamStep adam_step(const TrainConfig& c, int iteration) {
+  const float lr = iteration >= c.lr_drop_iteration ? c.lr * c.lr_drop_factor : c.lr;
+  const int t = iteration + 1;
+  AdamStep a;
+  a.b1 = c.beta1;
+  a.b2 = c.beta2;
+  a.eps = c.eps;
+  a.step = lr / (1.0f - static_cast<float>(std::pow(static_cast<double>(a.b1), t)));
+  a.bc2_sqrt = std::sqrt(1.0f - static_cast<float>(std::pow(static_cast<double>(a.b2), t)));
+  return a;
+}
+}  // namespace
+
+namespace {
+
 // Everything the per-layer backward pass of one chunk reads and writes.
 struct LayerBackprop {
   const engine::Model& model;
@@ -223,7 +287,7 @@ void backprop_layers(const LayerBackprop& b) {
 
 }  // namespace
 
-TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
+TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
   State& st = *state_;
   const ModelConfig& mc = map_.config();
   const int D = mc.feature_dim, T = st.threads;
@@ -391,7 +455,21 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
     }
   }
 
-  // Row-owned scatter of the code gradients coef * gamma: each row is summed in batch order by one thread.
+  const AdamStep adam = adam_step(config_, iteration_);
+  if (update)
+    for (size_t g = 0; g < G; ++g) {
+      auto& grp = st.groups[g];
+      if (grp.row_width > 0) continue;
+      if (grp.shared && config_.freeze_shared) {
+        std::fill(st.grad[g].begin(), st.grad[g].end(), 0.0f);
+        continue;
+      }
+      adam_update(adam, grp.values.data(), st.grad[g].data(), st.m[g].data(), st.v[g].data(), grp.values.size(),
+                  grp.name == "decoder" ? config_.weight_decay : 0.0f);
+    }
+
+  // Row-owned scatter of the code gradients coef * gamma: each row is summed in batch order by one thread,
+  // which then (when updating) applies lazy Adam to the rows it owns, in ascending row order.
   ++st.pass;
 #pragma omp parallel num_threads(T)
   {
@@ -424,6 +502,30 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
         const float* gm = gamma + (e >> 3) * W;
         for (int j = 0; j < W; ++j) gr[j] += a * gm[j];
       }
+      if (!update) continue;
+      const auto& info = st.layers[li];
+      float* values = st.groups[g].values.data();
+      float* mv = st.m[g].data();
+      std::vector<uint64_t>& bitmap = st.touched[g];
+      const size_t ahead = 2 * static_cast<size_t>(T);
+      for (size_t w = tid; w < bitmap.size(); w += T) {
+        if (w + ahead < bitmap.size())
+          for (uint64_t bits = bitmap[w + ahead]; bits; bits &= bits - 1) {
+            // Load the rows this thread reaches two words from now.
+            const size_t row = (w + ahead) * 64 + static_cast<size_t>(__builtin_ctzll(bits));
+            __builtin_prefetch(values + row * W, 1);
+            __builtin_prefetch(mv + row * 2 * W, 1);
+            __builtin_prefetch(rg.data() + static_cast<size_t>(marks[row].slot) * W, 1);
+          }
+        for (uint64_t bits = bitmap[w]; bits; bits &= bits - 1) {
+          const size_t row = w * 64 + static_cast<size_t>(__builtin_ctzll(bits));
+          const size_t o = row * W;
+          float* row_g = rg.data() + static_cast<size_t>(marks[row].slot) * W;
+          chain_row(info.source, values + o, row_g, W);
+          adam_update(adam, values + o, row_g, mv + 2 * o, mv + 2 * o + W, W, 0.0f);
+        }
+        bitmap[w] = 0;
+      }
     }
   }
 
@@ -440,60 +542,11 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
   return stats;
 }
 
-namespace {
-
-// Turns a row's accumulated code gradient into the gradient of its stored parameters.
-DNMAP_TRAINER_MULTIVERSION
-void chain_row(engine::CodeSource source, const float* values, float* grad, int W) {
-  switch (source) {
-    case engine::CodeSource::kLogitBits:
-      // Eq. 12 straight-through: b = sg[1(v>0) - sigmoid(v)] + sigmoid(v), so db/dv = sigmoid'(v).
-      for (int j = 0; j < W; ++j) {
-        const float p = 1.0f / (1.0f + engine::exp_vectorizable(-values[j]));
-        grad[j] *= p * (1.0f - p);
-      }
-      break;
-    case engine::CodeSource::kLogitSoftmax: {
-      float m = values[0];
-      for (int j = 1; j < W; ++j) m = std::max(m, values[j]);
-      double sum = 0.0;
-      for (int j = 0; j < W; ++j) sum += std::exp(static_cast<double>(values[j] - m));
-      double dot = 0.0;
-      for (int j = 0; j < W; ++j) dot += std::exp(static_cast<double>(values[j] - m)) / sum * grad[j];
-      for (int j = 0; j < W; ++j) {
-        const auto p = static_cast<float>(std::exp(static_cast<double>(values[j] - m)) / sum);
-        grad[j] = p * (grad[j] - static_cast<float>(dot));
-      }
-      break;
-    }
-    default:
-      break;
-  }
-}
-
-struct AdamStep {
-  float b1, b2, eps, step, bc2_sqrt;
-};
-
-// One Adam update (torch.optim.Adam form, coupled L2 decay) of n parameters; clears the gradient.
-DNMAP_TRAINER_MULTIVERSION
-void adam_update(const AdamStep& a, float* __restrict p, float* __restrict g, float* __restrict m,
-                 float* __restrict v, size_t n, float wd) {
-  for (size_t i = 0; i < n; ++i) {
-    const float gi = g[i] + wd * p[i];
-    m[i] = a.b1 * m[i] + (1.0f - a.b1) * gi;
-    v[i] = a.b2 * v[i] + (1.0f - a.b2) * gi * gi;
-    p[i] -= a.step * m[i] / (std::sqrt(v[i]) / a.bc2_sqrt + a.eps);
-    g[i] = 0.0f;
-  }
-}
-
-}  // namespace
 
 TrainStats Trainer::loss_and_gradient(std::span<const RaySample> batch,
                                       std::vector<std::vector<float>>& gradient) {
   if (batch.empty()) throw Error("trainer: empty batch");
-  TrainStats stats = compute(batch);
+  TrainStats stats = compute(batch, false);
   State& st = *state_;
   gradient.assign(st.grad.begin(), st.grad.end());
   for (auto& g : st.grad) std::fill(g.begin(), g.end(), 0.0f);
@@ -517,60 +570,6 @@ TrainStats Trainer::loss_and_gradient(std::span<const RaySample> batch,
   return stats;
 }
 
-void Trainer::apply_adam() {
-  State& st = *state_;
-  const float lr = iteration_ >= config_.lr_drop_iteration ? config_.lr * config_.lr_drop_factor : config_.lr;
-  const int t = iteration_ + 1;
-  AdamStep a;
-  a.b1 = config_.beta1;
-  a.b2 = config_.beta2;
-  a.eps = config_.eps;
-  a.step = lr / (1.0f - static_cast<float>(std::pow(static_cast<double>(a.b1), t)));
-  a.bc2_sqrt = std::sqrt(1.0f - static_cast<float>(std::pow(static_cast<double>(a.b2), t)));
-  for (size_t g = 0; g < st.groups.size(); ++g) {
-    auto& grp = st.groups[g];
-    if (grp.row_width > 0) continue;
-    if (grp.shared && config_.freeze_shared) {
-      std::fill(st.grad[g].begin(), st.grad[g].end(), 0.0f);
-      continue;
-    }
-    adam_update(a, grp.values.data(), st.grad[g].data(), st.m[g].data(), st.v[g].data(), grp.values.size(),
-                grp.name == "decoder" ? config_.weight_decay : 0.0f);
-  }
-  // Lazy (sparse) Adam on the corner rows this batch touched; every row is owned by one thread.
-#pragma omp parallel num_threads(st.threads)
-  {
-    const int tid = omp_get_thread_num();
-    for (size_t li = 0; li < st.layers.size(); ++li) {
-      const auto& info = st.layers[li];
-      const int g = info.group, W = info.width;
-      float* values = st.groups[g].values.data();
-      float* mv = st.m[g].data();
-      float* rg = st.row_grad[tid][li].data();
-      const State::RowMark* marks = st.marks[g].data();
-      std::vector<uint64_t>& touched = st.touched[g];
-      const size_t ahead = 2 * static_cast<size_t>(st.threads);
-      for (size_t w = tid; w < touched.size(); w += st.threads) {
-        if (w + ahead < touched.size())
-          for (uint64_t bits = touched[w + ahead]; bits; bits &= bits - 1) {
-            // Load the rows this thread reaches two words from now.
-            const size_t row = (w + ahead) * 64 + static_cast<size_t>(__builtin_ctzll(bits));
-            __builtin_prefetch(values + row * W, 1);
-            __builtin_prefetch(mv + row * 2 * W, 1);
-            __builtin_prefetch(rg + static_cast<size_t>(marks[row].slot) * W, 1);
-          }
-        for (uint64_t bits = touched[w]; bits; bits &= bits - 1) {
-          const size_t row = w * 64 + static_cast<size_t>(__builtin_ctzll(bits));
-          const size_t o = row * W;
-          float* row_g = rg + static_cast<size_t>(marks[row].slot) * W;
-          chain_row(info.source, values + o, row_g, W);
-          adam_update(a, values + o, row_g, mv + 2 * o, mv + 2 * o + W, W, 0.0f);
-        }
-        touched[w] = 0;
-      }
-    }
-  }
-}
 
 TrainStats Trainer::step() {
   if (samples_.empty()) throw Error("trainer: set_samples() before step()");
@@ -583,8 +582,7 @@ TrainStats Trainer::step() {
     if (i + 16 < config_.batch) __builtin_prefetch(&samples_[indices_[i + 16]]);
     drawn_[i] = samples_[indices_[i]];
   }
-  TrainStats stats = compute(drawn_);
-  apply_adam();
+  TrainStats stats = compute(drawn_, true);
   ++iteration_;
   stats.iteration = iteration_;
   return stats;

@@ -60,8 +60,8 @@ class Trainer {
 
  private:
   struct State;
-  TrainStats compute(std::span<const RaySample> batch);
-  void apply_adam();
+  // Loss and gradients of a batch; with `update`, also one Adam step on every parameter.
+  TrainStats compute(std::span<const RaySample> batch, bool update);
   NeuralMap& map_;
   TrainConfig config_;
   std::vector<RaySample> samples_;
