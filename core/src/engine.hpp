@@ -61,10 +61,10 @@ inline V8 load8(const float* p) {
   std::memcpy(&v, p, sizeof(v));
   return v;
 }
-inline void store8(float* p, V8 v) {
+inline void store8(float* p, const V8& v) {
   std::memcpy(p, &v, sizeof(v));
 }
-inline float hsum8(V8 v) {
+inline float hsum8(const V8& v) {
   return ((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7]));
 }
 

@@ -66,6 +66,7 @@ class Reader {
     return s;
   }
   void get_floats(std::span<float> out, const char* field) {
+    if (out.empty()) return;  // memcpy must not see the null pointer of an empty vector
     need(out.size() * sizeof(float), field);
     std::memcpy(out.data(), bytes_.data() + pos_, out.size() * sizeof(float));
     pos_ += out.size() * sizeof(float);

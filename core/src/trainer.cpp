@@ -464,8 +464,8 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
         std::fill(st.grad[g].begin(), st.grad[g].end(), 0.0f);
         continue;
       }
-      adam_update(adam, grp.values.data(), st.grad[g].data(), st.m[g].data(), st.v[g].data(), grp.values.size(),
-                  grp.name == "decoder" ? config_.weight_decay : 0.0f);
+      adam_update(adam, grp.values.data(), st.grad[g].data(), st.m[g].data(), st.v[g].data(),
+                  grp.values.size(), grp.name == "decoder" ? config_.weight_decay : 0.0f);
     }
 
   // Row-owned scatter of the code gradients coef * gamma: each row is summed in batch order by one thread,
@@ -542,7 +542,6 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
   return stats;
 }
 
-
 TrainStats Trainer::loss_and_gradient(std::span<const RaySample> batch,
                                       std::vector<std::vector<float>>& gradient) {
   if (batch.empty()) throw Error("trainer: empty batch");
@@ -569,7 +568,6 @@ TrainStats Trainer::loss_and_gradient(std::span<const RaySample> batch,
   }
   return stats;
 }
-
 
 TrainStats Trainer::step() {
   if (samples_.empty()) throw Error("trainer: set_samples() before step()");

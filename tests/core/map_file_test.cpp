@@ -210,9 +210,10 @@ TEST(SharedModel, RoundTripAndMismatch) {
   mc.bits = 6;
   NeuralMap wrong(mc);
   EXPECT_THROW(wrong.set_shared_model(back), Error);
-  std::vector<uint8_t> bytes = s.encode();
-  bytes.resize(bytes.size() - 5);
-  EXPECT_THROW(SharedModel::decode(bytes), Error);
+  const std::vector<uint8_t> bytes = s.encode();
+  ASSERT_GT(bytes.size(), 5u);
+  const std::vector<uint8_t> cut(bytes.begin(), bytes.end() - 5);
+  EXPECT_THROW(SharedModel::decode(cut), Error);
   const auto path =
       std::filesystem::temp_directory_path() / ("dnmap_shared_" + std::to_string(::getpid()) + ".dns");
   save_shared_model(path, s);
