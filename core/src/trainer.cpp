@@ -487,7 +487,9 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
       std::vector<float>& rg = row_grad[li];
       rg.clear();
       uint32_t slots = 0;
-      for (size_t e = 0; e < N * 8; ++e) {
+      const size_t entries = N * 8;
+      for (size_t e = 0; e < entries; ++e) {
+        if (e + 32 < entries && rows[e + 32] != kNoRow) __builtin_prefetch(&marks[rows[e + 32]]);
         const uint32_t row = rows[e];
         if (row == kNoRow || static_cast<int>((row >> 6) % static_cast<uint32_t>(T)) != tid) continue;
         State::RowMark& mark = marks[row];
