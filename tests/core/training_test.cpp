@@ -198,3 +198,56 @@ TEST(TrainConfig, ValidateNamesTheField) {
 
 }  // namespace
 }  // namespace dnmap
+
+namespace dnmap {
+namespace {
+
+// The server grows maps: new points add voxels and rows, existing parameters stay, training continues.
+TEST(Training, IncrementalAllocationKeepsTrainedRows) {
+  ModelConfig mc;
+  NeuralMap map(mc);
+  auto hits = plane_hits();
+  const std::vector<synthetic::Hit> first(hits.begin(), hits.begin() + 4000),
+      second(hits.begin() + 4000, hits.end());
+  const SampleSet a = synthetic::ray_samples(first, {}, 1), b = synthetic::ray_samples(second, {}, 2);
+  map.allocate(synthetic::near_points(a));
+  TrainConfig tc;
+  tc.batch = 1024;
+  tc.threads = 1;
+  Trainer trainer(map, tc);
+  trainer.set_samples(a);
+  trainer.train(5);
+  std::vector<size_t> rows_before;
+  std::vector<std::vector<float>> before;
+  for (int l = 0; l < mc.feature_levels; ++l) {
+    rows_before.push_back(map.num_corners(l));
+    before.emplace_back(map.table(l).begin(), map.table(l).end());
+  }
+  const std::vector<float> cont(map.continuous().begin(), map.continuous().end());
+  map.allocate(synthetic::near_points(b));
+  EXPECT_GT(map.num_corners(mc.feature_levels - 1), rows_before.back());
+  for (int l = 0; l < mc.feature_levels; ++l) {
+    EXPECT_GE(map.num_corners(l), rows_before[l]);
+    EXPECT_TRUE(std::equal(before[l].begin(), before[l].end(), map.table(l).begin())) << "level " << l;
+  }
+  EXPECT_TRUE(std::equal(cont.begin(), cont.end(), map.continuous().begin()));
+  SampleSet all = a;
+  all.insert(all.end(), b.begin(), b.end());
+  trainer.set_samples(all);
+  const TrainStats s = trainer.train(5);
+  EXPECT_TRUE(std::isfinite(s.loss));
+  EXPECT_EQ(s.iteration, 10);
+  // Queries of any length, including empty and not a multiple of the chunk size.
+  const std::vector<Vec3f> near_b = synthetic::near_points(b);
+  const std::vector<Vec3f> pts(near_b.begin(), near_b.begin() + 131);
+  std::vector<float> sdf(pts.size());
+  std::vector<uint8_t> obs(pts.size());
+  map.query(pts, sdf, obs);
+  for (size_t i = 0; i < pts.size(); ++i) EXPECT_EQ(obs[i], 1) << i;
+  map.query({}, {}, {});
+  std::vector<float> short_sdf(3);
+  EXPECT_THROW(map.query(pts, short_sdf, obs), Error);
+}
+
+}  // namespace
+}  // namespace dnmap
