@@ -590,6 +590,7 @@ TrainStats Trainer::step() {
 
 TrainStats Trainer::train(int iterations, const std::function<void(const TrainStats&)>& progress) {
   TrainStats stats;
+  if (iterations < 0) iterations = config_.iterations;
   for (int i = 0; i < iterations; ++i) {
     stats = step();
     if (progress) progress(stats);

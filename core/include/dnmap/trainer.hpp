@@ -49,8 +49,8 @@ class Trainer {
   void set_samples(std::span<const RaySample> samples);
 
   TrainStats step();
-  // Runs `iterations` steps; `progress` (optional) sees every step's stats.
-  TrainStats train(int iterations, const std::function<void(const TrainStats&)>& progress = {});
+  // Runs `iterations` steps (negative: TrainConfig::iterations); `progress` (optional) sees every step.
+  TrainStats train(int iterations = -1, const std::function<void(const TrainStats&)>& progress = {});
   int iteration() const { return iteration_; }
 
   // Loss of an explicit batch and its gradient w.r.t. every parameter group (NeuralMap::parameters()
