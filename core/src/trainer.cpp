@@ -206,8 +206,11 @@ void backprop_layers(const LayerBackprop& b) {
     float* atil = b.tmp + W;
     float* dM = b.shared_off[li] != SIZE_MAX ? b.shared + b.shared_off[li] : nullptr;
     for (int s = 0; s < ws.n; ++s) {
-      if (!ws.valid[layer.level * kChunk + s]) continue;
       const size_t slot = b.first + s;
+      if (!ws.valid[layer.level * kChunk + s]) {
+        std::fill_n(b.rows[li].begin() + slot * 8, 8, kNoRow);  // nothing to scatter for this sample
+        continue;
+      }
       const CornerWeights& cw = ws.cw[layer.level * kChunk + s];
       const float* const* codes = engine::corner_codes(ws, li, s);
       float ck[8] = {}, ak[8];
@@ -347,7 +350,7 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
   st.coef.resize(nl);
   st.gamma.resize(nl);
   for (size_t li = 0; li < nl; ++li) {
-    st.rows[li].assign(N * 8, kNoRow);
+    st.rows[li].resize(N * 8);  // every slot is written by its chunk
     st.coef[li].resize(N * 8);
     st.gamma[li].resize(N * st.layers[li].width);
   }
