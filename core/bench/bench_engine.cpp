@@ -4,6 +4,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <ctime>
 #include <fstream>
 #include <iostream>
 #include <string>
@@ -24,6 +25,21 @@ double peak_rss_mb() {
   while (std::getline(status, line))
     if (line.rfind("VmHWM:", 0) == 0) return std::stod(line.substr(6)) / 1024.0;
   return 0.0;
+}
+
+// CPU seconds of the whole process (all threads): with other load on the machine, wall time overstates
+// the cost, and samples per CPU-second shows what the code itself does.
+double cpu_seconds() {
+  timespec t;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
+
+double load_average() {
+  std::ifstream f("/proc/loadavg");
+  double one = 0.0;
+  f >> one;
+  return one;
 }
 
 double seconds_since(std::chrono::steady_clock::time_point t0) {
@@ -74,17 +90,20 @@ int bench_train(const Args& args) {
   trainer.set_samples(street.samples);
   trainer.train(3);  // warm-up: first-touch allocation of optimiser state
   const auto t0 = std::chrono::steady_clock::now();
+  const double c0 = cpu_seconds();
   const TrainStats stats = trainer.train(iterations);
-  const double secs = seconds_since(t0);
+  const double secs = seconds_since(t0), cpu = cpu_seconds() - c0;
   const int threads = tc.threads > 0 ? tc.threads : omp_get_max_threads();
   std::printf(
       "{\"bench\": \"train\", \"method\": \"%s\", \"bits\": %d, \"batch\": %d, \"threads\": %d, "
       "\"iterations\": %d, "
       "\"samples\": %zu, \"voxels_finest\": %zu, \"corners\": %zu, \"seconds\": %.3f, \"it_per_s\": %.2f, "
-      "\"samples_per_s\": %.0f, \"loss\": %.5f, \"peak_rss_mb\": %.1f}\n",
+      "\"samples_per_s\": %.0f, \"cpu_ms_per_it\": %.2f, \"loss\": %.5f, \"peak_rss_mb\": %.1f, "
+      "\"load_average\": %.2f}\n",
       feature_mode_name(mc.mode), mc.bits, tc.batch, threads, iterations, street.samples.size(),
       map.num_voxels(mc.feature_levels - 1), total_corners(map), secs, iterations / secs,
-      iterations * static_cast<double>(tc.batch) / secs, stats.loss, peak_rss_mb());
+      iterations * static_cast<double>(tc.batch) / secs, 1e3 * cpu / iterations, stats.loss, peak_rss_mb(),
+      load_average());
   return kExitOk;
 }
 
@@ -106,19 +125,23 @@ int bench_query(const Args& args) {
   std::vector<uint8_t> obs(pts.size());
   const int repeats = static_cast<int>(args.get_int("repeats", 5));
   field.query(pts, sdf, obs);  // warm-up
+  const double n = repeats * static_cast<double>(pts.size());
   auto t0 = std::chrono::steady_clock::now();
+  double c0 = cpu_seconds();
   for (int r = 0; r < repeats; ++r) field.query(pts, sdf, obs);
-  const double q = repeats * static_cast<double>(pts.size()) / seconds_since(t0);
+  const double q = n / seconds_since(t0), q_cpu = n / (cpu_seconds() - c0);
   t0 = std::chrono::steady_clock::now();
+  c0 = cpu_seconds();
   for (int r = 0; r < repeats; ++r) field.query_gradient(pts, sdf, grad, obs);
-  const double g = repeats * static_cast<double>(pts.size()) / seconds_since(t0);
+  const double g = n / seconds_since(t0), g_cpu = n / (cpu_seconds() - c0);
   std::printf(
       "{\"bench\": \"query\", \"field\": \"%s\", \"method\": \"%s\", \"bits\": %d, \"threads\": %d, "
       "\"points\": %zu, "
-      "\"corners\": %zu, \"queries_per_s\": %.0f, \"grad_queries_per_s\": %.0f, \"peak_rss_mb\": %.1f}\n",
+      "\"corners\": %zu, \"queries_per_s\": %.0f, \"grad_queries_per_s\": %.0f, \"queries_per_cpu_s\": %.0f, "
+      "\"grad_queries_per_cpu_s\": %.0f, \"peak_rss_mb\": %.1f, \"load_average\": %.2f}\n",
       args.flag("trainable") ? "trainable" : "baked", feature_mode_name(mc.mode), mc.bits,
-      tc.threads > 0 ? tc.threads : omp_get_max_threads(), pts.size(), total_corners(map), q, g,
-      peak_rss_mb());
+      tc.threads > 0 ? tc.threads : omp_get_max_threads(), pts.size(), total_corners(map), q, g, q_cpu, g_cpu,
+      peak_rss_mb(), load_average());
   return kExitOk;
 }
 
