@@ -1,0 +1,83 @@
+#pragma once
+// Plain C++ mirrors of the wire types in idl/dnmap.idl. The server and the client work with these;
+// only the transport backends convert them to and from the vendors' generated types. The submap
+// itself is dnmap::Submap (dnmap/submap.hpp).
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "dnmap/types.hpp"
+
+namespace dnmap::msg {
+
+struct Time {
+  int32_t sec = 0;
+  uint32_t nanosec = 0;
+};
+
+// dnmap::Submap keeps its stamp in seconds; the wire in seconds + nanoseconds.
+inline Time to_time(double seconds) {
+  if (!std::isfinite(seconds) || seconds < 0.0 ||
+      seconds >= static_cast<double>(std::numeric_limits<int32_t>::max())) {
+    throw Error("stamp " + std::to_string(seconds) + " s does not fit the wire Time (0 .. 2^31 s)");
+  }
+  const double whole = std::floor(seconds);
+  auto ns = static_cast<int64_t>(std::llround((seconds - whole) * 1e9));
+  auto sec = static_cast<int64_t>(whole);
+  if (ns >= 1'000'000'000) {
+    ns -= 1'000'000'000;
+    ++sec;
+  }
+  return {static_cast<int32_t>(sec), static_cast<uint32_t>(ns)};
+}
+inline double to_seconds(const Time& t) {
+  return static_cast<double>(t.sec) + 1e-9 * static_cast<double>(t.nanosec);
+}
+
+enum class AckStatus : uint32_t { accepted = 0, duplicate = 1, rejected = 2 };
+
+struct SubmapAck {
+  std::string robot_id;
+  uint64_t seq = 0;
+  AckStatus status = AckStatus::accepted;
+  std::string reason;
+};
+
+struct GlobalModel {
+  std::string model_id;
+  uint64_t version = 0;
+  std::vector<uint8_t> payload;
+};
+
+enum class TileOp : uint32_t { update = 0, remove = 1 };
+
+struct TileUpdate {
+  int32_t region_x = 0;
+  int32_t region_y = 0;
+  uint64_t tile_version = 0;
+  uint64_t model_version = 0;
+  TileOp op = TileOp::update;
+  std::vector<uint8_t> payload;
+};
+
+struct RobotCounts {
+  std::string robot_id;
+  uint64_t submaps_accepted = 0;
+  uint64_t submaps_duplicate = 0;
+  uint64_t submaps_rejected = 0;
+  uint64_t points_accepted = 0;
+  uint64_t last_seq = 0;
+};
+
+struct ServerStatus {
+  std::string server_id;
+  Time stamp;
+  std::vector<RobotCounts> robots;
+  uint32_t queue_depth = 0;
+  double training_rate = 0.0;
+  uint64_t model_version = 0;
+};
+
+}  // namespace dnmap::msg
