@@ -66,6 +66,7 @@ class Reader {
     return s;
   }
   void get_floats(std::span<float> out, const char* field) {
+    if (out.empty()) return;  // memcpy must not see the null pointer of an empty vector
     need(out.size() * sizeof(float), field);
     std::memcpy(out.data(), bytes_.data() + pos_, out.size() * sizeof(float));
     pos_ += out.size() * sizeof(float);
@@ -247,7 +248,7 @@ BakedMap decode_map(std::span<const uint8_t> bytes) {
   }
   r.get_floats(out.continuous_, "continuous");
   if (r.remaining() != 0) r.fail(std::to_string(r.remaining()) + " trailing bytes");
-  // vq indices must address the codebook; dnmap bits cannot be out of range by construction.
+  out.derive();  // B-bit vq indices always address the 2^B-row codebook: nothing else to check
   return out;
 }
 

@@ -73,8 +73,10 @@ struct Trainer::State {
   };
   std::vector<std::vector<RowMark>> marks;
   uint32_t pass = 0;
-  std::vector<std::vector<std::vector<uint32_t>>> touched;  // [thread][layer] rows, in first-touch order
-  std::vector<std::vector<std::vector<float>>> row_grad;    // [thread][layer] slot x width code gradients
+  // Per table group, one bit per row touched by the batch. Rows are owned in blocks of 64 (one word) by
+  // thread (row >> 6) % T, so the optimiser walks each thread's rows in ascending (memory) order.
+  std::vector<std::vector<uint64_t>> touched;
+  std::vector<std::vector<std::vector<float>>> row_grad;  // [thread][layer] slot x width code gradients
   Composition comp;
   engine::Model model;
   std::vector<LayerInfo> layers;
@@ -106,7 +108,189 @@ void Trainer::set_samples(std::span<const RaySample> samples) {
   samples_.assign(samples.begin(), samples.end());
 }
 
-TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
+namespace {
+
+// Turns a row's accumulated code gradient into the gradient of its stored parameters.
+DNMAP_TRAINER_MULTIVERSION
+void chain_row(engine::CodeSource source, const float* values, float* grad, int W) {
+  switch (source) {
+    case engine::CodeSource::kLogitBits:
+      // Eq. 12 straight-through: b = sg[1(v>0) - sigmoid(v)] + sigmoid(v), so db/dv = sigmoid'(v).
+      for (int j = 0; j < W; ++j) {
+        const float p = 1.0f / (1.0f + engine::exp_vectorizable(-values[j]));
+        grad[j] *= p * (1.0f - p);
+      }
+      break;
+    case engine::CodeSource::kLogitSoftmax: {
+      float m = values[0];
+      for (int j = 1; j < W; ++j) m = std::max(m, values[j]);
+      double sum = 0.0;
+      for (int j = 0; j < W; ++j) sum += std::exp(static_cast<double>(values[j] - m));
+      double dot = 0.0;
+      for (int j = 0; j < W; ++j) dot += std::exp(static_cast<double>(values[j] - m)) / sum * grad[j];
+      for (int j = 0; j < W; ++j) {
+        const auto p = static_cast<float>(std::exp(static_cast<double>(values[j] - m)) / sum);
+        grad[j] = p * (grad[j] - static_cast<float>(dot));
+      }
+      break;
+    }
+    default:
+      break;
+  }
+}
+
+struct AdamStep {
+  float b1, b2, eps, step, bc2_sqrt;
+};
+
+// One Adam update (torch.optim.Adam form, coupled L2 decay) of n parameters; clears the gradient.
+DNMAP_TRAINER_MULTIVERSION
+void adam_update(const AdamStep& a, float* __restrict p, float* __restrict g, float* __restrict m,
+                 float* __restrict v, size_t n, float wd) {
+  for (size_t i = 0; i < n; ++i) {
+    const float gi = g[i] + wd * p[i];
+    m[i] = a.b1 * m[i] + (1.0f - a.b1) * gi;
+    v[i] = a.b2 * v[i] + (1.0f - a.b2) * gi * gi;
+    p[i] -= a.step * m[i] / (std::sqrt(v[i]) / a.bc2_sqrt + a.eps);
+    g[i] = 0.0f;
+  }
+}
+
+}  // namespace
+
+namespace {
+AdamStep adam_step(const TrainConfig& c, int iteration) {
+  const float lr = iteration >= c.lr_drop_iteration ? c.lr * c.lr_drop_factor : c.lr;
+  const int t = iteration + 1;
+  AdamStep a;
+  a.b1 = c.beta1;
+  a.b2 = c.beta2;
+  a.eps = c.eps;
+  a.step = lr / (1.0f - static_cast<float>(std::pow(static_cast<double>(a.b1), t)));
+  a.bc2_sqrt = std::sqrt(1.0f - static_cast<float>(std::pow(static_cast<double>(a.b2), t)));
+  return a;
+}
+}  // namespace
+
+namespace {
+
+// Everything the per-layer backward pass of one chunk reads and writes.
+struct LayerBackprop {
+  const engine::Model& model;
+  const engine::Workspace& ws;
+  size_t first;         // batch slot of the chunk's first sample
+  int ec;               // Eikonal columns (near-surface prefix)
+  const float* delta;   // dL/dy per column
+  const float (*q)[3];  // dE/d(grad y) per Eikonal column
+  float* R;             // [D][kChunk] out: J q, the Eikonal error at z
+  float* shared;        // per-chunk dM / dbeta blocks
+  const std::vector<size_t>& shared_off;
+  std::vector<std::vector<uint32_t>>& rows;
+  std::vector<std::vector<float>>& coef;
+  std::vector<std::vector<float>>& gamma;
+  float* tmp;
+};
+
+// For each layer and sample: per-corner coefficients a_k = delta w_k + q . grad w_k and gamma (for the row
+// scatter), r = J q (second-order Eikonal path), and the component-set gradients dM, dbeta.
+DNMAP_TRAINER_MULTIVERSION
+void backprop_layers(const LayerBackprop& b) {
+  const engine::Model& model = b.model;
+  const engine::Workspace& ws = b.ws;
+  const int D = model.dim;
+  for (size_t li = 0; li < model.layers.size(); ++li) {
+    const engine::Layer& layer = model.layers[li];
+    const int W = layer.width;
+    const bool fast = W == 8 && D == 8 && (layer.identity || layer.Mt);
+    float* ctil = b.tmp;
+    float* atil = b.tmp + W;
+    float* dM = b.shared_off[li] != SIZE_MAX ? b.shared + b.shared_off[li] : nullptr;
+    for (int s = 0; s < ws.n; ++s) {
+      const size_t slot = b.first + s;
+      if (!ws.valid[layer.level * kChunk + s]) {
+        std::fill_n(b.rows[li].begin() + slot * 8, 8, kNoRow);  // nothing to scatter for this sample
+        continue;
+      }
+      const CornerWeights& cw = ws.cw[layer.level * kChunk + s];
+      const float* const* codes = engine::corner_codes(ws, li, s);
+      float ck[8] = {}, ak[8];
+      float kappa = 0.0f, asum = 0.0f;
+      for (int k = 0; k < 8; ++k) {
+        if (s < b.ec) ck[k] = b.q[s][0] * cw.dw[k][0] + b.q[s][1] * cw.dw[k][1] + b.q[s][2] * cw.dw[k][2];
+        // Per-corner coefficient of the code gradient: SDF loss through w_k, Eikonal through grad w_k.
+        ak[k] = b.delta[s] * cw.w[k] + ck[k];
+        kappa += ck[k];
+        asum += ak[k];
+        b.rows[li][slot * 8 + k] = cw.row[k];
+        b.coef[li][slot * 8 + k] = ak[k];
+      }
+      const float* gamma = ws.gamma.data() + ws.gamma_off[li] + static_cast<size_t>(s) * W;
+      std::copy(gamma, gamma + W, b.gamma[li].data() + slot * W);
+      if (fast) {
+        using engine::load8;
+        using engine::V8;
+        if (s < b.ec) {
+          // r = J q = sum_k c_k e_k = M (sum_k c_k code_k) + beta sum_k c_k.
+          V8 ct = ck[0] * load8(codes[0]);
+          for (int k = 1; k < 8; ++k) ct += ck[k] * load8(codes[k]);
+          V8 r = ct;
+          if (!layer.identity) {
+            r = layer.beta ? kappa * load8(layer.beta) : V8{};
+            for (int j = 0; j < 8; ++j) r += ct[j] * load8(layer.Mt + 8 * j);
+          }
+          for (int d = 0; d < 8; ++d) b.R[d * kChunk + s] += r[d];
+        }
+        if (dM) {
+          V8 at = ak[0] * load8(codes[0]);
+          for (int k = 1; k < 8; ++k) at += ak[k] * load8(codes[k]);
+          V8 g;
+          for (int d = 0; d < 8; ++d) g[d] = ws.gz[d * kChunk + s];
+          for (int d = 0; d < 8; ++d) engine::store8(dM + 8 * d, load8(dM + 8 * d) + g[d] * at);
+          engine::store8(dM + 64, load8(dM + 64) + asum * g);
+        }
+        continue;
+      }
+      if (s < b.ec) {
+        // r = J q = sum_k c_k e_k: the Eikonal error pushed back to z (second-order path).
+        for (int j = 0; j < W; ++j) {
+          float acc = 0.0f;
+          for (int k = 0; k < 8; ++k) acc += ck[k] * codes[k][j];
+          ctil[j] = acc;
+        }
+        for (int d = 0; d < D; ++d) {
+          float r;
+          if (layer.identity) {
+            r = ctil[d];
+          } else {
+            r = layer.beta ? layer.beta[d] * kappa : 0.0f;
+            const float* m = layer.M + static_cast<size_t>(d) * W;
+            for (int j = 0; j < W; ++j) r += m[j] * ctil[j];
+          }
+          b.R[d * kChunk + s] += r;
+        }
+      }
+      if (dM) {
+        // dL/dM = g_z (sum_k a_k code_k)^T, dL/dbeta = g_z sum_k a_k.
+        for (int j = 0; j < W; ++j) {
+          float acc = 0.0f;
+          for (int k = 0; k < 8; ++k) acc += ak[k] * codes[k][j];
+          atil[j] = acc;
+        }
+        float* dbeta = dM + static_cast<size_t>(D) * W;
+        for (int d = 0; d < D; ++d) {
+          const float g = ws.gz[d * kChunk + s];
+          float* row = dM + static_cast<size_t>(d) * W;
+          for (int j = 0; j < W; ++j) row[j] += g * atil[j];
+          dbeta[d] += g * asum;
+        }
+      }
+    }
+  }
+}
+
+}  // namespace
+
+TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
   State& st = *state_;
   const ModelConfig& mc = map_.config();
   const int D = mc.feature_dim, T = st.threads;
@@ -116,12 +300,14 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
   st.v.resize(G);
   st.grad.resize(G);
   st.marks.resize(G);
+  st.touched.resize(G);
   for (size_t g = 0; g < G; ++g) {
     const size_t n = st.groups[g].values.size();
     if (st.groups[g].row_width > 0) {
       // Tables: m and v interleaved per row (one cache line for W = 8), gradients kept compact per batch.
       st.m[g].resize(2 * n, 0.0f);
       st.marks[g].resize(n / st.groups[g].row_width);
+      st.touched[g].resize((n / st.groups[g].row_width + 63) / 64, 0);
     } else {
       st.m[g].resize(n, 0.0f);
       st.v[g].resize(n, 0.0f);
@@ -164,14 +350,13 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
   st.coef.resize(nl);
   st.gamma.resize(nl);
   for (size_t li = 0; li < nl; ++li) {
-    st.rows[li].assign(N * 8, kNoRow);
+    st.rows[li].resize(N * 8);  // every slot is written by its chunk
     st.coef[li].resize(N * 8);
     st.gamma[li].resize(N * st.layers[li].width);
   }
   st.ws.resize(T);
   st.R.resize(T);
   st.delta.resize(T);
-  st.touched.resize(T);
   st.row_grad.resize(T);
 
   const float sig = mc.sigma;
@@ -224,66 +409,8 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
       }
       std::fill(R.begin(), R.end(), 0.0f);
       float* shared = st.chunk_shared.data() + static_cast<size_t>(c) * st.shared_size;
-      for (size_t li = 0; li < nl; ++li) {
-        const engine::Layer& layer = model.layers[li];
-        const int W = layer.width;
-        float* ctil = tmp.data();
-        float* atil = tmp.data() + W;
-        float* dM = st.shared_off[li] != SIZE_MAX ? shared + st.shared_off[li] : nullptr;
-        for (int s = 0; s < ws.n; ++s) {
-          if (!ws.valid[layer.level * kChunk + s]) continue;
-          const size_t slot = first + s;
-          const CornerWeights& cw = ws.cw[layer.level * kChunk + s];
-          const float* codes = ws.codes.data() + ws.code_off[li] + static_cast<size_t>(s) * 8 * W;
-          float ck[8] = {}, ak[8];
-          float kappa = 0.0f, asum = 0.0f;
-          for (int k = 0; k < 8; ++k) {
-            if (s < ec) ck[k] = q[s][0] * cw.dw[k][0] + q[s][1] * cw.dw[k][1] + q[s][2] * cw.dw[k][2];
-            // Per-corner coefficient of the code gradient: SDF loss through w_k, Eikonal through grad w_k.
-            ak[k] = delta[s] * cw.w[k] + ck[k];
-            kappa += ck[k];
-            asum += ak[k];
-            st.rows[li][slot * 8 + k] = cw.row[k];
-            st.coef[li][slot * 8 + k] = ak[k];
-          }
-          const float* gamma = ws.gamma.data() + ws.gamma_off[li] + static_cast<size_t>(s) * W;
-          std::copy(gamma, gamma + W, st.gamma[li].data() + slot * W);
-          if (s < ec) {
-            // r = J q = sum_k c_k e_k: the Eikonal error pushed back to z (second-order path).
-            for (int j = 0; j < W; ++j) {
-              float acc = 0.0f;
-              for (int k = 0; k < 8; ++k) acc += ck[k] * codes[k * W + j];
-              ctil[j] = acc;
-            }
-            for (int d = 0; d < D; ++d) {
-              float r;
-              if (layer.identity) {
-                r = ctil[d];
-              } else {
-                r = layer.beta ? layer.beta[d] * kappa : 0.0f;
-                const float* m = layer.M + static_cast<size_t>(d) * W;
-                for (int j = 0; j < W; ++j) r += m[j] * ctil[j];
-              }
-              R[d * kChunk + s] += r;
-            }
-          }
-          if (dM) {
-            // dL/dM = g_z (sum_k a_k code_k)^T, dL/dbeta = g_z sum_k a_k.
-            for (int j = 0; j < W; ++j) {
-              float acc = 0.0f;
-              for (int k = 0; k < 8; ++k) acc += ak[k] * codes[k * W + j];
-              atil[j] = acc;
-            }
-            float* dbeta = dM + static_cast<size_t>(D) * W;
-            for (int d = 0; d < D; ++d) {
-              const float g = ws.gz[d * kChunk + s];
-              float* row = dM + static_cast<size_t>(d) * W;
-              for (int j = 0; j < W; ++j) row[j] += g * atil[j];
-              dbeta[d] += g * asum;
-            }
-          }
-        }
-      }
+      backprop_layers({model, ws, first, ec, delta.data(), q, R.data(), shared, st.shared_off, st.rows,
+                       st.coef, st.gamma, tmp.data()});
       engine::mlp_weight_gradient(model.decoder, model.dims, ws, delta.data(), R.data(), ec, shared);
       st.chunk_loss[2 * c] = bce;
       st.chunk_loss[2 * c + 1] = eik;
@@ -331,14 +458,26 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
     }
   }
 
-  // Row-owned scatter of the code gradients coef * gamma: each row is summed in batch order by one thread.
+  const AdamStep adam = adam_step(config_, iteration_);
+  if (update)
+    for (size_t g = 0; g < G; ++g) {
+      auto& grp = st.groups[g];
+      if (grp.row_width > 0) continue;
+      if (grp.shared && config_.freeze_shared) {
+        std::fill(st.grad[g].begin(), st.grad[g].end(), 0.0f);
+        continue;
+      }
+      adam_update(adam, grp.values.data(), st.grad[g].data(), st.m[g].data(), st.v[g].data(),
+                  grp.values.size(), grp.name == "decoder" ? config_.weight_decay : 0.0f);
+    }
+
+  // Row-owned scatter of the code gradients coef * gamma: each row is summed in batch order by one thread,
+  // which then (when updating) applies lazy Adam to the rows it owns, in ascending row order.
   ++st.pass;
 #pragma omp parallel num_threads(T)
   {
     const int tid = omp_get_thread_num();
-    auto& touched = st.touched[tid];
     auto& row_grad = st.row_grad[tid];
-    touched.resize(nl);
     row_grad.resize(nl);
     for (size_t li = 0; li < nl; ++li) {
       const int g = st.layers[li].group;
@@ -347,24 +486,50 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
       const uint32_t* rows = st.rows[li].data();
       const float* coef = st.coef[li].data();
       const float* gamma = st.gamma[li].data();
-      std::vector<uint32_t>& list = touched[li];
+      uint64_t* touched = st.touched[g].data();
       std::vector<float>& rg = row_grad[li];
-      list.clear();
       rg.clear();
-      for (size_t e = 0; e < N * 8; ++e) {
+      uint32_t slots = 0;
+      const size_t entries = N * 8;
+      for (size_t e = 0; e < entries; ++e) {
+        if (e + 32 < entries && rows[e + 32] != kNoRow) __builtin_prefetch(&marks[rows[e + 32]]);
         const uint32_t row = rows[e];
-        if (row == kNoRow || static_cast<int>((row >> 4) % static_cast<uint32_t>(T)) != tid) continue;
+        if (row == kNoRow || static_cast<int>((row >> 6) % static_cast<uint32_t>(T)) != tid) continue;
         State::RowMark& mark = marks[row];
         if (mark.pass != st.pass) {
           mark.pass = st.pass;
-          mark.slot = static_cast<uint32_t>(list.size());
-          list.push_back(row);
+          mark.slot = slots++;
+          touched[row >> 6] |= 1ULL << (row & 63);
           rg.resize(rg.size() + W, 0.0f);
         }
         float* gr = rg.data() + static_cast<size_t>(mark.slot) * W;
         const float a = coef[e];
         const float* gm = gamma + (e >> 3) * W;
         for (int j = 0; j < W; ++j) gr[j] += a * gm[j];
+      }
+      if (!update) continue;
+      const auto& info = st.layers[li];
+      float* values = st.groups[g].values.data();
+      float* mv = st.m[g].data();
+      std::vector<uint64_t>& bitmap = st.touched[g];
+      const size_t ahead = 2 * static_cast<size_t>(T);
+      for (size_t w = tid; w < bitmap.size(); w += T) {
+        if (w + ahead < bitmap.size())
+          for (uint64_t bits = bitmap[w + ahead]; bits; bits &= bits - 1) {
+            // Load the rows this thread reaches two words from now.
+            const size_t row = (w + ahead) * 64 + static_cast<size_t>(__builtin_ctzll(bits));
+            __builtin_prefetch(values + row * W, 1);
+            __builtin_prefetch(mv + row * 2 * W, 1);
+            __builtin_prefetch(rg.data() + static_cast<size_t>(marks[row].slot) * W, 1);
+          }
+        for (uint64_t bits = bitmap[w]; bits; bits &= bits - 1) {
+          const size_t row = w * 64 + static_cast<size_t>(__builtin_ctzll(bits));
+          const size_t o = row * W;
+          float* row_g = rg.data() + static_cast<size_t>(marks[row].slot) * W;
+          chain_row(info.source, values + o, row_g, W);
+          adam_update(adam, values + o, row_g, mv + 2 * o, mv + 2 * o + W, W, 0.0f);
+        }
+        bitmap[w] = 0;
       }
     }
   }
@@ -382,122 +547,31 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in) {
   return stats;
 }
 
-namespace {
-
-// Turns a row's accumulated code gradient into the gradient of its stored parameters.
-void chain_row(engine::CodeSource source, const float* values, float* grad, int W) {
-  switch (source) {
-    case engine::CodeSource::kLogitBits:
-      // Eq. 12 straight-through: b = sg[1(v>0) - sigmoid(v)] + sigmoid(v), so db/dv = sigmoid'(v).
-      for (int j = 0; j < W; ++j) {
-        const float p = 1.0f / (1.0f + engine::exp_vectorizable(-values[j]));
-        grad[j] *= p * (1.0f - p);
-      }
-      break;
-    case engine::CodeSource::kLogitSoftmax: {
-      float m = values[0];
-      for (int j = 1; j < W; ++j) m = std::max(m, values[j]);
-      double sum = 0.0;
-      for (int j = 0; j < W; ++j) sum += std::exp(static_cast<double>(values[j] - m));
-      double dot = 0.0;
-      for (int j = 0; j < W; ++j) dot += std::exp(static_cast<double>(values[j] - m)) / sum * grad[j];
-      for (int j = 0; j < W; ++j) {
-        const auto p = static_cast<float>(std::exp(static_cast<double>(values[j] - m)) / sum);
-        grad[j] = p * (grad[j] - static_cast<float>(dot));
-      }
-      break;
-    }
-    default:
-      break;
-  }
-}
-
-struct AdamStep {
-  float b1, b2, eps, step, bc2_sqrt;
-};
-
-// One Adam update (torch.optim.Adam form, coupled L2 decay) of n parameters; clears the gradient.
-DNMAP_TRAINER_MULTIVERSION
-void adam_update(const AdamStep& a, float* __restrict p, float* __restrict g, float* __restrict m,
-                 float* __restrict v, size_t n, float wd) {
-  for (size_t i = 0; i < n; ++i) {
-    const float gi = g[i] + wd * p[i];
-    m[i] = a.b1 * m[i] + (1.0f - a.b1) * gi;
-    v[i] = a.b2 * v[i] + (1.0f - a.b2) * gi * gi;
-    p[i] -= a.step * m[i] / (std::sqrt(v[i]) / a.bc2_sqrt + a.eps);
-    g[i] = 0.0f;
-  }
-}
-
-}  // namespace
-
 TrainStats Trainer::loss_and_gradient(std::span<const RaySample> batch,
                                       std::vector<std::vector<float>>& gradient) {
   if (batch.empty()) throw Error("trainer: empty batch");
-  TrainStats stats = compute(batch);
+  TrainStats stats = compute(batch, false);
   State& st = *state_;
   gradient.assign(st.grad.begin(), st.grad.end());
   for (auto& g : st.grad) std::fill(g.begin(), g.end(), 0.0f);
-  for (const auto& info : st.layers) gradient[info.group].assign(st.groups[info.group].values.size(), 0.0f);
-  for (int t = 0; t < st.threads; ++t)
-    for (size_t li = 0; li < st.layers.size(); ++li) {
-      const auto& info = st.layers[li];
-      const float* values = st.groups[info.group].values.data();
-      std::vector<float>& out = gradient[info.group];
-      const auto& list = st.touched[t][li];
-      for (size_t i = 0; i < list.size(); ++i) {
-        float* g = st.row_grad[t][li].data() + i * info.width;
-        chain_row(info.source, values + static_cast<size_t>(list[i]) * info.width, g, info.width);
-        std::copy(g, g + info.width, out.data() + static_cast<size_t>(list[i]) * info.width);
+  for (const auto& info : st.layers) {
+    const int g = info.group, W = info.width;
+    const float* values = st.groups[g].values.data();
+    std::vector<float>& out = gradient[g];
+    out.assign(st.groups[g].values.size(), 0.0f);
+    std::vector<uint64_t>& touched = st.touched[g];
+    for (size_t w = 0; w < touched.size(); ++w)
+      for (uint64_t bits = touched[w]; bits; bits &= bits - 1) {
+        const size_t row = w * 64 + static_cast<size_t>(__builtin_ctzll(bits));
+        const size_t li = &info - st.layers.data();
+        float* rg =
+            st.row_grad[(row >> 6) % st.threads][li].data() + static_cast<size_t>(st.marks[g][row].slot) * W;
+        chain_row(info.source, values + row * W, rg, W);
+        std::copy(rg, rg + W, out.data() + row * W);
       }
-    }
+    std::fill(touched.begin(), touched.end(), 0);
+  }
   return stats;
-}
-
-void Trainer::apply_adam() {
-  State& st = *state_;
-  const float lr = iteration_ >= config_.lr_drop_iteration ? config_.lr * config_.lr_drop_factor : config_.lr;
-  const int t = iteration_ + 1;
-  AdamStep a;
-  a.b1 = config_.beta1;
-  a.b2 = config_.beta2;
-  a.eps = config_.eps;
-  a.step = lr / (1.0f - static_cast<float>(std::pow(static_cast<double>(a.b1), t)));
-  a.bc2_sqrt = std::sqrt(1.0f - static_cast<float>(std::pow(static_cast<double>(a.b2), t)));
-  for (size_t g = 0; g < st.groups.size(); ++g) {
-    auto& grp = st.groups[g];
-    if (grp.row_width > 0) continue;
-    if (grp.shared && config_.freeze_shared) {
-      std::fill(st.grad[g].begin(), st.grad[g].end(), 0.0f);
-      continue;
-    }
-    adam_update(a, grp.values.data(), st.grad[g].data(), st.m[g].data(), st.v[g].data(), grp.values.size(),
-                grp.name == "decoder" ? config_.weight_decay : 0.0f);
-  }
-  // Lazy (sparse) Adam on the corner rows this batch touched; every row is owned by one thread.
-#pragma omp parallel num_threads(st.threads)
-  {
-    const int tid = omp_get_thread_num();
-    for (size_t li = 0; li < st.layers.size(); ++li) {
-      const auto& info = st.layers[li];
-      const int g = info.group, W = info.width;
-      float* values = st.groups[g].values.data();
-      float* mv = st.m[g].data();
-      const std::vector<uint32_t>& list = st.touched[tid][li];
-      float* rg = st.row_grad[tid][li].data();
-      for (size_t i = 0; i < list.size(); ++i) {
-        if (i + 8 < list.size()) {
-          // Rows are scattered over a large table: fetch a few ahead to overlap the cache misses.
-          __builtin_prefetch(values + static_cast<size_t>(list[i + 8]) * W, 1);
-          __builtin_prefetch(mv + static_cast<size_t>(list[i + 8]) * 2 * W, 1);
-        }
-        const size_t o = static_cast<size_t>(list[i]) * W;
-        float* row_g = rg + i * W;
-        chain_row(info.source, values + o, row_g, W);
-        adam_update(a, values + o, row_g, mv + 2 * o, mv + 2 * o + W, W, 0.0f);
-      }
-    }
-  }
 }
 
 TrainStats Trainer::step() {
@@ -511,8 +585,7 @@ TrainStats Trainer::step() {
     if (i + 16 < config_.batch) __builtin_prefetch(&samples_[indices_[i + 16]]);
     drawn_[i] = samples_[indices_[i]];
   }
-  TrainStats stats = compute(drawn_);
-  apply_adam();
+  TrainStats stats = compute(drawn_, true);
   ++iteration_;
   stats.iteration = iteration_;
   return stats;
@@ -520,6 +593,7 @@ TrainStats Trainer::step() {
 
 TrainStats Trainer::train(int iterations, const std::function<void(const TrainStats&)>& progress) {
   TrainStats stats;
+  if (iterations < 0) iterations = config_.iterations;
   for (int i = 0; i < iterations; ++i) {
     stats = step();
     if (progress) progress(stats);

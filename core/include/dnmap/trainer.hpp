@@ -49,8 +49,8 @@ class Trainer {
   void set_samples(std::span<const RaySample> samples);
 
   TrainStats step();
-  // Runs `iterations` steps; `progress` (optional) sees every step's stats.
-  TrainStats train(int iterations, const std::function<void(const TrainStats&)>& progress = {});
+  // Runs `iterations` steps (negative: TrainConfig::iterations); `progress` (optional) sees every step.
+  TrainStats train(int iterations = -1, const std::function<void(const TrainStats&)>& progress = {});
   int iteration() const { return iteration_; }
 
   // Loss of an explicit batch and its gradient w.r.t. every parameter group (NeuralMap::parameters()
@@ -60,8 +60,8 @@ class Trainer {
 
  private:
   struct State;
-  TrainStats compute(std::span<const RaySample> batch);
-  void apply_adam();
+  // Loss and gradients of a batch; with `update`, also one Adam step on every parameter.
+  TrainStats compute(std::span<const RaySample> batch, bool update);
   NeuralMap& map_;
   TrainConfig config_;
   std::vector<RaySample> samples_;
