@@ -1,7 +1,5 @@
 #include "dnmap/transport/transport.hpp"
 
-#include <thread>
-
 #include "backends.hpp"
 #include "dnmap/types.hpp"
 

@@ -46,7 +46,8 @@ struct TopicQos {
   int32_t depth = 1;
   int32_t max_instances = 4096;  // distinct keys a writer or reader holds
   int32_t max_samples = 0;       // 0: max_instances * depth (keep-last) or 64 (keep-all)
-  // Writers announce new data at this period; acknowledgements arrive within about one period.
+  // Fast DDS writers announce new data at this period, so acks arrive within about one period
+  // (Cyclone DDS paces its heartbeats itself).
   std::chrono::milliseconds heartbeat{100};
   // How long a reliable write may block when the history is full before it fails.
   std::chrono::milliseconds max_blocking{10'000};
