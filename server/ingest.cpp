@@ -1,48 +1,47 @@
 #include "ingest.hpp"
 
+#include <cstdio>
+
 namespace dnmap::server {
 
-const char* to_string(AckStatus s) {
-  switch (s) {
-    case AckStatus::kAccepted: return "accepted";
-    case AckStatus::kDuplicate: return "duplicate";
-    case AckStatus::kRejected: return "rejected";
-  }
-  return "unknown";
+std::vector<Vec3f> world_points(const Submap& s) {
+  const Eigen::Isometry3f pose = s.pose().cast<float>();
+  std::vector<Vec3f> out(s.points.size());
+  for (size_t i = 0; i < out.size(); ++i) out[i] = pose * s.points[i];
+  return out;
 }
 
 Ingest::Ingest(Store& store, const RegionGrid& grid, const SubmapLimits& limits)
     : store_(store), grid_(grid), limits_(limits) {}
 
-Ack Ingest::handle(const Submap& s) {
-  Ack ack{s.robot_id, s.sequence, AckStatus::kRejected, ""};
+std::optional<msg::SubmapAck> Ingest::handle(const Submap& s) {
+  msg::SubmapAck ack{s.robot_id, s.sequence, msg::AckStatus::rejected, ""};
   std::lock_guard lock(mutex_);
   // Tally under a bounded key: a rejected submap may carry a garbage robot id.
-  const std::string tally_key = s.robot_id.empty() || s.robot_id.size() > limits_.max_robot_id_length
-                                    ? std::string("<invalid>")
-                                    : s.robot_id;
-  if (auto why = check_submap(s, limits_)) {
+  const auto why = check_submap(s, limits_);
+  const std::string tally_key = why && why->rfind("robot id", 0) == 0 ? std::string("<invalid>") : s.robot_id;
+  if (why) {
     ack.reason = *why;
     ++tallies_[tally_key].rejected;
     return ack;
   }
   try {
-    std::vector<Vec3f> world;
-    world.reserve(s.points.size());
-    const Eigen::Isometry3f pose = s.pose().cast<float>();
-    for (const auto& p : s.points) world.push_back(pose * p);
-    const auto regions = grid_.regions_covering(world);
+    const auto regions = grid_.regions_covering(world_points(s));
     if (store_.put_submap(s, regions) == Store::PutResult::kDuplicate) {
-      ack.status = AckStatus::kDuplicate;
+      ack.status = msg::AckStatus::duplicate;
       ack.reason = "already stored";
       ++tallies_[tally_key].duplicate;
     } else {
-      ack.status = AckStatus::kAccepted;
-      ++tallies_[tally_key].accepted;
+      ack.status = msg::AckStatus::accepted;
+      auto& t = tallies_[tally_key];
+      ++t.accepted;
+      t.points += s.points.size();
+      t.last_seq = std::max(t.last_seq, s.sequence);
     }
   } catch (const std::exception& e) {
-    ack.reason = std::string("server could not store the submap, re-send later: ") + e.what();
-    ++tallies_[tally_key].rejected;
+    std::fprintf(stderr, "[dnmap-server] could not store %s/%llu, not acknowledged (the robot re-sends): %s\n",
+                 s.robot_id.c_str(), static_cast<unsigned long long>(s.sequence), e.what());
+    return std::nullopt;
   }
   return ack;
 }

@@ -3,34 +3,30 @@
 // submap that is committed to the store; a re-sent submap is a duplicate and changes nothing.
 #include <map>
 #include <mutex>
+#include <optional>
 #include <string>
 
+#include "dnmap/messages.hpp"
 #include "dnmap/region_grid.hpp"
+#include "dnmap/submap.hpp"
 #include "store.hpp"
 
 namespace dnmap::server {
 
-enum class AckStatus { kAccepted, kDuplicate, kRejected };
-const char* to_string(AckStatus s);
-
-struct Ack {
-  std::string robot_id;
-  uint64_t sequence = 0;
-  AckStatus status = AckStatus::kRejected;
-  std::string reason;
-};
-
 struct RobotTally {
-  uint64_t accepted = 0, duplicate = 0, rejected = 0;
+  uint64_t accepted = 0, duplicate = 0, rejected = 0, points = 0, last_seq = 0;
 };
+
+// A submap's points in the map frame.
+std::vector<Vec3f> world_points(const Submap& submap);
 
 class Ingest {
  public:
   Ingest(Store& store, const RegionGrid& grid, const SubmapLimits& limits);
 
-  // Thread-safe. Never throws for bad input: a bad submap is rejected with its reason. A store failure
-  // (disk full) is also a rejection, so the robot re-sends later and nothing is lost.
-  Ack handle(const Submap& submap);
+  // Thread-safe. Never throws for bad input: a bad submap is rejected with its reason. When the store
+  // fails (disk full) there is no answer (nullopt): the robot re-sends later and nothing is lost.
+  std::optional<msg::SubmapAck> handle(const Submap& submap);
   std::map<std::string, RobotTally> tallies() const;
 
  private:

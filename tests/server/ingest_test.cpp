@@ -43,9 +43,9 @@ TEST(Ingest, AcceptsOnceAnswersDuplicatesAndRejectsWithReasons) {
   s.sequence = 4;
   s.position = Vec3d(48.0, 10.0, 0.0);  // near the x border: points feed regions (0,0) and (1,0)
   s.points = {{0, 0, 0}, {1, 0, 0}, {-30, 0, 0}};
-  EXPECT_EQ(ingest.handle(s).status, AckStatus::kAccepted);
-  const Ack dup = ingest.handle(s);
-  EXPECT_EQ(dup.status, AckStatus::kDuplicate);
+  EXPECT_EQ(ingest.handle(s)->status, msg::AckStatus::accepted);
+  const msg::SubmapAck dup = *ingest.handle(s);
+  EXPECT_EQ(dup.status, msg::AckStatus::duplicate);
   EXPECT_EQ(store.submap_count(), 1u);
   EXPECT_EQ(store.submaps_in_region({0, 0}).size(), 1u);
   EXPECT_EQ(store.submaps_in_region({1, 0}).size(), 1u);
@@ -53,8 +53,8 @@ TEST(Ingest, AcceptsOnceAnswersDuplicatesAndRejectsWithReasons) {
   Submap bad = s;
   bad.sequence = 5;
   bad.orientation.coeffs() << 0.5, 0, 0, 0.5;
-  const Ack rej = ingest.handle(bad);
-  EXPECT_EQ(rej.status, AckStatus::kRejected);
+  const msg::SubmapAck rej = *ingest.handle(bad);
+  EXPECT_EQ(rej.status, msg::AckStatus::rejected);
   EXPECT_NE(rej.reason.find("unit quaternion"), std::string::npos);
   EXPECT_FALSE(store.has_submap("r1", 5));
   const auto t = ingest.tallies().at("r1");

@@ -6,7 +6,9 @@
 #include <unistd.h>
 
 #include <filesystem>
+#include <cmath>
 #include <random>
+#include <thread>
 
 namespace dnmap::server {
 namespace {
@@ -23,6 +25,7 @@ Submap make_submap(const std::string& robot, uint64_t seq, size_t n = 100) {
   s.robot_id = robot;
   s.sequence = seq;
   s.stamp = 0.1 * static_cast<double>(seq);
+  s.frame_id = "velodyne";
   s.position = Vec3d(1.0 * static_cast<double>(seq), 2.0, 0.5);
   s.orientation = Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Vec3d::UnitZ()));
   std::mt19937 rng(static_cast<unsigned>(seq));
@@ -41,11 +44,12 @@ TEST(Store, SubmapRoundTripAndDuplicates) {
   EXPECT_EQ(store.submap_count(), 1u);
   auto got = store.get_submap("robot_a", 7);
   ASSERT_TRUE(got.has_value());
-  EXPECT_EQ(got->points.size(), a.points.size());
-  for (size_t i = 0; i < a.points.size(); ++i) EXPECT_EQ(got->points[i], a.points[i]);
+  EXPECT_EQ(got->points, a.points);
   EXPECT_EQ(got->intensity, a.intensity);
   EXPECT_EQ(got->position, a.position);
-  EXPECT_DOUBLE_EQ(got->orientation.w(), a.orientation.w());
+  EXPECT_EQ(got->orientation.coeffs(), a.orientation.coeffs());
+  EXPECT_EQ(got->stamp, a.stamp);
+  EXPECT_EQ(got->frame_id, a.frame_id);
   EXPECT_FALSE(store.get_submap("robot_a", 8).has_value());
   EXPECT_EQ(store.submaps_in_region({1, 0}).size(), 1u);
   EXPECT_TRUE(store.submaps_in_region({5, 5}).empty());
@@ -109,6 +113,36 @@ TEST(Store, RejectsAFileThatIsNotADatabase) {
     std::fclose(f);
   }
   EXPECT_THROW(Store(dir / "map.db"), Error);
+  std::filesystem::remove_all(dir);
+}
+
+// The server writes submaps (ingest thread), tiles (training thread) and reads status concurrently.
+TEST(Store, ConcurrentWritersDoNotInterleaveTransactions) {
+  const auto dir = fresh_dir("threads");
+  Store store(dir / "map.db");
+  std::atomic<bool> failed{false};
+  std::thread ingest([&] {
+    try {
+      for (uint64_t s = 0; s < 60; ++s) store.put_submap(make_submap("r", s, 50), {{static_cast<int32_t>(s % 4), 0}});
+    } catch (const std::exception&) {
+      failed = true;
+    }
+  });
+  std::thread train([&] {
+    try {
+      for (uint64_t v = 1; v <= 60; ++v) {
+        store.put_tile({{static_cast<int32_t>(v % 4), 0}, v, 1, std::vector<uint8_t>(100, 7)}, v / 2);
+        store.dirty_regions();
+      }
+    } catch (const std::exception&) {
+      failed = true;
+    }
+  });
+  ingest.join();
+  train.join();
+  EXPECT_FALSE(failed);
+  EXPECT_EQ(store.submap_count(), 60u);
+  EXPECT_EQ(store.tiles().size(), 4u);
   std::filesystem::remove_all(dir);
 }
 
