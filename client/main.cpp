@@ -94,19 +94,30 @@ int cmd_robot(int argc, char** argv) {
   return answered && st.rejected == 0 ? 0 : 1;
 }
 
-// Waits until the follower has a model and no tile has arrived for `settle` seconds (or `timeout`).
-void wait_for_map(const client::TileFollower& f, double settle, double timeout, size_t min_tiles) {
+// Waits until the follower holds at least `min_tiles` tiles and no tile has arrived for `settle`
+// seconds; with `status`, also until the server reports itself idle (no dirty region, no training)
+// in every status sample of that window. Gives up after `timeout` seconds.
+void wait_for_map(const client::TileFollower& f, double settle, double timeout, size_t min_tiles,
+                  transport::Reader<msg::ServerStatus>* status = nullptr) {
   const auto start = Clock::now();
   uint64_t last = ~0ull;
   auto last_change = Clock::now();
+  bool idle = status == nullptr;
   while (std::chrono::duration<double>(Clock::now() - start).count() < timeout) {
     const auto st = f.stats();
     if (st.tiles_installed != last) last = st.tiles_installed, last_change = Clock::now();
-    if (st.tiles_installed >= min_tiles && f.tiles().size() > 0 &&
+    if (status)
+      while (auto s = status->take()) {
+        const bool now_idle = s->queue_depth == 0 && s->training_rate == 0.0 && s->model_version > 0;
+        if (!now_idle) last_change = Clock::now();
+        idle = now_idle;
+      }
+    if (idle && f.tiles().size() >= min_tiles &&
         std::chrono::duration<double>(Clock::now() - last_change).count() >= settle)
       return;
     std::this_thread::sleep_for(50ms);
   }
+  std::fprintf(stderr, "dnmap-client: the map did not settle within %.0f s; using what has arrived\n", timeout);
 }
 
 int cmd_follow(int argc, char** argv) {
@@ -169,18 +180,20 @@ int cmd_query(int argc, char** argv) {
 
 int cmd_mesh(int argc, char** argv) {
   const Args args(argc, argv, with_dds({"region-size", "out", "resolution", "box", "settle", "timeout", "min-tiles", "query-bench"}),
-                  {"help"});
+                  {"help", "wait-idle"});
   if (args.flag("help")) {
     std::cout << "usage: dnmap-client mesh --out FILE.ply [--resolution M] [--box x0,y0,z0,x1,y1,z1] [--settle S]\n"
                  "Follows the map until no tile arrived for --settle seconds, then meshes it (or a box) to PLY.\n"
                  "--query-bench N then times N SDF queries (and N with gradient) at points near the mesh.\n"
+                 "--wait-idle also waits for the server's status to report no dirty region and no training.\n"
               << kDdsHelp;
     return 0;
   }
   auto p = participant(args);
   client::TileFollower f(*p, grid(args));
+  auto status = p->create_reader<msg::ServerStatus>(transport::kStatusTopic, transport::status_qos());
   wait_for_map(f, args.get_double("settle", 3.0), args.get_double("timeout", 60.0),
-               static_cast<size_t>(args.get_int("min-tiles", 1)));
+               static_cast<size_t>(args.get_int("min-tiles", 1)), args.flag("wait-idle") ? &status : nullptr);
   if (f.tiles().size() == 0) throw Error("no tile arrived: is a server publishing on this domain?");
   MesherConfig mc;
   mc.resolution = static_cast<float>(args.get_double("resolution", 0.1));

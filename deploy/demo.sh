@@ -53,7 +53,7 @@ for p in "${robot_pids[@]}"; do wait "$p" || { echo "demo: a robot failed: see $
 cat "$out"/robot_*.json
 
 say "4/5 the client follows the map until the server has finished training, then meshes it"
-"$client" mesh --out "$out/merged_mesh.ply" --domain "$domain" --vendor cyclonedds --settle 10 --timeout 1200 \
+"$client" mesh --out "$out/merged_mesh.ply" --domain "$domain" --vendor cyclonedds --wait-idle --settle 5 --timeout 1800 \
   --query-bench 4000000 > "$out/client.json"
 cat "$out/client.json"
 

@@ -7,9 +7,9 @@ regions:
   margin: 3
 update:
   iterations: 100
-  refine_iterations: 600
+  refine_iterations: 500
 bootstrap:
   submaps: 6
-  iterations: 1500
+  iterations: 1000
 train:
   batch: 4096
