@@ -144,15 +144,7 @@ void BakedMap::build_model(engine::Model& model) const {
     }
     model.layers.push_back(layer);
   }
-  if (config_.has_continuous()) {
-    engine::Layer layer;
-    layer.level = 0;
-    layer.source = engine::CodeSource::kFloatRows;
-    layer.identity = true;
-    layer.width = D;
-    layer.table = continuous_.data();
-    model.layers.push_back(layer);
-  }
+  if (config_.has_continuous()) model.layers.push_back(engine::continuous_layer(D, continuous_.data()));
 }
 
 void BakedMap::query(std::span<const Vec3f> points, std::span<float> sdf, std::span<uint8_t> observed) const {

@@ -50,6 +50,17 @@ struct Layer {
   const float* beta = nullptr;
 };
 
+// The low-resolution continuous embeddings (Eq. 6): D floats per corner of level 0, added as they are.
+inline Layer continuous_layer(int D, const float* table) {
+  Layer layer;
+  layer.level = 0;
+  layer.source = CodeSource::kFloatRows;
+  layer.identity = true;
+  layer.width = D;
+  layer.table = table;
+  return layer;
+}
+
 // Eight floats as one value: GCC/Clang vector extensions compile to one ymm register in the x86-64-v3
 // clones and to two xmm registers in the baseline ones, without intrinsics or non-portable flags.
 // They never cross a library boundary, so the vector-ABI note (-Wpsabi) does not apply to the engine's

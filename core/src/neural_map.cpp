@@ -118,15 +118,7 @@ void NeuralMap::build_model(Composition& comp, engine::Model& model, bool effici
     layer.beta = beta.empty() ? nullptr : beta.data();
     model.layers.push_back(layer);
   }
-  if (config_.has_continuous()) {
-    engine::Layer layer;
-    layer.level = 0;
-    layer.source = engine::CodeSource::kFloatRows;
-    layer.identity = true;
-    layer.width = D;
-    layer.table = continuous_.data();
-    model.layers.push_back(layer);
-  }
+  if (config_.has_continuous()) model.layers.push_back(engine::continuous_layer(D, continuous_.data()));
 }
 
 void NeuralMap::query(std::span<const Vec3f> points, std::span<float> sdf,
