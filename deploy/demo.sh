@@ -29,7 +29,7 @@ start=$(date +%s)
 say() { echo "[demo $(( $(date +%s) - start ))s] $*"; }
 
 say "1/5 simulating the benchmark city and three robots ($scans scans each, 64 x 1024 beams)"
-"$dnmap" sim --out "$out/city" --robots 3 --scans "$scans" --seed 1 | tail -n 1
+"$dnmap" sim --out "$out/city" --robots 3 --scans "$scans" --seed 1 --observed-range 50 | tail -n 1  # 50 m: data.max_range
 
 say "2/5 starting dnmap-server (store $out/server.db, DDS domain $domain)"
 "$server" --store "$out/server.db" --domain "$domain" --vendor fastdds --config "$root/deploy/config/demo-server.yaml" \
