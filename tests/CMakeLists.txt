@@ -23,9 +23,12 @@ function(dnmap_test_suite name dir label)
   set(${name}_TARGET ${name} PARENT_SCOPE)
 endfunction()
 
-dnmap_test_suite(dnmap_core_tests core unit)
+# The quality benchmark (core/bench/) is compiled in as well: its test runs it on a tiny scene and parses
+# its JSON with yaml-cpp (JSON is a subset of YAML's flow style).
+dnmap_test_suite(dnmap_core_tests core unit ${PROJECT_SOURCE_DIR}/core/bench/quality_bench.cpp)
 if(TARGET dnmap_core_tests)
-  target_link_libraries(dnmap_core_tests PRIVATE dnmap_core)
+  target_link_libraries(dnmap_core_tests PRIVATE dnmap_core yaml-cpp)
+  target_include_directories(dnmap_core_tests PRIVATE ${PROJECT_SOURCE_DIR}/core/bench ${PROJECT_SOURCE_DIR}/core/cli)
 endif()
 
 if(TARGET dnmap_wire)

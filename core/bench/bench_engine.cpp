@@ -11,6 +11,7 @@
 #include "commands.hpp"
 #include "dnmap/args.hpp"
 #include "dnmap/trainer.hpp"
+#include "quality_bench.hpp"
 #include "synthetic_scene.hpp"
 
 namespace dnmap::cli {
@@ -120,24 +121,51 @@ int bench_query(const Args& args) {
 struct BenchEntry {
   const char* name;
   int (*run)(const Args&);
+  const char* help;  // the benchmark's own --help; null: the common usage
 };
 
 // One line per benchmark; other modules add theirs here.
 const BenchEntry kBenches[] = {
-    {"train", bench_train},
-    {"query", bench_query},
+    {"train", bench_train, nullptr},
+    {"query", bench_query, nullptr},
+    {"quality", bench::bench_quality, bench::kQualityHelp},
 };
 
 }  // namespace
 
 int cmd_bench(int argc, const char* const* argv) {
   const Args args(argc, argv,
-                  {"method", "bits", "dim", "batch", "threads", "iterations", "hits", "eikonal-weight",
-                   "train-iterations", "repeats"},
+                  {"method",
+                   "bits",
+                   "dim",
+                   "batch",
+                   "threads",
+                   "iterations",
+                   "hits",
+                   "eikonal-weight",
+                   "train-iterations",
+                   "repeats",
+                   "data",
+                   "gt",
+                   "out",
+                   "ablation-iterations",
+                   "ablation-every",
+                   "speed-iterations",
+                   "methods",
+                   "ablation-methods",
+                   "set",
+                   "scans",
+                   "seed"},
                   {"help"});
+  for (const auto& b : kBenches)
+    if (args.flag("help") && b.help && !args.positional().empty() && args.positional()[0] == b.name) {
+      std::cout << b.help;
+      return kExitOk;
+    }
   if (args.flag("help") || args.positional().empty()) {
     std::cout << "usage: dnmap bench <train|query> [--method dnmap] [--bits 8] [--batch 8192] [--threads N]\n"
-                 "       [--iterations 100] [--hits 135000] [--train-iterations 200] [--repeats 5]\n";
+                 "       [--iterations 100] [--hits 135000] [--train-iterations 200] [--repeats 5]\n"
+                 "       dnmap bench quality --out DIR [...]   (dnmap bench quality --help)\n";
     return args.flag("help") ? kExitOk : kExitUsage;
   }
   for (const auto& b : kBenches)

@@ -27,7 +27,7 @@ const std::vector<Command>& commands() {
       {"sim", "simulate LiDAR robots in a procedural city or a mesh; write KITTI sequences and ground truth",
        cmd_sim},
       {"version", "print the version", cmd_version},
-      {"bench", "engine benchmarks: bench train | bench query (JSON)", cmd_bench},
+      {"bench", "benchmarks: bench train | query | quality (paper Tables 1 and 3)", cmd_bench},
   };
   return table;
 }
