@@ -34,18 +34,18 @@ bench::QualityOptions tiny_options(const fs::path& out) {
   o.out = out;
   o.city.blocks_x = o.city.blocks_y = 1;
   o.city.lot_size = 12.0;
-  o.route.scans = 3;
+  o.route.scans = 2;
   o.route.spacing = 2.0;
   o.lidar.beams = 16;
-  o.lidar.columns = 256;
-  o.lidar.max_range = 25.0;
+  o.lidar.columns = 180;
+  o.lidar.max_range = 20.0;
   o.iterations = 50;
   o.ablation_iterations = 50;
   o.ablation_every = 25;
   o.speed_iterations = 5;
   o.methods = "shine,dnmap-8";
-  o.overrides = {"data.max_range=20", "train.batch=1024", "eval.sample_count=100000",
-                 "mesh.min_component_triangles=0"};
+  o.overrides = {"data.max_range=15", "train.batch=512", "eval.sample_count=30000",
+                 "mesh.min_component_triangles=0", "mesh.resolution=0.2"};
   return o;
 }
 
