@@ -142,7 +142,10 @@ AblationRow run_ablation(const QualityMethod& m, const PipelineConfig& base, con
     log_line(o, "ablation " + m.label() + " @" + std::to_string(trainer.iteration()) + ": F-score " +
                     format("%.2f", 100 * mt.f_score) + " %");
   }
-  row.it_per_s_efficient = o.ablation_iterations / std::max(train_s, 1e-9);
+  row.it_per_s_training = o.ablation_iterations / std::max(train_s, 1e-9);
+  // Both paths timed back to back on fresh maps, so that a change of machine load between the long run
+  // and the timing does not favour one of them.
+  row.it_per_s_efficient = training_speed(model, config.train, data, o.speed_iterations);
   model.efficient = false;  // the basic path: compose every corner, then interpolate
   row.it_per_s_basic = training_speed(model, config.train, data, o.speed_iterations);
   return row;
@@ -355,7 +358,8 @@ std::string to_json(const QualityReport& r) {
     js << "], \"chamfer_l1_cm\": [";
     for (size_t k = 0; k < a.metrics.size(); ++k)
       js << (k ? ", " : "") << json_number(100 * a.metrics[k].chamfer_l1);
-    js << "], \"it_per_s_basic\": " << json_number(a.it_per_s_basic, "%.2f")
+    js << "], \"it_per_s_training\": " << json_number(a.it_per_s_training, "%.2f")
+       << ", \"it_per_s_basic\": " << json_number(a.it_per_s_basic, "%.2f")
        << ", \"it_per_s_efficient\": " << json_number(a.it_per_s_efficient, "%.2f") << "}";
   }
   js << "]}}\n";
@@ -377,7 +381,7 @@ const char* const kQualityHelp =
     "  --iterations N           Table 1 training steps (default 20000, the paper's)\n"
     "  --ablation-iterations N  Table 3 training steps (default 5000; paper 50000; 0 skips Table 3)\n"
     "  --ablation-every K       evaluate every K steps (default 1000; paper 10000)\n"
-    "  --speed-iterations N     timed steps of the basic path's it/s (default 100)\n"
+    "  --speed-iterations N     timed steps for the it/s of each path (default 100)\n"
     "  --methods LIST           comma list of labels (vq-4, shine, dnmap-8, decomposition-naive-6, ...)\n"
     "                           or mode names (vq = vq-4,vq-6,vq-8); default all\n"
     "  --ablation-methods LIST  the same for Table 3 (default: --methods)\n"

@@ -61,9 +61,10 @@ struct QualityRow {
 
 struct AblationRow {
   QualityMethod method;
-  std::vector<int> checkpoints;  // iterations at which the map was meshed and evaluated
-  std::vector<Metrics> metrics;  // one per checkpoint
-  double it_per_s_basic = 0, it_per_s_efficient = 0;
+  std::vector<int> checkpoints;                       // iterations at which the map was meshed and evaluated
+  std::vector<Metrics> metrics;                       // one per checkpoint
+  double it_per_s_basic = 0, it_per_s_efficient = 0;  // speed_iterations timed steps each
+  double it_per_s_training = 0;                       // the checkpointed run (efficient path)
 };
 
 struct QualityReport {

@@ -84,6 +84,7 @@ TEST(QualityBench, WritesMarkdownJsonAndSvgWithOneRowPerMethod) {
     ASSERT_EQ(row["f_score_pct"].size(), 2u);
     EXPECT_GT(row["it_per_s_basic"].as<double>(), 0.0);
     EXPECT_GT(row["it_per_s_efficient"].as<double>(), 0.0);
+    EXPECT_GT(row["it_per_s_training"].as<double>(), 0.0);
   }
 
   const std::string md = slurp(out / "quality.md");
