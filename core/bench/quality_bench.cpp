@@ -241,7 +241,7 @@ QualityReport run_quality_bench(const QualityOptions& o) {
     const MappingResult r = run_mapping(dataset, config);
     QualityRow row;
     row.method = m;
-    row.storage = storage(bake(*r.map));
+    row.storage = storage(r.map);
     row.metrics = evaluate_mesh(r.mesh, gt, config.eval);
     row.train_seconds = r.train_seconds;
     row.total_seconds = r.prepare_seconds + r.train_seconds + r.mesh_seconds;
