@@ -35,7 +35,9 @@ std::unique_ptr<transport::Participant> participant(const Args& args) {
       transport::loopback_config(vendor, domain, args.get_or("profile-dir", DNMAP_DDS_PROFILE_DIR)));
 }
 
-RegionGrid grid(const Args& args) { return RegionGrid(args.get_double("region-size", 50.0), 0.0); }
+RegionGrid grid(const Args& args) {
+  return RegionGrid(args.get_double("region-size", 50.0), 0.0);
+}
 
 constexpr const char* kDdsHelp =
     "  --vendor fastdds|cyclonedds   DDS implementation (default fastdds)\n"
@@ -43,14 +45,19 @@ constexpr const char* kDdsHelp =
     "  --profile-dir DIR             loopback profiles (default: the project's deploy/dds)\n";
 
 int cmd_robot(int argc, char** argv) {
-  const Args args(argc, argv, with_dds({"data", "robot-id", "rate", "first", "last", "step", "resend-after", "timeout"}),
+  const Args args(argc, argv,
+                  with_dds({"data", "robot-id", "rate", "first", "last", "step", "resend-after", "timeout"}),
                   {"help"});
   if (args.flag("help")) {
-    std::cout << "usage: dnmap-client robot --data DIR --robot-id ID [--rate HZ] [--first N --last N --step N]\n"
-                 "Replays a KITTI-layout sequence (velodyne/*.bin, poses.txt, calib.txt) as a robot: one submap per scan\n"
-                 "(sequence number = frame index), re-sent until acknowledged. --rate 0 sends as fast as acks allow.\n"
-                 "Exit 0 when every submap was accepted (or already stored), 1 when any was rejected or unanswered.\n"
-              << kDdsHelp;
+    std::cout
+        << "usage: dnmap-client robot --data DIR --robot-id ID [--rate HZ] [--first N --last N --step N]\n"
+           "Replays a KITTI-layout sequence (velodyne/*.bin, poses.txt, calib.txt) as a robot: one submap "
+           "per scan\n"
+           "(sequence number = frame index), re-sent until acknowledged. --rate 0 sends as fast as acks "
+           "allow.\n"
+           "Exit 0 when every submap was accepted (or already stored), 1 when any was rejected or "
+           "unanswered.\n"
+        << kDdsHelp;
     return 0;
   }
   DatasetOptions opts;
@@ -83,14 +90,16 @@ int cmd_robot(int argc, char** argv) {
     robot.publish(std::move(s));
     if (rate > 0) std::this_thread::sleep_until(start + std::chrono::duration<double>((i + 1) / rate));
   }
-  const bool answered = robot.wait_all_answered(std::chrono::milliseconds(args.get_int("timeout", 120) * 1000));
+  const bool answered =
+      robot.wait_all_answered(std::chrono::milliseconds(args.get_int("timeout", 120) * 1000));
   const auto st = robot.stats();
-  std::printf("{\"robot\": \"%s\", \"published\": %llu, \"accepted\": %llu, \"duplicate\": %llu, \"rejected\": %llu, "
-              "\"resent\": %llu, \"unanswered\": %zu, \"point_bytes\": %llu, \"seconds\": %.2f}\n",
-              args.require("robot-id").c_str(), static_cast<unsigned long long>(st.published),
-              static_cast<unsigned long long>(st.accepted), static_cast<unsigned long long>(st.duplicate),
-              static_cast<unsigned long long>(st.rejected), static_cast<unsigned long long>(st.resent), st.in_flight,
-              static_cast<unsigned long long>(bytes), std::chrono::duration<double>(Clock::now() - start).count());
+  std::printf(
+      "{\"robot\": \"%s\", \"published\": %llu, \"accepted\": %llu, \"duplicate\": %llu, \"rejected\": %llu, "
+      "\"resent\": %llu, \"unanswered\": %zu, \"point_bytes\": %llu, \"seconds\": %.2f}\n",
+      args.require("robot-id").c_str(), static_cast<unsigned long long>(st.published),
+      static_cast<unsigned long long>(st.accepted), static_cast<unsigned long long>(st.duplicate),
+      static_cast<unsigned long long>(st.rejected), static_cast<unsigned long long>(st.resent), st.in_flight,
+      static_cast<unsigned long long>(bytes), std::chrono::duration<double>(Clock::now() - start).count());
   return answered && st.rejected == 0 ? 0 : 1;
 }
 
@@ -117,7 +126,8 @@ void wait_for_map(const client::TileFollower& f, double settle, double timeout, 
       return;
     std::this_thread::sleep_for(50ms);
   }
-  std::fprintf(stderr, "dnmap-client: the map did not settle within %.0f s; using what has arrived\n", timeout);
+  std::fprintf(stderr, "dnmap-client: the map did not settle within %.0f s; using what has arrived\n",
+               timeout);
 }
 
 int cmd_follow(int argc, char** argv) {
@@ -145,7 +155,8 @@ int cmd_query(int argc, char** argv) {
   const Args args(argc, argv, with_dds({"region-size", "points", "settle", "timeout"}), {"help"});
   if (args.flag("help")) {
     std::cout << "usage: dnmap-client query [--points FILE] [--settle S] [--timeout S]\n"
-                 "Reads 'x y z' lines (from FILE or stdin), waits for the map, prints 'x y z sdf gx gy gz observed'.\n"
+                 "Reads 'x y z' lines (from FILE or stdin), waits for the map, prints 'x y z sdf gx gy gz "
+                 "observed'.\n"
               << kDdsHelp;
     return 0;
   }
@@ -162,7 +173,8 @@ int cmd_query(int argc, char** argv) {
     if (line.empty() || line[0] == '#') continue;
     std::istringstream ls(line);
     Vec3f v;
-    if (!(ls >> v.x() >> v.y() >> v.z()) || !v.allFinite()) throw Error("points line " + std::to_string(n) + ": expected 'x y z'");
+    if (!(ls >> v.x() >> v.y() >> v.z()) || !v.allFinite())
+      throw Error("points line " + std::to_string(n) + ": expected 'x y z'");
     pts.push_back(v);
   }
   auto p = participant(args);
@@ -173,20 +185,23 @@ int cmd_query(int argc, char** argv) {
   std::vector<uint8_t> o(pts.size());
   f.tiles().query_gradient(pts, d, g, o);
   for (size_t i = 0; i < pts.size(); ++i)
-    std::printf("%.4f %.4f %.4f %.5f %.5f %.5f %.5f %d\n", pts[i].x(), pts[i].y(), pts[i].z(), d[i], g[i].x(), g[i].y(),
-                g[i].z(), o[i]);
+    std::printf("%.4f %.4f %.4f %.5f %.5f %.5f %.5f %d\n", pts[i].x(), pts[i].y(), pts[i].z(), d[i], g[i].x(),
+                g[i].y(), g[i].z(), o[i]);
   return 0;
 }
 
 int cmd_mesh(int argc, char** argv) {
-  const Args args(argc, argv, with_dds({"region-size", "out", "resolution", "box", "settle", "timeout", "min-tiles", "query-bench"}),
-                  {"help", "wait-idle"});
+  const Args args(
+      argc, argv,
+      with_dds({"region-size", "out", "resolution", "box", "settle", "timeout", "min-tiles", "query-bench"}),
+      {"help", "wait-idle"});
   if (args.flag("help")) {
-    std::cout << "usage: dnmap-client mesh --out FILE.ply [--resolution M] [--box x0,y0,z0,x1,y1,z1] [--settle S]\n"
-                 "Follows the map until no tile arrived for --settle seconds, then meshes it (or a box) to PLY.\n"
-                 "--query-bench N then times N SDF queries (and N with gradient) at points near the mesh.\n"
-                 "--wait-idle also waits for the server's status to report no dirty region and no training.\n"
-              << kDdsHelp;
+    std::cout
+        << "usage: dnmap-client mesh --out FILE.ply [--resolution M] [--box x0,y0,z0,x1,y1,z1] [--settle S]\n"
+           "Follows the map until no tile arrived for --settle seconds, then meshes it (or a box) to PLY.\n"
+           "--query-bench N then times N SDF queries (and N with gradient) at points near the mesh.\n"
+           "--wait-idle also waits for the server's status to report no dirty region and no training.\n"
+        << kDdsHelp;
     return 0;
   }
   auto p = participant(args);
@@ -218,7 +233,8 @@ int cmd_mesh(int argc, char** argv) {
       x ^= x << 13, x ^= x >> 7, x ^= x << 17;
       return static_cast<float>(x % 2001) / 10000.0f - 0.1f;
     };
-    for (size_t i = 0; i < n; ++i) pts[i] = mesh.vertices[i % mesh.vertices.size()] + Vec3f(next(), next(), next());
+    for (size_t i = 0; i < n; ++i)
+      pts[i] = mesh.vertices[i % mesh.vertices.size()] + Vec3f(next(), next(), next());
     std::vector<float> d(n);
     std::vector<Vec3f> g(n);
     std::vector<uint8_t> o(n);
@@ -232,16 +248,17 @@ int cmd_mesh(int argc, char** argv) {
     t0 = Clock::now();
     for (size_t i = 0; i < n; i += batch) {
       const size_t m = std::min(batch, n - i);
-      f.tiles().query_gradient(std::span(pts).subspan(i, m), std::span(d).subspan(i, m), std::span(g).subspan(i, m),
-                               std::span(o).subspan(i, m));
+      f.tiles().query_gradient(std::span(pts).subspan(i, m), std::span(d).subspan(i, m),
+                               std::span(g).subspan(i, m), std::span(o).subspan(i, m));
     }
     gqps = static_cast<double>(n) / std::chrono::duration<double>(Clock::now() - t0).count();
   }
-  std::printf("{\"tiles\": %zu, \"tile_bytes\": %llu, \"tiles_received\": %llu, \"tiles_rejected\": %llu, "
-              "\"triangles\": %zu, \"queries_per_s\": %.0f, \"grad_queries_per_s\": %.0f, \"out\": \"%s\"}\n",
-              f.tiles().size(), static_cast<unsigned long long>(st.tile_bytes),
-              static_cast<unsigned long long>(st.tiles_installed), static_cast<unsigned long long>(st.tiles_rejected),
-              mesh.triangles.size(), qps, gqps, args.require("out").c_str());
+  std::printf(
+      "{\"tiles\": %zu, \"tile_bytes\": %llu, \"tiles_received\": %llu, \"tiles_rejected\": %llu, "
+      "\"triangles\": %zu, \"queries_per_s\": %.0f, \"grad_queries_per_s\": %.0f, \"out\": \"%s\"}\n",
+      f.tiles().size(), static_cast<unsigned long long>(st.tile_bytes),
+      static_cast<unsigned long long>(st.tiles_installed), static_cast<unsigned long long>(st.tiles_rejected),
+      mesh.triangles.size(), qps, gqps, args.require("out").c_str());
   return 0;
 }
 

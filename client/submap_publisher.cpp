@@ -4,7 +4,8 @@ namespace dnmap::client {
 
 using namespace std::chrono_literals;
 
-SubmapPublisher::SubmapPublisher(transport::Participant& participant, std::string robot_id, PublisherOptions options)
+SubmapPublisher::SubmapPublisher(transport::Participant& participant, std::string robot_id,
+                                 PublisherOptions options)
     : sender_(participant, std::move(robot_id),
               transport::SubmapSenderConfig{options.resend_after, options.max_in_flight}),
       options_(options) {

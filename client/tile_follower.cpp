@@ -100,8 +100,8 @@ void TileFollower::install(const msg::TileUpdate& update) {
     try {
       const DecodedTile tile = decode_tile(update.payload);
       const TileHeader& h = tile.header;
-      if (h.region_x != update.region_x || h.region_y != update.region_y || h.tile_version != update.tile_version ||
-          h.model_version != update.model_version)
+      if (h.region_x != update.region_x || h.region_y != update.region_y ||
+          h.tile_version != update.tile_version || h.model_version != update.model_version)
         throw Error("tile header (" + std::to_string(h.region_x) + "," + std::to_string(h.region_y) + ") v" +
                     std::to_string(h.tile_version) + " does not match its update");
       auto map = std::make_shared<BakedMap>(decode_map(tile.body));

@@ -45,7 +45,8 @@ class TileFollower {
   // Called (from the follower's thread) after each tile is installed or rejected.
   void on_tile(std::function<void(const RegionKey&, uint64_t version, const std::string& error)> callback);
   // Blocks until `predicate(stats())` holds or the timeout passes; returns whether it held.
-  bool wait_until(const std::function<bool(const FollowStats&)>& predicate, std::chrono::milliseconds timeout) const;
+  bool wait_until(const std::function<bool(const FollowStats&)>& predicate,
+                  std::chrono::milliseconds timeout) const;
 
   // Decodes and installs one tile update as if it had arrived (the thread uses it; tests may too).
   void handle(const msg::TileUpdate& update);

@@ -4,8 +4,8 @@
 // while another thread installs new versions.
 #include <atomic>
 #include <map>
-#include <mutex>
 #include <memory>
+#include <mutex>
 
 #include "dnmap/region_grid.hpp"
 #include "dnmap/sdf_field.hpp"

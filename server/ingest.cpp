@@ -39,7 +39,8 @@ std::optional<msg::SubmapAck> Ingest::handle(const Submap& s) {
       t.last_seq = std::max(t.last_seq, s.sequence);
     }
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "[dnmap-server] could not store %s/%llu, not acknowledged (the robot re-sends): %s\n",
+    std::fprintf(stderr,
+                 "[dnmap-server] could not store %s/%llu, not acknowledged (the robot re-sends): %s\n",
                  s.robot_id.c_str(), static_cast<unsigned long long>(s.sequence), e.what());
     return std::nullopt;
   }

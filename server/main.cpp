@@ -9,24 +9,32 @@
 namespace {
 
 std::atomic<bool> g_stop{false};
-void on_signal(int) { g_stop = true; }
+void on_signal(int) {
+  g_stop = true;
+}
 
 void usage() {
-  std::cout << "usage: dnmap-server [--config FILE] [--set section.key=value ...] [--store DB] [--vendor fastdds|cyclonedds]\n"
-               "                    [--domain N] [--print-config]\n\n"
-               "Ingests submaps from robots over DDS (loopback profiles of dds.profile_dir), stores them in an SQLite\n"
-               "database before acknowledging, trains one DNMap tile per region against one shared model, and\n"
-               "publishes tiles and the model (transient-local: late joiners get the whole map). SIGINT/SIGTERM stop it;\n"
-               "after a crash, a restart republishes the stored tiles and resumes the dirty regions.\n\n"
-               "Keys (also every data/sampling/model/train key of `dnmap map --print-config`):\n";
-  for (const auto& k : dnmap::server::server_keys()) std::cout << "  " << k.name << "  " << k.range << "  " << k.help << "\n";
+  std::cout
+      << "usage: dnmap-server [--config FILE] [--set section.key=value ...] [--store DB] [--vendor "
+         "fastdds|cyclonedds]\n"
+         "                    [--domain N] [--print-config]\n\n"
+         "Ingests submaps from robots over DDS (loopback profiles of dds.profile_dir), stores them in an "
+         "SQLite\n"
+         "database before acknowledging, trains one DNMap tile per region against one shared model, and\n"
+         "publishes tiles and the model (transient-local: late joiners get the whole map). SIGINT/SIGTERM "
+         "stop it;\n"
+         "after a crash, a restart republishes the stored tiles and resumes the dirty regions.\n\n"
+         "Keys (also every data/sampling/model/train key of `dnmap map --print-config`):\n";
+  for (const auto& k : dnmap::server::server_keys())
+    std::cout << "  " << k.name << "  " << k.range << "  " << k.help << "\n";
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
   try {
-    const dnmap::Args args(argc - 1, argv + 1, {"config", "set", "store", "vendor", "domain"}, {"help", "print-config"});
+    const dnmap::Args args(argc - 1, argv + 1, {"config", "set", "store", "vendor", "domain"},
+                           {"help", "print-config"});
     if (args.flag("help")) {
       usage();
       return 0;
@@ -56,7 +64,8 @@ int main(int argc, char** argv) {
     std::signal(SIGTERM, on_signal);
     dnmap::server::MappingServer server(config, dnmap::server::make_participant(config));
     std::fprintf(stderr, "[dnmap-server] serving: store %s, %s domain %d, regions %.0f m (+%.1f m margin)\n",
-                 config.store.c_str(), config.vendor.c_str(), config.domain, config.region_size, config.region_margin);
+                 config.store.c_str(), config.vendor.c_str(), config.domain, config.region_size,
+                 config.region_margin);
     server.run(g_stop);
     std::fprintf(stderr, "[dnmap-server] stopped\n");
     return 0;

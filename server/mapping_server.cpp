@@ -12,7 +12,9 @@ namespace {
 using Clock = std::chrono::steady_clock;
 using namespace std::chrono_literals;
 
-double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+double seconds_since(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
 
 double unix_now() {
   return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
@@ -30,7 +32,8 @@ void log_line(const std::string& text) {
 
 std::unique_ptr<transport::Participant> make_participant(const ServerConfig& config) {
   const auto vendor = transport::parse_vendor(config.vendor);
-  const std::string dir = config.profile_dir.empty() ? std::string(DNMAP_DDS_PROFILE_DIR) : config.profile_dir;
+  const std::string dir =
+      config.profile_dir.empty() ? std::string(DNMAP_DDS_PROFILE_DIR) : config.profile_dir;
   return transport::Participant::create(transport::loopback_config(vendor, config.domain, dir));
 }
 
@@ -43,7 +46,8 @@ MappingServer::MappingServer(const ServerConfig& config, std::unique_ptr<transpo
       receiver_(*participant_, [this](const Submap& s) { return answer(s); }),
       tiles_(participant_->create_writer<msg::TileUpdate>(transport::kTileTopic, transport::map_qos())),
       models_(participant_->create_writer<msg::GlobalModel>(transport::kModelTopic, transport::map_qos())),
-      status_(participant_->create_writer<msg::ServerStatus>(transport::kStatusTopic, transport::status_qos())) {
+      status_(
+          participant_->create_writer<msg::ServerStatus>(transport::kStatusTopic, transport::status_qos())) {
   config_.validate();
   training_.model = config_.mapping.model;
   training_.train = config_.mapping.train;
@@ -52,7 +56,8 @@ MappingServer::MappingServer(const ServerConfig& config, std::unique_ptr<transpo
   training_.max_samples = config_.replay_samples;
   if (!config_.latency_log.empty()) {
     latency_log_.reset(std::fopen(config_.latency_log.c_str(), "a"));
-    if (!latency_log_) throw Error("server.latency_log: cannot open '" + config_.latency_log + "' for appending");
+    if (!latency_log_)
+      throw Error("server.latency_log: cannot open '" + config_.latency_log + "' for appending");
   }
 }
 
@@ -106,8 +111,8 @@ void MappingServer::republish_stored() {
     bytes += t.payload.size();
   }
   if (model_version_ || n)
-    log_line("republished model v" + std::to_string(model_version_) + " and " + std::to_string(n) + " tiles (" +
-             std::to_string(bytes / 1024) + " kB) from " + config_.store);
+    log_line("republished model v" + std::to_string(model_version_) + " and " + std::to_string(n) +
+             " tiles (" + std::to_string(bytes / 1024) + " kB) from " + config_.store);
 }
 
 bool MappingServer::ensure_shared_model() {
@@ -142,11 +147,12 @@ void MappingServer::bootstrap_shared_model() {
     for (const auto& k : store_.submaps_in_region(r.region)) keys.insert(k);
   size_t used = 0;
   for (const auto& k : keys) {
-    if (used++ >= static_cast<size_t>(config_.bootstrap_submaps)) break;
+    if (used >= static_cast<size_t>(config_.bootstrap_submaps)) break;
     const auto submap = store_.get_submap(k.robot_id, k.sequence);
     if (!submap) continue;
     const SampleSet s = sample_submap(*submap, training_.preprocess, training_.sampling);
     samples.insert(samples.end(), s.begin(), s.end());
+    ++used;
   }
   if (samples.empty()) throw Error("bootstrap: the first submaps gave no samples (all points cropped?)");
   std::vector<Vec3f> surface;
@@ -168,15 +174,17 @@ void MappingServer::bootstrap_shared_model() {
     counters_.training_iterations += static_cast<uint64_t>(config_.bootstrap_iterations);
   }
   char line[256];
-  std::snprintf(line, sizeof(line), "shared model v1 bootstrapped from %zu submaps (%zu samples, %d it, loss %.4f) in %.1f s",
-                std::min(used, keys.size()), samples.size(), config_.bootstrap_iterations, stats.loss, seconds_since(start));
+  std::snprintf(line, sizeof(line),
+                "shared model v1 bootstrapped from %zu submaps (%zu samples, %d it, loss %.4f) in %.1f s",
+                used, samples.size(), config_.bootstrap_iterations, stats.loss, seconds_since(start));
   log_line(line);
 }
 
 RegionTrainer& MappingServer::trainer_for(const RegionKey& region) {
   auto& r = regions_[region];
   if (!r.trainer)
-    r.trainer = std::make_unique<RegionTrainer>(region, grid_.bounds_with_margin(region), training_, &*shared_);
+    r.trainer =
+        std::make_unique<RegionTrainer>(region, grid_.bounds_with_margin(region), training_, &*shared_);
   return *r.trainer;
 }
 
@@ -226,10 +234,12 @@ void MappingServer::update_region(const RegionState& state, int iterations) {
     counters_.training_iterations += static_cast<uint64_t>(iterations);
   }
   char line[256];
-  std::snprintf(line, sizeof(line), "tile (%d,%d) v%llu model v%llu: +%zu submaps, %zu samples, %d it (loss %.4f), %.1f kB, %.2f s",
-                state.region.x, state.region.y, static_cast<unsigned long long>(record.tile_version),
-                static_cast<unsigned long long>(model_version_), added, trainer.num_samples(), iterations, loss,
-                static_cast<double>(record.payload.size()) / 1024.0, seconds_since(start));
+  std::snprintf(
+      line, sizeof(line),
+      "tile (%d,%d) v%llu model v%llu: +%zu submaps, %zu samples, %d it (loss %.4f), %.1f kB, %.2f s",
+      state.region.x, state.region.y, static_cast<unsigned long long>(record.tile_version),
+      static_cast<unsigned long long>(model_version_), added, trainer.num_samples(), iterations, loss,
+      static_cast<double>(record.payload.size()) / 1024.0, seconds_since(start));
   log_line(line);
 }
 
@@ -277,11 +287,12 @@ void MappingServer::status_loop(const std::atomic<bool>& stop) {
     try {
       publish_status(rate);
       char line[220];
-      std::snprintf(line, sizeof(line),
-                    "status: %llu submaps stored, %zu dirty regions, %.0f it/s, %llu tiles (%llu kB) published",
-                    static_cast<unsigned long long>(store_.submap_count()), store_.dirty_regions().size(), rate,
-                    static_cast<unsigned long long>(c.tiles_published),
-                    static_cast<unsigned long long>(c.tile_bytes_published / 1024));
+      std::snprintf(
+          line, sizeof(line),
+          "status: %llu submaps stored, %zu dirty regions, %.0f it/s, %llu tiles (%llu kB) published",
+          static_cast<unsigned long long>(store_.submap_count()), store_.dirty_regions().size(), rate,
+          static_cast<unsigned long long>(c.tiles_published),
+          static_cast<unsigned long long>(c.tile_bytes_published / 1024));
       log_line(line);
     } catch (const std::exception& e) {
       log_line(std::string("status: ") + e.what());
@@ -305,19 +316,20 @@ void MappingServer::run(const std::atomic<bool>& stop) {
   // Status on its own thread, so it keeps its period while a long training step runs.
   std::thread status([&] { status_loop(ingest_stop); });
   Joiner status_joiner{ingest_stop, status};
-  {
-    while (!stop) {
-      bool worked = false;
+  while (!stop) {
+    bool worked = false;
+    try {
       if (ensure_shared_model()) {
         const auto dirty = store_.dirty_regions();  // most stale first
         if (!dirty.empty()) {
           update_region(dirty.front(), config_.update_iterations);
           worked = true;
         } else {
-          // Idle: refine the least trained region until it has had its share.
+          // Idle: refine the regions, most stale first, until each has had its share of iterations.
           for (const auto& r : store_.regions()) {
             auto it = regions_.find(r.region);
-            const uint64_t done = it == regions_.end() || !it->second.trainer ? 0 : it->second.trainer->iterations();
+            const uint64_t done =
+                it == regions_.end() || !it->second.trainer ? 0 : it->second.trainer->iterations();
             if (done < static_cast<uint64_t>(config_.refine_iterations) && r.tile_version > 0) {
               update_region(r, config_.update_iterations);
               worked = true;
@@ -326,8 +338,13 @@ void MappingServer::run(const std::atomic<bool>& stop) {
           }
         }
       }
-      if (!worked) std::this_thread::sleep_for(20ms);
+    } catch (const std::exception& e) {
+      // Whatever the data did (e.g. every point of the first submaps cropped away), the server keeps
+      // ingesting and tries again after a pause; stored submaps are never lost.
+      log_line(std::string("training: ") + e.what() + "; retrying in 1 s");
+      std::this_thread::sleep_for(1s);
     }
+    if (!worked) std::this_thread::sleep_for(20ms);
   }
 }
 

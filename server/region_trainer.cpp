@@ -1,6 +1,5 @@
 #include "region_trainer.hpp"
 
-
 namespace dnmap::server {
 
 SampleSet sample_submap(const Submap& submap, const PreprocessConfig& preprocess,
@@ -16,7 +15,10 @@ SampleSet sample_submap(const Submap& submap, const PreprocessConfig& preprocess
 
 RegionTrainer::RegionTrainer(const RegionKey& region, const Aabb& box, const RegionTrainingConfig& config,
                              const SharedModel* shared)
-    : region_(region), box_(box), config_(config), rng_(config.model.seed ^ (uint64_t(uint32_t(region.x)) << 32 | uint32_t(region.y))) {
+    : region_(region),
+      box_(box),
+      config_(config),
+      rng_(config.model.seed ^ (uint64_t(uint32_t(region.x)) << 32 | uint32_t(region.y))) {
   ModelConfig mc = config_.model;
   mc.seed ^= std::hash<int64_t>{}((int64_t{region.x} << 32) ^ int64_t{region.y});
   map_ = std::make_unique<NeuralMap>(mc);

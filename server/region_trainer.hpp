@@ -6,10 +6,10 @@
 #include <random>
 
 #include "dnmap/baked_map.hpp"
-#include "dnmap/submap.hpp"
 #include "dnmap/neural_map.hpp"
 #include "dnmap/ray_sampler.hpp"
 #include "dnmap/region_grid.hpp"
+#include "dnmap/submap.hpp"
 #include "dnmap/trainer.hpp"
 
 namespace dnmap::server {

@@ -41,7 +41,8 @@ Key real(const std::string& name, T ServerConfig::*field, double lo, double hi, 
 }
 
 template <class T>
-Key integer(const std::string& name, T ServerConfig::*field, long long lo, long long hi, const std::string& help) {
+Key integer(const std::string& name, T ServerConfig::*field, long long lo, long long hi,
+            const std::string& help) {
   const std::string range = "integer in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]";
   return {{name, range, help},
           [=](ServerConfig& c, const std::string& t) {
@@ -63,7 +64,8 @@ Key text(const std::string& name, std::string ServerConfig::*field, const std::s
           [=](ServerConfig& c, const std::string& t) {
             if (!choices.empty() && std::find(choices.begin(), choices.end(), t) == choices.end())
               out_of_range(name, t, range);
-            if (choices.empty() && name == "server.id" && (t.empty() || t.size() > 64)) out_of_range(name, t, "1..64 characters");
+            if (choices.empty() && name == "server.id" && (t.empty() || t.size() > 64))
+              out_of_range(name, t, "1..64 characters");
             c.*field = t;
           },
           [=](const ServerConfig& c) { return c.*field; }};
@@ -85,9 +87,11 @@ const std::vector<Key>& table() {
   static const std::vector<Key> keys = {
       text("server.id", &ServerConfig::id, "name in the status topic"),
       text("server.store", &ServerConfig::store, "SQLite database (WAL) holding submaps, models and tiles"),
-      real("server.status_period", &ServerConfig::status_period, 0.0, 3600.0, "seconds between status samples"),
+      real("server.status_period", &ServerConfig::status_period, 0.0, 3600.0,
+           "seconds between status samples"),
       text("server.model_file", &ServerConfig::model_file,
-           "shared model (decoder + component sets) trained elsewhere; empty: bootstrap from the first submaps"),
+           "shared model (decoder + component sets) trained elsewhere; empty: bootstrap from the first "
+           "submaps"),
       text("server.latency_log", &ServerConfig::latency_log,
            "append one JSON line per submap when a tile first includes it (empty: off)"),
       text("dds.vendor", &ServerConfig::vendor, "DDS implementation", {"fastdds", "cyclonedds"}),
@@ -102,8 +106,10 @@ const std::vector<Key>& table() {
          c.region_margin = v;
        },
        [](const ServerConfig& c) { return show(c.region_margin); }},
-      integer("update.iterations", &ServerConfig::update_iterations, 1, 1000000, "training steps per tile update"),
-      integer("update.replay_samples", &ServerConfig::replay_samples, 1000, 100000000, "samples kept per region"),
+      integer("update.iterations", &ServerConfig::update_iterations, 1, 1000000,
+              "training steps per tile update"),
+      integer("update.replay_samples", &ServerConfig::replay_samples, 1000, 100000000,
+              "samples kept per region"),
       integer("update.refine_iterations", &ServerConfig::refine_iterations, 0, 100000000,
               "steps a region keeps getting while the server is idle"),
       integer("bootstrap.submaps", &ServerConfig::bootstrap_submaps, 1, 100000,
@@ -175,7 +181,8 @@ void apply_server_yaml(ServerConfig& config, const std::string& yaml_text, const
     for (const auto& kv : section.second) {
       const std::string key = name + "." + kv.first.as<std::string>();
       if (!kv.second.IsScalar())
-        throw Error(source + ":" + std::to_string(kv.first.Mark().line + 1) + ": " + key + " must be a scalar");
+        throw Error(source + ":" + std::to_string(kv.first.Mark().line + 1) + ": " + key +
+                    " must be a scalar");
       try {
         set_server_value(config, key, kv.second.as<std::string>());
       } catch (const Error& e) {
@@ -203,8 +210,8 @@ std::string to_yaml(const ServerConfig& config) {
     if (s != section) out << (section.empty() ? "" : "\n") << s << ":\n", section = s;
     std::string v = k.get(config);
     if (v.empty()) v = "\"\"";
-    out << "  " << k.info.name.substr(s.size() + 1) << ": " << v << "  # " << k.info.range << ": " << k.info.help
-        << "\n";
+    out << "  " << k.info.name.substr(s.size() + 1) << ": " << v << "  # " << k.info.range << ": "
+        << k.info.help << "\n";
   }
   out << "\n# mapping sections (data, sampling, model, train) as in `dnmap map --print-config`:\n"
       << to_yaml(config.mapping);

@@ -17,7 +17,8 @@ struct ServerConfig {
   std::string store = "dnmap-server.db";
   double status_period = 1.0;  // s
   std::string model_file;
-  std::string latency_log;     // JSON lines: publication-to-tile latency of every submap (benchmarks)      // a shared model trained elsewhere (dnmap map --shared-out); empty: bootstrap
+  std::string latency_log;  // JSON lines: publication-to-tile latency of every submap (benchmarks)      // a
+                            // shared model trained elsewhere (dnmap map --shared-out); empty: bootstrap
   // dds.*
   std::string vendor = "fastdds";
   int domain = 0;
@@ -26,13 +27,13 @@ struct ServerConfig {
   double region_size = 50.0;
   double region_margin = 3.0;
   // update.*
-  int update_iterations = 100;          // training steps per tile update
-  size_t replay_samples = 1'500'000;    // replay buffer per region
-  int refine_iterations = 3000;         // a region keeps training while idle until it has had this many
+  int update_iterations = 100;        // training steps per tile update
+  size_t replay_samples = 1'500'000;  // replay buffer per region
+  int refine_iterations = 3000;       // a region keeps training while idle until it has had this many
   // bootstrap.*
-  int bootstrap_submaps = 6;            // accepted submaps before the shared model is trained
+  int bootstrap_submaps = 6;  // accepted submaps before the shared model is trained
   int bootstrap_iterations = 1500;
-  double bootstrap_wait = 10.0;         // s after the first submap: bootstrap with what there is
+  double bootstrap_wait = 10.0;  // s after the first submap: bootstrap with what there is
   // limits.*
   SubmapLimits limits;
 

@@ -53,7 +53,8 @@ class Statement {
   double f64(int col) const { return sqlite3_column_double(stmt_, col); }
   std::string text(int col) const {
     const auto* p = sqlite3_column_text(stmt_, col);
-    return p ? std::string(reinterpret_cast<const char*>(p), static_cast<size_t>(sqlite3_column_bytes(stmt_, col)))
+    return p ? std::string(reinterpret_cast<const char*>(p),
+                           static_cast<size_t>(sqlite3_column_bytes(stmt_, col)))
              : std::string();
   }
   std::vector<uint8_t> blob(int col) const {
@@ -109,11 +110,12 @@ Store::Store(const std::filesystem::path& path) : path_(path.string()) {
     {
       Statement s(db_, "SELECT value FROM meta WHERE name='schema'", path_);
       if (s.step() && s.i64(0) != kSchemaVersion)
-        throw Error("store '" + path_ + "' has schema version " + std::to_string(s.i64(0)) + ", this server reads " +
-                    std::to_string(kSchemaVersion));
+        throw Error("store '" + path_ + "' has schema version " + std::to_string(s.i64(0)) +
+                    ", this server reads " + std::to_string(kSchemaVersion));
     }
     exec(
-        "CREATE TABLE IF NOT EXISTS submaps (robot_id TEXT NOT NULL, seq INTEGER NOT NULL, stamp REAL NOT NULL,"
+        "CREATE TABLE IF NOT EXISTS submaps (robot_id TEXT NOT NULL, seq INTEGER NOT NULL, stamp REAL NOT "
+        "NULL,"
         " frame_id TEXT NOT NULL, px REAL, py REAL, pz REAL, qx REAL, qy REAL, qz REAL, qw REAL,"
         " num_points INTEGER NOT NULL, points BLOB NOT NULL, intensity BLOB NOT NULL, received REAL NOT NULL,"
         " PRIMARY KEY (robot_id, seq))");
@@ -129,7 +131,8 @@ Store::Store(const std::filesystem::path& path) : path_(path.string()) {
         "CREATE TABLE IF NOT EXISTS models (version INTEGER PRIMARY KEY, payload BLOB NOT NULL,"
         " created REAL NOT NULL)");
     exec(
-        "CREATE TABLE IF NOT EXISTS tiles (rx INTEGER NOT NULL, ry INTEGER NOT NULL, version INTEGER NOT NULL,"
+        "CREATE TABLE IF NOT EXISTS tiles (rx INTEGER NOT NULL, ry INTEGER NOT NULL, version INTEGER NOT "
+        "NULL,"
         " model_version INTEGER NOT NULL, payload BLOB NOT NULL, PRIMARY KEY (rx, ry))");
     exec(("INSERT OR IGNORE INTO meta VALUES ('schema', " + std::to_string(kSchemaVersion) + ")").c_str());
   } catch (...) {
@@ -138,7 +141,9 @@ Store::Store(const std::filesystem::path& path) : path_(path.string()) {
   }
 }
 
-Store::~Store() { sqlite3_close(db_); }
+Store::~Store() {
+  sqlite3_close(db_);
+}
 
 void Store::exec(const char* sql) const {
   char* err = nullptr;
@@ -160,25 +165,32 @@ Store::PutResult Store::put_submap(const Submap& s, const std::vector<RegionKey>
     const auto points = compress(s.points.data(), s.points.size() * sizeof(Vec3f));
     const auto intensity = compress(s.intensity.data(), s.intensity.size() * sizeof(float));
     const double now = now_seconds();
-    Statement ins(db_,
-                  "INSERT INTO submaps VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15)",
-                  path_);
+    Statement ins(
+        db_, "INSERT INTO submaps VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15)",
+        path_);
     ins.bind(1, s.robot_id).bind(2, static_cast<int64_t>(s.sequence)).bind(3, s.stamp).bind(4, s.frame_id);
     ins.bind(5, s.position.x()).bind(6, s.position.y()).bind(7, s.position.z());
-    ins.bind(8, s.orientation.x()).bind(9, s.orientation.y()).bind(10, s.orientation.z()).bind(11, s.orientation.w());
+    ins.bind(8, s.orientation.x())
+        .bind(9, s.orientation.y())
+        .bind(10, s.orientation.z())
+        .bind(11, s.orientation.w());
     ins.bind(12, static_cast<int64_t>(s.points.size()));
     ins.bind_blob(13, points.data(), points.size()).bind_blob(14, intensity.data(), intensity.size());
     ins.bind(15, now);
     ins.step();
     for (const auto& r : regions) {
       Statement reg(db_,
-                    "INSERT INTO regions (rx, ry, generation, trained_generation, dirty_since) VALUES (?1, ?2, 1, 0, ?3)"
+                    "INSERT INTO regions (rx, ry, generation, trained_generation, dirty_since) VALUES (?1, "
+                    "?2, 1, 0, ?3)"
                     " ON CONFLICT (rx, ry) DO UPDATE SET generation = generation + 1,"
                     " dirty_since = CASE WHEN generation > trained_generation THEN dirty_since ELSE ?3 END",
                     path_);
       reg.bind(1, int64_t{r.x}).bind(2, int64_t{r.y}).bind(3, now).step();
       Statement link(db_, "INSERT OR IGNORE INTO submap_regions VALUES (?1, ?2, ?3, ?4)", path_);
-      link.bind(1, s.robot_id).bind(2, static_cast<int64_t>(s.sequence)).bind(3, int64_t{r.x}).bind(4, int64_t{r.y});
+      link.bind(1, s.robot_id)
+          .bind(2, static_cast<int64_t>(s.sequence))
+          .bind(3, int64_t{r.x})
+          .bind(4, int64_t{r.y});
       link.step();
     }
     exec("COMMIT");
@@ -229,7 +241,8 @@ std::optional<Submap> Store::get_submap(const std::string& robot_id, uint64_t se
 
 std::vector<SubmapKey> Store::submaps_in_region(const RegionKey& region) const {
   std::lock_guard lock(mutex_);
-  Statement s(db_, "SELECT robot_id, seq FROM submap_regions WHERE rx = ?1 AND ry = ?2 ORDER BY robot_id, seq",
+  Statement s(db_,
+              "SELECT robot_id, seq FROM submap_regions WHERE rx = ?1 AND ry = ?2 ORDER BY robot_id, seq",
               path_);
   s.bind(1, int64_t{region.x}).bind(2, int64_t{region.y});
   std::vector<SubmapKey> keys;
@@ -246,16 +259,20 @@ uint64_t Store::submap_count() const {
 
 std::vector<RobotCounts> Store::robot_counts() const {
   std::lock_guard lock(mutex_);
-  Statement s(db_, "SELECT robot_id, COUNT(*), MAX(seq) FROM submaps GROUP BY robot_id ORDER BY robot_id", path_);
+  Statement s(db_, "SELECT robot_id, COUNT(*), MAX(seq) FROM submaps GROUP BY robot_id ORDER BY robot_id",
+              path_);
   std::vector<RobotCounts> out;
-  while (s.step()) out.push_back({s.text(0), static_cast<uint64_t>(s.i64(1)), static_cast<uint64_t>(s.i64(2))});
+  while (s.step())
+    out.push_back({s.text(0), static_cast<uint64_t>(s.i64(1)), static_cast<uint64_t>(s.i64(2))});
   return out;
 }
 
 void Store::put_model(uint64_t version, const std::vector<uint8_t>& payload) {
   std::lock_guard lock(mutex_);
   Statement s(db_, "INSERT OR REPLACE INTO models VALUES (?1, ?2, ?3)", path_);
-  s.bind(1, static_cast<int64_t>(version)).bind_blob(2, payload.data(), payload.size()).bind(3, now_seconds());
+  s.bind(1, static_cast<int64_t>(version))
+      .bind_blob(2, payload.data(), payload.size())
+      .bind(3, now_seconds());
   s.step();
 }
 
@@ -279,7 +296,9 @@ void Store::put_tile(const TileRecord& t, uint64_t trained_generation) {
                 " ON CONFLICT (rx, ry) DO UPDATE SET trained_generation = MAX(trained_generation, ?3),"
                 " dirty_since = CASE WHEN generation > MAX(trained_generation, ?3) THEN ?4 ELSE 0 END",
                 path_);
-    r.bind(1, int64_t{t.region.x}).bind(2, int64_t{t.region.y}).bind(3, static_cast<int64_t>(trained_generation));
+    r.bind(1, int64_t{t.region.x})
+        .bind(2, int64_t{t.region.y})
+        .bind(3, static_cast<int64_t>(trained_generation));
     r.bind(4, now_seconds()).step();
     exec("COMMIT");
   } catch (...) {

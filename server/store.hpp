@@ -35,7 +35,7 @@ struct RegionState {
   uint64_t generation = 0;          // bumped by every submap that touches the region
   uint64_t trained_generation = 0;  // generation the stored tile was trained on
   uint64_t tile_version = 0;
-  double dirty_since = 0.0;         // unix seconds of the oldest untrained submap (staleness)
+  double dirty_since = 0.0;  // unix seconds of the oldest untrained submap (staleness)
   bool dirty() const { return generation > trained_generation; }
 };
 

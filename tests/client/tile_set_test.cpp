@@ -80,8 +80,12 @@ TEST(TileSet, KeepsTheNewestVersionAndRemoves) {
 TEST(TileSet, LeavesInTheMarginAreNotRepeated) {
   TileSet set(RegionGrid(10.0, 2.0));
   // Leaf 0.5 m: leaf 19 spans [9.5, 10) (region 0), leaf 20 spans [10, 10.5) (region 1).
-  set.put({0, 0}, {std::make_shared<ConstantTile>(0.f, std::vector<Vec3i>{{18, 0, 0}, {19, 0, 0}, {20, 0, 0}}), 1, 1});
-  set.put({1, 0}, {std::make_shared<ConstantTile>(0.f, std::vector<Vec3i>{{19, 0, 0}, {20, 0, 0}, {21, 0, 0}}), 1, 1});
+  set.put(
+      {0, 0},
+      {std::make_shared<ConstantTile>(0.f, std::vector<Vec3i>{{18, 0, 0}, {19, 0, 0}, {20, 0, 0}}), 1, 1});
+  set.put(
+      {1, 0},
+      {std::make_shared<ConstantTile>(0.f, std::vector<Vec3i>{{19, 0, 0}, {20, 0, 0}, {21, 0, 0}}), 1, 1});
   std::vector<Vec3i> leaves;
   set.for_each_leaf([&](const Vec3i& v) { leaves.push_back(v); });
   std::sort(leaves.begin(), leaves.end(), [](auto& a, auto& b) { return a.x() < b.x(); });
@@ -94,7 +98,8 @@ TEST(TileSet, QueriesSeeOneVersionWhileTilesUpdate) {
   set.put({0, 0}, {std::make_shared<ConstantTile>(0.f), 1, 1});
   std::atomic<bool> stop{false};
   std::thread writer([&] {
-    for (uint64_t v = 2; v < 3000; ++v) set.put({0, 0}, {std::make_shared<ConstantTile>(static_cast<float>(v)), v, 1});
+    for (uint64_t v = 2; v < 3000; ++v)
+      set.put({0, 0}, {std::make_shared<ConstantTile>(static_cast<float>(v)), v, 1});
     stop = true;
   });
   std::vector<Vec3f> p(256, Vec3f(0, 1, 0));

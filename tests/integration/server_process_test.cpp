@@ -29,7 +29,9 @@ namespace fs = std::filesystem;
 
 const fs::path kBin = DNMAP_BINARY_DIR;
 
-int domain_for(int salt) { return 20 + static_cast<int>((getpid() * 7 + salt) % 180); }
+int domain_for(int salt) {
+  return 20 + static_cast<int>((getpid() * 7 + salt) % 180);
+}
 
 // One small simulated city, shared by the tests of this binary.
 const fs::path& city() {
@@ -71,11 +73,27 @@ class ServerProcess {
       const std::string log = (store.parent_path() / "server.log").string();
       if (!std::freopen(log.c_str(), "a", stderr)) ::_exit(126);
       const std::string d = std::to_string(domain);
-      std::vector<std::string> a = {exe, "--store", store.string(), "--vendor", vendor, "--domain", d,
-                                    "--set", "bootstrap.submaps=3", "--set", "bootstrap.iterations=150",
-                                    "--set", "update.iterations=20", "--set", "update.refine_iterations=0",
-                                    "--set", "regions.size=40", "--set", "server.status_period=0.5",
-                                    "--set", "train.batch=2048"};
+      std::vector<std::string> a = {exe,
+                                    "--store",
+                                    store.string(),
+                                    "--vendor",
+                                    vendor,
+                                    "--domain",
+                                    d,
+                                    "--set",
+                                    "bootstrap.submaps=3",
+                                    "--set",
+                                    "bootstrap.iterations=150",
+                                    "--set",
+                                    "update.iterations=20",
+                                    "--set",
+                                    "update.refine_iterations=0",
+                                    "--set",
+                                    "regions.size=40",
+                                    "--set",
+                                    "server.status_period=0.5",
+                                    "--set",
+                                    "train.batch=2048"};
       std::vector<char*> argv;
       for (auto& s : a) argv.push_back(s.data());
       argv.push_back(nullptr);
@@ -127,7 +145,8 @@ TEST_P(ServerProcessTest, ThreeRobotsDuplicatesMalformedAndASubscriber) {
   client::TileFollower follower(*p, RegionGrid(40.0, 0.0));
   std::vector<std::unique_ptr<client::SubmapPublisher>> robots;
   size_t sent = 0;
-  for (int r = 0; r < 3; ++r) robots.push_back(std::make_unique<client::SubmapPublisher>(*p, "robot_" + std::to_string(r)));
+  for (int r = 0; r < 3; ++r)
+    robots.push_back(std::make_unique<client::SubmapPublisher>(*p, "robot_" + std::to_string(r)));
   for (int r = 0; r < 3; ++r)
     for (auto& s : robot_submaps(r)) {
       robots[static_cast<size_t>(r)]->publish(s);
@@ -210,7 +229,8 @@ TEST(ServerKillNine, NothingAcknowledgedIsLostAndTilesRepublishIdentically) {
     size_t total = 0;
     for (const auto& [robot, seqs] : acked) {
       total += seqs.size();
-      for (uint64_t s : seqs) ASSERT_TRUE(store.has_submap(robot, s)) << robot << " " << s << " round " << round;
+      for (uint64_t s : seqs)
+        ASSERT_TRUE(store.has_submap(robot, s)) << robot << " " << s << " round " << round;
     }
     EXPECT_GT(total, acked_before) << "round " << round << " was killed before anything was acknowledged";
     acked_before = total;

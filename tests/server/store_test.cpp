@@ -5,8 +5,8 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include <filesystem>
 #include <cmath>
+#include <filesystem>
 #include <random>
 #include <thread>
 
@@ -14,7 +14,8 @@ namespace dnmap::server {
 namespace {
 
 std::filesystem::path fresh_dir(const std::string& name) {
-  auto dir = std::filesystem::temp_directory_path() / ("dnmap_store_" + name + "_" + std::to_string(::getpid()));
+  auto dir =
+      std::filesystem::temp_directory_path() / ("dnmap_store_" + name + "_" + std::to_string(::getpid()));
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   return dir;
@@ -65,7 +66,9 @@ TEST(Store, DirtyRegionsFollowGenerations) {
   store.put_submap(make_submap("r", 2), {{0, 0}, {0, 1}});
   auto dirty = store.dirty_regions();
   ASSERT_EQ(dirty.size(), 2u);
-  const auto g00 = std::find_if(dirty.begin(), dirty.end(), [](auto& r) { return r.region == RegionKey{0, 0}; });
+  const auto g00 = std::find_if(dirty.begin(), dirty.end(), [](auto& r) {
+    return r.region == RegionKey{0, 0};
+  });
   ASSERT_NE(g00, dirty.end());
   EXPECT_EQ(g00->generation, 2u);
   EXPECT_EQ(dirty.front().region, (RegionKey{0, 0}));  // dirty since the first submap: most stale first
@@ -123,7 +126,8 @@ TEST(Store, ConcurrentWritersDoNotInterleaveTransactions) {
   std::atomic<bool> failed{false};
   std::thread ingest([&] {
     try {
-      for (uint64_t s = 0; s < 60; ++s) store.put_submap(make_submap("r", s, 50), {{static_cast<int32_t>(s % 4), 0}});
+      for (uint64_t s = 0; s < 60; ++s)
+        store.put_submap(make_submap("r", s, 50), {{static_cast<int32_t>(s % 4), 0}});
     } catch (const std::exception&) {
       failed = true;
     }

@@ -15,10 +15,10 @@ struct Submap {
   uint64_t sequence = 0;
   double stamp = 0.0;  // seconds, robot clock
   std::string frame_id = "map";
-  Vec3d position = Vec3d::Zero();                                // sensor origin in the map frame
+  Vec3d position = Vec3d::Zero();                                   // sensor origin in the map frame
   Eigen::Quaterniond orientation = Eigen::Quaterniond::Identity();  // sensor-to-map rotation, as sent
-  std::vector<Vec3f> points;                                     // sensor frame, metres
-  std::vector<float> intensity;                                  // empty, or one per point
+  std::vector<Vec3f> points;                                        // sensor frame, metres
+  std::vector<float> intensity;                                     // empty, or one per point
 
   Pose pose() const;  // requires a valid (unit) orientation
 };
