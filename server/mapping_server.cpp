@@ -113,20 +113,31 @@ void MappingServer::republish_stored() {
   if (model_version_ || n)
     log_line("republished model v" + std::to_string(model_version_) + " and " + std::to_string(n) +
              " tiles (" + std::to_string(bytes / 1024) + " kB) from " + config_.store);
+  if (!config_.model_file.empty()) install_model_file();
+}
+
+// A shared model trained elsewhere (server.model_file). When it differs from the stored one it becomes a
+// new version: every region is dirty again, and each tile is re-trained against it and republished
+// naming it; until then the published tiles keep naming the version they were trained with.
+void MappingServer::install_model_file() {
+  const auto shared = load_shared_model(config_.model_file);
+  NeuralMap(training_.model).set_shared_model(shared);  // refuses a model of another mode, D, B or width
+  const auto payload = shared.encode();
+  const auto stored = store_.latest_model();
+  if (stored && stored->second == payload) return;
+  const uint64_t version = stored ? stored->first + 1 : 1;
+  store_.put_model(version, payload);
+  shared_ = shared;
+  model_version_ = version;
+  regions_.clear();  // trainers were built on the previous shared model
+  store_.mark_all_dirty();
+  publish_model(version, payload);
+  log_line("shared model v" + std::to_string(version) + " loaded from " + config_.model_file +
+           (stored ? ": every tile is re-trained against it" : ""));
 }
 
 bool MappingServer::ensure_shared_model() {
   if (shared_) return true;
-  if (!config_.model_file.empty()) {
-    const auto shared = load_shared_model(config_.model_file);
-    const auto payload = shared.encode();
-    store_.put_model(1, payload);
-    shared_ = shared;
-    model_version_ = 1;
-    publish_model(1, payload);
-    log_line("shared model v1 loaded from " + config_.model_file);
-    return true;
-  }
   const uint64_t stored = store_.submap_count();
   const bool waited = first_submap_time_ > 0.0 && unix_now() - first_submap_time_ > config_.bootstrap_wait;
   if (stored >= static_cast<uint64_t>(config_.bootstrap_submaps) || (stored > 0 && waited)) {

@@ -37,6 +37,7 @@ class MappingServer {
   std::optional<msg::SubmapAck> answer(const Submap& submap);
   void republish_stored();
   bool ensure_shared_model();
+  void install_model_file();
   void bootstrap_shared_model();
   void publish_model(uint64_t version, const std::vector<uint8_t>& payload);
   // One tile update of `region`: replay its new submaps, train, bake, store, publish.

@@ -318,6 +318,12 @@ void Store::mark_trained(const RegionKey& region, uint64_t trained_generation) {
   r.bind(4, now_seconds()).step();
 }
 
+void Store::mark_all_dirty() {
+  std::lock_guard lock(mutex_);
+  Statement r(db_, "UPDATE regions SET trained_generation = 0, dirty_since = ?1 WHERE generation > 0", path_);
+  r.bind(1, now_seconds()).step();
+}
+
 std::optional<TileRecord> Store::tile(const RegionKey& region) const {
   std::lock_guard lock(mutex_);
   Statement s(db_, "SELECT version, model_version, payload FROM tiles WHERE rx = ?1 AND ry = ?2", path_);

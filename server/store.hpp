@@ -70,6 +70,8 @@ class Store {
   // Records that the region was trained on `trained_generation` without producing a tile (no samples
   // fell inside it: only its margin was touched).
   void mark_trained(const RegionKey& region, uint64_t trained_generation);
+  // Every region becomes dirty (a new shared model: every tile is re-trained against it).
+  void mark_all_dirty();
   std::optional<TileRecord> tile(const RegionKey& region) const;
   std::vector<TileRecord> tiles() const;
   std::vector<RegionState> regions() const;

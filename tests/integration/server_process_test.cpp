@@ -15,6 +15,7 @@
 #include <thread>
 
 #include "dnmap/dataset.hpp"
+#include "dnmap/neural_map.hpp"
 #include "store.hpp"
 #include "submap_publisher.hpp"
 #include "tile_follower.hpp"
@@ -66,7 +67,8 @@ std::vector<Submap> robot_submaps(int robot) {
 
 class ServerProcess {
  public:
-  ServerProcess(const fs::path& store, const std::string& vendor, int domain) {
+  ServerProcess(const fs::path& store, const std::string& vendor, int domain,
+                std::vector<std::string> extra = {}) {
     pid_ = ::fork();
     if (pid_ == 0) {
       const std::string exe = (kBin / "server/dnmap-server").string();
@@ -94,6 +96,7 @@ class ServerProcess {
                                     "server.status_period=0.5",
                                     "--set",
                                     "train.batch=2048"};
+      a.insert(a.end(), extra.begin(), extra.end());
       std::vector<char*> argv;
       for (auto& s : a) argv.push_back(s.data());
       argv.push_back(nullptr);
@@ -271,6 +274,60 @@ TEST(ServerKillNine, NothingAcknowledgedIsLostAndTilesRepublishIdentically) {
     for (const auto& t : stored) EXPECT_EQ(got[t.region], t.payload) << t.region.x << "," << t.region.y;
     EXPECT_EQ(store.submap_count(), all.size());
   }
+  fs::remove_all(dir);
+}
+
+// A shared model from a file that differs from the stored one becomes version 2: every tile is re-trained
+// against it and republished naming it, and a late subscriber receives model v2 and only v2 tiles.
+TEST(ServerModelVersion, ANewModelRetrainsAndRepublishesEveryTile) {
+  const auto dir = fresh_dir("model");
+  const int domain = domain_for(4);
+  auto p = participant("fastdds", domain);
+  {
+    ServerProcess server(dir / "map.db", "fastdds", domain);
+    std::map<std::string, std::unique_ptr<client::SubmapPublisher>> robots;
+    for (int r = 0; r < 3; ++r)
+      for (auto& s : robot_submaps(r)) {
+        auto& pub = robots[s.robot_id];
+        if (!pub) pub = std::make_unique<client::SubmapPublisher>(*p, s.robot_id);
+        pub->publish(s);
+      }
+    for (auto& [id, r] : robots) ASSERT_TRUE(r->wait_all_answered(90s));
+    Store reader(dir / "map.db");
+    for (int i = 0; i < 1200 && !(reader.dirty_regions().empty() && !reader.tiles().empty()); ++i)
+      std::this_thread::sleep_for(100ms);
+    ASSERT_TRUE(reader.dirty_regions().empty());
+    server.stop(SIGTERM);
+  }
+  // A "model trained elsewhere": the bootstrapped one with its decoder's output bias moved.
+  Store store(dir / "map.db");
+  const auto v1 = store.latest_model();
+  ASSERT_TRUE(v1.has_value());
+  ASSERT_EQ(v1->first, 1u);
+  SharedModel shared = SharedModel::decode(v1->second);
+  shared.decoder.back() += 0.25f;
+  save_shared_model(dir / "global.model", shared);
+  const size_t tiles = store.tiles().size();
+  ASSERT_GT(tiles, 0u);
+  ServerProcess server(dir / "map.db", "cyclonedds", domain,
+                       {"--set", "server.model_file=" + (dir / "global.model").string()});
+  bool all_v2 = false;
+  for (int i = 0; i < 1200 && !all_v2; ++i) {
+    std::this_thread::sleep_for(100ms);
+    const auto stored = store.tiles();
+    all_v2 = store.dirty_regions().empty() &&
+             std::all_of(stored.begin(), stored.end(), [](auto& t) { return t.model_version == 2; });
+  }
+  ASSERT_TRUE(all_v2) << "server log: " << (dir / "server.log");
+  EXPECT_EQ(store.latest_model()->first, 2u);
+  EXPECT_EQ(SharedModel::decode(store.latest_model()->second).decoder, shared.decoder);
+  auto late = participant("fastdds", domain);
+  client::TileFollower follower(*late, RegionGrid(40.0, 0.0));
+  ASSERT_TRUE(follower.wait_until(
+      [&](const client::FollowStats& s) { return s.model_version == 2 && s.tiles_installed >= tiles; }, 60s));
+  for (const auto& [key, entry] : *follower.tiles().snapshot()) EXPECT_EQ(entry.model_version, 2u);
+  EXPECT_EQ(follower.stats().tiles_rejected, 0u);
+  server.stop(SIGTERM);
   fs::remove_all(dir);
 }
 
