@@ -14,8 +14,10 @@
 #include <set>
 #include <thread>
 
+#include "dnmap/baked_map.hpp"
 #include "dnmap/dataset.hpp"
 #include "dnmap/neural_map.hpp"
+#include "dnmap/tile_codec.hpp"
 #include "store.hpp"
 #include "submap_publisher.hpp"
 #include "tile_follower.hpp"
@@ -327,6 +329,31 @@ TEST(ServerModelVersion, ANewModelRetrainsAndRepublishesEveryTile) {
       [&](const client::FollowStats& s) { return s.model_version == 2 && s.tiles_installed >= tiles; }, 60s));
   for (const auto& [key, entry] : *follower.tiles().snapshot()) EXPECT_EQ(entry.model_version, 2u);
   EXPECT_EQ(follower.stats().tiles_rejected, 0u);
+
+  // The client answers exactly what the server's stored tiles answer: for points in each region's
+  // allocated leaves, the follower's tile set and the decoded stored tile give the same bits.
+  const RegionGrid grid(40.0, 0.0);
+  size_t compared = 0;
+  for (const auto& t : store.tiles()) {
+    const BakedMap server_map = decode_map(decode_tile(t.payload).body);
+    std::vector<Vec3f> pts;
+    server_map.for_each_leaf([&](const Vec3i& v) {
+      const Vec3f c = (v.cast<float>() + Vec3f(0.3f, 0.5f, 0.7f)) * server_map.leaf_size();
+      if (pts.size() < 2000 && grid.key_of(c.x(), c.y()) == t.region) pts.push_back(c);
+    });
+    std::vector<float> a(pts.size()), b(pts.size());
+    std::vector<Vec3f> ga(pts.size()), gb(pts.size());
+    std::vector<uint8_t> oa(pts.size()), ob(pts.size());
+    server_map.query_gradient(pts, a, ga, oa);
+    follower.tiles().query_gradient(pts, b, gb, ob);
+    for (size_t i = 0; i < pts.size(); ++i) {
+      ASSERT_EQ(a[i], b[i]) << "region " << t.region.x << "," << t.region.y;
+      ASSERT_EQ(ga[i], gb[i]);
+      ASSERT_EQ(oa[i], ob[i]);
+    }
+    compared += pts.size();
+  }
+  EXPECT_GT(compared, 1000u);
   server.stop(SIGTERM);
   fs::remove_all(dir);
 }
