@@ -108,13 +108,7 @@ void BakedMap::derive() {
 
 void BakedMap::build_model(engine::Model& model) const {
   const int L = config_.feature_levels, D = config_.feature_dim;
-  model.tree = &tree_;
-  model.dim = D;
-  model.decoder = decoder_.data();
-  model.dims = engine::decoder_dims(D, config_.hidden_dim);
-  model.sigma = config_.sigma;
-  model.efficient = true;
-  model.layers.clear();
+  model.reset(tree_, config_, decoder_.data(), true);
   for (int l = 0; l < L; ++l) {
     engine::Layer layer;
     layer.level = l;

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "dnmap/feature_octree.hpp"
+#include "dnmap/model_config.hpp"
 #include "dnmap/types.hpp"
 
 namespace dnmap::engine {
@@ -96,6 +97,17 @@ struct Model {
   DecoderDims dims;
   float sigma = 1.0f;
   bool efficient = true;
+
+  // What every map sets the same way (tree, decoder, scale); the caller then adds its layers.
+  void reset(const FeatureOctree& octree, const ModelConfig& config, const float* decoder_params, bool eq14) {
+    tree = &octree;
+    dim = config.feature_dim;
+    decoder = decoder_params;
+    dims = decoder_dims(config.feature_dim, config.hidden_dim);
+    sigma = config.sigma;
+    efficient = eq14;
+    layers.clear();
+  }
 };
 
 struct Workspace {

@@ -57,13 +57,7 @@ void NeuralMap::allocate(std::span<const Vec3f> surface_points) {
 
 void NeuralMap::build_model(Composition& comp, engine::Model& model, bool efficient) const {
   const int L = config_.feature_levels, D = config_.feature_dim, B = config_.bits;
-  model.tree = &tree_;
-  model.dim = D;
-  model.decoder = decoder_.data();
-  model.dims = engine::decoder_dims(D, config_.hidden_dim);
-  model.sigma = config_.sigma;
-  model.efficient = efficient;
-  model.layers.clear();
+  model.reset(tree_, config_, decoder_.data(), efficient);
   comp.M.assign(L, {});
   comp.beta.assign(L, {});
   comp.Mt.assign(L, {});
