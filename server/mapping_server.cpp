@@ -210,7 +210,7 @@ void MappingServer::update_region(const RegionState& state, int iterations) {
     // Sample a submap once and feed every region it touches, so a scan spanning many regions is
     // preprocessed and sampled once, not once per region.
     const SampleSet samples = sample_submap(*submap, training_.preprocess, training_.sampling);
-    for (const auto& region : grid_.regions_covering(world_points(*submap))) {
+    for (const auto& region : store_.regions_of(key.robot_id, key.sequence)) {
       auto& r = regions_[region];
       if (r.replayed.count(key)) continue;
       trainer_for(region).add_samples(samples);

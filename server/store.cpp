@@ -127,6 +127,7 @@ Store::Store(const std::filesystem::path& path) : path_(path.string()) {
         "CREATE TABLE IF NOT EXISTS submap_regions (robot_id TEXT NOT NULL, seq INTEGER NOT NULL,"
         " rx INTEGER NOT NULL, ry INTEGER NOT NULL, PRIMARY KEY (rx, ry, robot_id, seq),"
         " FOREIGN KEY (robot_id, seq) REFERENCES submaps (robot_id, seq))");
+    exec("CREATE INDEX IF NOT EXISTS submap_regions_by_submap ON submap_regions (robot_id, seq)");
     exec(
         "CREATE TABLE IF NOT EXISTS models (version INTEGER PRIMARY KEY, payload BLOB NOT NULL,"
         " created REAL NOT NULL)");
@@ -248,6 +249,15 @@ std::vector<SubmapKey> Store::submaps_in_region(const RegionKey& region) const {
   std::vector<SubmapKey> keys;
   while (s.step()) keys.push_back({s.text(0), static_cast<uint64_t>(s.i64(1))});
   return keys;
+}
+
+std::vector<RegionKey> Store::regions_of(const std::string& robot_id, uint64_t sequence) const {
+  std::lock_guard lock(mutex_);
+  Statement s(db_, "SELECT rx, ry FROM submap_regions WHERE robot_id = ?1 AND seq = ?2 ORDER BY rx, ry", path_);
+  s.bind(1, robot_id).bind(2, static_cast<int64_t>(sequence));
+  std::vector<RegionKey> out;
+  while (s.step()) out.push_back({static_cast<int32_t>(s.i64(0)), static_cast<int32_t>(s.i64(1))});
+  return out;
 }
 
 uint64_t Store::submap_count() const {

@@ -59,6 +59,8 @@ class Store {
   bool has_submap(const std::string& robot_id, uint64_t sequence) const;
   std::optional<Submap> get_submap(const std::string& robot_id, uint64_t sequence) const;
   std::vector<SubmapKey> submaps_in_region(const RegionKey& region) const;
+  // The regions a stored submap feeds (as ingest recorded them), sorted.
+  std::vector<RegionKey> regions_of(const std::string& robot_id, uint64_t sequence) const;
   uint64_t submap_count() const;
   std::vector<RobotCounts> robot_counts() const;
 

@@ -54,6 +54,8 @@ TEST(Store, SubmapRoundTripAndDuplicates) {
   EXPECT_FALSE(store.get_submap("robot_a", 8).has_value());
   EXPECT_EQ(store.submaps_in_region({1, 0}).size(), 1u);
   EXPECT_TRUE(store.submaps_in_region({5, 5}).empty());
+  EXPECT_EQ(store.regions_of("robot_a", 7), (std::vector<RegionKey>{{0, 0}, {1, 0}}));
+  EXPECT_TRUE(store.regions_of("robot_a", 8).empty());
   // The duplicate did not bump the regions a second time.
   for (const auto& r : store.regions()) EXPECT_EQ(r.generation, 1u);
   std::filesystem::remove_all(dir);
