@@ -2,6 +2,7 @@
 
 #include <algorithm>
 
+#include "baked_query.hpp"
 #include "dnmap/morton.hpp"
 #include "dnmap/neural_map.hpp"
 #include "engine.hpp"
@@ -101,6 +102,7 @@ BakedMap bake(const NeuralMap& map) {
 
 void BakedMap::derive() {
   offsets_t_.assign(config_.feature_levels, {});
+  fast_ = engine::BakedQuery::supports(config_) ? std::make_shared<const engine::BakedQuery>(*this) : nullptr;
   if (config_.mode == FeatureMode::kVq || !config_.has_codes()) return;
   for (int l = 0; l < config_.feature_levels; ++l)
     offsets_t_[l] = engine::transposed(offsets_[l], config_.feature_dim, config_.bits);
@@ -141,19 +143,27 @@ void BakedMap::build_model(engine::Model& model) const {
   if (config_.has_continuous()) model.layers.push_back(engine::continuous_layer(D, continuous_.data()));
 }
 
-void BakedMap::query(std::span<const Vec3f> points, std::span<float> sdf, std::span<uint8_t> observed) const {
+void BakedMap::query_reference(std::span<const Vec3f> points, std::span<float> sdf, std::span<Vec3f> gradient,
+                               std::span<uint8_t> observed, bool with_gradient) const {
   if (tree_.levels() == 0) throw Error("BakedMap::query: empty map");
   engine::Model model;
   build_model(model);
-  engine::evaluate(model, points, sdf, {}, observed, false);
+  engine::evaluate(model, points, sdf, gradient, observed, with_gradient);
+}
+
+void BakedMap::query(std::span<const Vec3f> points, std::span<float> sdf, std::span<uint8_t> observed) const {
+  if (fast_)
+    fast_->evaluate(points, sdf, {}, observed, false);
+  else
+    query_reference(points, sdf, {}, observed, false);
 }
 
 void BakedMap::query_gradient(std::span<const Vec3f> points, std::span<float> sdf, std::span<Vec3f> gradient,
                               std::span<uint8_t> observed) const {
-  if (tree_.levels() == 0) throw Error("BakedMap::query_gradient: empty map");
-  engine::Model model;
-  build_model(model);
-  engine::evaluate(model, points, sdf, gradient, observed, true);
+  if (fast_)
+    fast_->evaluate(points, sdf, gradient, observed, true);
+  else
+    query_reference(points, sdf, gradient, observed, true);
 }
 
 void BakedMap::for_each_leaf(const std::function<void(const Vec3i&)>& visit) const {

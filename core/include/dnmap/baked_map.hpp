@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <memory>
 #include <span>
 #include <vector>
 
@@ -19,7 +20,8 @@ namespace dnmap {
 class NeuralMap;
 namespace engine {
 struct Model;
-}
+class BakedQuery;
+}  // namespace engine
 
 class BakedMap : public SdfField {
  public:
@@ -31,6 +33,12 @@ class BakedMap : public SdfField {
   void query(std::span<const Vec3f> points, std::span<float> sdf, std::span<uint8_t> observed) const override;
   void query_gradient(std::span<const Vec3f> points, std::span<float> sdf, std::span<Vec3f> gradient,
                       std::span<uint8_t> observed) const override;
+  // query_gradient() (with_gradient) or query() through the generic engine path, whatever the map's shape.
+  // query() uses a dedicated kernel for the default shapes (see has_fast_query); this is its reference.
+  void query_reference(std::span<const Vec3f> points, std::span<float> sdf, std::span<Vec3f> gradient,
+                       std::span<uint8_t> observed, bool with_gradient) const;
+  // True when queries run the dedicated kernel (codes of at most 8 bits, D = 8, hidden 32).
+  bool has_fast_query() const { return fast_ != nullptr; }
   float leaf_size() const override { return config_.leaf_size; }
   void for_each_leaf(const std::function<void(const Vec3i&)>& visit) const override;
 
@@ -56,6 +64,7 @@ class BakedMap : public SdfField {
   std::vector<std::vector<float>> offsets_, bias_, features_;
   std::vector<std::vector<float>> offsets_t_;  // offsets transposed (B x D), derived, for the fast kernels
   void derive();
+  std::shared_ptr<const engine::BakedQuery> fast_;  // derived, immutable: copies of the map share it
   std::vector<float> continuous_;
   std::vector<float> decoder_;
 };

@@ -64,6 +64,8 @@ class FeatureOctree {
   int levels() const { return static_cast<int>(levels_.size()); }
   float leaf_size() const { return leaf_size_; }
   float voxel_size(int level) const { return levels_[level].size; }
+  // 1 / voxel_size(level) exactly as locate() scales points (a power-of-two multiple of 1 / leaf_size).
+  float inv_voxel_size(int level) const { return levels_[level].inv_size; }
 
   // Allocates, at every level, the voxel holding each point (and its corners). Existing voxels and rows
   // keep their indices; new corner rows are appended. Points outside the Morton range throw dnmap::Error.
