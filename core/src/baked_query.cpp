@@ -137,8 +137,10 @@ BakedQuery::BakedQuery(const BakedMap& map) {
     level.inv_size = tree.inv_voxel_size(l);
     level.block = l == 0 && mc.has_continuous();
     const size_t voxels = tree.num_voxels(l);
+    // At most 3/4 full: with linear probing a hit still takes about 2.5 slots, mostly in the home line,
+    // and a smaller table keeps more of itself in cache.
     size_t capacity = 64;
-    while (capacity < 2 * voxels) capacity *= 2;
+    while (capacity * 3 < 4 * voxels) capacity *= 2;
     level.slots.assign(capacity, Slot{kEmptyKey, 0});
     level.shift = 64 - std::countr_zero(capacity);
     if (level.block)
@@ -196,7 +198,8 @@ void BakedQuery::chunk(Scratch& ws, const Vec3f* points, int n, float* sdf, Vec3
       }
       const uint64_t key = pack_key(static_cast<int>(f[0]), static_cast<int>(f[1]), static_cast<int>(f[2]));
       ws.key[l][s] = key;
-      __builtin_prefetch(&level.slots[home_slot(level, key)]);
+      // Only new voxels: a prefetch waits for a free line-fill buffer, so repeats cost real time.
+      if (s == 0 || key != ws.key[l][s - 1]) __builtin_prefetch(&level.slots[home_slot(level, key)]);
     }
   }
   // Stage 2: probe (consecutive points often share a voxel), and start loading voxel blocks.
@@ -319,7 +322,7 @@ void BakedQuery::evaluate(std::span<const Vec3f> points, std::span<float> sdf, s
 #pragma omp parallel if (chunks > 4)
   {
     const std::unique_ptr<Scratch> ws(new Scratch);  // uninitialised: every read is written first
-#pragma omp for schedule(static)
+#pragma omp for schedule(dynamic, 8)
     for (long long c = 0; c < chunks; ++c) {
       const long long first = c * kChunk;
       chunk(*ws, points.data() + first, static_cast<int>(std::min<long long>(kChunk, n - first)),

@@ -47,7 +47,7 @@ class BakedQuery {
     float inv_size = 0.0f;
     bool block = false;       // payload is a block index into rows (8 corners x 8 floats per voxel)
     std::vector<float> rows;  // code level: 2^B x 8 code embeddings; block level: voxels x 64 floats
-    std::vector<Slot> slots;  // power-of-two capacity, at most half full
+    std::vector<Slot> slots;  // power-of-two capacity, at most 3/4 full
     int shift = 64;           // slot = (key * golden) >> shift
   };
 
