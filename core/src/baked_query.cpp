@@ -135,7 +135,7 @@ BakedQuery::BakedQuery(const BakedMap& map) {
       }
     Level& level = levels_[l];
     level.inv_size = tree.inv_voxel_size(l);
-    level.per_corner = l == 0 && mc.has_continuous();
+    level.block = l == 0 && mc.has_continuous();
     const size_t voxels = tree.num_voxels(l);
     // At most 3/4 full: with linear probing a hit still takes about 2.5 slots, mostly in the home line,
     // and a smaller table keeps more of itself in cache.
@@ -143,25 +143,22 @@ BakedQuery::BakedQuery(const BakedMap& map) {
     while (capacity * 3 < 4 * voxels) capacity *= 2;
     level.slots.assign(capacity, Slot{kEmptyKey, 0});
     level.shift = 64 - std::countr_zero(capacity);
-    if (level.per_corner) {
-      // Eq. 6: each corner's discrete embedding plus its continuous one, summed before interpolation.
-      const size_t corners = tree.num_corners(l);
-      const std::span<const float> cont = map.continuous();
-      level.rows.resize(corners * kDim);
-      for (size_t r = 0; r < corners; ++r) {
-        const float* e = embed.data() + static_cast<size_t>(map.code(l, r)) * kDim;
-        for (int d = 0; d < kDim; ++d) level.rows[r * kDim + d] = e[d] + cont[r * kDim + d];
-      }
-      level.corners.resize(voxels);
-    } else {
+    if (level.block)
+      level.rows.assign(voxels * 8 * kDim, 0.0f);
+    else
       level.rows = embed;
-    }
+    const std::span<const float> cont = map.continuous();
     for (size_t v = 0; v < voxels; ++v) {
       const Vec3i c = morton_decode(tree.voxel_keys(l)[v]);
       const std::array<uint32_t, 8>& rows = tree.voxel_corners(l, v);
       uint64_t payload = v;
-      if (level.per_corner) {
-        level.corners[v] = rows;
+      if (level.block) {
+        // Eq. 6: the corner's discrete embedding plus its continuous one, summed before interpolation.
+        for (int k = 0; k < 8; ++k) {
+          const float* e = embed.data() + static_cast<size_t>(map.code(l, rows[k])) * kDim;
+          float* out = level.rows.data() + (v * 8 + k) * kDim;
+          for (int d = 0; d < kDim; ++d) out[d] = e[d] + cont[static_cast<size_t>(rows[k]) * kDim + d];
+        }
       } else {
         payload = 0;
         for (int k = 0; k < 8; ++k) payload |= static_cast<uint64_t>(map.code(l, rows[k])) << (8 * k);
@@ -205,7 +202,7 @@ void BakedQuery::chunk(Scratch& ws, const Vec3f* points, int n, float* sdf, Vec3
       if (s == 0 || key != ws.key[l][s - 1]) __builtin_prefetch(&level.slots[home_slot(level, key)]);
     }
   }
-  // Stage 2: probe (consecutive points often share a voxel), and start loading corner rows of row levels.
+  // Stage 2: probe (consecutive points often share a voxel), and start loading voxel blocks.
   for (int l = 0; l < L; ++l) {
     const Level& level = levels_[l];
     const size_t mask = level.slots.size() - 1;
@@ -226,7 +223,10 @@ void BakedQuery::chunk(Scratch& ws, const Vec3f* points, int n, float* sdf, Vec3
             }
             if (slot.key == kEmptyKey) break;
           }
-        if (last_found && level.per_corner) __builtin_prefetch(&level.corners[last_payload]);
+        if (last_found && level.block) {
+          const float* b = level.rows.data() + last_payload * 8 * kDim;
+          for (int line = 0; line < 4; ++line) __builtin_prefetch(b + 16 * line);
+        }
       }
       ws.valid[l][s] = last_found;
       ws.payload[l][s] = last_payload;
@@ -252,9 +252,8 @@ void BakedQuery::chunk(Scratch& ws, const Vec3f* points, int n, float* sdf, Vec3
       const V8 w = wxy * wz;
       const float* rows[8];
       const uint64_t payload = ws.payload[l][s];
-      if (level.per_corner) {
-        const std::array<uint32_t, 8>& corner = level.corners[payload];
-        for (int k = 0; k < 8; ++k) rows[k] = level.rows.data() + static_cast<size_t>(corner[k]) * kDim;
+      if (level.block) {
+        for (int k = 0; k < 8; ++k) rows[k] = level.rows.data() + (payload * 8 + k) * kDim;
       } else {
         for (int k = 0; k < 8; ++k) rows[k] = level.rows.data() + ((payload >> (8 * k)) & 0xffu) * kDim;
       }

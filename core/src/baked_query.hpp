@@ -10,9 +10,8 @@
 // - per level, an open-addressing table from the voxel's packed coordinates straight to its 8 corner codes
 //   (one byte each): one cache line per level and point instead of a voxel probe, a corner-row fetch and
 //   eight code reads;
-// - with continuous embeddings (dnmap), level 0 holds every corner's full embedding e(c) + continuous
-//   (Eq. 6) and maps each voxel to its 8 corner rows (corners stay shared: the few coarse rows stay in L2).
-#include <array>
+// - with continuous embeddings (dnmap), level 0 maps each voxel to a block of its 8 corners' full
+//   embeddings e(c_k) + continuous_k (Eq. 6), 256 bytes, so that level costs the same as a code level.
 #include <cstdint>
 #include <span>
 #include <vector>
@@ -42,15 +41,14 @@ class BakedQuery {
 
   struct Slot {
     uint64_t key;      // packed voxel coordinate, kEmptyKey when free
-    uint64_t payload;  // corner k's code in byte k, or (row level) the voxel's index
+    uint64_t payload;  // corner k's code in byte k, or (block level) the voxel's block index
   };
   struct Level {
     float inv_size = 0.0f;
-    bool per_corner = false;  // row level: payload is a voxel index into corners, whose entries index rows
-    std::vector<float> rows;  // code level: 2^B x 8 code embeddings; block level: corners x 8 floats
-    std::vector<std::array<uint32_t, 8>> corners;  // row level: each voxel's corner rows
-    std::vector<Slot> slots;                       // power-of-two capacity, at most 3/4 full
-    int shift = 64;                                // slot = (key * golden) >> shift
+    bool block = false;       // payload is a block index into rows (8 corners x 8 floats per voxel)
+    std::vector<float> rows;  // code level: 2^B x 8 code embeddings; block level: voxels x 64 floats
+    std::vector<Slot> slots;  // power-of-two capacity, at most 3/4 full
+    int shift = 64;           // slot = (key * golden) >> shift
   };
 
  private:
