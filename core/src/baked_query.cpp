@@ -33,7 +33,12 @@ inline uint64_t pack_key(int x, int y, int z) {
          static_cast<uint64_t>(z + kMortonOffset) << 42;
 }
 
+// Neighbouring voxels differ in a few low bits of each 21-bit field: mix them (as splitmix64) before the
+// multiplicative hash, or the keys of a surface cluster into runs that double the probe length.
 inline size_t home_slot(const BakedQuery::Level& level, uint64_t key) {
+  key ^= key >> 29;
+  key *= 0xbf58476d1ce4e5b9ULL;
+  key ^= key >> 32;
   return static_cast<size_t>((key * kGolden) >> level.shift);
 }
 
