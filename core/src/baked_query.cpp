@@ -207,34 +207,32 @@ void BakedQuery::chunk(Scratch& ws, const Vec3f* points, int n, float* sdf, Vec3
       if (s == 0 || key != ws.key[l][s - 1]) __builtin_prefetch(&level.slots[home_slot(level, key)]);
     }
   }
-  // Stage 2: probe (consecutive points often share a voxel), and start loading voxel blocks.
+  // Stage 2: probe, and start loading voxel blocks.
   for (int l = 0; l < L; ++l) {
     const Level& level = levels_[l];
     const size_t mask = level.slots.size() - 1;
-    uint64_t last_key = kEmptyKey, last_payload = 0;
-    bool last_found = false;
     for (int s = 0; s < n; ++s) {
+      // Probing again for a point in the previous point's voxel (often the case) hits L1, and costs
+      // less than the unpredictable branch that would skip it.
       const uint64_t key = ws.key[l][s];
-      if (key != last_key) {
-        last_key = key;
-        last_found = false;
-        if (key != kEmptyKey)
-          for (size_t i = home_slot(level, key);; i = (i + 1) & mask) {
-            const Slot& slot = level.slots[i];
-            if (slot.key == key) {
-              last_found = true;
-              last_payload = slot.payload;
-              break;
-            }
-            if (slot.key == kEmptyKey) break;
+      uint64_t payload = 0;
+      bool found = false;
+      if (key != kEmptyKey)
+        for (size_t i = home_slot(level, key);; i = (i + 1) & mask) {
+          const Slot& slot = level.slots[i];
+          if (slot.key == key) {
+            found = true;
+            payload = slot.payload;
+            break;
           }
-        if (last_found && level.block) {
-          const float* b = level.rows.data() + last_payload * 8 * kDim;
-          for (int line = 0; line < 4; ++line) __builtin_prefetch(b + 16 * line);
+          if (slot.key == kEmptyKey) break;
         }
+      if (found && level.block) {
+        const float* b = level.rows.data() + payload * 8 * kDim;
+        for (int line = 0; line < 4; ++line) __builtin_prefetch(b + 16 * line);
       }
-      ws.valid[l][s] = last_found;
-      ws.payload[l][s] = last_payload;
+      ws.valid[l][s] = found;
+      ws.payload[l][s] = payload;
     }
   }
   // Stage 3: z = sum over levels and corners of w_k e_k (Eq. 6, 14); with the gradient also
