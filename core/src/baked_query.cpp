@@ -203,8 +203,7 @@ void BakedQuery::chunk(Scratch& ws, const Vec3f* points, int n, float* sdf, Vec3
       }
       const uint64_t key = pack_key(static_cast<int>(f[0]), static_cast<int>(f[1]), static_cast<int>(f[2]));
       ws.key[l][s] = key;
-      // Only new voxels: a prefetch waits for a free line-fill buffer, so repeats cost real time.
-      if (s == 0 || key != ws.key[l][s - 1]) __builtin_prefetch(&level.slots[home_slot(level, key)]);
+      __builtin_prefetch(&level.slots[home_slot(level, key)]);  // repeats merge: cheaper than a branch
     }
   }
   // Stage 2: probe, and start loading voxel blocks.
