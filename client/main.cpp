@@ -35,14 +35,18 @@ std::unique_ptr<transport::Participant> participant(const Args& args) {
       transport::loopback_config(vendor, domain, args.get_or("profile-dir", DNMAP_DDS_PROFILE_DIR)));
 }
 
+// The server's regions.size and regions.margin: tiles are keyed by the first, and the second bounds how far
+// beyond its region a tile may answer when neighbouring tiles are blended at a border.
 RegionGrid grid(const Args& args) {
-  return RegionGrid(args.get_double("region-size", 50.0), 0.0);
+  return RegionGrid(args.get_double("region-size", 50.0), args.get_double("margin", 3.0));
 }
 
 constexpr const char* kDdsHelp =
     "  --vendor fastdds|cyclonedds   DDS implementation (default fastdds)\n"
     "  --domain N                    DDS domain (default 0)\n"
-    "  --profile-dir DIR             loopback profiles (default: the project's deploy/dds)\n";
+    "  --profile-dir DIR             loopback profiles (default: the project's deploy/dds)\n"
+    "  --region-size M, --margin M   the server's regions.size and regions.margin (default 50, 3);\n"
+    "                                tiles are blended across borders over +-margin/2\n";
 
 int cmd_robot(int argc, char** argv) {
   const Args args(argc, argv,
@@ -131,9 +135,9 @@ void wait_for_map(const client::TileFollower& f, double settle, double timeout, 
 }
 
 int cmd_follow(int argc, char** argv) {
-  const Args args(argc, argv, with_dds({"region-size", "duration", "x", "y", "radius"}), {"help"});
+  const Args args(argc, argv, with_dds({"region-size", "margin", "duration", "x", "y", "radius"}), {"help"});
   if (args.flag("help")) {
-    std::cout << "usage: dnmap-client follow [--duration S] [--x X --y Y --radius R] [--region-size M]\n"
+    std::cout << "usage: dnmap-client follow [--duration S] [--x X --y Y --radius R]\n"
                  "Prints one JSON line per tile update received (installed or rejected).\n"
               << kDdsHelp;
     return 0;
@@ -152,7 +156,7 @@ int cmd_follow(int argc, char** argv) {
 }
 
 int cmd_query(int argc, char** argv) {
-  const Args args(argc, argv, with_dds({"region-size", "points", "settle", "timeout"}), {"help"});
+  const Args args(argc, argv, with_dds({"region-size", "margin", "points", "settle", "timeout"}), {"help"});
   if (args.flag("help")) {
     std::cout << "usage: dnmap-client query [--points FILE] [--settle S] [--timeout S]\n"
                  "Reads 'x y z' lines (from FILE or stdin), waits for the map, prints 'x y z sdf gx gy gz "
@@ -191,10 +195,10 @@ int cmd_query(int argc, char** argv) {
 }
 
 int cmd_mesh(int argc, char** argv) {
-  const Args args(
-      argc, argv,
-      with_dds({"region-size", "out", "resolution", "box", "settle", "timeout", "min-tiles", "query-bench"}),
-      {"help", "wait-idle"});
+  const Args args(argc, argv,
+                  with_dds({"region-size", "margin", "out", "resolution", "box", "settle", "timeout",
+                            "min-tiles", "query-bench"}),
+                  {"help", "wait-idle"});
   if (args.flag("help")) {
     std::cout
         << "usage: dnmap-client mesh --out FILE.ply [--resolution M] [--box x0,y0,z0,x1,y1,z1] [--settle S]\n"

@@ -3,11 +3,20 @@
 #include <cmath>
 #include <limits>
 #include <mutex>
+#include <string>
 #include <vector>
 
 namespace dnmap::client {
 
-TileSet::TileSet(const RegionGrid& grid) : grid_(grid), tiles_(std::make_shared<const Snapshot>()) {}
+TileSet::TileSet(const RegionGrid& grid, double blend_half_width)
+    : grid_(grid),
+      blend_(blend_half_width < 0.0 ? grid.margin() / 2.0 : blend_half_width),
+      tiles_(std::make_shared<const Snapshot>()) {
+  if (!std::isfinite(blend_) || blend_ > grid.margin())
+    throw Error("TileSet: blend half-width " + std::to_string(blend_) +
+                " m must be within the regions' margin (" + std::to_string(grid.margin()) +
+                " m): a tile is only trained that far beyond its region");
+}
 
 bool TileSet::put(const RegionKey& region, TileEntry entry) {
   if (!entry.field) throw Error("TileSet::put: empty tile");
@@ -33,80 +42,160 @@ bool TileSet::remove(const RegionKey& region) {
   return true;
 }
 
-// Calls per_region(field-or-null, indices) once per region present in the batch. A batch inside one
-// region (the common case for a planner) needs no gathering.
-template <typename Fn>
-void TileSet::route(std::span<const Vec3f> points, const Snapshot& snap, Fn&& per_region) const {
-  if (points.empty()) return;
-  const RegionKey first = grid_.key_of(points[0].x(), points[0].y());
-  bool single = true;
-  for (const auto& p : points)
-    if (grid_.key_of(p.x(), p.y()) != first) {
-      single = false;
-      break;
+struct TileSet::AxisSplit {
+  int n = 1;
+  int32_t index[2] = {0, 0};
+  float weight[2] = {1.0f, 0.0f};
+  float slope[2] = {0.0f, 0.0f};  // d(weight)/d(coordinate)
+};
+
+// Smoothstep s(t) = 3t^2 - 2t^3 has s(t) + s(1 - t) = 1, so the two regions' weights sum to one, and
+// s'(0) = s'(1) = 0, so the blend is C1 where the band begins and ends.
+TileSet::AxisSplit TileSet::split(double c) const {
+  AxisSplit a;
+  const double size = grid_.size();
+  const double cell = std::floor(c / size);
+  a.index[0] = static_cast<int32_t>(cell);
+  if (blend_ <= 0.0) return a;
+  const double u = c - cell * size;  // position inside the region, [0, size)
+  const bool low = u < blend_;
+  if (!low && u <= size - blend_) return a;
+  const double t = ((low ? u : size - u) + blend_) / (2.0 * blend_);  // own share, in (0.5, 1]
+  const double w = t * t * (3.0 - 2.0 * t);
+  const double dw = 6.0 * t * (1.0 - t) / (2.0 * blend_) * (low ? 1.0 : -1.0);
+  a.n = 2;
+  a.index[1] = a.index[0] + (low ? -1 : 1);
+  a.weight[0] = static_cast<float>(w);
+  a.weight[1] = static_cast<float>(1.0 - w);
+  a.slope[0] = static_cast<float>(dw);
+  a.slope[1] = static_cast<float>(-dw);
+  return a;
+}
+
+template <bool kGradient>
+void TileSet::answer(std::span<const Vec3f> points, std::span<float> sdf, std::span<Vec3f> gradient,
+                     std::span<uint8_t> observed) const {
+  const size_t n = points.size();
+  if (sdf.size() < n || observed.size() < n || (kGradient && gradient.size() < n))
+    throw Error("TileSet query: output spans are shorter than the points");
+  if (n == 0) return;
+  const auto snap = snapshot();
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+
+  auto call = [&](const SdfField& field, std::span<const Vec3f> p, std::span<float> d, std::span<Vec3f> g,
+                  std::span<uint8_t> o) {
+    if constexpr (kGradient)
+      field.query_gradient(p, d, g, o);
+    else
+      field.query(p, d, o);
+  };
+  auto missing = [&](size_t i) {
+    sdf[i] = nan;
+    observed[i] = 0;
+    if constexpr (kGradient) gradient[i] = Vec3f::Zero();
+  };
+
+  // The common case for a planner: every point well inside one region. No gathering, no blending.
+  {
+    const RegionKey first = grid_.key_of(points[0].x(), points[0].y());
+    bool single = true;
+    for (const auto& p : points) {
+      const AxisSplit ax = split(p.x()), ay = split(p.y());
+      if (ax.n != 1 || ay.n != 1 || ax.index[0] != first.x || ay.index[0] != first.y) {
+        single = false;
+        break;
+      }
     }
-  if (single) {
-    auto it = snap.find(first);
-    per_region(it == snap.end() ? nullptr : it->second.field.get(), nullptr, points.size());
-    return;
+    if (single) {
+      auto it = snap->find(first);
+      if (it != snap->end()) return call(*it->second.field, points, sdf, gradient, observed);
+      for (size_t i = 0; i < n; ++i) missing(i);
+      return;
+    }
   }
-  std::map<RegionKey, std::vector<size_t>> groups;
-  for (size_t i = 0; i < points.size(); ++i) groups[grid_.key_of(points[i].x(), points[i].y())].push_back(i);
-  for (const auto& [key, idx] : groups) {
-    auto it = snap.find(key);
-    per_region(it == snap.end() ? nullptr : it->second.field.get(), &idx, idx.size());
+
+  // One group of points per region that any point draws on, with that region's weight for each point.
+  struct Group {
+    const SdfField* field = nullptr;
+    std::vector<uint32_t> index;
+    std::vector<float> weight, slope_x, slope_y;
+    std::vector<uint8_t> own;  // the point lies in this region
+  };
+  std::map<RegionKey, Group> groups;
+  for (size_t i = 0; i < n; ++i) {
+    const AxisSplit ax = split(points[i].x()), ay = split(points[i].y());
+    for (int a = 0; a < ax.n; ++a)
+      for (int b = 0; b < ay.n; ++b) {
+        const RegionKey key{ax.index[a], ay.index[b]};
+        auto [it, fresh] = groups.try_emplace(key);
+        Group& g = it->second;
+        if (fresh) {
+          auto tile = snap->find(key);
+          g.field = tile == snap->end() ? nullptr : tile->second.field.get();
+        }
+        if (!g.field) {
+          if (a == 0 && b == 0) g.own.push_back(1), g.index.push_back(static_cast<uint32_t>(i));
+          continue;  // only the own region's absence matters (for the fallback below)
+        }
+        g.index.push_back(static_cast<uint32_t>(i));
+        g.weight.push_back(ax.weight[a] * ay.weight[b]);
+        g.slope_x.push_back(ax.slope[a] * ay.weight[b]);
+        g.slope_y.push_back(ax.weight[a] * ay.slope[b]);
+        g.own.push_back(a == 0 && b == 0 ? 1 : 0);
+      }
+  }
+
+  // Sums over the tiles that observe a point: W = sum w_k, A = sum w_k f_k, dW and dA their gradients.
+  std::vector<float> sum_w(n, 0.0f), sum_f(n, 0.0f);
+  std::vector<Vec3f> sum_dw, sum_df;
+  if constexpr (kGradient) sum_dw.assign(n, Vec3f::Zero()), sum_df.assign(n, Vec3f::Zero());
+  std::vector<Vec3f> p, g;
+  std::vector<float> d;
+  std::vector<uint8_t> o;
+  for (auto& [key, group] : groups) {
+    if (!group.field) {
+      for (size_t k = 0; k < group.index.size(); ++k) missing(group.index[k]);
+      continue;
+    }
+    const size_t m = group.index.size();
+    p.resize(m), d.resize(m), o.resize(m);
+    if constexpr (kGradient) g.resize(m);
+    for (size_t k = 0; k < m; ++k) p[k] = points[group.index[k]];
+    call(*group.field, p, d, g, o);
+    for (size_t k = 0; k < m; ++k) {
+      const size_t i = group.index[k];
+      if (group.own[k]) {  // the fallback answer when no tile observes the point
+        sdf[i] = d[k];
+        observed[i] = 0;
+        if constexpr (kGradient) gradient[i] = g[k];
+      }
+      if (!o[k]) continue;
+      const float w = group.weight[k];
+      sum_w[i] += w;
+      sum_f[i] += w * d[k];
+      if constexpr (kGradient) {
+        const Vec3f dw(group.slope_x[k], group.slope_y[k], 0.0f);
+        sum_dw[i] += dw;
+        sum_df[i] += w * g[k] + d[k] * dw;
+      }
+    }
+  }
+  for (size_t i = 0; i < n; ++i) {
+    if (!(sum_w[i] > 0.0f)) continue;
+    const float f = sum_f[i] / sum_w[i];
+    sdf[i] = f;
+    observed[i] = 1;
+    if constexpr (kGradient) gradient[i] = (sum_df[i] - f * sum_dw[i]) / sum_w[i];  // quotient rule
   }
 }
 
 void TileSet::query(std::span<const Vec3f> points, std::span<float> sdf, std::span<uint8_t> observed) const {
-  const auto snap = snapshot();
-  const float nan = std::numeric_limits<float>::quiet_NaN();
-  route(points, *snap, [&](const SdfField* field, const std::vector<size_t>* idx, size_t n) {
-    if (!idx) {
-      if (field) return field->query(points, sdf, observed);
-      std::fill(sdf.begin(), sdf.end(), nan);
-      std::fill(observed.begin(), observed.end(), uint8_t{0});
-      return;
-    }
-    if (!field) {
-      for (size_t i : *idx) sdf[i] = nan, observed[i] = 0;
-      return;
-    }
-    std::vector<Vec3f> p(n);
-    std::vector<float> d(n);
-    std::vector<uint8_t> o(n);
-    for (size_t k = 0; k < n; ++k) p[k] = points[(*idx)[k]];
-    field->query(p, d, o);
-    for (size_t k = 0; k < n; ++k) sdf[(*idx)[k]] = d[k], observed[(*idx)[k]] = o[k];
-  });
+  answer<false>(points, sdf, {}, observed);
 }
 
 void TileSet::query_gradient(std::span<const Vec3f> points, std::span<float> sdf, std::span<Vec3f> gradient,
                              std::span<uint8_t> observed) const {
-  const auto snap = snapshot();
-  const float nan = std::numeric_limits<float>::quiet_NaN();
-  route(points, *snap, [&](const SdfField* field, const std::vector<size_t>* idx, size_t n) {
-    if (!idx) {
-      if (field) return field->query_gradient(points, sdf, gradient, observed);
-      std::fill(sdf.begin(), sdf.end(), nan);
-      std::fill(gradient.begin(), gradient.end(), Vec3f::Zero());
-      std::fill(observed.begin(), observed.end(), uint8_t{0});
-      return;
-    }
-    if (!field) {
-      for (size_t i : *idx) sdf[i] = nan, gradient[i] = Vec3f::Zero(), observed[i] = 0;
-      return;
-    }
-    std::vector<Vec3f> p(n), g(n);
-    std::vector<float> d(n);
-    std::vector<uint8_t> o(n);
-    for (size_t k = 0; k < n; ++k) p[k] = points[(*idx)[k]];
-    field->query_gradient(p, d, g, o);
-    for (size_t k = 0; k < n; ++k) {
-      const size_t i = (*idx)[k];
-      sdf[i] = d[k], gradient[i] = g[k], observed[i] = o[k];
-    }
-  });
+  answer<true>(points, sdf, gradient, observed);
 }
 
 float TileSet::leaf_size() const {

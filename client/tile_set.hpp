@@ -22,7 +22,12 @@ class TileSet : public SdfField {
  public:
   using Snapshot = std::map<RegionKey, TileEntry>;
 
-  explicit TileSet(const RegionGrid& grid);
+  // Across a region border the tiles on both sides are blended over a band of width 2 * blend_half_width
+  // centred on the border (smoothstep weights, a partition of unity), so the SDF and its gradient are
+  // continuous there. Each tile then answers up to blend_half_width beyond its region, which must stay
+  // within the margin the server trained it on: the default (negative) is half the grid's margin; 0
+  // answers each point from its own region's tile alone.
+  explicit TileSet(const RegionGrid& grid, double blend_half_width = -1.0);
 
   // Installs a tile for its region, replacing an older one; returns false (and keeps the current tile)
   // when the given version is not newer than the one held.
@@ -31,9 +36,12 @@ class TileSet : public SdfField {
   std::shared_ptr<const Snapshot> snapshot() const { return tiles_.load(); }
   size_t size() const { return snapshot()->size(); }
   const RegionGrid& grid() const { return grid_; }
+  double blend_half_width() const { return blend_; }
 
-  // A point is answered by the tile of the region it lies in; a point in a region without a tile is
-  // unobserved, with a quiet NaN distance and a zero gradient.
+  // A point is answered by the tile of the region it lies in, or near a border by the weighted blend of
+  // the held tiles around it that observe it (weights renormalised over those). A point that no such
+  // tile observes is unobserved with its own region's tile's answer, or, in a region without a tile, a
+  // quiet NaN distance and a zero gradient.
   void query(std::span<const Vec3f> points, std::span<float> sdf, std::span<uint8_t> observed) const override;
   void query_gradient(std::span<const Vec3f> points, std::span<float> sdf, std::span<Vec3f> gradient,
                       std::span<uint8_t> observed) const override;
@@ -42,10 +50,14 @@ class TileSet : public SdfField {
   void for_each_leaf(const std::function<void(const Vec3i&)>& visit) const override;
 
  private:
-  template <typename Fn>
-  void route(std::span<const Vec3f> points, const Snapshot& snap, Fn&& per_region) const;
+  struct AxisSplit;  // the one or two regions along one axis that share a coordinate, with weights
+  AxisSplit split(double coordinate) const;
+  template <bool kGradient>
+  void answer(std::span<const Vec3f> points, std::span<float> sdf, std::span<Vec3f> gradient,
+              std::span<uint8_t> observed) const;
 
   RegionGrid grid_;
+  double blend_;
   std::atomic<std::shared_ptr<const Snapshot>> tiles_;
   std::mutex write_mutex_;  // serialises writers; readers never take it
 };

@@ -50,7 +50,9 @@ endif()
 
 dnmap_test_suite(dnmap_client_tests client unit)
 if(TARGET dnmap_client_tests)
-  target_link_libraries(dnmap_client_tests PRIVATE dnmap_client dnmap_core)
+  # The border test trains tiles as the server does (dnmap_server has no DDS) on a generated street.
+  target_link_libraries(dnmap_client_tests PRIVATE dnmap_client dnmap_server dnmap_core)
+  target_include_directories(dnmap_client_tests PRIVATE ${PROJECT_SOURCE_DIR}/core/bench)
 endif()
 
 if(DNMAP_WITH_FASTDDS OR DNMAP_WITH_CYCLONEDDS)
