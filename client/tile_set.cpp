@@ -121,18 +121,25 @@ void TileSet::answer(std::span<const Vec3f> points, std::span<float> sdf, std::s
     std::vector<float> weight, slope_x, slope_y;
     std::vector<uint8_t> own;  // the point lies in this region
   };
-  std::map<RegionKey, Group> groups;
+  // A batch touches few regions: a flat list with the last hit cached beats a tree per point.
+  std::vector<std::pair<RegionKey, Group>> groups;
+  size_t last = 0;
+  auto group_of = [&](const RegionKey& key) -> Group& {
+    if (last < groups.size() && groups[last].first == key) return groups[last].second;
+    for (last = 0; last < groups.size(); ++last)
+      if (groups[last].first == key) return groups[last].second;
+    auto tile = snap->find(key);
+    groups.emplace_back(key, Group{});
+    Group& g = groups.back().second;
+    g.field = tile == snap->end() ? nullptr : tile->second.field.get();
+    g.index.reserve(n);
+    return g;
+  };
   for (size_t i = 0; i < n; ++i) {
     const AxisSplit ax = split(points[i].x()), ay = split(points[i].y());
     for (int a = 0; a < ax.n; ++a)
       for (int b = 0; b < ay.n; ++b) {
-        const RegionKey key{ax.index[a], ay.index[b]};
-        auto [it, fresh] = groups.try_emplace(key);
-        Group& g = it->second;
-        if (fresh) {
-          auto tile = snap->find(key);
-          g.field = tile == snap->end() ? nullptr : tile->second.field.get();
-        }
+        Group& g = group_of(RegionKey{ax.index[a], ay.index[b]});
         if (!g.field) {
           if (a == 0 && b == 0) g.own.push_back(1), g.index.push_back(static_cast<uint32_t>(i));
           continue;  // only the own region's absence matters (for the fallback below)

@@ -6,11 +6,18 @@
 # to the thresholds printed at the end.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-"$root/deploy/install-deps.sh"
-"$root/deploy/build.sh"
+# DEMO_SKIP_SETUP=1 runs on an existing build (BUILD_DIR): the short variant that ctest runs
+# (tests/CMakeLists.txt, label integration) sets it with fewer scans and deploy/config/demo-short-server.yaml.
+if [[ ${DEMO_SKIP_SETUP:-0} != 1 ]]; then
+  "$root/deploy/install-deps.sh"
+  "$root/deploy/build.sh"
+fi
 bin=${BUILD_DIR:-$root/build}
 out=${DEMO_OUT:-$root/out/demo}
 scans=${DEMO_SCANS:-20}                   # scans per robot (1 m apart)
+server_config=${DEMO_SERVER_CONFIG:-$root/deploy/config/demo-server.yaml}
+query_points=${DEMO_QUERY_POINTS:-4000000}
+eval_samples=${DEMO_EVAL_SAMPLES:-10000000}  # points sampled on each mesh for the metrics (SHINE's 10M)
 domain=${DEMO_DOMAIN:-$((30 + $$ % 150))}  # a domain of this run's own
 # Thresholds from measured runs (docs/benchmarks.md, "End-to-end demo"): what is mapped is accurate
 # (precision ~87 %, accuracy ~5 cm); recall against the generous ground truth (every triangle any beam hit
@@ -37,7 +44,7 @@ say "1/5 simulating the benchmark city and three robots ($scans scans each, 64 x
 "$dnmap" sim --out "$out/city" --robots 3 --scans "$scans" --seed 1 --observed-range 50 | tail -n 1  # 50 m: data.max_range
 
 say "2/5 starting dnmap-server (store $out/server.db, DDS domain $domain)"
-"$server" --store "$out/server.db" --domain "$domain" --vendor fastdds --config "$root/deploy/config/demo-server.yaml" \
+"$server" --store "$out/server.db" --domain "$domain" --vendor fastdds --config "$server_config" \
   > "$out/server.log" 2>&1 &
 pids+=($!)
 
@@ -59,11 +66,11 @@ cat "$out"/robot_*.json
 
 say "4/5 the client follows the map until the server has finished training, then meshes it"
 "$client" mesh --out "$out/merged_mesh.ply" --domain "$domain" --vendor cyclonedds --wait-idle --settle 5 --timeout 1800 \
-  --query-bench 4000000 > "$out/client.json"
+  --query-bench "$query_points" > "$out/client.json"
 cat "$out/client.json"
 
 say "5/5 evaluating the merged mesh against the city's ground truth (observed surfaces)"
-"$dnmap" eval "$out/merged_mesh.ply" --gt "$out/city/gt_observed.ply" --json > "$out/eval.json"
+"$dnmap" eval "$out/merged_mesh.ply" --gt "$out/city/gt_observed.ply" --set eval.sample_count="$eval_samples" --json > "$out/eval.json"
 
 python3 - "$out" "$min_fscore" "$max_chamfer" "$min_precision" <<'PY'
 import json, sys, glob

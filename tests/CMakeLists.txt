@@ -66,4 +66,10 @@ if(TARGET dnmap-server AND TARGET dnmap_client_dds)
     target_link_libraries(dnmap_integration_tests PRIVATE dnmap_client_dds dnmap_server dnmap_core)
     add_dependencies(dnmap_integration_tests dnmap-server dnmap)
   endif()
+  # The README's demo, shorter: 3 robots x 5 scans, a smaller training budget, 1M evaluation samples;
+  # thresholds from measured short runs (docs/benchmarks.md). Domain 210 is outside the range the other
+  # integration tests draw from (20-199), so parallel ctest jobs never share a DDS domain.
+  add_test(NAME demo_short COMMAND bash ${PROJECT_SOURCE_DIR}/deploy/demo.sh)
+  set_tests_properties(demo_short PROPERTIES LABELS integration TIMEOUT 900 ENVIRONMENT
+    "DEMO_SKIP_SETUP=1;BUILD_DIR=${PROJECT_BINARY_DIR};DEMO_OUT=${PROJECT_BINARY_DIR}/demo_short;DEMO_SCANS=5;DEMO_DOMAIN=210;DEMO_SERVER_CONFIG=${PROJECT_SOURCE_DIR}/deploy/config/demo-short-server.yaml;DEMO_QUERY_POINTS=500000;DEMO_EVAL_SAMPLES=1000000;DEMO_MIN_FSCORE=0.30;DEMO_MAX_CHAMFER_M=0.55;DEMO_MIN_PRECISION=0.70")
 endif()

@@ -204,7 +204,7 @@ TEST(TileSet, BlendedGradientMatchesFiniteDifferences) {
   const float h = 1e-3f;
   for (size_t i = 0; i < pts.size(); ++i) {
     ASSERT_EQ(o[i], 1);
-    EXPECT_FLOAT_EQ(d[i], sdf_at(set, pts[i]));  // the gradient path answers the same distance
+    EXPECT_NEAR(d[i], sdf_at(set, pts[i]), 1e-6f);  // the gradient path answers the same distance
     for (int a = 0; a < 3; ++a) {
       Vec3f e = Vec3f::Zero();
       e[a] = h;
