@@ -15,6 +15,7 @@
 #include "dnmap/kitti_writer.hpp"
 #include "dnmap/mapping.hpp"
 #include "dnmap/mesher.hpp"
+#include "dnmap/observed_surface.hpp"
 #include "dnmap/svg_plot.hpp"
 
 namespace dnmap::bench {
@@ -59,7 +60,7 @@ void log_line(const QualityOptions& o, const std::string& line) {
 }
 
 // Simulates robot 0 of o.route through o.city into dir/robot_0 and writes dir/gt_mesh.ply and
-// dir/gt_observed.ply (the triangles a return within `observed_range` hit, as `dnmap sim` does).
+// dir/gt_observed.ply (the surface near returns within `observed_range`, as `dnmap sim` does).
 fs::path simulate(const QualityOptions& o, const fs::path& dir, double observed_range) {
   const City city = generate_city(o.city);
   const Bvh bvh(city.mesh);
@@ -71,20 +72,20 @@ fs::path simulate(const QualityOptions& o, const fs::path& dir, double observed_
   lidar.validate();
   const LidarSimulator sensor(bvh, lidar);
   const float observed_sq = static_cast<float>(observed_range * observed_range);
-  std::vector<bool> seen(city.mesh.triangles.size(), false);
+  ObservedSurface seen(city.mesh);
   KittiWriter writer(dir / "robot_0");
   const Trajectory& drive = drives.at(0);
   for (size_t i = 0; i < drive.poses().size(); ++i) {
     const LidarScan scan = sensor.scan(drive.poses()[i], i);
     for (size_t p = 0; p < scan.points.size(); ++p) {
       const LidarPoint& q = scan.points[p];
-      if (q.x * q.x + q.y * q.y + q.z * q.z <= observed_sq) seen[scan.triangle[p]] = true;
+      if (q.x * q.x + q.y * q.y + q.z * q.z <= observed_sq) seen.add(scan.surface[p], scan.triangle[p]);
     }
     writer.add(scan.points, drive.poses()[i], drive.times()[i]);
   }
   writer.close();
   write_ply(dir / "gt_mesh.ply", city.mesh);
-  write_ply(dir / "gt_observed.ply", select_triangles(city.mesh, seen));
+  write_ply(dir / "gt_observed.ply", seen.extract());
   return dir / "robot_0";
 }
 

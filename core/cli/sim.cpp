@@ -14,6 +14,7 @@
 #include "dnmap/city.hpp"
 #include "dnmap/kitti_writer.hpp"
 #include "dnmap/lidar_sim.hpp"
+#include "dnmap/observed_surface.hpp"
 #include "dnmap/trajectory.hpp"
 
 namespace dnmap::cli {
@@ -172,7 +173,7 @@ int cmd_sim(int argc, const char* const* argv) {
 
   const LidarSimulator sensor(bvh, lidar);
   const double sweep = 1.0 / lidar.rate_hz;
-  std::vector<uint8_t> observed(mesh.triangles.size(), 0);
+  ObservedSurface observed(mesh);
   std::vector<RobotStats> stats(drives.size());
   double sim_s = 0.0;
   for (size_t k = 0; k < drives.size(); ++k) {
@@ -190,7 +191,7 @@ int cmd_sim(int argc, const char* const* argv) {
       sim_s += seconds_since(ts);
       for (size_t p = 0; p < scan.points.size(); ++p) {
         const LidarPoint& q = scan.points[p];
-        if (q.x * q.x + q.y * q.y + q.z * q.z <= observed_sq) observed[scan.triangle[p]] = 1;
+        if (q.x * q.x + q.y * q.y + q.z * q.z <= observed_sq) observed.add(scan.surface[p], scan.triangle[p]);
       }
       stats[k].points += scan.points.size();
       ++stats[k].scans;
@@ -200,31 +201,15 @@ int cmd_sim(int argc, const char* const* argv) {
   }
 
   const Aabb box = mesh.bounds();
-  size_t observed_count = 0;
-  for (uint8_t o : observed) observed_count += o;
+  const size_t observed_count = observed.observed_triangles();
   size_t total_scans = 0, total_points = 0;
   for (const auto& s : stats) {
     total_scans += s.scans;
     total_points += s.points;
   }
   if (out) {
-    // Only the observed triangles, with only the vertices they use.
-    TriangleMesh seen;
-    std::vector<int> remap(mesh.vertices.size(), -1);
-    for (size_t i = 0; i < mesh.triangles.size(); ++i) {
-      if (!observed[i]) continue;
-      Eigen::Vector3i t;
-      for (int c = 0; c < 3; ++c) {
-        int& r = remap[mesh.triangles[i][c]];
-        if (r < 0) {
-          r = static_cast<int>(seen.vertices.size());
-          seen.vertices.push_back(mesh.vertices[mesh.triangles[i][c]]);
-        }
-        t[c] = r;
-      }
-      seen.triangles.push_back(t);
-    }
-    write_ply(*out / "gt_observed.ply", seen);
+    // The observed parts of the triangles: pieces near a return (see dnmap/observed_surface.hpp).
+    write_ply(*out / "gt_observed.ply", observed.extract());
     std::ofstream js(*out / "sim.json");
     js << "{\n  \"source\": " << json_string(source) << ",\n  \"seed\": " << seed
        << ",\n  \"triangles\": " << mesh.triangles.size() << ",\n  \"observed_triangles\": " << observed_count

@@ -104,6 +104,7 @@ LidarScan LidarSimulator::scan(const Pose& sweep_start, const Pose& sweep_end, u
   std::vector<LidarPoint> slots(static_cast<size_t>(beams) * columns);
   std::vector<uint8_t> valid(slots.size(), 0);
   std::vector<int32_t> triangles(slots.size(), -1);
+  std::vector<Vec3f> surface(slots.size());
   const bool noisy = config_.dropout > 0.0 || config_.range_noise_sigma > 0.0;
 
 #pragma omp parallel for schedule(dynamic, 8)
@@ -132,6 +133,7 @@ LidarScan LidarSimulator::scan(const Pose& sweep_start, const Pose& sweep_end, u
       slots[ray] = {p.x(), p.y(), p.z(), reflectance};
       valid[ray] = 1;
       triangles[ray] = hit.triangle;
+      surface[ray] = origin + world * hit.t;
     }
   }
 
@@ -142,12 +144,14 @@ LidarScan LidarSimulator::scan(const Pose& sweep_start, const Pose& sweep_end, u
   out.beam.reserve(n);
   out.column.reserve(n);
   out.triangle.reserve(n);
+  out.surface.reserve(n);
   for (size_t i = 0; i < slots.size(); ++i) {
     if (!valid[i]) continue;
     out.points.push_back(slots[i]);
     out.beam.push_back(static_cast<uint16_t>(i % beams));
     out.column.push_back(static_cast<uint16_t>(i / beams));
     out.triangle.push_back(triangles[i]);
+    out.surface.push_back(surface[i]);
   }
   return out;
 }

@@ -179,7 +179,11 @@ TEST(LidarSim, MotionDistortionFiresFromTheInterpolatedPose) {
     worst_moving =
         std::max(worst_moving, std::abs(r - room_range(at.translation(), at.linear() * local / r)));
     worst_static = std::max(worst_static, std::abs(r - room_range(a.translation(), a.linear() * local / r)));
+    // The recorded surface point is where the beam really met the room: the firing pose applied to the
+    // point, however distorted the sweep.
+    EXPECT_LT((scan.surface[i].cast<double>() - at * local).norm(), 1e-3);
   }
+  ASSERT_EQ(scan.surface.size(), scan.points.size());
   EXPECT_LT(worst_moving, 2e-4);
   EXPECT_GT(worst_static, 0.5);  // read with the start pose, the sweep is visibly distorted
 }

@@ -41,6 +41,7 @@ struct LidarScan {
   std::vector<uint16_t> beam;      // beam index of each point
   std::vector<uint16_t> column;    // column index of each point
   std::vector<int32_t> triangle;   // the mesh triangle each point was reflected by (ground truth)
+  std::vector<Vec3f> surface;      // where each ray met that triangle, world frame, without noise
 };
 
 class LidarSimulator {
