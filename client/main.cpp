@@ -156,11 +156,12 @@ int cmd_follow(int argc, char** argv) {
 }
 
 int cmd_query(int argc, char** argv) {
-  const Args args(argc, argv, with_dds({"region-size", "margin", "points", "settle", "timeout"}), {"help"});
+  const Args args(argc, argv, with_dds({"region-size", "margin", "points", "settle", "timeout"}),
+                  {"help", "normals"});
   if (args.flag("help")) {
-    std::cout << "usage: dnmap-client query [--points FILE] [--settle S] [--timeout S]\n"
+    std::cout << "usage: dnmap-client query [--points FILE] [--settle S] [--timeout S] [--normals]\n"
                  "Reads 'x y z' lines (from FILE or stdin), waits for the map, prints 'x y z sdf gx gy gz "
-                 "observed'.\n"
+                 "observed'\n(--normals: the unit normal nx ny nz instead of the gradient).\n"
               << kDdsHelp;
     return 0;
   }
@@ -187,7 +188,10 @@ int cmd_query(int argc, char** argv) {
   std::vector<float> d(pts.size());
   std::vector<Vec3f> g(pts.size());
   std::vector<uint8_t> o(pts.size());
-  f.tiles().query_gradient(pts, d, g, o);
+  if (args.flag("normals"))
+    f.tiles().query_normals(pts, d, g, o);
+  else
+    f.tiles().query_gradient(pts, d, g, o);
   for (size_t i = 0; i < pts.size(); ++i)
     std::printf("%.4f %.4f %.4f %.5f %.5f %.5f %.5f %d\n", pts[i].x(), pts[i].y(), pts[i].z(), d[i], g[i].x(),
                 g[i].y(), g[i].z(), o[i]);

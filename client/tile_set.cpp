@@ -205,6 +205,15 @@ void TileSet::query_gradient(std::span<const Vec3f> points, std::span<float> sdf
   answer<true>(points, sdf, gradient, observed);
 }
 
+void TileSet::query_normals(std::span<const Vec3f> points, std::span<float> sdf, std::span<Vec3f> normals,
+                            std::span<uint8_t> observed) const {
+  answer<true>(points, sdf, normals, observed);
+  for (size_t i = 0; i < points.size(); ++i) {
+    const float norm = normals[i].norm();
+    normals[i] = observed[i] && norm > 1e-6f ? Vec3f(normals[i] / norm) : Vec3f::Zero();
+  }
+}
+
 float TileSet::leaf_size() const {
   const auto snap = snapshot();
   return snap->empty() ? 0.0f : snap->begin()->second.field->leaf_size();

@@ -45,6 +45,10 @@ class TileSet : public SdfField {
   void query(std::span<const Vec3f> points, std::span<float> sdf, std::span<uint8_t> observed) const override;
   void query_gradient(std::span<const Vec3f> points, std::span<float> sdf, std::span<Vec3f> gradient,
                       std::span<uint8_t> observed) const override;
+  // As query_gradient(), with the gradient scaled to a unit normal (pointing into free space) for
+  // planners; zero where the point is unobserved or the gradient vanishes.
+  void query_normals(std::span<const Vec3f> points, std::span<float> sdf, std::span<Vec3f> normals,
+                     std::span<uint8_t> observed) const;
   float leaf_size() const override;
   // The leaves of each tile inside its own region (margins overlap and are not repeated).
   void for_each_leaf(const std::function<void(const Vec3i&)>& visit) const override;

@@ -214,6 +214,24 @@ TEST(TileSet, BlendedGradientMatchesFiniteDifferences) {
   }
 }
 
+TEST(TileSet, NormalsAreUnitGradients) {
+  const auto tiles = four_tiles(2.0);
+  std::vector<Vec3f> pts = {{5, 5, 0.1f}, {15, 15, 0}, {10, 10, 0}, {-5, 5, 0}};  // the last: no tile
+  std::vector<float> d(pts.size());
+  std::vector<Vec3f> g(pts.size()), nrm(pts.size());
+  std::vector<uint8_t> o(pts.size());
+  tiles->query_gradient(pts, d, g, o);
+  tiles->query_normals(pts, d, nrm, o);
+  EXPECT_EQ(nrm[0], Vec3f(0, 0, 1));
+  EXPECT_NEAR((nrm[1] - Vec3f(0.01f, 0.01f, 0.9f).normalized()).norm(), 0.0f, 1e-6f);
+  for (size_t i = 0; i < 3; ++i) {
+    EXPECT_NEAR(nrm[i].norm(), 1.0f, 1e-6f);
+    EXPECT_NEAR((nrm[i] - g[i].normalized()).norm(), 0.0f, 1e-6f);
+  }
+  EXPECT_EQ(o[3], 0);
+  EXPECT_EQ(nrm[3], Vec3f::Zero());
+}
+
 TEST(TileSet, BlendUsesOnlyTilesThatObserveThePoint) {
   TileSet set(RegionGrid(10.0, 2.0));
   set.put({0, 0}, {std::make_shared<LinearTile>(1.0f, Vec3f::Zero()), 1, 1});
