@@ -2,6 +2,8 @@
 # Sources are globbed so that modules can be added without touching this file.
 file(GLOB DNMAP_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 add_library(dnmap_core STATIC ${DNMAP_CORE_SOURCES})
+# errno is never read: without it, sqrt in the optimiser's row loops compiles to vector instructions.
+set_source_files_properties(src/trainer.cpp PROPERTIES COMPILE_OPTIONS -fno-math-errno)
 target_include_directories(dnmap_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_compile_definitions(dnmap_core PUBLIC ${PCL_DEFINITIONS})
 target_include_directories(dnmap_core SYSTEM PUBLIC ${PCL_INCLUDE_DIRS})

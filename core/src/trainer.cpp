@@ -66,17 +66,13 @@ struct Trainer::State {
     engine::CodeSource source = engine::CodeSource::kFloatRows;
   };
   std::vector<NeuralMap::ParamGroup> groups;
+  // Dense groups: m, v, grad. Tables: m and v interleaved per row ([m W][v W], one cache line for W = 8)
+  // and a dense row gradient that only the touched rows ever make non-zero (cleared by the update).
   std::vector<std::vector<float>> m, v, grad;
-  // Per table row: the pass that last touched it and its slot in the owning thread's compact gradient.
-  struct RowMark {
-    uint32_t pass = 0, slot = 0;
-  };
-  std::vector<std::vector<RowMark>> marks;
-  uint32_t pass = 0;
   // Per table group, one bit per row touched by the batch. Rows are owned in blocks of 64 (one word) by
-  // thread (row >> 6) % T, so the optimiser walks each thread's rows in ascending (memory) order.
+  // thread (row >> 6) % T, so each row is summed in batch order by one thread and the optimiser walks each
+  // thread's rows in ascending (memory) order.
   std::vector<std::vector<uint64_t>> touched;
-  std::vector<std::vector<std::vector<float>>> row_grad;  // [thread][layer] slot x width code gradients
   Composition comp;
   engine::Model model;
   std::vector<LayerInfo> layers;
@@ -153,6 +149,88 @@ void adam_update(const AdamStep& a, float* __restrict p, float* __restrict g, fl
     v[i] = a.b2 * v[i] + (1.0f - a.b2) * gi * gi;
     p[i] -= a.step * m[i] / (std::sqrt(v[i]) / a.bc2_sqrt + a.eps);
     g[i] = 0.0f;
+  }
+}
+
+// Adds coef[e] * gamma[e / 8] to the gradient row of every entry e whose row thread `tid` owns, in entry
+// (batch) order, and marks the row touched.
+DNMAP_TRAINER_MULTIVERSION
+void scatter_rows(const uint32_t* rows, const float* coef, const float* gamma, size_t entries, int W, int tid,
+                  int T, float* grad, uint64_t* touched) {
+  const auto threads = static_cast<uint32_t>(T), owner = static_cast<uint32_t>(tid);
+  for (size_t e = 0; e < entries; ++e) {
+    if (e + 32 < entries && rows[e + 32] != kNoRow) __builtin_prefetch(grad + size_t{rows[e + 32]} * W, 1);
+    const uint32_t row = rows[e];
+    if (row == kNoRow || (row >> 6) % threads != owner) continue;
+    touched[row >> 6] |= 1ULL << (row & 63);
+    float* gr = grad + static_cast<size_t>(row) * W;
+    const float a = coef[e];
+    const float* gm = gamma + (e >> 3) * W;
+    if (W == 8) {
+      engine::store8(gr, engine::load8(gr) + a * engine::load8(gm));
+      continue;
+    }
+    for (int j = 0; j < W; ++j) gr[j] += a * gm[j];
+  }
+}
+
+// exp_vectorizable on eight lanes: the same operations in the same order, so the results are identical.
+inline engine::V8 exp8(engine::V8 x) {
+  using engine::V8;
+  typedef int V8i __attribute__((vector_size(32)));
+  x = x < -87.0f ? V8{} - 87.0f : (x > 88.0f ? V8{} + 88.0f : x);
+  const V8 fx = x * 1.44269504088896341f;
+  const V8i ni = __builtin_convertvector(fx + (fx >= 0.0f ? V8{} + 0.5f : V8{} - 0.5f), V8i);
+  const V8 n = __builtin_convertvector(ni, V8);
+  const V8 r = (x - n * 0.693359375f) + n * 2.12194440e-4f;
+  V8 p = V8{} + 1.9875691500e-4f;
+  p = p * r + 1.3981999507e-3f;
+  p = p * r + 8.3334519073e-3f;
+  p = p * r + 4.1665795894e-2f;
+  p = p * r + 1.6666665459e-1f;
+  p = p * r + 5.0000001201e-1f;
+  const V8 e = p * r * r + r + 1.0f;
+  const V8i bits = (ni + 127) << 23;
+  V8 scale;
+  std::memcpy(&scale, &bits, sizeof(scale));
+  return e * scale;
+}
+
+// Chain to the stored parameters (chain_row) and one Adam step (adam_update) for the rows whose bits are set
+// in `bits` (row = first + bit), clearing their gradient. Eight-wide rows run as vectors with the scalar
+// code's operations, so both paths give the same numbers.
+DNMAP_TRAINER_MULTIVERSION
+void update_rows(const AdamStep& a, engine::CodeSource source, uint64_t bits, size_t first, int W,
+                 float* __restrict values, float* __restrict grad, float* __restrict mv) {
+  using engine::load8;
+  using engine::store8;
+  using engine::V8;
+  const bool logits = source == engine::CodeSource::kLogitBits;
+  for (; bits; bits &= bits - 1) {
+    const size_t o = (first + static_cast<size_t>(__builtin_ctzll(bits))) * W;
+    float* p = values + o;
+    float* g = grad + o;
+    float* m = mv + 2 * o;
+    float* v = m + W;
+    if (W != 8 || !(logits || source == engine::CodeSource::kFloatRows)) {
+      chain_row(source, p, g, W);
+      adam_update(a, p, g, m, v, W, 0.0f);
+      continue;
+    }
+    V8 gi = load8(g);
+    const V8 x = load8(p);
+    if (logits) {
+      const V8 s = 1.0f / (1.0f + exp8(-x));  // Eq. 12: db/dv = sigmoid'(v)
+      gi *= s * (1.0f - s);
+    }
+    const V8 mi = a.b1 * load8(m) + (1.0f - a.b1) * gi;
+    const V8 vi = a.b2 * load8(v) + (1.0f - a.b2) * gi * gi;
+    V8 root;
+    for (int j = 0; j < 8; ++j) root[j] = std::sqrt(vi[j]);
+    store8(m, mi);
+    store8(v, vi);
+    store8(p, x - a.step * mi / (root / a.bc2_sqrt + a.eps));
+    store8(g, V8{});
   }
 }
 
@@ -299,14 +377,12 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
   st.m.resize(G);
   st.v.resize(G);
   st.grad.resize(G);
-  st.marks.resize(G);
   st.touched.resize(G);
   for (size_t g = 0; g < G; ++g) {
     const size_t n = st.groups[g].values.size();
     if (st.groups[g].row_width > 0) {
-      // Tables: m and v interleaved per row (one cache line for W = 8), gradients kept compact per batch.
       st.m[g].resize(2 * n, 0.0f);
-      st.marks[g].resize(n / st.groups[g].row_width);
+      st.grad[g].resize(n, 0.0f);
       st.touched[g].resize((n / st.groups[g].row_width + 63) / 64, 0);
     } else {
       st.m[g].resize(n, 0.0f);
@@ -357,7 +433,6 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
   st.ws.resize(T);
   st.R.resize(T);
   st.delta.resize(T);
-  st.row_grad.resize(T);
 
   const float sig = mc.sigma;
   const float inv_n = 1.0f / static_cast<float>(N);
@@ -471,46 +546,21 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
                   grp.values.size(), grp.name == "decoder" ? config_.weight_decay : 0.0f);
     }
 
-  // Row-owned scatter of the code gradients coef * gamma: each row is summed in batch order by one thread,
-  // which then (when updating) applies lazy Adam to the rows it owns, in ascending row order.
-  ++st.pass;
+    // Row-owned scatter of the code gradients coef * gamma: each row is summed in batch order by one thread,
+    // which then (when updating) applies lazy Adam to the rows it owns, in ascending row order.
 #pragma omp parallel num_threads(T)
   {
     const int tid = omp_get_thread_num();
-    auto& row_grad = st.row_grad[tid];
-    row_grad.resize(nl);
     for (size_t li = 0; li < nl; ++li) {
       const int g = st.layers[li].group;
       const int W = st.layers[li].width;
-      State::RowMark* marks = st.marks[g].data();
-      const uint32_t* rows = st.rows[li].data();
-      const float* coef = st.coef[li].data();
-      const float* gamma = st.gamma[li].data();
-      uint64_t* touched = st.touched[g].data();
-      std::vector<float>& rg = row_grad[li];
-      rg.clear();
-      uint32_t slots = 0;
-      const size_t entries = N * 8;
-      for (size_t e = 0; e < entries; ++e) {
-        if (e + 32 < entries && rows[e + 32] != kNoRow) __builtin_prefetch(&marks[rows[e + 32]]);
-        const uint32_t row = rows[e];
-        if (row == kNoRow || static_cast<int>((row >> 6) % static_cast<uint32_t>(T)) != tid) continue;
-        State::RowMark& mark = marks[row];
-        if (mark.pass != st.pass) {
-          mark.pass = st.pass;
-          mark.slot = slots++;
-          touched[row >> 6] |= 1ULL << (row & 63);
-          rg.resize(rg.size() + W, 0.0f);
-        }
-        float* gr = rg.data() + static_cast<size_t>(mark.slot) * W;
-        const float a = coef[e];
-        const float* gm = gamma + (e >> 3) * W;
-        for (int j = 0; j < W; ++j) gr[j] += a * gm[j];
-      }
+      scatter_rows(st.rows[li].data(), st.coef[li].data(), st.gamma[li].data(), N * 8, W, tid, T,
+                   st.grad[g].data(), st.touched[g].data());
       if (!update) continue;
-      const auto& info = st.layers[li];
+      const engine::CodeSource source = st.layers[li].source;
       float* values = st.groups[g].values.data();
       float* mv = st.m[g].data();
+      float* grad = st.grad[g].data();
       std::vector<uint64_t>& bitmap = st.touched[g];
       const size_t ahead = 2 * static_cast<size_t>(T);
       for (size_t w = tid; w < bitmap.size(); w += T) {
@@ -520,15 +570,8 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
             const size_t row = (w + ahead) * 64 + static_cast<size_t>(__builtin_ctzll(bits));
             __builtin_prefetch(values + row * W, 1);
             __builtin_prefetch(mv + row * 2 * W, 1);
-            __builtin_prefetch(rg.data() + static_cast<size_t>(marks[row].slot) * W, 1);
           }
-        for (uint64_t bits = bitmap[w]; bits; bits &= bits - 1) {
-          const size_t row = w * 64 + static_cast<size_t>(__builtin_ctzll(bits));
-          const size_t o = row * W;
-          float* row_g = rg.data() + static_cast<size_t>(marks[row].slot) * W;
-          chain_row(info.source, values + o, row_g, W);
-          adam_update(adam, values + o, row_g, mv + 2 * o, mv + 2 * o + W, W, 0.0f);
-        }
+        update_rows(adam, source, bitmap[w], w * 64, W, values, grad, mv);
         bitmap[w] = 0;
       }
     }
@@ -552,22 +595,25 @@ TrainStats Trainer::loss_and_gradient(std::span<const RaySample> batch,
   if (batch.empty()) throw Error("trainer: empty batch");
   TrainStats stats = compute(batch, false);
   State& st = *state_;
-  gradient.assign(st.grad.begin(), st.grad.end());
-  for (auto& g : st.grad) std::fill(g.begin(), g.end(), 0.0f);
+  gradient.assign(st.grad.size(), {});
+  for (size_t g = 0; g < st.grad.size(); ++g)
+    if (st.groups[g].row_width == 0) {
+      gradient[g] = st.grad[g];
+      std::fill(st.grad[g].begin(), st.grad[g].end(), 0.0f);
+    }
   for (const auto& info : st.layers) {
     const int g = info.group, W = info.width;
     const float* values = st.groups[g].values.data();
+    std::vector<float>& grad = st.grad[g];
     std::vector<float>& out = gradient[g];
     out.assign(st.groups[g].values.size(), 0.0f);
     std::vector<uint64_t>& touched = st.touched[g];
     for (size_t w = 0; w < touched.size(); ++w)
       for (uint64_t bits = touched[w]; bits; bits &= bits - 1) {
-        const size_t row = w * 64 + static_cast<size_t>(__builtin_ctzll(bits));
-        const size_t li = &info - st.layers.data();
-        float* rg =
-            st.row_grad[(row >> 6) % st.threads][li].data() + static_cast<size_t>(st.marks[g][row].slot) * W;
-        chain_row(info.source, values + row * W, rg, W);
-        std::copy(rg, rg + W, out.data() + row * W);
+        const size_t o = (w * 64 + static_cast<size_t>(__builtin_ctzll(bits))) * W;
+        chain_row(info.source, values + o, grad.data() + o, W);
+        std::copy_n(grad.data() + o, W, out.data() + o);
+        std::fill_n(grad.data() + o, W, 0.0f);
       }
     std::fill(touched.begin(), touched.end(), 0);
   }
