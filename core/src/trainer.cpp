@@ -3,7 +3,9 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <optional>
 #include <sstream>
 
 #include "engine.hpp"
@@ -68,19 +70,36 @@ struct Trainer::State {
   std::vector<NeuralMap::ParamGroup> groups;
   // Dense groups: m, v, grad. Tables: m and v interleaved per row ([m W][v W], one cache line for W = 8)
   // and a dense row gradient that only the touched rows ever make non-zero (cleared by the update).
-  std::vector<std::vector<float>> m, v, grad;
+  std::vector<AlignedVector<float>> m, v, grad;
   // Per table group, one bit per row touched by the batch. Rows are owned in blocks of 64 (one word) by
   // thread (row >> 6) % T, so each row is summed in batch order by one thread and the optimiser walks each
   // thread's rows in ascending (memory) order.
   std::vector<std::vector<uint64_t>> touched;
+  // Per level and corner row: the iteration through which the row's Adam state and values (in every table
+  // of the level) are current. Rows no batch touched since are brought up to date in closed form (Catchup)
+  // before they are read.
+  std::vector<std::vector<int32_t>> last;
+  std::vector<std::vector<int>> level_layers;  // per level, the layers reading its rows
+  // Catch-up tables per iteration j (see Catchup): tails[j + 1] for j >= -1, and the Adam step of j.
+  std::vector<std::array<double, 2>> tails;
+  std::vector<std::array<float, 2>> steps;  // step, bc2_sqrt
+  struct Located {
+    std::vector<CornerWeights> cw;
+    std::vector<uint8_t> valid;
+  };
+  std::vector<Located> located;  // per chunk: the octree look-up, done before any row is read
   Composition comp;
   engine::Model model;
   std::vector<LayerInfo> layers;
   std::vector<size_t> shared_off;  // per layer offset of dM/dbeta in the per-chunk shared buffer (or npos)
   size_t shared_size = 0;
   std::vector<float> chunk_shared;
-  std::vector<double> chunk_loss;  // [chunk][2]: BCE sum, Eikonal sum
-  std::vector<std::vector<uint32_t>> rows;
+  std::vector<double> chunk_loss;           // [chunk][2]: BCE sum, Eikonal sum
+  std::vector<std::vector<uint32_t>> rows;  // per level [batch slot][8] corner rows (kNoRow: none)
+  // Per level and thread, the entries (slot * 8 + corner) whose row the thread owns, in batch order: chunk c
+  // fills [c * 8 kChunk, + own_count) so that each thread walks only its own rows.
+  std::vector<std::vector<uint32_t>> own;  // [level * T + t]
+  std::vector<uint32_t> own_count;         // [(level * T + t) * chunks + c]
   std::vector<std::vector<float>> coef, gamma;
   std::vector<engine::Workspace> ws;
   std::vector<std::vector<float>> R, delta;
@@ -152,25 +171,35 @@ void adam_update(const AdamStep& a, float* __restrict p, float* __restrict g, fl
   }
 }
 
-// Adds coef[e] * gamma[e / 8] to the gradient row of every entry e whose row thread `tid` owns, in entry
-// (batch) order, and marks the row touched.
+// The entries a thread owns at one level: chunk c's are own[c * kEntries .. + count[c]).
+struct OwnEntries {
+  static constexpr size_t kEntries = static_cast<size_t>(kChunk) * 8;
+  const uint32_t* own;
+  const uint32_t* count;
+  size_t chunks;
+};
+
+// Adds coef[e] * gamma[e / 8] to the gradient row of every owned entry e, in entry (batch) order, and marks
+// the row touched.
 DNMAP_TRAINER_MULTIVERSION
-void scatter_rows(const uint32_t* rows, const float* coef, const float* gamma, size_t entries, int W, int tid,
-                  int T, float* grad, uint64_t* touched) {
-  const auto threads = static_cast<uint32_t>(T), owner = static_cast<uint32_t>(tid);
-  for (size_t e = 0; e < entries; ++e) {
-    if (e + 32 < entries && rows[e + 32] != kNoRow) __builtin_prefetch(grad + size_t{rows[e + 32]} * W, 1);
-    const uint32_t row = rows[e];
-    if (row == kNoRow || (row >> 6) % threads != owner) continue;
-    touched[row >> 6] |= 1ULL << (row & 63);
-    float* gr = grad + static_cast<size_t>(row) * W;
-    const float a = coef[e];
-    const float* gm = gamma + (e >> 3) * W;
-    if (W == 8) {
-      engine::store8(gr, engine::load8(gr) + a * engine::load8(gm));
-      continue;
+void scatter_rows(const OwnEntries& list, const uint32_t* rows, const float* coef, const float* gamma, int W,
+                  float* grad, uint64_t* touched) {
+  for (size_t c = 0; c < list.chunks; ++c) {
+    const uint32_t* own = list.own + c * OwnEntries::kEntries;
+    const uint32_t n = list.count[c];
+    for (uint32_t i = 0; i < n; ++i) {
+      if (i + 16 < n) __builtin_prefetch(grad + size_t{rows[own[i + 16]]} * W, 1);
+      const uint32_t e = own[i], row = rows[e];
+      touched[row >> 6] |= 1ULL << (row & 63);
+      float* gr = grad + static_cast<size_t>(row) * W;
+      const float a = coef[e];
+      const float* gm = gamma + (e >> 3) * W;
+      if (W == 8) {
+        engine::store8(gr, engine::load8(gr) + a * engine::load8(gm));
+        continue;
+      }
+      for (int j = 0; j < W; ++j) gr[j] += a * gm[j];
     }
-    for (int j = 0; j < W; ++j) gr[j] += a * gm[j];
   }
 }
 
@@ -201,13 +230,16 @@ inline engine::V8 exp8(engine::V8 x) {
 // code's operations, so both paths give the same numbers.
 DNMAP_TRAINER_MULTIVERSION
 void update_rows(const AdamStep& a, engine::CodeSource source, uint64_t bits, size_t first, int W,
-                 float* __restrict values, float* __restrict grad, float* __restrict mv) {
+                 float* __restrict values, float* __restrict grad, float* __restrict mv, int32_t* last,
+                 int32_t iteration) {
   using engine::load8;
   using engine::store8;
   using engine::V8;
   const bool logits = source == engine::CodeSource::kLogitBits;
   for (; bits; bits &= bits - 1) {
-    const size_t o = (first + static_cast<size_t>(__builtin_ctzll(bits))) * W;
+    const size_t row = first + static_cast<size_t>(__builtin_ctzll(bits));
+    last[row] = iteration;
+    const size_t o = row * W;
     float* p = values + o;
     float* g = grad + o;
     float* m = mv + 2 * o;
@@ -252,6 +284,202 @@ AdamStep adam_step(const TrainConfig& c, int iteration) {
 
 namespace {
 
+// Dense Adam (torch.optim.Adam: every row of a table moves every step, by its momentum when its gradient is
+// zero) at the cost of the rows a batch touches. A row whose gradient was zero in iterations j = a+1 .. b
+// has m_j = b1^(j-a) m_a, v_j = b2^(j-a) v_a and moves by sum_j step_j m_j / (s_j + eps) with
+// s_j = sqrt(v_j) / bc2_j. To first order in eps / s_j (the second order is below 1e-8 of the motion, under
+// float rounding) that is
+//   (m_a / sqrt(v_a)) sum_j c_j rho^(j-a) - (eps m_a / v_a) sum_j d_j sigma^(j-a)
+// with c_j = step_j bc2_j, d_j = step_j bc2_j^2, rho = b1 / sqrt(b2), sigma = b1 / b2; with the tails
+// T(j) = sum_{i>=1} c_{j+i} rho^i each sum is T(a) - rho^(b-a) T(b). Rows where eps / s_j is larger
+// (starved of gradient), or betas where the sums diverge, replay the skipped steps with the dense update's
+// own operations instead.
+struct Catchup {
+  const TrainConfig& config;
+  const std::vector<std::array<double, 2>>& tails;
+  const std::vector<std::array<float, 2>>& steps;
+  double rho = 0.0, sigma = 0.0;
+  int horizon = 0;      // skipped steps after which a row's further motion is below 1e-9 of it
+  bool closed = false;  // the closed form applies (rho, sigma < 1)
+  std::vector<double> b1k, b2k, rhok, sigmak, b2h;  // b1^k, b2^k, rho^k, sigma^k, b2^(k/2) for k < kTable
+
+  static constexpr int kTable = 4096;
+  static constexpr double kTailCut = 1e-13;
+
+  static std::vector<double> powers(double base) {
+    std::vector<double> p(kTable);
+    p[0] = 1.0;
+    for (int k = 1; k < kTable; ++k) p[k] = p[k - 1] * base;
+    return p;
+  }
+  static double power(const std::vector<double>& table, double base, int k) {
+    return k < kTable ? table[k] : std::pow(base, k);
+  }
+  static int terms(double r) {
+    return r <= 0.0 ? 1 : static_cast<int>(std::ceil(std::log(kTailCut) / std::log(r)));
+  }
+
+  Catchup(const TrainConfig& c, const std::vector<std::array<double, 2>>& t,
+          const std::vector<std::array<float, 2>>& s)
+      : config(c), tails(t), steps(s) {
+    const double b1 = config.beta1, b2 = config.beta2;
+    closed = b2 > 0.0 && b1 < b2;  // then also b1 < sqrt(b2)
+    rho = closed ? b1 / std::sqrt(b2) : 0.0;
+    sigma = closed ? b1 / b2 : 0.0;
+    const double slowest = std::max(sigma, b1);
+    horizon = slowest > 0.0 ? static_cast<int>(std::ceil(std::log(1e-9) / std::log(slowest))) : 1;
+    b1k = powers(b1);
+    b2k = powers(b2);
+    rhok = powers(rho);
+    sigmak = powers(sigma);
+    b2h = powers(std::sqrt(b2));
+  }
+
+  // Row of W values with its [m W][v W] state, current through iteration a, made current through
+  // iteration b > a as if its gradient had been zero since.
+  __attribute__((always_inline)) void row(float* p, float* m, float* v, int W, int a, int b) const {
+    const int k = b - a;
+    const auto m_decay = static_cast<float>(power(b1k, config.beta1, k));
+    const auto v_decay = static_cast<float>(power(b2k, config.beta2, k));
+    double s1 = 0.0, s2 = 0.0;
+    if (closed) {
+      s1 = tails[a + 1][0] - power(rhok, rho, k) * tails[b + 1][0];
+      s2 = tails[a + 1][1] - power(sigmak, sigma, k) * tails[b + 1][1];
+    }
+    const double eps = config.eps;
+    // Smallest s_j over the steps that still move the row (bc2 <= 1).
+    const double s_floor = power(b2h, std::sqrt(static_cast<double>(config.beta2)), std::min(k, horizon));
+    if (W == 8 && closed) {
+      // Eight lanes in float when every lane has momentum and takes the closed form (the common case).
+      using engine::load8;
+      using engine::V8;
+      const V8 m8 = load8(m), v8 = load8(v);
+      V8 root;
+      for (int j = 0; j < 8; ++j) root[j] = std::sqrt(v8[j]);
+      const auto limit = static_cast<float>(eps / (1e-4 * s_floor));
+      bool all = true;
+      for (int j = 0; j < 8; ++j) all &= m8[j] != 0.0f && root[j] >= limit;
+      if (all) {
+        const auto f1 = static_cast<float>(s1), f2 = static_cast<float>(eps * s2);
+        engine::store8(p, load8(p) - m8 / root * f1 + f2 * m8 / v8);
+        engine::store8(m, m8 * m_decay);
+        engine::store8(v, v8 * v_decay);
+        return;
+      }
+    }
+    for (int j = 0; j < W; ++j) {
+      if (m[j] == 0.0f) {
+        v[j] *= v_decay;  // no momentum: only the second moment decays
+        continue;
+      }
+      const double vj = v[j], root = std::sqrt(vj);
+      if (closed && eps <= 1e-4 * root * s_floor) {
+        p[j] = static_cast<float>(p[j] - m[j] / root * s1 + eps * m[j] / vj * s2);
+        m[j] *= m_decay;
+        v[j] *= v_decay;
+        continue;
+      }
+      // Replay: the dense update with a zero gradient (adam_update's operations), then the decays of the
+      // steps that no longer move the row.
+      const int replay = closed ? std::min(k, horizon) : k;
+      for (int t = a + 1; t <= a + replay; ++t) {
+        const float step = steps[t][0], bc2 = steps[t][1];
+        m[j] = config.beta1 * m[j] + (1.0f - config.beta1) * 0.0f;
+        v[j] = config.beta2 * v[j] + (1.0f - config.beta2) * 0.0f * 0.0f;
+        p[j] -= step * m[j] / (std::sqrt(v[j]) / bc2 + config.eps);
+      }
+      m[j] *= static_cast<float>(power(b1k, config.beta1, k - replay));
+      v[j] *= static_cast<float>(power(b2k, config.beta2, k - replay));
+    }
+  }
+};
+
+// The catch-up tables for rows owed steps before `iteration` (extends the per-iteration tables).
+Catchup make_catchup(const TrainConfig& config, std::vector<std::array<double, 2>>& tails,
+                     std::vector<std::array<float, 2>>& steps, int iteration) {
+  Catchup cu(config, tails, steps);
+  const int n1 = Catchup::terms(cu.rho), n2 = Catchup::terms(cu.sigma);
+  const size_t need = static_cast<size_t>(iteration) + 1;
+  // The tail of j reads the steps of j+1 .. j+max(n1, n2).
+  while (steps.size() < need + std::max(n1, n2) + 1) {
+    const AdamStep s = adam_step(config, static_cast<int>(steps.size()));
+    steps.push_back({s.step, s.bc2_sqrt});
+  }
+  while (tails.size() < need) {
+    const int j = static_cast<int>(tails.size()) - 1;
+    std::array<double, 2> t = {0.0, 0.0};
+    if (cu.closed) {
+      double r = 1.0;
+      for (int i = 1; i <= n1; ++i) {
+        const double step = steps[j + i][0], bc2 = steps[j + i][1];
+        t[0] += step * bc2 * (r *= cu.rho);
+      }
+      r = 1.0;
+      for (int i = 1; i <= n2; ++i) {
+        const double step = steps[j + i][0], bc2 = steps[j + i][1];
+        t[1] += step * bc2 * bc2 * (r *= cu.sigma);
+      }
+    }
+    tails.push_back(t);
+  }
+  return cu;
+}
+
+// One table of a level: values and interleaved [m W][v W] Adam state per row.
+struct RowTable {
+  float* values;
+  float* mv;
+  int W;
+};
+
+// Brings the row of every owned entry current through iteration `target` in each table of its level.
+DNMAP_TRAINER_MULTIVERSION
+void catch_up_rows(const Catchup& cu, const OwnEntries& list, const uint32_t* rows, const RowTable* tables,
+                   int n_tables, int32_t* last, int target) {
+  for (size_t c = 0; c < list.chunks; ++c) {
+    const uint32_t* own = list.own + c * OwnEntries::kEntries;
+    const uint32_t n = list.count[c];
+    for (uint32_t i = 0; i < n; ++i) {
+      if (i + 32 < n) __builtin_prefetch(last + rows[own[i + 32]]);
+      if (i + 16 < n) {
+        // Rows owed steps are read here first (the forward pass then finds them cached).
+        const uint32_t ahead = rows[own[i + 16]];
+        if (last[ahead] < target)
+          for (int t = 0; t < n_tables; ++t) {
+            const size_t o = static_cast<size_t>(ahead) * tables[t].W;
+            __builtin_prefetch(tables[t].values + o, 1);
+            __builtin_prefetch(tables[t].values + o + tables[t].W - 1, 1);
+            __builtin_prefetch(tables[t].mv + 2 * o, 1);
+            __builtin_prefetch(tables[t].mv + 2 * o + 2 * tables[t].W - 1, 1);
+          }
+      }
+      const uint32_t row = rows[own[i]];
+      if (last[row] >= target) continue;
+      for (int t = 0; t < n_tables; ++t) {
+        const size_t o = static_cast<size_t>(row) * tables[t].W;
+        cu.row(tables[t].values + o, tables[t].mv + 2 * o, tables[t].mv + 2 * o + tables[t].W, tables[t].W,
+               last[row], target);
+      }
+      last[row] = target;
+    }
+  }
+}
+
+// Brings rows [begin, end) current through iteration `target`.
+DNMAP_TRAINER_MULTIVERSION
+void catch_up_range(const Catchup& cu, size_t begin, size_t end, const RowTable* tables, int n_tables,
+                    int32_t* last, int target) {
+  for (size_t r = begin; r < end; ++r) {
+    if (last[r] >= target) continue;
+    for (int t = 0; t < n_tables; ++t) {
+      const size_t o = r * tables[t].W;
+      cu.row(tables[t].values + o, tables[t].mv + 2 * o, tables[t].mv + 2 * o + tables[t].W, tables[t].W,
+             last[r], target);
+    }
+    last[r] = target;
+  }
+}
+
 // Everything the per-layer backward pass of one chunk reads and writes.
 struct LayerBackprop {
   const engine::Model& model;
@@ -263,7 +491,6 @@ struct LayerBackprop {
   float* R;             // [D][kChunk] out: J q, the Eikonal error at z
   float* shared;        // per-chunk dM / dbeta blocks
   const std::vector<size_t>& shared_off;
-  std::vector<std::vector<uint32_t>>& rows;
   std::vector<std::vector<float>>& coef;
   std::vector<std::vector<float>>& gamma;
   float* tmp;
@@ -285,10 +512,7 @@ void backprop_layers(const LayerBackprop& b) {
     float* dM = b.shared_off[li] != SIZE_MAX ? b.shared + b.shared_off[li] : nullptr;
     for (int s = 0; s < ws.n; ++s) {
       const size_t slot = b.first + s;
-      if (!ws.valid[layer.level * kChunk + s]) {
-        std::fill_n(b.rows[li].begin() + slot * 8, 8, kNoRow);  // nothing to scatter for this sample
-        continue;
-      }
+      if (!ws.valid[layer.level * kChunk + s]) continue;  // rows were set to kNoRow by the look-up
       const CornerWeights& cw = ws.cw[layer.level * kChunk + s];
       const float* const* codes = engine::corner_codes(ws, li, s);
       float ck[8] = {}, ak[8];
@@ -299,7 +523,6 @@ void backprop_layers(const LayerBackprop& b) {
         ak[k] = b.delta[s] * cw.w[k] + ck[k];
         kappa += ck[k];
         asum += ak[k];
-        b.rows[li][slot * 8 + k] = cw.row[k];
         b.coef[li][slot * 8 + k] = ak[k];
       }
       const float* gamma = ws.gamma.data() + ws.gamma_off[li] + static_cast<size_t>(s) * W;
@@ -410,6 +633,12 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
       st.shared_size += static_cast<size_t>(D) * layer.width + D;
     }
   }
+  const int L = map_.octree().levels();
+  st.level_layers.assign(L, {});
+  st.last.resize(L);
+  for (int l = 0; l < L; ++l)  // new rows: m = v = 0, nothing owed
+    st.last[l].resize(map_.octree().num_corners(l), iteration_ - 1);
+  for (size_t li = 0; li < nl; ++li) st.level_layers[model.layers[li].level].push_back(static_cast<int>(li));
 
   // Near-surface samples first, so each chunk's Eikonal columns are a prefix.
   const size_t N = batch_in.size();
@@ -422,11 +651,14 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
   const size_t chunks = (N + kChunk - 1) / kChunk;
   st.chunk_shared.assign(chunks * st.shared_size, 0.0f);
   st.chunk_loss.assign(chunks * 2, 0.0);
-  st.rows.resize(nl);
+  st.rows.resize(L);
+  st.own.resize(static_cast<size_t>(L) * T);
+  st.own_count.resize(static_cast<size_t>(L) * T * chunks);
+  for (int l = 0; l < L; ++l) st.rows[l].resize(N * 8);  // every slot is written by its chunk
+  for (auto& own : st.own) own.resize(chunks * OwnEntries::kEntries);
   st.coef.resize(nl);
   st.gamma.resize(nl);
   for (size_t li = 0; li < nl; ++li) {
-    st.rows[li].resize(N * 8);  // every slot is written by its chunk
     st.coef[li].resize(N * 8);
     st.gamma[li].resize(N * st.layers[li].width);
   }
@@ -437,12 +669,68 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
   const float sig = mc.sigma;
   const float inv_n = 1.0f / static_cast<float>(N);
   const float eik_scale = n_near > 0 ? config_.eikonal_weight / static_cast<float>(n_near) : 0.0f;
+  std::optional<Catchup> catchup;
+  if (update) catchup.emplace(make_catchup(config_, st.tails, st.steps, iteration_));
 
+  // Octree look-up of the whole batch first: its corner rows are brought up to date (dense Adam, see
+  // Catchup) before the forward pass reads them.
+  st.located.resize(chunks);
 #pragma omp parallel num_threads(T)
   {
     const int tid = omp_get_thread_num();
     engine::Workspace& ws = st.ws[tid];
     ws.resize(model);
+    std::vector<uint32_t*> own(T);
+    std::vector<uint32_t> count(T);
+#pragma omp for schedule(static)
+    for (long long c = 0; c < static_cast<long long>(chunks); ++c) {
+      const size_t first = static_cast<size_t>(c) * kChunk;
+      ws.n = static_cast<int>(std::min<size_t>(kChunk, N - first));
+      for (int s = 0; s < ws.n; ++s) ws.pts[s] = batch_[first + s].position();
+      engine::locate_chunk(model, ws, true);
+      for (int l = 0; l < L; ++l) {
+        uint32_t* rows = st.rows[l].data() + first * 8;
+        for (int t = 0; t < T; ++t) {
+          own[t] = st.own[static_cast<size_t>(l) * T + t].data() + c * OwnEntries::kEntries;
+          count[t] = 0;
+        }
+        for (int s = 0; s < ws.n; ++s) {
+          const bool valid = ws.valid[l * kChunk + s];
+          for (int k = 0; k < 8; ++k) {
+            const uint32_t row = valid ? ws.cw[l * kChunk + s].row[k] : kNoRow;
+            rows[s * 8 + k] = row;
+            if (!valid) continue;
+            const uint32_t t = (row >> 6) % static_cast<uint32_t>(T);
+            own[t][count[t]++] = static_cast<uint32_t>((first + s) * 8 + k);
+          }
+        }
+        for (int t = 0; t < T; ++t) st.own_count[(static_cast<size_t>(l) * T + t) * chunks + c] = count[t];
+      }
+      auto& out = st.located[c];
+      out.cw.resize(ws.cw.size());
+      out.valid.resize(ws.valid.size());
+      ws.cw.swap(out.cw);
+      ws.valid.swap(out.valid);
+    }
+    if (update)
+      for (int l = 0; l < L; ++l) {
+        RowTable tables[8];
+        int n_tables = 0;
+        for (int li : st.level_layers[l]) {
+          const int g = st.layers[li].group;
+          if (n_tables < 8)
+            tables[n_tables++] = {st.groups[g].values.data(), st.m[g].data(), st.layers[li].width};
+        }
+        const size_t lt = static_cast<size_t>(l) * T + tid;
+        catch_up_rows(*catchup, {st.own[lt].data(), st.own_count.data() + lt * chunks, chunks},
+                      st.rows[l].data(), tables, n_tables, st.last[l].data(), iteration_ - 1);
+      }
+  }
+
+#pragma omp parallel num_threads(T)
+  {
+    const int tid = omp_get_thread_num();
+    engine::Workspace& ws = st.ws[tid];
     std::vector<float>& R = st.R[tid];
     std::vector<float>& delta = st.delta[tid];
     R.assign(static_cast<size_t>(D) * kChunk, 0.0f);
@@ -454,8 +742,8 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
       const size_t first = static_cast<size_t>(c) * kChunk;
       ws.n = static_cast<int>(std::min<size_t>(kChunk, N - first));
       const int ec = static_cast<int>(std::clamp<long long>(static_cast<long long>(n_near) - first, 0, ws.n));
-      for (int s = 0; s < ws.n; ++s) ws.pts[s] = batch_[first + s].position();
-      engine::locate_chunk(model, ws, true);
+      ws.cw.swap(st.located[c].cw);
+      ws.valid.swap(st.located[c].valid);
       engine::features_chunk(model, ws);
       engine::mlp_forward(model.decoder, model.dims, ws);
       engine::mlp_input_gradient(model.decoder, model.dims, ws);
@@ -484,11 +772,13 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
       }
       std::fill(R.begin(), R.end(), 0.0f);
       float* shared = st.chunk_shared.data() + static_cast<size_t>(c) * st.shared_size;
-      backprop_layers({model, ws, first, ec, delta.data(), q, R.data(), shared, st.shared_off, st.rows,
-                       st.coef, st.gamma, tmp.data()});
+      backprop_layers({model, ws, first, ec, delta.data(), q, R.data(), shared, st.shared_off, st.coef,
+                       st.gamma, tmp.data()});
       engine::mlp_weight_gradient(model.decoder, model.dims, ws, delta.data(), R.data(), ec, shared);
       st.chunk_loss[2 * c] = bce;
       st.chunk_loss[2 * c + 1] = eik;
+      ws.cw.swap(st.located[c].cw);
+      ws.valid.swap(st.located[c].valid);
     }
   }
 
@@ -498,7 +788,7 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
     const float* src = st.chunk_shared.data() + c * st.shared_size;
     for (size_t i = 0; i < st.shared_size; ++i) shared[i] += src[i];
   }
-  std::vector<float>& gdec = st.grad[0];
+  auto& gdec = st.grad[0];
   for (int i = 0; i < model.dims.size; ++i) gdec[i] += shared[i];
   const int B = mc.bits;
   for (size_t li = 0; li < nl; ++li) {
@@ -510,7 +800,7 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
     int cg = -1;
     for (size_t g = 0; g < G; ++g)
       if (st.groups[g].name == "components." + std::to_string(layer.level)) cg = static_cast<int>(g);
-    std::vector<float>& gc = st.grad[cg];
+    auto& gc = st.grad[cg];
     switch (mc.mode) {
       case FeatureMode::kVq:
         for (int i = 0; i < W; ++i)
@@ -547,15 +837,18 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
     }
 
     // Row-owned scatter of the code gradients coef * gamma: each row is summed in batch order by one thread,
-    // which then (when updating) applies lazy Adam to the rows it owns, in ascending row order.
+    // which then (when updating) applies Adam to the rows it owns (the rest catch up later, see Catchup), in
+    // ascending row order.
 #pragma omp parallel num_threads(T)
   {
     const int tid = omp_get_thread_num();
     for (size_t li = 0; li < nl; ++li) {
       const int g = st.layers[li].group;
       const int W = st.layers[li].width;
-      scatter_rows(st.rows[li].data(), st.coef[li].data(), st.gamma[li].data(), N * 8, W, tid, T,
-                   st.grad[g].data(), st.touched[g].data());
+      const int l = model.layers[li].level;
+      const size_t lt = static_cast<size_t>(l) * T + tid;
+      scatter_rows({st.own[lt].data(), st.own_count.data() + lt * chunks, chunks}, st.rows[l].data(),
+                   st.coef[li].data(), st.gamma[li].data(), W, st.grad[g].data(), st.touched[g].data());
       if (!update) continue;
       const engine::CodeSource source = st.layers[li].source;
       float* values = st.groups[g].values.data();
@@ -571,7 +864,7 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
             __builtin_prefetch(values + row * W, 1);
             __builtin_prefetch(mv + row * 2 * W, 1);
           }
-        update_rows(adam, source, bitmap[w], w * 64, W, values, grad, mv);
+        update_rows(adam, source, bitmap[w], w * 64, W, values, grad, mv, st.last[l].data(), iteration_);
         bitmap[w] = 0;
       }
     }
@@ -598,13 +891,13 @@ TrainStats Trainer::loss_and_gradient(std::span<const RaySample> batch,
   gradient.assign(st.grad.size(), {});
   for (size_t g = 0; g < st.grad.size(); ++g)
     if (st.groups[g].row_width == 0) {
-      gradient[g] = st.grad[g];
+      gradient[g].assign(st.grad[g].begin(), st.grad[g].end());
       std::fill(st.grad[g].begin(), st.grad[g].end(), 0.0f);
     }
   for (const auto& info : st.layers) {
     const int g = info.group, W = info.width;
     const float* values = st.groups[g].values.data();
-    std::vector<float>& grad = st.grad[g];
+    auto& grad = st.grad[g];
     std::vector<float>& out = gradient[g];
     out.assign(st.groups[g].values.size(), 0.0f);
     std::vector<uint64_t>& touched = st.touched[g];
@@ -620,7 +913,7 @@ TrainStats Trainer::loss_and_gradient(std::span<const RaySample> batch,
   return stats;
 }
 
-TrainStats Trainer::step() {
+TrainStats Trainer::draw_and_update() {
   if (samples_.empty()) throw Error("trainer: set_samples() before step()");
   // Uniform with replacement; the modulo bias is below 2^-40 for any realistic sample count.
   const uint64_t n = samples_.size();
@@ -631,9 +924,42 @@ TrainStats Trainer::step() {
     if (i + 16 < config_.batch) __builtin_prefetch(&samples_[indices_[i + 16]]);
     drawn_[i] = samples_[indices_[i]];
   }
-  TrainStats stats = compute(drawn_, true);
+  return update_with(drawn_);
+}
+
+TrainStats Trainer::update_with(std::span<const RaySample> batch) {
+  TrainStats stats = compute(batch, true);
   ++iteration_;
   stats.iteration = iteration_;
+  return stats;
+}
+
+void Trainer::catch_up_all() {
+  State& st = *state_;
+  if (st.last.empty() || iteration_ == 0) return;
+  const Catchup cu = make_catchup(config_, st.tails, st.steps, iteration_);
+  const int target = iteration_ - 1;
+  for (size_t l = 0; l < st.last.size(); ++l) {
+    RowTable tables[8];
+    int n_tables = 0;
+    for (int li : st.level_layers[l]) {
+      const int g = st.layers[li].group;
+      if (n_tables < 8)
+        tables[n_tables++] = {st.groups[g].values.data(), st.m[g].data(), st.layers[li].width};
+    }
+    int32_t* last = st.last[l].data();
+    const size_t rows = st.last[l].size(), block = 4096;
+    const auto blocks = static_cast<long long>((rows + block - 1) / block);
+#pragma omp parallel for schedule(static) num_threads(st.threads)
+    for (long long b = 0; b < blocks; ++b)
+      catch_up_range(cu, static_cast<size_t>(b) * block, std::min(rows, static_cast<size_t>(b + 1) * block),
+                     tables, n_tables, last, target);
+  }
+}
+
+TrainStats Trainer::step() {
+  TrainStats stats = draw_and_update();
+  catch_up_all();
   return stats;
 }
 
@@ -641,9 +967,19 @@ TrainStats Trainer::train(int iterations, const std::function<void(const TrainSt
   TrainStats stats;
   if (iterations < 0) iterations = config_.iterations;
   for (int i = 0; i < iterations; ++i) {
-    stats = step();
+    stats = draw_and_update();
     if (progress) progress(stats);
   }
+  catch_up_all();
+  return stats;
+}
+
+TrainStats Trainer::train_on(std::span<const std::vector<RaySample>> batches) {
+  for (const auto& b : batches)
+    if (b.empty()) throw Error("trainer: empty batch");
+  TrainStats stats;
+  for (const auto& b : batches) stats = update_with(b);
+  catch_up_all();
   return stats;
 }
 

@@ -3,8 +3,10 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <functional>
+#include <random>
 
 #include "../../core/bench/synthetic_scene.hpp"
 #include "dnmap/trainer.hpp"
@@ -178,6 +180,70 @@ TEST(Training, FrozenSharedModelStaysFixedAndEveryGroupTrainsOtherwise) {
         EXPECT_FALSE(same) << groups[g].name << " did not train";
     }
   }
+}
+
+// Dense Adam (torch.optim.Adam) applied by the test to every parameter from Trainer::loss_and_gradient:
+// the oracle for the trainer's lazily caught-up table rows. Batches alternate between the two halves of the
+// plane, so most fine rows go several steps without a gradient (and must keep moving by their momentum).
+void expect_matches_dense_adam(FeatureMode mode) {
+  ModelConfig mc;
+  mc.mode = mode;
+  const SampleSet samples = synthetic::ray_samples(plane_hits(), {}, 4);
+  NeuralMap lazy(mc), dense(mc);
+  lazy.allocate(synthetic::near_points(samples));
+  dense.allocate(synthetic::near_points(samples));
+  std::vector<RaySample> left, right;
+  for (const RaySample& r : samples) (r.x < 0 ? left : right).push_back(r);
+  std::mt19937 rng(3);
+  std::vector<std::vector<RaySample>> batches;
+  for (int i = 0; i < 14; ++i) {
+    auto& half = (i / 3) % 2 == 0 ? left : right;  // three steps on one half, then three on the other
+    std::shuffle(half.begin(), half.end(), rng);
+    batches.emplace_back(half.begin(), half.begin() + 512);
+  }
+  TrainConfig tc;
+  tc.threads = 2;
+  Trainer trainer(lazy, tc);
+  trainer.train_on(batches);
+
+  Trainer oracle(dense, tc);
+  auto params = dense.parameters();
+  std::vector<std::vector<double>> m(params.size()), v(params.size());
+  for (size_t g = 0; g < params.size(); ++g) {
+    m[g].assign(params[g].values.size(), 0.0);
+    v[g].assign(params[g].values.size(), 0.0);
+  }
+  for (size_t t = 1; t <= batches.size(); ++t) {
+    std::vector<std::vector<float>> grad;
+    oracle.loss_and_gradient(batches[t - 1], grad);
+    for (size_t g = 0; g < params.size(); ++g)
+      for (size_t i = 0; i < params[g].values.size(); ++i) {
+        float& p = params[g].values[i];
+        const double gi = grad[g][i] + (params[g].name == "decoder" ? tc.weight_decay * p : 0.0);
+        m[g][i] = tc.beta1 * m[g][i] + (1.0 - tc.beta1) * gi;
+        v[g][i] = tc.beta2 * v[g][i] + (1.0 - tc.beta2) * gi * gi;
+        const double mh = m[g][i] / (1.0 - std::pow(double{tc.beta1}, t));
+        const double vh = v[g][i] / (1.0 - std::pow(double{tc.beta2}, t));
+        p = static_cast<float>(p - tc.lr * mh / (std::sqrt(vh) + tc.eps));
+      }
+  }
+  const auto got = lazy.parameters();
+  for (size_t g = 0; g < params.size(); ++g) {
+    double worst = 0.0, moved = 0.0;
+    for (size_t i = 0; i < params[g].values.size(); ++i) {
+      worst = std::max(worst, static_cast<double>(std::fabs(got[g].values[i] - params[g].values[i])));
+      moved = std::max(moved, static_cast<double>(std::fabs(params[g].values[i])));
+    }
+    EXPECT_LT(worst, 5e-5 * std::max(1.0, moved)) << feature_mode_name(mode) << " " << params[g].name;
+  }
+}
+
+TEST(Training, AdamMatchesDenseReferenceShine) {
+  expect_matches_dense_adam(FeatureMode::kShine);
+}
+
+TEST(Training, AdamMatchesDenseReferenceDnmap) {
+  expect_matches_dense_adam(FeatureMode::kDnmap);
 }
 
 TEST(TrainConfig, ValidateNamesTheField) {

@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <new>
 #include <random>
 #include <span>
 #include <string>
@@ -23,6 +24,25 @@ namespace dnmap {
 namespace engine {
 struct Model;
 }
+
+// Allocates on 64-byte boundaries: an 8-float table row then fills half a cache line, never straddling two
+// (the trainer's hot loops are bound by the cache lines they touch per row).
+template <typename T>
+struct CacheLineAllocator {
+  using value_type = T;
+  static constexpr std::align_val_t kAlign{64};
+  CacheLineAllocator() = default;
+  template <typename U>
+  CacheLineAllocator(const CacheLineAllocator<U>&) {}
+  T* allocate(size_t n) { return static_cast<T*>(::operator new(n * sizeof(T), kAlign)); }
+  void deallocate(T* p, size_t) { ::operator delete(p, kAlign); }
+  template <typename U>
+  bool operator==(const CacheLineAllocator<U>&) const {
+    return true;
+  }
+};
+template <typename T>
+using AlignedVector = std::vector<T, CacheLineAllocator<T>>;
 struct Composition;
 
 // The parts of a map that can be shared by many maps (a pre-trained global model): the decoder and the
@@ -92,8 +112,8 @@ class NeuralMap : public SdfField {
   std::mt19937_64 rng_;
   std::vector<float> decoder_;
   std::vector<std::vector<float>> components_;
-  std::vector<std::vector<float>> tables_;
-  std::vector<float> continuous_;
+  std::vector<AlignedVector<float>> tables_;
+  AlignedVector<float> continuous_;
 };
 
 // A SharedModel in its own file (magic, version, CRC32C); load throws dnmap::Error naming the file.

@@ -48,9 +48,15 @@ class Trainer {
   // Copies the samples; batches are drawn from them. Throws if empty or not finite.
   void set_samples(std::span<const RaySample> samples);
 
+  // One Adam step on a batch drawn from the samples. Every step()/train() returns with every parameter
+  // exactly where dense Adam would have put it (rows the batches did not touch keep moving by their
+  // momentum; they are brought up to date lazily, in closed form).
   TrainStats step();
-  // Runs `iterations` steps (negative: TrainConfig::iterations); `progress` (optional) sees every step.
+  // Runs `iterations` steps (negative: TrainConfig::iterations); `progress` (optional) sees every step's
+  // statistics (the map itself is brought fully up to date when train() returns).
   TrainStats train(int iterations = -1, const std::function<void(const TrainStats&)>& progress = {});
+  // One Adam step per explicit batch, in order (instead of drawn batches). Throws if a batch is empty.
+  TrainStats train_on(std::span<const std::vector<RaySample>> batches);
   int iteration() const { return iteration_; }
 
   // Loss of an explicit batch and its gradient w.r.t. every parameter group (NeuralMap::parameters()
@@ -62,6 +68,10 @@ class Trainer {
   struct State;
   // Loss and gradients of a batch; with `update`, also one Adam step on every parameter.
   TrainStats compute(std::span<const RaySample> batch, bool update);
+  TrainStats draw_and_update();
+  TrainStats update_with(std::span<const RaySample> batch);
+  // Brings every table row that the last batches skipped up to the current iteration.
+  void catch_up_all();
   NeuralMap& map_;
   TrainConfig config_;
   std::vector<RaySample> samples_;
