@@ -349,16 +349,20 @@ struct Catchup {
     const double eps = config.eps;
     // Smallest s_j over the steps that still move the row (bc2 <= 1).
     const double s_floor = power(b2h, std::sqrt(static_cast<double>(config.beta2)), std::min(k, horizon));
-    if (W == 8 && closed) {
-      // Eight lanes in float when every lane has momentum and takes the closed form (the common case).
+    if (W == 8) {
+      // Eight lanes in float: the closed form when every lane has momentum and eps is negligible for all (the
+      // common case), else the replay of all eight lanes together.
       using engine::load8;
       using engine::V8;
-      const V8 m8 = load8(m), v8 = load8(v);
+      V8 m8 = load8(m), v8 = load8(v);
+      bool moving = false, all = closed;
       V8 root;
       for (int j = 0; j < 8; ++j) root[j] = std::sqrt(v8[j]);
       const auto limit = static_cast<float>(eps / (1e-4 * s_floor));
-      bool all = true;
-      for (int j = 0; j < 8; ++j) all &= m8[j] != 0.0f && root[j] >= limit;
+      for (int j = 0; j < 8; ++j) {
+        moving |= m8[j] != 0.0f;
+        all &= m8[j] != 0.0f && root[j] >= limit;
+      }
       if (all) {
         const auto f1 = static_cast<float>(s1), f2 = static_cast<float>(eps * s2);
         engine::store8(p, load8(p) - m8 / root * f1 + f2 * m8 / v8);
@@ -366,6 +370,22 @@ struct Catchup {
         engine::store8(v, v8 * v_decay);
         return;
       }
+      int replay = 0;
+      if (moving) {
+        replay = closed ? std::min(k, horizon) : k;
+        V8 p8 = load8(p);
+        for (int t = a + 1; t <= a + replay; ++t) {
+          const float step = steps[t][0], bc2 = steps[t][1];
+          m8 = config.beta1 * m8 + (1.0f - config.beta1) * 0.0f;
+          v8 = config.beta2 * v8 + (1.0f - config.beta2) * 0.0f * 0.0f;
+          for (int j = 0; j < 8; ++j) root[j] = std::sqrt(v8[j]);
+          p8 = p8 - step * m8 / (root / bc2 + config.eps);
+        }
+        engine::store8(p, p8);
+      }
+      engine::store8(m, m8 * static_cast<float>(power(b1k, config.beta1, k - replay)));
+      engine::store8(v, v8 * static_cast<float>(power(b2k, config.beta2, k - replay)));
+      return;
     }
     for (int j = 0; j < W; ++j) {
       if (m[j] == 0.0f) {
