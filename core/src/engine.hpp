@@ -163,23 +163,39 @@ inline float sigmoid(float x) {
   return 1.0f / (1.0f + std::exp(-x));
 }
 
-// exp(x) to about 2 ulp (Cephes polynomial) in branch-free code that the compiler can vectorise, for the
-// per-element sigmoids of the optimiser's hot loop (std::exp is a libm call and stays scalar).
-inline float exp_vectorizable(float x) {
-  x = x < -87.0f ? -87.0f : (x > 88.0f ? 88.0f : x);
-  const float fx = x * 1.44269504088896341f;
-  const int ni = static_cast<int>(fx + (fx >= 0.0f ? 0.5f : -0.5f));  // round to nearest
-  const auto n = static_cast<float>(ni);
-  const float r = (x - n * 0.693359375f) + n * 2.12194440e-4f;
-  float p = 1.9875691500e-4f;
+typedef int V8i __attribute__((vector_size(32)));
+inline int truncate_to_int(float x) {
+  return static_cast<int>(x);
+}
+inline V8i truncate_to_int(const V8& x) {
+  return __builtin_convertvector(x, V8i);
+}
+inline float to_float(int i) {
+  return static_cast<float>(i);
+}
+inline V8 to_float(const V8i& i) {
+  return __builtin_convertvector(i, V8);
+}
+
+// exp(x) to about 2 ulp (Cephes polynomial) in branch-free code, for one float or eight (V8) with the same
+// operations (so both give the same numbers), for the per-element sigmoids of the optimiser's hot loops
+// (std::exp is a libm call and stays scalar).
+template <typename F>
+inline F exp_vectorizable(F x) {
+  x = x < -87.0f ? F{} - 87.0f : (x > 88.0f ? F{} + 88.0f : x);
+  const F fx = x * 1.44269504088896341f;
+  const auto ni = truncate_to_int(fx + (fx >= 0.0f ? F{} + 0.5f : F{} - 0.5f));  // round to nearest
+  const F n = to_float(ni);
+  const F r = (x - n * 0.693359375f) + n * 2.12194440e-4f;
+  F p = F{} + 1.9875691500e-4f;
   p = p * r + 1.3981999507e-3f;
   p = p * r + 8.3334519073e-3f;
   p = p * r + 4.1665795894e-2f;
   p = p * r + 1.6666665459e-1f;
   p = p * r + 5.0000001201e-1f;
-  const float e = p * r * r + r + 1.0f;
-  const int bits = (ni + 127) << 23;
-  float scale;
+  const F e = p * r * r + r + 1.0f;
+  const auto bits = (ni + 127) << 23;
+  F scale;
   std::memcpy(&scale, &bits, sizeof(scale));
   return e * scale;
 }

@@ -44,6 +44,13 @@ inline double softplus(double y) {
 
 constexpr uint32_t kNoRow = 0xffffffffu;
 
+// One table of a level: values and interleaved [m W][v W] Adam state per row.
+struct RowTable {
+  float* values;
+  float* mv;
+  int W;
+};
+
 }  // namespace
 
 void TrainConfig::validate() const {
@@ -79,7 +86,7 @@ struct Trainer::State {
   // of the level) are current. Rows no batch touched since are brought up to date in closed form (Catchup)
   // before they are read.
   std::vector<std::vector<int32_t>> last;
-  std::vector<std::vector<int>> level_layers;  // per level, the layers reading its rows
+  std::vector<std::vector<RowTable>> level_tables;  // per level, the tables indexed by its rows
   // Catch-up tables per iteration j (see Catchup): tails[j + 1] for j >= -1, and the Adam step of j.
   std::vector<std::array<double, 2>> tails;
   std::vector<std::array<float, 2>> steps;  // step, bc2_sqrt
@@ -203,28 +210,6 @@ void scatter_rows(const OwnEntries& list, const uint32_t* rows, const float* coe
   }
 }
 
-// exp_vectorizable on eight lanes: the same operations in the same order, so the results are identical.
-inline engine::V8 exp8(engine::V8 x) {
-  using engine::V8;
-  typedef int V8i __attribute__((vector_size(32)));
-  x = x < -87.0f ? V8{} - 87.0f : (x > 88.0f ? V8{} + 88.0f : x);
-  const V8 fx = x * 1.44269504088896341f;
-  const V8i ni = __builtin_convertvector(fx + (fx >= 0.0f ? V8{} + 0.5f : V8{} - 0.5f), V8i);
-  const V8 n = __builtin_convertvector(ni, V8);
-  const V8 r = (x - n * 0.693359375f) + n * 2.12194440e-4f;
-  V8 p = V8{} + 1.9875691500e-4f;
-  p = p * r + 1.3981999507e-3f;
-  p = p * r + 8.3334519073e-3f;
-  p = p * r + 4.1665795894e-2f;
-  p = p * r + 1.6666665459e-1f;
-  p = p * r + 5.0000001201e-1f;
-  const V8 e = p * r * r + r + 1.0f;
-  const V8i bits = (ni + 127) << 23;
-  V8 scale;
-  std::memcpy(&scale, &bits, sizeof(scale));
-  return e * scale;
-}
-
 // Chain to the stored parameters (chain_row) and one Adam step (adam_update) for the rows whose bits are set
 // in `bits` (row = first + bit), clearing their gradient. Eight-wide rows run as vectors with the scalar
 // code's operations, so both paths give the same numbers.
@@ -252,7 +237,7 @@ void update_rows(const AdamStep& a, engine::CodeSource source, uint64_t bits, si
     V8 gi = load8(g);
     const V8 x = load8(p);
     if (logits) {
-      const V8 s = 1.0f / (1.0f + exp8(-x));  // Eq. 12: db/dv = sigmoid'(v)
+      const V8 s = 1.0f / (1.0f + engine::exp_vectorizable(-x));  // Eq. 12: db/dv = sigmoid'(v)
       gi *= s * (1.0f - s);
     }
     const V8 mi = a.b1 * load8(m) + (1.0f - a.b1) * gi;
@@ -444,13 +429,6 @@ Catchup make_catchup(const TrainConfig& config, std::vector<std::array<double, 2
   }
   return cu;
 }
-
-// One table of a level: values and interleaved [m W][v W] Adam state per row.
-struct RowTable {
-  float* values;
-  float* mv;
-  int W;
-};
 
 // Brings the row of every owned entry current through iteration `target` in each table of its level.
 DNMAP_TRAINER_MULTIVERSION
@@ -654,11 +632,15 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
     }
   }
   const int L = map_.octree().levels();
-  st.level_layers.assign(L, {});
+  st.level_tables.assign(L, {});
   st.last.resize(L);
   for (int l = 0; l < L; ++l)  // new rows: m = v = 0, nothing owed
     st.last[l].resize(map_.octree().num_corners(l), iteration_ - 1);
-  for (size_t li = 0; li < nl; ++li) st.level_layers[model.layers[li].level].push_back(static_cast<int>(li));
+  for (size_t li = 0; li < nl; ++li) {
+    const int g = st.layers[li].group;
+    st.level_tables[model.layers[li].level].push_back(
+        {st.groups[g].values.data(), st.m[g].data(), st.layers[li].width});
+  }
 
   // Near-surface samples first, so each chunk's Eikonal columns are a prefix.
   const size_t N = batch_in.size();
@@ -734,16 +716,10 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
     }
     if (update)
       for (int l = 0; l < L; ++l) {
-        RowTable tables[8];
-        int n_tables = 0;
-        for (int li : st.level_layers[l]) {
-          const int g = st.layers[li].group;
-          if (n_tables < 8)
-            tables[n_tables++] = {st.groups[g].values.data(), st.m[g].data(), st.layers[li].width};
-        }
         const size_t lt = static_cast<size_t>(l) * T + tid;
         catch_up_rows(*catchup, {st.own[lt].data(), st.own_count.data() + lt * chunks, chunks},
-                      st.rows[l].data(), tables, n_tables, st.last[l].data(), iteration_ - 1);
+                      st.rows[l].data(), st.level_tables[l].data(),
+                      static_cast<int>(st.level_tables[l].size()), st.last[l].data(), iteration_ - 1);
       }
   }
 
@@ -960,13 +936,8 @@ void Trainer::catch_up_all() {
   const Catchup cu = make_catchup(config_, st.tails, st.steps, iteration_);
   const int target = iteration_ - 1;
   for (size_t l = 0; l < st.last.size(); ++l) {
-    RowTable tables[8];
-    int n_tables = 0;
-    for (int li : st.level_layers[l]) {
-      const int g = st.layers[li].group;
-      if (n_tables < 8)
-        tables[n_tables++] = {st.groups[g].values.data(), st.m[g].data(), st.layers[li].width};
-    }
+    const RowTable* tables = st.level_tables[l].data();
+    const auto n_tables = static_cast<int>(st.level_tables[l].size());
     int32_t* last = st.last[l].data();
     const size_t rows = st.last[l].size(), block = 4096;
     const auto blocks = static_cast<long long>((rows + block - 1) / block);
