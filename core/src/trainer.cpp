@@ -334,31 +334,35 @@ struct Catchup {
     const double eps = config.eps;
     // Smallest s_j over the steps that still move the row (bc2 <= 1).
     const double s_floor = power(b2h, std::sqrt(static_cast<double>(config.beta2)), std::min(k, horizon));
-    if (W == 8) {
-      // Eight lanes in float: the closed form when every lane has momentum and eps is negligible for all (the
-      // common case), else the replay of all eight lanes together.
-      using engine::load8;
-      using engine::V8;
-      V8 m8 = load8(m), v8 = load8(v);
+    // Blocks of eight lanes in float: the closed form when every lane has momentum and eps is negligible for
+    // all (the common case), else the replay of the eight lanes together; the remaining lanes one by one.
+    using engine::load8;
+    using engine::V8;
+    const auto limit = static_cast<float>(eps / (1e-4 * s_floor));
+    int j0 = 0;
+    for (; j0 + 8 <= W; j0 += 8) {
+      float* pb = p + j0;
+      float* mb = m + j0;
+      float* vb = v + j0;
+      V8 m8 = load8(mb), v8 = load8(vb);
       bool moving = false, all = closed;
       V8 root;
       for (int j = 0; j < 8; ++j) root[j] = std::sqrt(v8[j]);
-      const auto limit = static_cast<float>(eps / (1e-4 * s_floor));
       for (int j = 0; j < 8; ++j) {
         moving |= m8[j] != 0.0f;
         all &= m8[j] != 0.0f && root[j] >= limit;
       }
       if (all) {
         const auto f1 = static_cast<float>(s1), f2 = static_cast<float>(eps * s2);
-        engine::store8(p, load8(p) - m8 / root * f1 + f2 * m8 / v8);
-        engine::store8(m, m8 * m_decay);
-        engine::store8(v, v8 * v_decay);
-        return;
+        engine::store8(pb, load8(pb) - m8 / root * f1 + f2 * m8 / v8);
+        engine::store8(mb, m8 * m_decay);
+        engine::store8(vb, v8 * v_decay);
+        continue;
       }
       int replay = 0;
       if (moving) {
         replay = closed ? std::min(k, horizon) : k;
-        V8 p8 = load8(p);
+        V8 p8 = load8(pb);
         for (int t = a + 1; t <= a + replay; ++t) {
           const float step = steps[t][0], bc2 = steps[t][1];
           m8 = config.beta1 * m8 + (1.0f - config.beta1) * 0.0f;
@@ -366,13 +370,12 @@ struct Catchup {
           for (int j = 0; j < 8; ++j) root[j] = std::sqrt(v8[j]);
           p8 = p8 - step * m8 / (root / bc2 + config.eps);
         }
-        engine::store8(p, p8);
+        engine::store8(pb, p8);
       }
-      engine::store8(m, m8 * static_cast<float>(power(b1k, config.beta1, k - replay)));
-      engine::store8(v, v8 * static_cast<float>(power(b2k, config.beta2, k - replay)));
-      return;
+      engine::store8(mb, m8 * static_cast<float>(power(b1k, config.beta1, k - replay)));
+      engine::store8(vb, v8 * static_cast<float>(power(b2k, config.beta2, k - replay)));
     }
-    for (int j = 0; j < W; ++j) {
+    for (int j = j0; j < W; ++j) {
       if (m[j] == 0.0f) {
         v[j] *= v_decay;  // no momentum: only the second moment decays
         continue;
