@@ -676,6 +676,7 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
   const float eik_scale = n_near > 0 ? config_.eikonal_weight / static_cast<float>(n_near) : 0.0f;
   std::optional<Catchup> catchup;
   if (update) catchup.emplace(make_catchup(config_, st.tails, st.steps, iteration_));
+  const AdamStep adam = adam_step(config_, iteration_);
 
   // Octree look-up of the whole batch first: its corner rows are brought up to date (dense Adam, see
   // Catchup) before the forward pass reads them.
@@ -724,12 +725,8 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
                       st.rows[l].data(), st.level_tables[l].data(),
                       static_cast<int>(st.level_tables[l].size()), st.last[l].data(), iteration_ - 1);
       }
-  }
+#pragma omp barrier  // every row is current before any chunk reads it
 
-#pragma omp parallel num_threads(T)
-  {
-    const int tid = omp_get_thread_num();
-    engine::Workspace& ws = st.ws[tid];
     std::vector<float>& R = st.R[tid];
     std::vector<float>& delta = st.delta[tid];
     R.assign(static_cast<size_t>(D) * kChunk, 0.0f);
@@ -779,6 +776,36 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
       ws.cw.swap(st.located[c].cw);
       ws.valid.swap(st.located[c].valid);
     }
+
+    // Row-owned scatter of the code gradients coef * gamma: each row is summed in batch order by one thread,
+    // which then (when updating) applies Adam to the rows it owns (the rest catch up later, see Catchup), in
+    // ascending row order.
+    for (size_t li = 0; li < nl; ++li) {
+      const int g = st.layers[li].group;
+      const int W = st.layers[li].width;
+      const int l = model.layers[li].level;
+      const size_t lt = static_cast<size_t>(l) * T + tid;
+      scatter_rows({st.own[lt].data(), st.own_count.data() + lt * chunks, chunks}, st.rows[l].data(),
+                   st.coef[li].data(), st.gamma[li].data(), W, st.grad[g].data(), st.touched[g].data());
+      if (!update) continue;
+      const engine::CodeSource source = st.layers[li].source;
+      float* values = st.groups[g].values.data();
+      float* mv = st.m[g].data();
+      float* grad = st.grad[g].data();
+      std::vector<uint64_t>& bitmap = st.touched[g];
+      const size_t ahead = 2 * static_cast<size_t>(T);
+      for (size_t w = tid; w < bitmap.size(); w += T) {
+        if (w + ahead < bitmap.size())
+          for (uint64_t bits = bitmap[w + ahead]; bits; bits &= bits - 1) {
+            // Load the rows this thread reaches two words from now.
+            const size_t row = (w + ahead) * 64 + static_cast<size_t>(__builtin_ctzll(bits));
+            __builtin_prefetch(values + row * W, 1);
+            __builtin_prefetch(mv + row * 2 * W, 1);
+          }
+        update_rows(adam, source, bitmap[w], w * 64, W, values, grad, mv, st.last[l].data(), iteration_);
+        bitmap[w] = 0;
+      }
+    }
   }
 
   // Ordered reduction of the per-chunk shared gradients (independent of the thread count).
@@ -822,7 +849,6 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
     }
   }
 
-  const AdamStep adam = adam_step(config_, iteration_);
   if (update)
     for (size_t g = 0; g < G; ++g) {
       auto& grp = st.groups[g];
@@ -834,40 +860,6 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
       adam_update(adam, grp.values.data(), st.grad[g].data(), st.m[g].data(), st.v[g].data(),
                   grp.values.size(), grp.name == "decoder" ? config_.weight_decay : 0.0f);
     }
-
-    // Row-owned scatter of the code gradients coef * gamma: each row is summed in batch order by one thread,
-    // which then (when updating) applies Adam to the rows it owns (the rest catch up later, see Catchup), in
-    // ascending row order.
-#pragma omp parallel num_threads(T)
-  {
-    const int tid = omp_get_thread_num();
-    for (size_t li = 0; li < nl; ++li) {
-      const int g = st.layers[li].group;
-      const int W = st.layers[li].width;
-      const int l = model.layers[li].level;
-      const size_t lt = static_cast<size_t>(l) * T + tid;
-      scatter_rows({st.own[lt].data(), st.own_count.data() + lt * chunks, chunks}, st.rows[l].data(),
-                   st.coef[li].data(), st.gamma[li].data(), W, st.grad[g].data(), st.touched[g].data());
-      if (!update) continue;
-      const engine::CodeSource source = st.layers[li].source;
-      float* values = st.groups[g].values.data();
-      float* mv = st.m[g].data();
-      float* grad = st.grad[g].data();
-      std::vector<uint64_t>& bitmap = st.touched[g];
-      const size_t ahead = 2 * static_cast<size_t>(T);
-      for (size_t w = tid; w < bitmap.size(); w += T) {
-        if (w + ahead < bitmap.size())
-          for (uint64_t bits = bitmap[w + ahead]; bits; bits &= bits - 1) {
-            // Load the rows this thread reaches two words from now.
-            const size_t row = (w + ahead) * 64 + static_cast<size_t>(__builtin_ctzll(bits));
-            __builtin_prefetch(values + row * W, 1);
-            __builtin_prefetch(mv + row * 2 * W, 1);
-          }
-        update_rows(adam, source, bitmap[w], w * 64, W, values, grad, mv, st.last[l].data(), iteration_);
-        bitmap[w] = 0;
-      }
-    }
-  }
 
   TrainStats stats;
   double bce = 0.0, eik = 0.0;
