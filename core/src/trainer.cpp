@@ -688,7 +688,7 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
     ws.resize(model);
     std::vector<uint32_t*> own(T);
     std::vector<uint32_t> count(T);
-#pragma omp for schedule(static)
+#pragma omp for schedule(dynamic, 2)  // chunks write only their own slots and lists
     for (long long c = 0; c < static_cast<long long>(chunks); ++c) {
       const size_t first = static_cast<size_t>(c) * kChunk;
       ws.n = static_cast<int>(std::min<size_t>(kChunk, N - first));
