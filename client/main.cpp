@@ -232,6 +232,8 @@ int cmd_mesh(int argc, char** argv) {
   const TriangleMesh mesh = extract_mesh(f.tiles(), mc);
   write_ply(args.require("out"), mesh);
   const auto st = f.stats();
+  uint64_t map_bytes = 0;  // what the client holds now: the current version of every tile
+  for (const auto& [key, entry] : *f.tiles().snapshot()) map_bytes += entry.bytes;
   double qps = 0, gqps = 0;
   if (const auto n = static_cast<size_t>(args.get_int("query-bench", 0)); n > 0 && !mesh.vertices.empty()) {
     // Points within 10 cm of the surface, batches of 64k as a planner would send them.
@@ -263,10 +265,12 @@ int cmd_mesh(int argc, char** argv) {
   }
   std::printf(
       "{\"tiles\": %zu, \"tile_bytes\": %llu, \"tiles_received\": %llu, \"tiles_rejected\": %llu, "
-      "\"triangles\": %zu, \"queries_per_s\": %.0f, \"grad_queries_per_s\": %.0f, \"out\": \"%s\"}\n",
+      "\"map_bytes\": %llu, \"triangles\": %zu, \"queries_per_s\": %.0f, \"grad_queries_per_s\": %.0f, "
+      "\"out\": \"%s\"}\n",
       f.tiles().size(), static_cast<unsigned long long>(st.tile_bytes),
       static_cast<unsigned long long>(st.tiles_installed), static_cast<unsigned long long>(st.tiles_rejected),
-      mesh.triangles.size(), qps, gqps, args.require("out").c_str());
+      static_cast<unsigned long long>(map_bytes), mesh.triangles.size(), qps, gqps,
+      args.require("out").c_str());
   return 0;
 }
 

@@ -105,7 +105,7 @@ void TileFollower::install(const msg::TileUpdate& update) {
         throw Error("tile header (" + std::to_string(h.region_x) + "," + std::to_string(h.region_y) + ") v" +
                     std::to_string(h.tile_version) + " does not match its update");
       auto map = std::make_shared<BakedMap>(decode_map(tile.body));
-      installed = tiles_.put(key, {map, update.tile_version, update.model_version});
+      installed = tiles_.put(key, {map, update.tile_version, update.model_version, update.payload.size()});
     } catch (const std::exception& e) {
       error = "tile (" + std::to_string(key.x) + "," + std::to_string(key.y) + ") v" +
               std::to_string(update.tile_version) + " rejected: " + e.what();

@@ -16,6 +16,7 @@ struct TileEntry {
   std::shared_ptr<const SdfField> field;
   uint64_t tile_version = 0;
   uint64_t model_version = 0;
+  uint64_t bytes = 0;  // the tile's encoded size as received
 };
 
 class TileSet : public SdfField {

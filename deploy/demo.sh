@@ -19,12 +19,11 @@ server_config=${DEMO_SERVER_CONFIG:-$root/deploy/config/demo-server.yaml}
 query_points=${DEMO_QUERY_POINTS:-4000000}
 eval_samples=${DEMO_EVAL_SAMPLES:-10000000}  # points sampled on each mesh for the metrics (SHINE's 10M)
 domain=${DEMO_DOMAIN:-$((30 + $$ % 150))}  # a domain of this run's own
-# Thresholds from measured runs (docs/benchmarks.md, "End-to-end demo"): what is mapped is accurate
-# (precision ~87 %, accuracy ~5 cm); recall against the generous ground truth (every triangle any beam hit
-# within 50 m) is the weak part (~37 %), so the F-score and Chamfer-L1 bars guard against regressions
-# rather than certify the paper's quality.
-min_fscore=${DEMO_MIN_FSCORE:-0.45}
-max_chamfer=${DEMO_MAX_CHAMFER_M:-0.40}
+# Thresholds from measured runs (docs/benchmarks.md, "End-to-end demo": F-score 66 %, Chamfer-L1 19 cm,
+# precision 86 %, recall 54 % against the surface within 15 cm of a return) with room for the run-to-run
+# spread that the timing of updates brings (which submaps each region's updates see first).
+min_fscore=${DEMO_MIN_FSCORE:-0.55}
+max_chamfer=${DEMO_MAX_CHAMFER_M:-0.28}
 min_precision=${DEMO_MIN_PRECISION:-0.80}
 export FASTRTPS_DEFAULT_PROFILES_FILE="$root/deploy/dds/fastdds-loopback.xml"
 export CYCLONEDDS_URI="file://$root/deploy/dds/cyclonedds-loopback.xml"
@@ -82,7 +81,8 @@ f, c = ev["f_score"], ev["chamfer_l1_m"]
 print(f"\nmerged mesh        {out}/merged_mesh.ply ({cl['triangles']} triangles, {cl['tiles']} tiles)")
 print(f"F-score            {100 * f:.2f} %   (threshold {100 * min_f:.0f} %, at 10 cm); precision {100 * ev['precision']:.1f} % (threshold {100 * min_p:.0f} %), recall {100 * ev['recall']:.1f} %")
 print(f"Chamfer-L1         {100 * c:.2f} cm  (threshold {100 * max_c:.0f} cm); accuracy {ev['accuracy_cm']:.2f} cm, completion {ev['completion_cm']:.2f} cm")
-print(f"tiles streamed     {cl['tile_bytes'] / 1e6:.2f} MB for {sub / 1e6:.1f} MB of submaps received ({100 * cl['tile_bytes'] / sub:.2f} %)")
+print(f"map held           {cl['map_bytes'] / 1e6:.2f} MB of tiles for {sub / 1e6:.1f} MB of submaps received ({100 * cl['map_bytes'] / sub:.2f} %)")
+print(f"tiles streamed     {cl['tile_bytes'] / 1e6:.2f} MB in {cl['tiles_received']} tile versions ({100 * cl['tile_bytes'] / sub:.2f} % of the submaps)")
 print(f"client queries     {cl['queries_per_s'] / 1e6:.1f} M SDF/s, {cl['grad_queries_per_s'] / 1e6:.1f} M SDF+gradient/s")
 print(f"logs and results   {out}/ (server.log, robot_*.json, client.json, eval.json)")
 robots = [json.load(open(p)) for p in glob.glob(f"{out}/robot_*.json")]

@@ -342,7 +342,10 @@ void MappingServer::run(const std::atomic<bool>& stop) {
             const uint64_t done =
                 it == regions_.end() || !it->second.trainer ? 0 : it->second.trainer->iterations();
             if (done < static_cast<uint64_t>(config_.refine_iterations) && r.tile_version > 0) {
-              update_region(r, config_.update_iterations);
+              // Larger steps than on ingest: fewer tile versions to stream for the same training.
+              const uint64_t left = static_cast<uint64_t>(config_.refine_iterations) - done;
+              update_region(
+                  r, static_cast<int>(std::min<uint64_t>(left, static_cast<uint64_t>(config_.refine_chunk))));
               worked = true;
               break;
             }

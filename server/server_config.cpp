@@ -112,6 +112,8 @@ const std::vector<Key>& table() {
               "samples kept per region"),
       integer("update.refine_iterations", &ServerConfig::refine_iterations, 0, 100000000,
               "steps a region keeps getting while the server is idle"),
+      integer("update.refine_chunk", &ServerConfig::refine_chunk, 1, 1000000,
+              "steps per refinement update while idle (each publishes a tile)"),
       integer("bootstrap.submaps", &ServerConfig::bootstrap_submaps, 1, 100000,
               "accepted submaps before the shared model is trained"),
       integer("bootstrap.iterations", &ServerConfig::bootstrap_iterations, 1, 1000000,

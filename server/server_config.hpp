@@ -30,6 +30,7 @@ struct ServerConfig {
   int update_iterations = 100;        // training steps per tile update
   size_t replay_samples = 1'500'000;  // replay buffer per region
   int refine_iterations = 3000;       // a region keeps training while idle until it has had this many
+  int refine_chunk = 500;             // steps per refinement update (one tile published per chunk)
   // bootstrap.*
   int bootstrap_submaps = 6;  // accepted submaps before the shared model is trained
   int bootstrap_iterations = 1500;

@@ -253,7 +253,8 @@ std::vector<SubmapKey> Store::submaps_in_region(const RegionKey& region) const {
 
 std::vector<RegionKey> Store::regions_of(const std::string& robot_id, uint64_t sequence) const {
   std::lock_guard lock(mutex_);
-  Statement s(db_, "SELECT rx, ry FROM submap_regions WHERE robot_id = ?1 AND seq = ?2 ORDER BY rx, ry", path_);
+  Statement s(db_, "SELECT rx, ry FROM submap_regions WHERE robot_id = ?1 AND seq = ?2 ORDER BY rx, ry",
+              path_);
   s.bind(1, robot_id).bind(2, static_cast<int64_t>(sequence));
   std::vector<RegionKey> out;
   while (s.step()) out.push_back({static_cast<int32_t>(s.i64(0)), static_cast<int32_t>(s.i64(1))});

@@ -9,6 +9,7 @@ regions:
 update:
   iterations: 100
   refine_iterations: 300
+  refine_chunk: 300
 bootstrap:
   submaps: 6
   iterations: 500
