@@ -83,7 +83,9 @@ int bench_train(const Args& args) {
   tc.threads = static_cast<int>(args.get_int("threads", 0));
   tc.eikonal_weight = static_cast<float>(args.get_double("eikonal-weight", 0.1));
   tc.validate();
-  const int iterations = static_cast<int>(args.get_int("iterations", 100));
+  // 500 steps: a mapping run is thousands, and train() ends by bringing every row's Adam state up to date
+  // (a one-off pass over all rows that 100 steps would over-weight); it is inside the timed part.
+  const int iterations = static_cast<int>(args.get_int("iterations", 500));
   const Street street = make_street(static_cast<size_t>(args.get_int("hits", 135000)), 1);
   NeuralMap map(mc);
   map.allocate(street.near);
@@ -192,7 +194,7 @@ int cmd_bench(int argc, const char* const* argv) {
     }
   if (args.flag("help") || args.positional().empty()) {
     std::cout << "usage: dnmap bench <train|query> [--method dnmap] [--bits 8] [--batch 8192] [--threads N]\n"
-                 "       [--iterations 100] [--hits 135000] [--train-iterations 200] [--repeats 5] [--trainable]\n"
+                 "       [--iterations 500] [--hits 135000] [--train-iterations 200] [--repeats 5] [--trainable]\n"
                  "       dnmap bench quality --out DIR [...]   (dnmap bench quality --help)\n";
     return args.flag("help") ? kExitOk : kExitUsage;
   }
