@@ -83,7 +83,7 @@ TEST(TileBorder, TrainedTilesBlendContinuouslyAndStayOnTheSurface) {
   // Stated tolerances: a 1 mm step moves the blended SDF by at most 2 mm (|grad| <= ~1 plus the blend's
   // slope of 0.75 / m times the tiles' disagreement; without the blend the step at the border is the
   // disagreement itself, centimetres); at this short training (1000 + 600 steps of 2048 samples; measured
-  // 2.1 and 7.3 cm, 1.5 and 6.8 cm) two tiles trained on the same samples disagree by under 3 cm on
+  // 1.7 and 5.8 cm, 1.5 and 7.3 cm) two tiles trained on the same samples disagree by under 3 cm on
   // average (10 cm at most) where they are blended, and on the true surface the blend is within 2.5 cm of
   // zero on average (10 cm at most).
   EXPECT_LT(worst_step, 2e-3f);
