@@ -1,5 +1,6 @@
 #include "tile_set.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <mutex>
@@ -53,8 +54,13 @@ struct TileSet::AxisSplit {
 // s'(0) = s'(1) = 0, so the blend is C1 where the band begins and ends.
 TileSet::AxisSplit TileSet::split(double c) const {
   AxisSplit a;
+  if (!std::isfinite(c)) {  // NaN or infinite: a region no tile is ever stored for
+    a.index[0] = std::numeric_limits<int32_t>::min();
+    return a;
+  }
   const double size = grid_.size();
-  const double cell = std::floor(c / size);
+  // Clamped so that the cast and a neighbour's index stay within int32 for absurd coordinates.
+  const double cell = std::clamp(std::floor(c / size), -2147483647.0, 2147483646.0);
   a.index[0] = static_cast<int32_t>(cell);
   if (blend_ <= 0.0) return a;
   const double u = c - cell * size;  // position inside the region, [0, size)
@@ -97,7 +103,7 @@ void TileSet::answer(std::span<const Vec3f> points, std::span<float> sdf, std::s
 
   // The common case for a planner: every point well inside one region. No gathering, no blending.
   {
-    const RegionKey first = grid_.key_of(points[0].x(), points[0].y());
+    const RegionKey first{split(points[0].x()).index[0], split(points[0].y()).index[0]};
     bool single = true;
     for (const auto& p : points) {
       const AxisSplit ax = split(p.x()), ay = split(p.y());

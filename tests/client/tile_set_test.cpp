@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <thread>
 
@@ -249,6 +250,20 @@ TEST(TileSet, BlendUsesOnlyTilesThatObserveThePoint) {
   EXPECT_EQ(o, 1);
   EXPECT_TRUE(std::isnan(sdf_at(set, {5, 11.5f, 0}, &o)));
   EXPECT_EQ(o, 0);
+  // Non-finite and absurd coordinates are unobserved, never a crash.
+  const float inf = std::numeric_limits<float>::infinity(), qnan = std::numeric_limits<float>::quiet_NaN();
+  for (const Vec3f& p :
+       {Vec3f(qnan, 5, 0), Vec3f(5, inf, 0), Vec3f(-inf, qnan, 0), Vec3f(1e30f, -1e30f, 0)}) {
+    EXPECT_TRUE(std::isnan(sdf_at(set, p, &o)));
+    EXPECT_EQ(o, 0);
+  }
+  const std::vector<Vec3f> mixed = {{5, 5, 0}, {qnan, 5, 0}};
+  std::vector<float> d(2);
+  std::vector<uint8_t> om(2);
+  set.query(mixed, d, om);
+  EXPECT_FLOAT_EQ(d[0], 1.0f);
+  EXPECT_EQ(om[0], 1);
+  EXPECT_EQ(om[1], 0);
   // The band may not reach beyond what the server trained a tile on.
   EXPECT_THROW(TileSet(RegionGrid(10.0, 1.0), 1.5), Error);
 }
