@@ -15,7 +15,9 @@ class ObservedSurface {
  public:
   // Triangles are cut into pieces of at most `piece` metres a side; a piece is kept when a return lies
   // within `radius` of its centroid.
+  // The mesh is referenced, not copied (scene meshes are large): it must outlive this object.
   explicit ObservedSurface(const TriangleMesh& mesh, float radius = 0.15f, float piece = 0.15f);
+  ObservedSurface(TriangleMesh&&, float = 0.15f, float = 0.15f) = delete;
 
   // One return (world frame) reflected by mesh triangle `triangle`.
   void add(const Vec3f& point, int32_t triangle);
