@@ -42,6 +42,18 @@ inline size_t home_slot(const BakedQuery::Level& level, uint64_t key) {
   return static_cast<size_t>((key * kGolden) >> level.shift);
 }
 
+inline bool probe(const BakedQuery::Level& level, uint64_t key, uint64_t& payload) {
+  const size_t mask = level.slots.size() - 1;
+  for (size_t i = home_slot(level, key);; i = (i + 1) & mask) {
+    const BakedQuery::Slot& slot = level.slots[i];
+    if (slot.key == key) {
+      payload = slot.payload;
+      return true;
+    }
+    if (slot.key == kEmptyKey) return false;
+  }
+}
+
 void insert(BakedQuery::Level& level, uint64_t key, uint64_t payload) {
   const size_t mask = level.slots.size() - 1;
   size_t i = home_slot(level, key);
@@ -183,6 +195,49 @@ BakedQuery::BakedQuery(const BakedMap& map) {
   a1t_ = transposed(a1_, kHidden, kDim);
 }
 
+void BakedQuery::closed_box_fallback(Scratch& ws, const Vec3f& p, int s) const {
+  const int L = static_cast<int>(levels_.size());
+  const float tol = FeatureOctree::kFaceTolerance;
+  int steps[3][2], count[3];
+  bool near_face = false;
+  for (int a = 0; a < 3; ++a) {
+    const float t = ws.t[L - 1][a][s];
+    steps[a][0] = 0;
+    count[a] = 1;
+    if (t < tol)
+      steps[a][count[a]++] = -1;
+    else if (t > 1.0f - tol)
+      steps[a][count[a]++] = 1;
+    near_face |= count[a] > 1;
+  }
+  if (!near_face) return;
+  const float inv = levels_[L - 1].inv_size;
+  const int base[3] = {static_cast<int>(std::floor(p.x() * inv)), static_cast<int>(std::floor(p.y() * inv)),
+                       static_cast<int>(std::floor(p.z() * inv))};
+  // The same neighbour order as FeatureOctree::neighbour_leaf, so both paths pick the same leaf.
+  for (int i = 0; i < count[0]; ++i)
+    for (int j = 0; j < count[1]; ++j)
+      for (int k = 0; k < count[2]; ++k) {
+        if (i == 0 && j == 0 && k == 0) continue;
+        const int v[3] = {base[0] + steps[0][i], base[1] + steps[1][j], base[2] + steps[2][k]};
+        if (!morton_in_range(Vec3i(v[0], v[1], v[2]))) continue;
+        uint64_t payload = 0;
+        if (!probe(levels_[L - 1], pack_key(v[0], v[1], v[2]), payload)) continue;
+        for (int l = 0; l < L; ++l) {
+          // A level whose floor voxel exists keeps it, as in the generic path: where that voxel differs
+          // from the leaf's ancestor, p is on their shared face and both give the same interpolation.
+          if (ws.valid[l][s]) continue;
+          const Level& level = levels_[l];
+          const int shift = L - 1 - l;
+          const int c[3] = {v[0] >> shift, v[1] >> shift, v[2] >> shift};
+          const float g[3] = {p.x() * level.inv_size, p.y() * level.inv_size, p.z() * level.inv_size};
+          for (int a = 0; a < 3; ++a) ws.t[l][a][s] = std::clamp(g[a] - static_cast<float>(c[a]), 0.0f, 1.0f);
+          ws.valid[l][s] = probe(level, pack_key(c[0], c[1], c[2]), ws.payload[l][s]);
+        }
+        return;
+      }
+}
+
 DNMAP_QUERY_MULTIVERSION
 void BakedQuery::chunk(Scratch& ws, const Vec3f* points, int n, float* sdf, Vec3f* gradient,
                        uint8_t* observed, bool with_gradient) const {
@@ -209,23 +264,12 @@ void BakedQuery::chunk(Scratch& ws, const Vec3f* points, int n, float* sdf, Vec3
   // Stage 2: probe, and start loading voxel blocks.
   for (int l = 0; l < L; ++l) {
     const Level& level = levels_[l];
-    const size_t mask = level.slots.size() - 1;
     for (int s = 0; s < n; ++s) {
       // Probing again for a point in the previous point's voxel (often the case) hits L1, and costs
       // less than the unpredictable branch that would skip it.
       const uint64_t key = ws.key[l][s];
       uint64_t payload = 0;
-      bool found = false;
-      if (key != kEmptyKey)
-        for (size_t i = home_slot(level, key);; i = (i + 1) & mask) {
-          const Slot& slot = level.slots[i];
-          if (slot.key == key) {
-            found = true;
-            payload = slot.payload;
-            break;
-          }
-          if (slot.key == kEmptyKey) break;
-        }
+      const bool found = key != kEmptyKey && probe(level, key, payload);
       if (found && level.block) {
         const float* b = level.rows.data() + payload * 8 * kDim;
         for (int line = 0; line < 4; ++line) __builtin_prefetch(b + 16 * line);
@@ -234,6 +278,10 @@ void BakedQuery::chunk(Scratch& ws, const Vec3f* points, int n, float* sdf, Vec3
       ws.payload[l][s] = payload;
     }
   }
+  // Stage 2b (rare): a point whose floor leaf is absent but that lies on the closed box of an allocated
+  // leaf is interpolated in that leaf and its ancestors, as FeatureOctree::locate_batch does.
+  for (int s = 0; s < n; ++s)
+    if (!ws.valid[L - 1][s] && ws.key[L - 1][s] != kEmptyKey) closed_box_fallback(ws, points[s], s);
   // Stage 3: z = sum over levels and corners of w_k e_k (Eq. 6, 14); with the gradient also
   // G_a = sum grad_a w_k e_k, so that d(output)/dx_a = G_a . d(output)/dz.
   for (int s = 0; s < n; ++s) {

@@ -35,7 +35,8 @@ class BakedQuery {
   explicit BakedQuery(const BakedMap& map);
 
   // Metric SDF (sigma * decoder output), its spatial gradient when with_gradient, and the observed flags
-  // (finest-level voxel allocated), OpenMP over 64-point chunks.
+  // (the point lies on the closed box of an allocated leaf, FeatureOctree's definition), OpenMP over
+  // 64-point chunks.
   void evaluate(std::span<const Vec3f> points, std::span<float> sdf, std::span<Vec3f> gradient,
                 std::span<uint8_t> observed, bool with_gradient) const;
 
@@ -54,6 +55,9 @@ class BakedQuery {
  private:
   void chunk(Scratch& ws, const Vec3f* points, int n, float* sdf, Vec3f* gradient, uint8_t* observed,
              bool with_gradient) const;
+  // Re-locates point s of the chunk in an allocated leaf whose closed box holds it, when its floor leaf is
+  // absent; leaves it unobserved otherwise.
+  void closed_box_fallback(Scratch& ws, const Vec3f& p, int s) const;
   std::vector<Level> levels_;
   float sigma_ = 1.0f;
   // Decoder, with the transposes the input gradient needs: A1 (32 x 8), c1, A2 (32 x 32), c2, a3, c3,

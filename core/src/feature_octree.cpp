@@ -181,21 +181,81 @@ void FeatureOctree::locate_batch(int level, const Vec3f* points, int n, CornerWe
       voxel[i] = keys[i] == ~0ULL ? FlatHashMap::kMissing : lv.voxels.find(keys[i]);
       if (voxel[i] != FlatHashMap::kMissing) __builtin_prefetch(&lv.voxel_corners[voxel[i]]);
     }
-    // Stage 3: rows and interpolation weights.
+    // Stage 3: rows and interpolation weights. A point whose floor voxel is absent may still lie on the
+    // closed box of an allocated leaf (the rare slow path: only points within the tolerance of a face).
     for (int i = 0; i < m; ++i) {
+      const Vec3f& p = points[first + i];
       found[first + i] = voxel[i] != FlatHashMap::kMissing;
-      if (!found[first + i]) continue;
-      out[first + i].row = lv.voxel_corners[voxel[i]];
-      corner_weights(frac[i], lv.inv_size, out[first + i], with_gradient);
+      if (found[first + i]) {
+        out[first + i].row = lv.voxel_corners[voxel[i]];
+        corner_weights(frac[i], lv.inv_size, out[first + i], with_gradient);
+      } else if (keys[i] != ~0ULL) {
+        Vec3i leaf;
+        if (neighbour_leaf(p, leaf)) {
+          locate_in_leaf(level, leaf, p, out[first + i], with_gradient);
+          found[first + i] = 1;
+        }
+      }
     }
   }
 }
 
-bool FeatureOctree::observed(const Vec3f& p) const {
+bool FeatureOctree::neighbour_leaf(const Vec3f& p, Vec3i& leaf) const {
+  const float inv = levels_.back().inv_size;
+  const Vec3i base = leaf_of(p);
+  // Per axis: the floor leaf, and the one across a face p lies on (within the tolerance).
+  int steps[3][2], count[3];
+  bool near_face = false;
+  for (int a = 0; a < 3; ++a) {
+    const float t = p[a] * inv - static_cast<float>(base[a]);
+    steps[a][0] = 0;
+    count[a] = 1;
+    if (t < kFaceTolerance)
+      steps[a][count[a]++] = -1;
+    else if (t > 1.0f - kFaceTolerance)
+      steps[a][count[a]++] = 1;
+    near_face |= count[a] > 1;
+  }
+  if (!near_face) return false;
+  const int finest = levels() - 1;
+  for (int i = 0; i < count[0]; ++i)
+    for (int j = 0; j < count[1]; ++j)
+      for (int k = 0; k < count[2]; ++k) {
+        if (i == 0 && j == 0 && k == 0) continue;  // the floor leaf: the caller found it absent
+        const Vec3i v = base + Vec3i(steps[0][i], steps[1][j], steps[2][k]);
+        if (find_voxel(finest, v) != FlatHashMap::kMissing) {
+          leaf = v;
+          return true;
+        }
+      }
+  return false;
+}
+
+bool FeatureOctree::observing_leaf(const Vec3f& p, Vec3i& leaf) const {
   if (!p.allFinite() ||
-      (p.array().abs() * levels_.back().inv_size >= static_cast<float>(kMortonOffset)).any())
+      (p.array().abs() * levels_.back().inv_size >= static_cast<float>(kMortonOffset - 1)).any())
     return false;
-  return find_voxel(levels() - 1, leaf_of(p)) != FlatHashMap::kMissing;
+  leaf = leaf_of(p);
+  if (find_voxel(levels() - 1, leaf) != FlatHashMap::kMissing) return true;
+  return neighbour_leaf(p, leaf);
+}
+
+void FeatureOctree::locate_in_leaf(int level, const Vec3i& leaf, const Vec3f& p, CornerWeights& out,
+                                   bool with_gradient) const {
+  const Level& lv = levels_[level];
+  const int shift = levels() - 1 - level;
+  const Vec3i v(leaf.x() >> shift, leaf.y() >> shift, leaf.z() >> shift);
+  const uint32_t index = lv.voxels.find(morton_encode(v));
+  if (index == FlatHashMap::kMissing) throw Error("octree: an allocated leaf has no ancestor voxel");
+  float t[3];
+  for (int a = 0; a < 3; ++a) t[a] = std::clamp(p[a] * lv.inv_size - static_cast<float>(v[a]), 0.0f, 1.0f);
+  out.row = lv.voxel_corners[index];
+  corner_weights(t, lv.inv_size, out, with_gradient);
+}
+
+bool FeatureOctree::observed(const Vec3f& p) const {
+  Vec3i leaf;
+  return observing_leaf(p, leaf);
 }
 
 }  // namespace dnmap

@@ -150,6 +150,48 @@ TEST_P(BakedQueryTest, GradientMatchesFiniteDifferences) {
   EXPECT_GE(good, checked * 95 / 100) << good << " of " << checked;
 }
 
+// Points on the outer faces, edges and corners of the allocated leaves (the neighbour beyond absent):
+// observed on both paths, with the SDF of the leaf's own interpolation (continuous with the inside).
+TEST_P(BakedQueryTest, OuterLeafFacesAreObservedAndContinuous) {
+  std::vector<Vec3f> probes;
+  const BakedMap baked = trained_baked(GetParam(), probes);
+  const float leaf = baked.config().leaf_size;
+  std::vector<Vec3i> leaves;
+  baked.for_each_leaf([&](const Vec3i& v) { leaves.push_back(v); });
+  auto allocated = [&](const Vec3i& v) { return baked.octree().find_voxel(baked.config().feature_levels - 1, v) != FlatHashMap::kMissing; };
+  std::vector<Vec3f> boundary, inside;
+  for (size_t i = 0; i < leaves.size(); i += 3) {
+    const Vec3i& v = leaves[i];
+    // The 26 face centres, edge midpoints and corners of the box (offsets 0, 0.5, 1 per axis).
+    for (int c = 0; c < 27; ++c) {
+      const Vec3i o(c % 3, (c / 3) % 3, c / 9);
+      if (o == Vec3i(1, 1, 1)) continue;
+      Vec3i beyond = v;  // the leaf across the outermost face, edge or corner
+      for (int a = 0; a < 3; ++a) beyond[a] += o[a] == 0 ? -1 : (o[a] == 2 ? 1 : 0);
+      if (allocated(beyond)) continue;
+      const Vec3f p = (v.cast<float>() + o.cast<float>() * 0.5f) * leaf;
+      boundary.push_back(p);
+      const Vec3f centre = (v.cast<float>() + Vec3f::Constant(0.5f)) * leaf;
+      inside.push_back(p + (centre - p) * 1e-3f);  // 0.1 mm towards the centre
+    }
+  }
+  ASSERT_GT(boundary.size(), 100u);
+  const size_t n = boundary.size();
+  std::vector<float> a(n), b(n), ref(n);
+  std::vector<uint8_t> oa(n), ob(n), oref(n);
+  std::vector<Vec3f> gref(n);
+  baked.query(boundary, a, oa);
+  baked.query(inside, b, ob);
+  baked.query_reference(boundary, ref, gref, oref, true);
+  for (size_t i = 0; i < n; ++i) {
+    ASSERT_EQ(oa[i], 1) << boundary[i].transpose();
+    ASSERT_EQ(oref[i], 1) << boundary[i].transpose();
+    ASSERT_NEAR(a[i], ref[i], 1e-5f * (1.0f + std::fabs(ref[i]))) << boundary[i].transpose();
+    ASSERT_EQ(ob[i], 1) << inside[i].transpose();
+    ASSERT_NEAR(a[i], b[i], 2e-3f) << boundary[i].transpose();  // |grad| of a few units over 0.2 mm
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(
     Modes, BakedQueryTest,
     ::testing::Values(Case{FeatureMode::kDnmap, 8, true}, Case{FeatureMode::kDnmap, 4, true},

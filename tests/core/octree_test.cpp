@@ -1,6 +1,7 @@
 // Morton coding, corner sharing, incremental allocation and smoothstep interpolation against brute force.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <map>
 #include <random>
 #include <set>
@@ -161,6 +162,71 @@ TEST(FeatureOctree, RejectsPointsOutsideTheMortonRange) {
   EXPECT_THROW(tree.allocate(far), Error);
   std::vector<Vec3f> nan = {Vec3f(std::nanf(""), 0, 0)};
   EXPECT_THROW(tree.allocate(nan), Error);
+}
+
+}  // namespace
+}  // namespace dnmap
+
+namespace dnmap {
+namespace {
+
+// Observed space is the union of the closed leaf boxes: a point on a face, edge or corner of an
+// allocated leaf whose neighbour beyond is absent is observed and interpolated in that leaf (t = 1), at
+// every level; the same point one leaf further out is not.
+TEST(FeatureOctree, ClosedLeafBoxesAreObservedWhereTheNeighbourIsAbsent) {
+  FeatureOctree tree(0.2f, 3);
+  // One leaf [0.2, 0.4) x [0.4, 0.6) x [0.6, 0.8): every face borders an absent leaf, and the top face
+  // z = 0.8 is also a face of the coarsest voxel (0.8 m), whose neighbour above is absent too.
+  const std::vector<Vec3i> leaves = {Vec3i(1, 2, 3)};
+  tree.allocate_leaves(leaves);
+  const Vec3f lo(0.2f, 0.4f, 0.6f), hi(0.4f, 0.6f, 0.8f);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> u(0.0f, 1.0f);
+  for (int trial = 0; trial < 2000; ++trial) {
+    // A point of the closed box with 1..3 coordinates on a face (faces, edges, corners).
+    Vec3f p;
+    int on_face = 0;
+    for (int a = 0; a < 3; ++a) {
+      const float r = u(rng);
+      p[a] = r < 0.25f ? lo[a] : (r < 0.5f ? hi[a] : lo[a] + (hi[a] - lo[a]) * u(rng));
+      on_face += r < 0.5f;
+    }
+    if (on_face == 0) continue;
+    ASSERT_TRUE(tree.observed(p)) << p.transpose();
+    for (int l = 0; l < 3; ++l) {
+      CornerWeights cw, ref;
+      ASSERT_TRUE(tree.locate(l, p, cw, true)) << "level " << l << " " << p.transpose();
+      tree.locate_in_leaf(l, leaves[0], p, ref, true);
+      EXPECT_EQ(cw.row, ref.row);
+      // The oracle: smoothstep weights of the position in the leaf's ancestor, clamped to [0, 1].
+      const double size = tree.voxel_size(l);
+      const Vec3i v = Vec3i(1 >> (2 - l), 2 >> (2 - l), 3 >> (2 - l));
+      double sum = 0;
+      for (int k = 0; k < 8; ++k) {
+        double w = 1;
+        for (int a = 0; a < 3; ++a) {
+          const double t = std::clamp(p[a] / size - v[a], 0.0, 1.0), s = t * t * (3 - 2 * t);
+          w *= ((k >> (2 - a)) & 1) ? s : 1 - s;
+        }
+        EXPECT_NEAR(cw.w[k], w, 1e-5);
+        sum += cw.w[k];
+      }
+      EXPECT_NEAR(sum, 1.0, 1e-5);
+    }
+    // Within the face tolerance outside the box (float rounding of a point meant to be on it): observed.
+    Vec3f q = p;
+    for (int a = 0; a < 3; ++a)
+      if (p[a] == hi[a]) q[a] += 1e-5f;
+    EXPECT_TRUE(tree.observed(q)) << q.transpose();
+  }
+  // A leaf further out, and just beyond the tolerance, is not observed.
+  EXPECT_FALSE(tree.observed(Vec3f(0.3f, 0.5f, 0.9f)));
+  EXPECT_FALSE(tree.observed(Vec3f(0.3f, 0.5f, 0.8f + 0.01f)));
+  EXPECT_FALSE(tree.observed(Vec3f(0.2f - 0.01f, 0.5f, 0.7f)));
+  CornerWeights cw;
+  EXPECT_FALSE(tree.locate(2, Vec3f(0.3f, 0.5f, 0.81f), cw, false));
+  // At the coarsest level the voxel above exists for neither: p at z = 0.85 is in no voxel of level 0.
+  EXPECT_FALSE(tree.locate(0, Vec3f(0.3f, 0.5f, 0.85f), cw, false));
 }
 
 }  // namespace

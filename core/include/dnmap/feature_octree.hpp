@@ -84,14 +84,31 @@ class FeatureOctree {
   uint32_t find_voxel(int level, const Vec3i& v) const;
   uint32_t find_corner(int level, const Vec3i& c) const;
 
-  // Fills `out` for point p at `level`; false when that voxel is not allocated. `with_gradient` also fills
-  // dw.
+  // Observed space is the union of the closed boxes of the allocated leaves: a point on a face, edge or
+  // corner of an allocated leaf is observed even where the leaf beyond it is absent, and is interpolated in
+  // that leaf (and its ancestors at coarser levels). Faces are matched within kFaceTolerance of a leaf (in
+  // units of the leaf edge) so that float rounding of a point meant to lie on a face does not move it out.
+  static constexpr float kFaceTolerance = 1.0f / 1024.0f;
+
+  // Fills `out` for point p at `level`; false when p is not observed (see locate_batch). `with_gradient`
+  // also fills dw.
   bool locate(int level, const Vec3f& p, CornerWeights& out, bool with_gradient) const;
-  // locate() for n <= 64 points at once, with the hash probes of all points in flight together.
+  // locate() for n points at once, with the hash probes of all points in flight together. An observed point
+  // is located in the voxel of `level` that holds its leaf (the leaf floor(p) picks when allocated, else an
+  // allocated neighbour whose closed box holds p). A point that is not observed is located by floor(p) at
+  // this level: coarse levels then still answer where only the finest one is missing (the reference's
+  // behaviour in free space), and found[i] says whether that voxel exists.
   void locate_batch(int level, const Vec3f* points, int n, CornerWeights* out, uint8_t* found,
                     bool with_gradient) const;
-  // True when p lies in an allocated finest-level voxel.
+  // True when p lies in the closed box of an allocated finest-level voxel.
   bool observed(const Vec3f& p) const;
+  // The allocated leaf whose closed box holds p: floor(p)'s leaf when allocated, else the first allocated
+  // neighbour (in a fixed order) within kFaceTolerance. False when p is not observed.
+  bool observing_leaf(const Vec3f& p, Vec3i& leaf) const;
+  // Interpolation weights of p in the voxel of `level` that holds `leaf` (an allocated leaf whose closed box
+  // holds p); the fractional position is clamped to the voxel.
+  void locate_in_leaf(int level, const Vec3i& leaf, const Vec3f& p, CornerWeights& out,
+                      bool with_gradient) const;
 
   // Integer coordinate of the finest-level voxel holding p (coarser ones are it shifted right).
   Vec3i leaf_of(const Vec3f& p) const;
@@ -107,6 +124,8 @@ class FeatureOctree {
     std::vector<uint64_t> corner_keys;
   };
   void add_voxel(Level& level, const Vec3i& v);
+  // observing_leaf() once floor(p)'s leaf is known to be absent: false at once unless p is near a face.
+  bool neighbour_leaf(const Vec3f& p, Vec3i& leaf) const;
   float leaf_size_ = 0.2f;
   std::vector<Level> levels_;
 };

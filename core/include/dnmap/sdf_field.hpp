@@ -14,8 +14,9 @@ class SdfField {
   virtual ~SdfField() = default;
 
   // Signed distance in metres (positive in free space) for each point. observed[i] is 1 when the point
-  // lies in an allocated voxel of the finest level (the field is defined there), else 0 and sdf[i] is
-  // whatever the field gives without support (callers must not use it as geometry).
+  // lies on the closed box of an allocated finest-level voxel (faces, edges and corners included, where
+  // the SDF is that voxel's interpolation: the field is defined there), else 0 and sdf[i] is whatever the
+  // field gives without support (callers must not use it as geometry).
   virtual void query(std::span<const Vec3f> points, std::span<float> sdf,
                      std::span<uint8_t> observed) const = 0;
 
@@ -24,7 +25,7 @@ class SdfField {
                               std::span<uint8_t> observed) const = 0;
 
   // Edge length of a finest-level voxel, and every allocated finest-level voxel as integer coordinates
-  // (voxel v covers [v * leaf_size, (v + 1) * leaf_size)). Observed space is their union.
+  // (voxel v covers [v * leaf_size, (v + 1) * leaf_size]). Observed space is the union of these closed boxes.
   virtual float leaf_size() const = 0;
   virtual void for_each_leaf(const std::function<void(const Vec3i&)>& visit) const = 0;
 };
