@@ -15,8 +15,10 @@ namespace {
 constexpr const char* kMeshHelp =
     "usage: dnmap mesh MODEL.dnm --out MESH.ply [options]\n"
     "\n"
-    "Marching tetrahedra on the map's SDF over observed space (cells whose 8 corners lie in allocated\n"
-    "leaves); pieces with fewer than mesh.min_component_triangles triangles are removed.\n"
+    "Marching cubes (mesh.method=tetrahedra for marching tetrahedra) on the map's SDF over observed space:\n"
+    "the grid refines the leaves (its spacing is the resolution rounded down to divide the leaf), and the\n"
+    "cells of every allocated leaf are meshed; pieces with fewer than mesh.min_component_triangles\n"
+    "triangles are removed.\n"
     "\n"
     "  --out FILE             output PLY (binary)\n"
     "  --resolution R         grid spacing in metres (default mesh.resolution = 0.1)\n"

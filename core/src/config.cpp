@@ -108,6 +108,9 @@ std::string show_mode(FeatureMode m) {
 std::string show_free_mode(FreeSpaceMode m) {
   return to_string(m);
 }
+std::string show_mesh_method(MeshMethod m) {
+  return mesh_method_name(m);
+}
 
 KeyImpl path_key(std::string name, std::string& (*ref)(PipelineConfig&), std::string help) {
   KeyImpl k{{name, "a path (empty: default)", std::move(help)}, nullptr, nullptr};
@@ -200,6 +203,9 @@ const std::vector<KeyImpl>& table() {
     t.push_back(bool_key(
         "model.efficient", [](C& c) -> bool& { return c.model.efficient; },
         "Eq. 14 efficient implementation"));
+    t.push_back(bool_key(
+        "model.half_continuous", [](C& c) -> bool& { return c.model.half_continuous; },
+        "baked maps store the continuous embeddings at half precision"));
     // train
     t.push_back(int_key<int>(
         "train.iterations", [](C& c) -> int& { return c.train.iterations; }, 0, 100000000,
@@ -238,7 +244,10 @@ const std::vector<KeyImpl>& table() {
     // mesh
     t.push_back(real_key<float>(
         "mesh.resolution", [](C& c) -> float& { return c.mesh.resolution; }, 0, 10, true,
-        "m, marching grid spacing"));
+        "m, grid spacing (rounded down to divide the leaf)"));
+    t.push_back(enum_key<MeshMethod>(
+        "mesh.method", [](C& c) -> MeshMethod& { return c.mesh.method; }, parse_mesh_method, show_mesh_method,
+        "one of cubes tetrahedra", "marching cubes or marching tetrahedra (about 1.9x the triangles)"));
     t.push_back(int_key<int>(
         "mesh.min_component_triangles", [](C& c) -> int& { return c.mesh.min_component_triangles; }, 0,
         100000000, "pieces with fewer triangles are removed"));

@@ -4,6 +4,7 @@
 #include <omp.h>
 
 #include <cmath>
+#include <cstdio>
 #include <functional>
 #include <map>
 #include <set>
@@ -26,11 +27,17 @@ class AnalyticField : public SdfField {
           if (std::abs(sdf_(c)) < band && (!keep || keep(c))) leaves_.insert({i, j, k});
         }
   }
+  // Observed: on the closed box of an allocated leaf (SdfField's definition).
   void query(std::span<const Vec3f> p, std::span<float> sdf, std::span<uint8_t> observed) const override {
     for (std::size_t i = 0; i < p.size(); ++i) {
       sdf[i] = sdf_(p[i]);
-      const Vec3i v = (p[i] / leaf_).array().floor().cast<int>();
-      observed[i] = leaves_.count({v.x(), v.y(), v.z()}) ? 1 : 0;
+      const Vec3f g = p[i] / leaf_;
+      observed[i] = 0;
+      for (int c = 0; c < 8 && !observed[i]; ++c) {
+        Vec3i v;
+        for (int a = 0; a < 3; ++a) v[a] = static_cast<int>(std::floor(g[a] - ((c >> a) & 1 ? 1e-3f : 0.0f)));
+        observed[i] = leaves_.count({v.x(), v.y(), v.z()}) ? 1 : 0;
+      }
     }
   }
   void query_gradient(std::span<const Vec3f> p, std::span<float> sdf, std::span<Vec3f> g,
@@ -188,6 +195,80 @@ TEST(Mesher, SmallPiecesAreRemoved) {
   bool any_small = false;
   for (const auto& v : all.vertices) any_small = any_small || v.x() > 1.5f;
   EXPECT_TRUE(any_small);
+}
+
+// A plane z = h (+ slope x) in a single layer of leaves, as a road seen at grazing angles allocates: every
+// offset within the leaf, at resolutions that divide the leaf and one that does not (0.07 m: rounded to
+// 0.2 / 3), meshes the whole plane, with both triangulations.
+TEST(Mesher, PlanesInOneLayerOfLeavesAreMeshedWhole) {
+  for (const float tilt : {0.0f, 0.02f})
+    for (const float h : {0.03f, 0.07f, 0.1f, 0.13f, 0.15f, 0.17f, 0.199f}) {
+      const float slope = h < 0.1f ? tilt : -tilt;  // the tilted plane stays inside the layer over x in [0, 4]
+      auto plane = [=](const Vec3f& p) { return (p.z() - h - slope * p.x()) / std::sqrt(1 + slope * slope); };
+      Aabb box;
+      box.extend(Vec3f(0.0f, 0.0f, 0.0f));
+      box.extend(Vec3f(3.99f, 3.99f, 0.19f));
+      // Leaves whose centre is within 0.2 m of the plane but only those of the layer z in [0, 0.2) for the
+      // level plane; the tilted one (0.08 m of rise over 4 m) stays in that layer too.
+      const AnalyticField field(plane, box, 0.3f, [](const Vec3f& c) { return c.z() > 0.0f && c.z() < 0.2f; });
+      for (const float res : {0.1f, 0.07f, 0.05f})
+        for (const MeshMethod method : {MeshMethod::kMarchingCubes, MeshMethod::kMarchingTetrahedra}) {
+          MesherConfig cfg;
+          cfg.resolution = res;
+          cfg.method = method;
+          cfg.min_component_triangles = 0;
+          const TriangleMesh m = extract_mesh(field, cfg);
+          const double area = 16.0 * std::sqrt(1.0 + slope * slope);
+          EXPECT_NEAR(m.surface_area(), area, 1e-3 * area)
+              << "h " << h << " slope " << slope << " res " << res << " " << mesh_method_name(method) << ": mesh from "
+              << m.bounds().min.transpose() << " to " << m.bounds().max.transpose();
+          for (const auto& v : m.vertices) ASSERT_LT(std::abs(plane(v)), 1e-4f);
+        }
+    }
+}
+
+TEST(Mesher, GridSpacingDividesTheLeaf) {
+  EXPECT_DOUBLE_EQ(mesh_spacing(0.2f, 0.1f), 0.2f / 2.0);
+  EXPECT_DOUBLE_EQ(mesh_spacing(0.2f, 0.07f), 0.2f / 3.0);
+  EXPECT_DOUBLE_EQ(mesh_spacing(0.2f, 0.05f), 0.2f / 4.0);
+  EXPECT_DOUBLE_EQ(mesh_spacing(0.2f, 0.2f), 0.2f);
+  EXPECT_DOUBLE_EQ(mesh_spacing(0.2f, 0.5f), 0.4f);
+}
+
+// Marching cubes and tetrahedra are both closed and outward on a sphere; cubes need about half the
+// triangles (the reason it is the default).
+TEST(Mesher, CubesAndTetrahedraAreBothWatertight) {
+  const AnalyticField field(sphere, cube(1.5f), 0.45f);
+  MesherConfig cfg;
+  cfg.min_component_triangles = 0;
+  cfg.method = MeshMethod::kMarchingCubes;
+  const TriangleMesh cubes = extract_mesh(field, cfg);
+  cfg.method = MeshMethod::kMarchingTetrahedra;
+  const TriangleMesh tets = extract_mesh(field, cfg);
+  EXPECT_TRUE(watertight(cubes));
+  EXPECT_TRUE(watertight(tets));
+  const double pi = 3.14159265358979;
+  EXPECT_NEAR(signed_volume(cubes), 4.0 / 3.0 * pi, 0.02 * 4.0 / 3.0 * pi);
+  EXPECT_NEAR(signed_volume(tets), 4.0 / 3.0 * pi, 0.02 * 4.0 / 3.0 * pi);
+  const double ratio = static_cast<double>(tets.triangles.size()) / static_cast<double>(cubes.triangles.size());
+  std::printf("sphere at 0.1 m: %zu triangles (cubes), %zu (tetrahedra), ratio %.2f\n", cubes.triangles.size(),
+              tets.triangles.size(), ratio);
+  EXPECT_GT(ratio, 1.5);
+}
+
+// Ambiguous cube cases everywhere: a noisy field whose sign flips between neighbouring grid points. The
+// table resolves every shared face the same way from both sides, so no edge is left open.
+TEST(Mesher, CubesStayWatertightOnAmbiguousFaces) {
+  auto noisy = [](const Vec3f& p) {
+    const float r = (p - kCentre).norm() - 1.0f;
+    return r + 0.08f * std::sin(37.0f * p.x()) * std::sin(41.0f * p.y()) * std::sin(43.0f * p.z());
+  };
+  const AnalyticField field(noisy, cube(1.5f), 0.6f);
+  MesherConfig cfg;
+  cfg.min_component_triangles = 0;
+  const TriangleMesh m = extract_mesh(field, cfg);
+  ASSERT_GT(m.triangles.size(), 1000u);
+  EXPECT_TRUE(watertight(m));
 }
 
 TEST(Mesher, EmptyFieldAndBadConfig) {
