@@ -230,6 +230,8 @@ QualityReport run_quality_bench(const QualityOptions& o) {
   const TriangleMesh gt = read_mesh(gt_path);
   if (gt.empty()) throw Error(gt_path.string() + ": the ground-truth mesh has no triangles");
   const Dataset dataset = Dataset::open(data, base.dataset_options());
+  std::vector<Vec3f> sensors;  // recall by range to the nearest sensor position
+  for (size_t i = 0; i < dataset.size(); ++i) sensors.push_back(dataset.pose(i).translation().cast<float>());
 
   QualityReport report;
   report.data = data.string();
@@ -243,7 +245,7 @@ QualityReport run_quality_bench(const QualityOptions& o) {
     QualityRow row;
     row.method = m;
     row.storage = storage(r.map);
-    row.metrics = evaluate_mesh(r.mesh, gt, config.eval);
+    row.metrics = evaluate_mesh(r.mesh, gt, config.eval, sensors);
     row.train_seconds = r.train_seconds;
     row.total_seconds = r.prepare_seconds + r.train_seconds + r.mesh_seconds;
     row.triangles = r.mesh.triangles.size();
@@ -303,6 +305,24 @@ std::string to_markdown(const QualityReport& r) {
        << format("%.1f", kb(q.storage.total_bytes)) << " | " << format("%.1f", kb(q.storage.own_bytes))
        << " | " << format("%.1f", q.train_seconds) << " |\n";
   }
+  if (!r.table1.empty() && !r.table1.front().metrics.by_orientation.empty()) {
+    // Where the surface goes missing: recall per ground-truth orientation and per range to the sensor.
+    const Metrics& first = r.table1.front().metrics;
+    md << "\nRecall (%) by ground-truth orientation and by distance to the nearest sensor position (share of "
+          "the ground truth in brackets):\n\n| Method | Bits |";
+    for (const auto* slices : {&first.by_orientation, &first.by_range})
+      for (const MetricsSlice& sl : *slices) md << " " << sl.name << " (" << format("%.0f", 100 * sl.share) << " %) |";
+    md << "\n|---|---|";
+    for (size_t i = 0; i < first.by_orientation.size() + first.by_range.size(); ++i) md << "---|";
+    md << "\n";
+    for (const QualityRow& q : r.table1) {
+      md << "| " << feature_mode_name(q.method.mode) << " | " << (q.method.bits ? std::to_string(q.method.bits) : "-")
+         << " |";
+      for (const auto* slices : {&q.metrics.by_orientation, &q.metrics.by_range})
+        for (const MetricsSlice& sl : *slices) md << " " << format("%.2f", 100 * sl.recall) << " |";
+      md << "\n";
+    }
+  }
   if (!r.ablation.empty()) {
     md << "\n## Table 3: ablation (F-score (%) every " << r.ablation_every << " of " << r.ablation_iterations
        << " iterations; it/s of the basic and the efficient Eq. 14 path)\n\n| Method | Bits |";
@@ -343,7 +363,8 @@ std::string to_json(const QualityReport& r) {
        << ", \"corners\": " << q.storage.corners << ", \"triangles\": " << q.triangles
        << ", \"train_s\": " << json_number(q.train_seconds, "%.3f")
        << ", \"time_s\": " << json_number(q.total_seconds, "%.3f")
-       << ", \"it_per_s\": " << json_number(r.iterations / std::max(q.train_seconds, 1e-9), "%.2f") << "}";
+       << ", \"it_per_s\": " << json_number(r.iterations / std::max(q.train_seconds, 1e-9), "%.2f")
+       << ", \"metrics\": " << dnmap::to_json(m) << "}";
   }
   js << "],\n \"ablation\": {\"iterations\": " << r.ablation_iterations << ", \"every\": " << r.ablation_every
      << ", \"rows\": [";

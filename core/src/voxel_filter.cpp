@@ -6,7 +6,7 @@
 
 namespace dnmap {
 
-std::vector<Vec3f> voxel_downsample(std::span<const Vec3f> points, float voxel) {
+std::vector<Vec3f> voxel_downsample(std::span<const Vec3f> points, float voxel, std::vector<std::size_t>* first) {
   if (!(voxel > 0.0f))
     throw Error("voxel_downsample: voxel size must be > 0 (got " + std::to_string(voxel) + ")");
   constexpr long long kHalf = 1LL << 20;  // 21 bits per axis, centred on the origin
@@ -15,7 +15,9 @@ std::vector<Vec3f> voxel_downsample(std::span<const Vec3f> points, float voxel) 
   std::vector<Vec3d> sum;
   std::vector<unsigned> count;
   const double inv = 1.0 / voxel;
-  for (const Vec3f& p : points) {
+  if (first) first->clear();
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    const Vec3f& p = points[i];
     if (!p.allFinite()) continue;  // no position to bin (also keeps the integer casts defined)
     unsigned long long key = 0;
     for (int a = 0; a < 3; ++a) {
@@ -29,6 +31,7 @@ std::vector<Vec3f> voxel_downsample(std::span<const Vec3f> points, float voxel) 
     if (inserted) {
       sum.push_back(Vec3d::Zero());
       count.push_back(0);
+      if (first) first->push_back(i);
     }
     sum[it->second] += p.cast<double>();
     ++count[it->second];

@@ -160,3 +160,58 @@ TEST(Metrics, JsonAndBadConfig) {
 
 }  // namespace
 }  // namespace dnmap
+
+namespace dnmap {
+namespace {
+
+void quad(TriangleMesh& m, const Vec3f& a, const Vec3f& b, const Vec3f& c, const Vec3f& d) {
+  const int base = static_cast<int>(m.vertices.size());
+  for (const Vec3f& v : {a, b, c, d}) m.vertices.push_back(v);
+  m.triangles.emplace_back(base, base + 1, base + 2);
+  m.triangles.emplace_back(base, base + 2, base + 3);
+}
+
+// A loss of one kind of surface shows in its slice: the ground truth is a 10 x 10 m floor, a 10 x 5 m
+// wall and a 45-degree ramp; the prediction has the floor and the ramp but not the wall, nor the far half
+// of the floor (x > 25 m from the sensor at the origin... placed at x = 20).
+TEST(Metrics, SlicesByOrientationAndRangeShowWhatIsMissing) {
+  TriangleMesh gt, pred;
+  quad(gt, {15, 0, 0}, {25, 0, 0}, {25, 10, 0}, {15, 10, 0});    // floor, x 15..25
+  quad(gt, {15, 12, 0}, {25, 12, 0}, {25, 12, 5}, {15, 12, 5});  // wall at y = 12
+  quad(gt, {15, -5, 0}, {25, -5, 0}, {25, -1, 4}, {15, -1, 4});  // ramp, 45 degrees
+  quad(pred, {15, 0, 0}, {20, 0, 0}, {20, 10, 0}, {15, 10, 0});  // the near half of the floor
+  quad(pred, {15, -5, 0}, {25, -5, 0}, {25, -1, 4}, {15, -1, 4});
+  EvalConfig cfg;
+  cfg.sample_count = 400000;
+  const std::vector<Vec3f> sensors = {Vec3f(0, 5, 0)};
+  const Metrics m = evaluate_mesh(pred, gt, cfg, sensors);
+  ASSERT_EQ(m.by_orientation.size(), 3u);
+  EXPECT_EQ(m.by_orientation[0].name, "horizontal");
+  // Areas 100, 50, 56.6 m^2: shares by area; the floor half recalled, the wall not at all, the ramp whole.
+  const double total = 100 + 50 + 40 * std::sqrt(2.0);
+  EXPECT_NEAR(m.by_orientation[0].share, 100 / total, 0.02);
+  EXPECT_NEAR(m.by_orientation[1].share, 50 / total, 0.02);
+  EXPECT_NEAR(m.by_orientation[2].share, 40 * std::sqrt(2.0) / total, 0.02);
+  EXPECT_NEAR(m.by_orientation[0].recall, 0.5, 0.03);
+  EXPECT_LT(m.by_orientation[1].recall, 0.01);
+  EXPECT_GT(m.by_orientation[2].recall, 0.99);
+  // The wall is 2 m from the floor's edge and the ramp: its completion is the distance to them.
+  EXPECT_GT(m.by_orientation[1].completion, 1.5);
+  double shares = 0;
+  for (const MetricsSlice& s : m.by_orientation) shares += s.share;
+  EXPECT_NEAR(shares, 1.0, 1e-9);
+  // By range from (0, 5, 0): everything lies 15 to ~28 m away; the 10-20 m slice is the near floor, part
+  // of the wall and ramp, the 20-30 m slice the rest.
+  ASSERT_EQ(m.by_range.size(), 5u);
+  EXPECT_EQ(m.by_range[0].gt_points, 0u);
+  EXPECT_EQ(m.by_range[3].gt_points, 0u);
+  EXPECT_GT(m.by_range[1].recall, m.by_range[2].recall);
+  // Without sensors there is no range slice; the JSON names every slice.
+  EXPECT_TRUE(evaluate_mesh(pred, gt, cfg).by_range.empty());
+  const std::string js = to_json(m);
+  EXPECT_NE(js.find("\"by_orientation\": [{\"name\": \"horizontal\""), std::string::npos) << js;
+  EXPECT_NE(js.find("\"name\": \"20-30 m\""), std::string::npos) << js;
+}
+
+}  // namespace
+}  // namespace dnmap
