@@ -17,11 +17,14 @@ std::string storage_table(const StorageBreakdown& s) {
       "storage     %zu voxels, %zu corner rows\n"
       "  Rep.      %10.1f kB  (codes %.1f, component sets %.1f, continuous %.1f, features %.1f)\n"
       "  Total     %10.1f kB  (Rep. + %.1f kB of 8-byte Morton codes, the paper's count)\n"
-      "  own file  %10.1f kB  (%.1f%% of Total; decoder %.1f kB included)\n",
+      "  own file  %10.1f kB  (%.1f%% of Total; decoder %.1f kB included)\n"
+      "            codes %.1f, continuous %.1f (%s), features %.1f, decoder + components %.1f, octree %.1f kB\n",
       s.voxels, s.corners, kb(s.rep_bytes), kb(s.code_bytes), kb(s.component_bytes), kb(s.continuous_bytes),
       kb(s.feature_bytes), kb(s.total_bytes), kb(s.octree_bytes), kb(s.own_bytes),
       s.total_bytes ? 100.0 * static_cast<double>(s.own_bytes) / static_cast<double>(s.total_bytes) : 0.0,
-      kb(s.decoder_bytes));
+      kb(s.decoder_bytes), kb(s.own_code_bytes), kb(s.own_continuous_bytes),
+      s.own_continuous_bytes && s.own_continuous_bytes * 2 == s.continuous_bytes ? "half precision" : "float32",
+      kb(s.own_feature_bytes), kb(s.own_model_bytes), kb(s.own_octree_bytes));
   return buf;
 }
 
@@ -32,10 +35,12 @@ std::string storage_json(const StorageBreakdown& s) {
       "{\"rep_kb\": %.3f, \"total_kb\": %.3f, \"own_kb\": %.3f, \"rep_bytes\": %zu, \"total_bytes\": %zu, "
       "\"own_bytes\": %zu, \"code_bytes\": %zu, \"component_bytes\": %zu, \"continuous_bytes\": %zu, "
       "\"feature_bytes\": %zu, \"octree_bytes\": %zu, \"decoder_bytes\": %zu, \"voxels\": %zu, "
-      "\"corners\": %zu}",
+      "\"corners\": %zu, \"own_parts\": {\"codes\": %zu, \"continuous\": %zu, \"features\": %zu, "
+      "\"decoder_and_components\": %zu, \"octree\": %zu}}",
       kb(s.rep_bytes), kb(s.total_bytes), kb(s.own_bytes), s.rep_bytes, s.total_bytes, s.own_bytes,
       s.code_bytes, s.component_bytes, s.continuous_bytes, s.feature_bytes, s.octree_bytes, s.decoder_bytes,
-      s.voxels, s.corners);
+      s.voxels, s.corners, s.own_code_bytes, s.own_continuous_bytes, s.own_feature_bytes, s.own_model_bytes,
+      s.own_octree_bytes);
   return buf;
 }
 

@@ -3,6 +3,7 @@
 #include <algorithm>
 
 #include "baked_query.hpp"
+#include "dnmap/half.hpp"
 #include "dnmap/morton.hpp"
 #include "dnmap/neural_map.hpp"
 #include "engine.hpp"
@@ -83,9 +84,10 @@ BakedMap bake(const NeuralMap& map) {
         put_code(out.codes_[l], r, B, c);
       }
       if (l == 0 && mc.has_continuous())
-        std::copy(map.continuous().begin() + static_cast<size_t>(src) * D,
-                  map.continuous().begin() + static_cast<size_t>(src + 1) * D,
-                  out.continuous_.begin() + r * D);
+        for (int d = 0; d < D; ++d) {
+          const float v = map.continuous()[static_cast<size_t>(src) * D + d];
+          out.continuous_[r * D + d] = mc.half_continuous ? round_to_half(v) : v;  // what the file holds
+        }
     }
     if (mc.mode == FeatureMode::kVq) {
       std::copy(map.components(l).begin(), map.components(l).end(), out.offsets_[l].begin());

@@ -1,10 +1,11 @@
 // The .dnm model file and the SharedModel file: little-endian, versioned, CRC32C-checked.
 //
 // .dnm layout: "DNMP" | u32 format version | u64 body length | u32 CRC32C(body) | body
-// body: config (leaf_size f32, levels u8, D u8, B u8, mode u8, H u16, sigma f32, efficient u8, seed u64)
+// body: config (leaf_size f32, levels u8, D u8, B u8, mode u8, H u16, sigma f32, efficient u8, seed u64,
+//       and from version 2 half_continuous u8)
 //       | u64 leaf count | u64 compressed length | zstd(varint deltas of the sorted finest-level Morton keys)
 //       | decoder floats | per level: offsets floats, bias floats, packed codes (or shine features)
-//       | continuous floats
+//       | continuous: binary16 values when half_continuous, else floats (version 1: always floats)
 #include <zstd.h>
 
 #include <algorithm>
@@ -15,6 +16,7 @@
 
 #include "dnmap/baked_map.hpp"
 #include "dnmap/crc32c.hpp"
+#include "dnmap/half.hpp"
 #include "dnmap/morton.hpp"
 #include "dnmap/neural_map.hpp"
 
@@ -26,7 +28,7 @@ namespace {
 
 constexpr char kMapMagic[4] = {'D', 'N', 'M', 'P'};
 constexpr char kSharedMagic[4] = {'D', 'N', 'S', 'M'};
-constexpr uint32_t kMapVersion = 1;
+constexpr uint32_t kMapVersion = 2;  // version 1 (no half_continuous) is still read
 constexpr uint32_t kSharedVersion = 1;
 constexpr size_t kHeaderSize = 4 + 4 + 8 + 4;
 
@@ -98,15 +100,18 @@ std::vector<uint8_t> wrap(const char* magic, uint32_t version, const std::vector
   return w.bytes;
 }
 
-std::span<const uint8_t> unwrap(std::span<const uint8_t> bytes, const char* magic, uint32_t version,
-                                const std::string& what) {
+// The body, after checking magic, length and checksum; `version` in: the newest version this build reads,
+// out: the file's (versions min_version..version are read).
+std::span<const uint8_t> unwrap(std::span<const uint8_t> bytes, const char* magic, uint32_t& version,
+                                const std::string& what, uint32_t min_version) {
   Reader r(bytes, what);
   const auto m = r.get_bytes(4, "magic");
   if (std::memcmp(m.data(), magic, 4) != 0) r.fail("bad magic (not a " + std::string(magic, 4) + " file)");
   const auto v = r.get<uint32_t>("format version");
-  if (v != version)
+  if (v < min_version || v > version)
     r.fail("unsupported format version " + std::to_string(v) + " (this build reads " +
-           std::to_string(version) + ")");
+           std::to_string(min_version) + " to " + std::to_string(version) + ")");
+  version = v;
   const auto len = r.get<uint64_t>("body length");
   const auto crc = r.get<uint32_t>("checksum");
   if (len != r.remaining()) {
@@ -129,9 +134,10 @@ void put_config(Writer& w, const ModelConfig& c) {
   w.put(c.sigma);
   w.put(static_cast<uint8_t>(c.efficient));
   w.put(c.seed);
+  w.put(static_cast<uint8_t>(c.half_continuous));
 }
 
-ModelConfig get_config(Reader& r) {
+ModelConfig get_config(Reader& r, uint32_t version) {
   ModelConfig c;
   c.leaf_size = r.get<float>("leaf_size");
   c.feature_levels = r.get<uint8_t>("feature_levels");
@@ -145,6 +151,12 @@ ModelConfig get_config(Reader& r) {
   c.sigma = r.get<float>("sigma");
   c.efficient = r.get<uint8_t>("efficient") != 0;
   c.seed = r.get<uint64_t>("seed");
+  c.half_continuous = false;
+  if (version >= 2) {
+    const auto half = r.get<uint8_t>("half_continuous");
+    if (half > 1) r.fail("half_continuous flag " + std::to_string(half) + " is not 0 or 1");
+    c.half_continuous = half != 0;
+  }
   try {
     c.validate();
   } catch (const Error& e) {
@@ -191,15 +203,22 @@ std::vector<uint8_t> encode_map(const BakedMap& map) {
     w.put_bytes(map.packed_codes(l));
     w.put_floats(map.features(l));
   }
-  w.put_floats(map.continuous());
+  if (c.half_continuous) {
+    std::vector<uint16_t> halves(map.continuous().size());
+    std::transform(map.continuous().begin(), map.continuous().end(), halves.begin(), float_to_half);
+    w.append(halves.data(), halves.size() * sizeof(uint16_t));
+  } else {
+    w.put_floats(map.continuous());
+  }
   return wrap(kMapMagic, kMapVersion, w.bytes);
 }
 
 BakedMap decode_map(std::span<const uint8_t> bytes) {
   const std::string what = "map data";
-  Reader r(unwrap(bytes, kMapMagic, kMapVersion, what), what);
+  uint32_t version = kMapVersion;
+  Reader r(unwrap(bytes, kMapMagic, version, what, 1), what);
   BakedMap out;
-  out.config_ = get_config(r);
+  out.config_ = get_config(r, version);
   const ModelConfig& c = out.config_;
   const auto count = r.get<uint64_t>("leaf count");
   const auto zn = r.get<uint64_t>("octree length");
@@ -246,7 +265,13 @@ BakedMap decode_map(std::span<const uint8_t> bytes) {
     std::copy(codes.begin(), codes.end(), out.codes_[l].begin());
     r.get_floats(out.features_[l], "features");
   }
-  r.get_floats(out.continuous_, "continuous");
+  if (c.half_continuous) {
+    const auto halves = r.get_bytes(out.continuous_.size() * sizeof(uint16_t), "continuous");
+    for (size_t i = 0; i < out.continuous_.size(); ++i)
+      out.continuous_[i] = half_to_float(static_cast<uint16_t>(halves[2 * i] | halves[2 * i + 1] << 8));
+  } else {
+    r.get_floats(out.continuous_, "continuous");
+  }
   if (r.remaining() != 0) r.fail(std::to_string(r.remaining()) + " trailing bytes");
   out.derive();  // B-bit vq indices always address the 2^B-row codebook: nothing else to check
   return out;
@@ -300,6 +325,12 @@ StorageBreakdown storage(const BakedMap& map) {
   s.total_bytes = s.rep_bytes + s.octree_bytes;
   s.decoder_bytes = map.decoder().size() * sizeof(float);
   s.own_bytes = encode_map(map).size();
+  s.own_code_bytes = s.code_bytes;
+  s.own_continuous_bytes = map.continuous().size() * (c.half_continuous ? sizeof(uint16_t) : sizeof(float));
+  s.own_feature_bytes = s.feature_bytes;
+  s.own_model_bytes = s.component_bytes + s.decoder_bytes;
+  s.own_octree_bytes =
+      s.own_bytes - s.own_code_bytes - s.own_continuous_bytes - s.own_feature_bytes - s.own_model_bytes;
   return s;
 }
 
@@ -322,7 +353,8 @@ std::vector<uint8_t> SharedModel::encode() const {
 
 SharedModel SharedModel::decode(std::span<const uint8_t> bytes) {
   const std::string what = "shared model";
-  Reader r(unwrap(bytes, kSharedMagic, kSharedVersion, what), what);
+  uint32_t version = kSharedVersion;
+  Reader r(unwrap(bytes, kSharedMagic, version, what, kSharedVersion), what);
   SharedModel s;
   const auto mode = r.get<uint8_t>("mode");
   if (mode > static_cast<uint8_t>(FeatureMode::kDecompositionNaive)) r.fail("unknown feature mode");

@@ -82,6 +82,10 @@ struct StorageBreakdown {
   size_t total_bytes = 0;   // rep_bytes + octree_bytes (the paper's "Total"; the MLP is not counted)
   size_t decoder_bytes = 0;
   size_t own_bytes = 0;  // our .dnm encoding (leaf keys delta + zstd, codes packed, floats raw)
+  // own_bytes by part: packed codes, continuous rows (binary16 when half_continuous), shine features,
+  // decoder + component sets, and the compressed octree (with the few bytes of header and config).
+  size_t own_code_bytes = 0, own_continuous_bytes = 0, own_feature_bytes = 0, own_model_bytes = 0,
+         own_octree_bytes = 0;
   size_t voxels = 0, corners = 0;
 };
 StorageBreakdown storage(const BakedMap& map);

@@ -29,6 +29,9 @@ struct ModelConfig {
   float sigma = 0.05f;    // s of Eq. 3 (m); the decoder output is SDF / s
   uint64_t seed = 1;      // initialisation of every parameter
   bool efficient = true;  // Eq. 14 (interpolate codes, compose once) instead of composing every corner
+  // The baked map (files, tiles) keeps the continuous embeddings at half precision (IEEE binary16, 11
+  // significant bits); the trainable map always trains them in float32.
+  bool half_continuous = true;
 
   // Throws dnmap::Error naming the field and its allowed range.
   void validate() const;
