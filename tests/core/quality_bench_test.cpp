@@ -90,8 +90,11 @@ TEST(QualityBench, WritesMarkdownJsonAndSvgWithOneRowPerMethod) {
   const std::string md = slurp(out / "quality.md");
   EXPECT_NE(md.find("| Method | Bits | Acc (cm) | Com (cm) | C-l1 (cm) | F-score (%) | Rep kB | Total kB |"),
             std::string::npos);
-  EXPECT_EQ(count(md, "| shine | - |"), 2u);  // one row in each table
-  EXPECT_EQ(count(md, "| dnmap | 8 |"), 2u);
+  // One row in each table: Table 1, its recall by orientation and range, Table 3.
+  EXPECT_EQ(count(md, "| shine | - |"), 3u);
+  EXPECT_EQ(count(md, "| dnmap | 8 |"), 3u);
+  EXPECT_NE(md.find("| horizontal ("), std::string::npos);
+  EXPECT_NE(md.find("| 0-10 m ("), std::string::npos);
   EXPECT_NE(md.find("F@25 | F@50 |"), std::string::npos);
 
   const std::string svg = slurp(out / "quality.svg");
