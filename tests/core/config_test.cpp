@@ -39,13 +39,13 @@ TEST(Config, YamlRoundTripOfEveryKey) {
   PipelineConfig c;
   apply_yaml(c,
              "model:\n  bits: 6\n  mode: shine\n  sigma: 0.1\n  efficient: false\n"
-             "sampling:\n  free_mode: depth_ratio\n  begin_ratio: 0.3\n"
+             "sampling:\n  free_mode: uniform\n  begin_ratio: 0.3\n"
              "train:\n  iterations: 500\n  lr: 0.02\ndata:\n  pose_file: /tmp/p.txt\n  holdout: 5\n",
              "test.yaml");
   EXPECT_EQ(c.model.bits, 6);
   EXPECT_EQ(c.model.mode, FeatureMode::kShine);
   EXPECT_FALSE(c.model.efficient);
-  EXPECT_EQ(c.sampling.free_mode, FreeSpaceMode::kDepthRatio);
+  EXPECT_EQ(c.sampling.free_mode, FreeSpaceMode::kUniform);  // the default is depth_ratio
   EXPECT_FLOAT_EQ(c.sampling_config().sigma, 0.1f);
   EXPECT_EQ(c.data.pose_file, "/tmp/p.txt");
   PipelineConfig d;

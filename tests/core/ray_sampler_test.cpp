@@ -72,6 +72,7 @@ PreparedScan wall_scan() {
 TEST(RaySampler, LabelsAreSignedDisplacementAlongTheRay) {
   const PreparedScan scan = wall_scan();
   SamplingConfig cfg;
+  cfg.free_mode = FreeSpaceMode::kUniform;  // free samples between the sensor and the end point only
   const RaySampler sampler(cfg);
   SampleSet out;
   ASSERT_EQ(sampler.sample(scan, out), scan.points.size() * 9);

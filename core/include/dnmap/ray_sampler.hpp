@@ -27,9 +27,9 @@ struct PreparedScan {
 PreparedScan preprocess(const Scan& scan, const PreprocessConfig& config);
 
 enum class FreeSpaceMode {
-  kUniform,     // uniform between the sensor and the end point (paper Sec. 5.1)
-  kDepthRatio,  // SHINE: depth ratio uniform in [begin_ratio, 1 + end_dist / range]; may land behind the
-                // surface
+  kUniform,     // uniform between the sensor and the end point (one reading of paper Sec. 5.1)
+  kDepthRatio,  // SHINE and the released DNMap: depth ratio uniform in [begin_ratio, 1 + end_dist / range];
+                // some land behind the surface (up to end_dist along the ray) and are labelled so
 };
 FreeSpaceMode parse_free_space_mode(const std::string& name);
 std::string to_string(FreeSpaceMode mode);
@@ -39,7 +39,10 @@ struct SamplingConfig {
   float band_sigmas = 3.0f;
   int surface_samples = 3;  // N_S
   int free_samples = 6;     // N_F
-  FreeSpaceMode free_mode = FreeSpaceMode::kUniform;
+  // The reference's scheme. Its samples behind the surface constrain the SDF below a surface seen at a
+  // grazing angle, where the +-3s band reaches only a few centimetres deep: on the seed-7 simulated city
+  // recall went from 83.1 to 88.1 % (F 87.0 -> 91.5 %, docs/benchmarks.md) against kUniform.
+  FreeSpaceMode free_mode = FreeSpaceMode::kDepthRatio;
   float begin_ratio = 0.5f;  // depth-ratio mode only
   float end_dist = 1.0f;     // m, depth-ratio mode only
   std::uint64_t seed = 42;
