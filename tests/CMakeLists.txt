@@ -1,6 +1,6 @@
 # One GoogleTest executable per module folder; files are globbed so suites can be added freely.
 # Labels: `unit` (fast, run under sanitizers in CI), `dds` (DDS over loopback profiles),
-# `integration` (multi-process, real data).
+# `integration` (multi-process, real data), `quality` (trains maps against analytic ground truth).
 set(DNMAP_TEST_ENV
   "FASTRTPS_DEFAULT_PROFILES_FILE=${DNMAP_DDS_PROFILE_DIR}/fastdds-loopback.xml"
   "CYCLONEDDS_URI=file://${DNMAP_DDS_PROFILE_DIR}/cyclonedds-loopback.xml"
@@ -53,6 +53,12 @@ if(TARGET dnmap_client_tests)
   # The border test trains tiles as the server does (dnmap_server has no DDS) on a generated street.
   target_link_libraries(dnmap_client_tests PRIVATE dnmap_client dnmap_server dnmap_core)
   target_include_directories(dnmap_client_tests PRIVATE ${PROJECT_SOURCE_DIR}/core/bench)
+endif()
+
+# Map fidelity against analytic planes (trains maps and tiles: a minute or two, so not under the sanitizers).
+dnmap_test_suite(dnmap_fidelity_tests fidelity quality)
+if(TARGET dnmap_fidelity_tests)
+  target_link_libraries(dnmap_fidelity_tests PRIVATE dnmap_client dnmap_server dnmap_core)
 endif()
 
 if(DNMAP_WITH_FASTDDS OR DNMAP_WITH_CYCLONEDDS)
