@@ -247,7 +247,7 @@ const std::vector<KeyImpl>& table() {
         "m, grid spacing (rounded down to divide the leaf)"));
     t.push_back(enum_key<MeshMethod>(
         "mesh.method", [](C& c) -> MeshMethod& { return c.mesh.method; }, parse_mesh_method, show_mesh_method,
-        "one of cubes tetrahedra", "marching cubes or marching tetrahedra (about 1.9x the triangles)"));
+        "one of cubes tetrahedra", "marching cubes or marching tetrahedra (about 3x the triangles)"));
     t.push_back(int_key<int>(
         "mesh.min_component_triangles", [](C& c) -> int& { return c.mesh.min_component_triangles; }, 0,
         100000000, "pieces with fewer triangles are removed"));

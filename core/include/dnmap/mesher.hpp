@@ -14,7 +14,7 @@
 // - marching cubes (the default; Lorensen's cases with the table PCL ships, which resolves every ambiguous
 //   face by the corner signs alone, so the two cells sharing a face always cut it the same way);
 // - marching tetrahedra: each cell split into the 6 Kuhn tetrahedra along the main diagonal, no ambiguous
-//   cases at all, about 1.9x the triangles of marching cubes.
+//   cases at all, about 3x the triangles of marching cubes (862 against 288 per m^2 on a city map).
 #include <optional>
 #include <string>
 
