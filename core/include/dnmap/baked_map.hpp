@@ -18,6 +18,8 @@
 namespace dnmap {
 
 class NeuralMap;
+struct SharedModel;
+struct MapDeltaSummary;
 namespace engine {
 struct Model;
 class BakedQuery;
@@ -56,6 +58,8 @@ class BakedMap : public SdfField {
  private:
   friend BakedMap bake(const NeuralMap& map);
   friend BakedMap decode_map(std::span<const uint8_t> bytes);
+  friend BakedMap apply_map_delta(const BakedMap* base, std::span<const uint8_t> body, const SharedModel& shared,
+                                  MapDeltaSummary* summary);  // tile_delta.hpp
   void resize_for_tree();
   void build_model(engine::Model& model) const;
   ModelConfig config_;

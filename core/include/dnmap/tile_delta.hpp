@@ -1,0 +1,40 @@
+#pragma once
+// The map delta (docs/protocol.md, "Map delta body"): a region's baked map as the change from a base
+// version the client already holds: the newly allocated leaves and the corner rows (codes, shine
+// features, continuous rows) whose stored values differ, in the new map's canonical row order. A full
+// snapshot is the delta from nothing (base version 0). The shared model (decoder, component sets) is
+// not carried: the tile names its version and the decoder side derives the baked offsets from it.
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "dnmap/baked_map.hpp"
+#include "dnmap/neural_map.hpp"
+
+namespace dnmap {
+
+inline constexpr uint32_t kMapDeltaMagic = 0x444D4E44;  // "DNMD" in file order
+inline constexpr uint16_t kMapDeltaVersion = 1;
+
+struct MapDeltaSummary {
+  uint64_t base_version = 0;  // 0: a full snapshot
+  uint64_t new_leaves = 0;
+  uint64_t changed_rows = 0;  // over every row group
+};
+
+// The change from `base` (tile version `base_version`, or nullptr and 0 for a full snapshot) to `next`.
+// Throws dnmap::Error when `next` is not an extension of `base` (another configuration, or a leaf of
+// `base` missing from `next`): then only a snapshot can describe it.
+std::vector<uint8_t> encode_map_delta(const BakedMap* base, uint64_t base_version, const BakedMap& next);
+
+// Reads the fixed header only (magic, format version, base version); throws dnmap::Error when it is not
+// a map delta.
+uint64_t map_delta_base(std::span<const uint8_t> body);
+
+// `base` with the delta applied (base == nullptr only for a snapshot), the shared parts derived from
+// `shared`. Throws dnmap::Error naming the fault for any input that is not a valid delta against this
+// base; allocations are bounded by the input's size and the resulting octree.
+BakedMap apply_map_delta(const BakedMap* base, std::span<const uint8_t> body, const SharedModel& shared,
+                         MapDeltaSummary* summary = nullptr);
+
+}  // namespace dnmap

@@ -1,0 +1,386 @@
+// The map delta body (docs/protocol.md, "Map delta body"): encoder and decoder side by side.
+//
+// "DNMD" | u16 format version | u16 flags (0) | u64 base version | config (23 bytes, as in .dnm)
+// | u64 new leaf count | u64 compressed length | zstd(varint gaps of the sorted new finest-level keys)
+// | row groups: one per level (codes, or shine features), then the continuous rows (dnmap)
+// row group: u64 rows | u64 compressed length | zstd(varint gaps of the sorted row indices)
+//            | u8 element kind | u8 row width | values of the listed rows in list order
+#include "dnmap/tile_delta.hpp"
+
+#include <zstd.h>
+
+#include <algorithm>
+#include <bit>
+#include <cstring>
+#include <sstream>
+#include <string>
+
+#include "dnmap/morton.hpp"
+
+namespace dnmap {
+
+static_assert(std::endian::native == std::endian::little, "the formats are written in host order");
+
+namespace {
+
+constexpr size_t kFixedHeader = 4 + 2 + 2 + 8;
+constexpr int kZstdLevel = 9;  // on the update path: most of the ratio of 19 at a fraction of its time
+// Element kinds of a row group; the width is elements per row. Kind 1 is what the base map stores today;
+// another storage precision gets its own kind, so a delta always carries rows as the map holds them.
+constexpr uint8_t kPackedCodes = 0;  // width bits per row, LSB first, rows packed back to back
+constexpr uint8_t kFloat32 = 1;      // width little-endian IEEE floats per row
+
+class Out {
+ public:
+  template <typename T>
+  void put(T v) {
+    append(&v, sizeof(T));
+  }
+  [[gnu::noinline]] void append(const void* p, size_t n) {
+    if (n == 0) return;
+    const size_t o = bytes.size();
+    bytes.resize(o + n);
+    std::memcpy(bytes.data() + o, p, n);
+  }
+  std::vector<uint8_t> bytes;
+};
+
+class In {
+ public:
+  explicit In(std::span<const uint8_t> b) : bytes_(b) {}
+  template <typename T>
+  T get(const char* field) {
+    T v;
+    std::memcpy(&v, take(sizeof(T), field).data(), sizeof(T));
+    return v;
+  }
+  std::span<const uint8_t> take(uint64_t n, const char* field) {
+    if (n > bytes_.size() - pos_) {
+      std::ostringstream msg;
+      msg << "truncated at byte " << pos_ << " reading " << field << " (" << n << " bytes needed, "
+          << bytes_.size() - pos_ << " left)";
+      fail(msg.str());
+    }
+    auto s = bytes_.subspan(pos_, static_cast<size_t>(n));
+    pos_ += static_cast<size_t>(n);
+    return s;
+  }
+  size_t remaining() const { return bytes_.size() - pos_; }
+  size_t size() const { return bytes_.size(); }
+  [[noreturn]] static void fail(const std::string& why) { throw Error("map delta: " + why); }
+
+ private:
+  std::span<const uint8_t> bytes_;
+  size_t pos_ = 0;
+};
+
+void put_config(Out& w, const ModelConfig& c) {
+  w.put(c.leaf_size);
+  w.put(static_cast<uint8_t>(c.feature_levels));
+  w.put(static_cast<uint8_t>(c.feature_dim));
+  w.put(static_cast<uint8_t>(c.bits));
+  w.put(static_cast<uint8_t>(c.mode));
+  w.put(static_cast<uint16_t>(c.hidden_dim));
+  w.put(c.sigma);
+  w.put(static_cast<uint8_t>(c.efficient));
+  w.put(c.seed);
+}
+
+ModelConfig get_config(In& r) {
+  ModelConfig c;
+  c.leaf_size = r.get<float>("leaf_size");
+  c.feature_levels = r.get<uint8_t>("feature_levels");
+  c.feature_dim = r.get<uint8_t>("feature_dim");
+  c.bits = r.get<uint8_t>("bits");
+  const auto mode = r.get<uint8_t>("mode");
+  if (mode > static_cast<uint8_t>(FeatureMode::kDecompositionNaive))
+    In::fail("unknown feature mode " + std::to_string(mode));
+  c.mode = static_cast<FeatureMode>(mode);
+  c.hidden_dim = r.get<uint16_t>("hidden_dim");
+  c.sigma = r.get<float>("sigma");
+  c.efficient = r.get<uint8_t>("efficient") != 0;
+  c.seed = r.get<uint64_t>("seed");
+  try {
+    c.validate();
+  } catch (const Error& e) {
+    In::fail(e.what());
+  }
+  return c;
+}
+
+bool same_config(const ModelConfig& a, const ModelConfig& b) {
+  return a.leaf_size == b.leaf_size && a.feature_levels == b.feature_levels && a.feature_dim == b.feature_dim &&
+         a.bits == b.bits && a.mode == b.mode && a.hidden_dim == b.hidden_dim && a.sigma == b.sigma &&
+         a.efficient == b.efficient && a.seed == b.seed;
+}
+
+// Sorted distinct values as varint gaps (the first from 0), zstd-compressed: count, length, frame.
+void put_sorted(Out& w, const std::vector<uint64_t>& values) {
+  std::vector<uint8_t> raw;
+  uint64_t prev = 0;
+  for (uint64_t v : values) {
+    uint64_t d = v - prev;
+    prev = v;
+    while (d >= 0x80) {
+      raw.push_back(static_cast<uint8_t>(d | 0x80));
+      d >>= 7;
+    }
+    raw.push_back(static_cast<uint8_t>(d));
+  }
+  w.put(static_cast<uint64_t>(values.size()));
+  if (values.empty()) {
+    w.put(uint64_t{0});
+    return;
+  }
+  std::vector<uint8_t> z(ZSTD_compressBound(raw.size()));
+  const size_t zn = ZSTD_compress(z.data(), z.size(), raw.data(), raw.size(), kZstdLevel);
+  if (ZSTD_isError(zn)) throw Error(std::string("map delta: zstd: ") + ZSTD_getErrorName(zn));
+  w.put(static_cast<uint64_t>(zn));
+  w.append(z.data(), zn);
+}
+
+// The inverse, refusing a count above `max_count`, repeated or unsorted values and values >= `limit`.
+// Allocation is bounded by max_count (which the caller bounds by what the input can hold).
+std::vector<uint64_t> get_sorted(In& r, uint64_t max_count, uint64_t limit, const char* what) {
+  const auto count = r.get<uint64_t>(what);
+  const auto zn = r.get<uint64_t>(what);
+  const auto z = r.take(zn, what);
+  if (count > max_count) In::fail(std::string("implausible ") + what + " count " + std::to_string(count));
+  if (count == 0) {
+    if (zn != 0) In::fail(std::string("an empty ") + what + " list with data");
+    return {};
+  }
+  const unsigned long long raw_size = ZSTD_getFrameContentSize(z.data(), z.size());
+  if (raw_size == ZSTD_CONTENTSIZE_ERROR || raw_size == ZSTD_CONTENTSIZE_UNKNOWN || raw_size < count ||
+      raw_size > count * 10)
+    In::fail(std::string("corrupt ") + what + " block");
+  std::vector<uint8_t> raw(raw_size);
+  const size_t dn = ZSTD_decompress(raw.data(), raw.size(), z.data(), z.size());
+  if (ZSTD_isError(dn) || dn != raw_size) In::fail(std::string("corrupt ") + what + " block (zstd)");
+  std::vector<uint64_t> out;
+  out.reserve(count);
+  uint64_t value = 0;
+  size_t pos = 0;
+  for (uint64_t i = 0; i < count; ++i) {
+    uint64_t d = 0;
+    for (int shift = 0;; shift += 7) {
+      if (pos >= raw.size() || shift > 63) In::fail(std::string("corrupt ") + what + " varints");
+      const uint8_t b = raw[pos++];
+      d |= static_cast<uint64_t>(b & 0x7f) << shift;
+      if (!(b & 0x80)) break;
+    }
+    if (i > 0 && d == 0) In::fail(std::string("repeated ") + what);
+    if (d >= limit - value) In::fail(std::string(what) + " out of range");
+    value += d;
+    out.push_back(value);
+  }
+  if (pos != raw.size()) In::fail(std::string("trailing bytes in the ") + what + " block");
+  return out;
+}
+
+uint32_t get_bits(std::span<const uint8_t> packed, uint64_t bit0, int bits) {
+  uint32_t c = 0;
+  for (int j = 0; j < bits; ++j) {
+    const uint64_t b = bit0 + j;
+    c |= static_cast<uint32_t>((packed[b >> 3] >> (b & 7)) & 1u) << j;
+  }
+  return c;
+}
+
+void set_bits(std::span<uint8_t> packed, uint64_t bit0, int bits, uint32_t code) {
+  for (int j = 0; j < bits; ++j) {
+    const uint64_t b = bit0 + j;
+    const uint8_t m = static_cast<uint8_t>(1u << (b & 7));
+    if ((code >> j) & 1u)
+      packed[b >> 3] |= m;
+    else
+      packed[b >> 3] &= static_cast<uint8_t>(~m);
+  }
+}
+
+// One level's rows of `next` mapped to the rows of `base` holding the same corner (kMissing: a new corner).
+std::vector<uint32_t> base_rows(const FeatureOctree* base, const FeatureOctree& next, int level) {
+  const auto& keys = next.corner_keys(level);
+  std::vector<uint32_t> rows(keys.size(), FlatHashMap::kMissing);
+  if (base)
+    for (size_t r = 0; r < keys.size(); ++r) rows[r] = base->find_corner(level, morton_decode(keys[r]));
+  return rows;
+}
+
+bool same_floats(std::span<const float> a, size_t ra, std::span<const float> b, size_t rb, int width) {
+  return std::memcmp(a.data() + ra * width, b.data() + rb * width, sizeof(float) * width) == 0;
+}
+
+}  // namespace
+
+std::vector<uint8_t> encode_map_delta(const BakedMap* base, uint64_t base_version, const BakedMap& next) {
+  const ModelConfig& c = next.config();
+  const int L = c.feature_levels, D = c.feature_dim, B = c.bits;
+  if (next.octree().levels() != L) throw Error("encode_map_delta: the map is empty (not baked)");
+  if ((base == nullptr) != (base_version == 0))
+    throw Error("encode_map_delta: a base map needs a base version and a snapshot none");
+  if (base && !same_config(base->config(), c)) throw Error("encode_map_delta: the base has another configuration");
+  Out w;
+  w.put(kMapDeltaMagic);
+  w.put(kMapDeltaVersion);
+  w.put(uint16_t{0});
+  w.put(base_version);
+  put_config(w, c);
+  std::vector<uint64_t> leaves;
+  for (uint64_t k : next.octree().voxel_keys(L - 1))
+    if (!base || base->octree().find_voxel(L - 1, morton_decode(k)) == FlatHashMap::kMissing) leaves.push_back(k);
+  if (base && next.octree().num_voxels(L - 1) != base->octree().num_voxels(L - 1) + leaves.size())
+    throw Error("encode_map_delta: the base holds leaves the new map does not");
+  std::sort(leaves.begin(), leaves.end());
+  put_sorted(w, leaves);
+  std::vector<uint32_t> level0;
+  for (int l = 0; l < L; ++l) {
+    const std::vector<uint32_t> from = base_rows(base ? &base->octree() : nullptr, next.octree(), l);
+    std::vector<uint64_t> rows;
+    for (size_t r = 0; r < from.size(); ++r) {
+      const uint32_t b = from[r];
+      const bool same = b != FlatHashMap::kMissing &&
+                        (c.has_codes() ? base->code(l, b) == next.code(l, r)
+                                       : same_floats(base->features(l), b, next.features(l), r, D));
+      if (!same) rows.push_back(r);
+    }
+    put_sorted(w, rows);
+    if (c.has_codes()) {
+      w.put(kPackedCodes);
+      w.put(static_cast<uint8_t>(B));
+      std::vector<uint8_t> packed((rows.size() * B + 7) / 8, 0);
+      for (size_t i = 0; i < rows.size(); ++i) set_bits(packed, i * B, B, next.code(l, rows[i]));
+      w.append(packed.data(), packed.size());
+    } else {
+      w.put(kFloat32);
+      w.put(static_cast<uint8_t>(D));
+      for (uint64_t r : rows) w.append(next.features(l).data() + r * D, sizeof(float) * D);
+    }
+    if (l == 0) level0 = from;
+  }
+  if (c.has_continuous()) {
+    std::vector<uint64_t> rows;
+    for (size_t r = 0; r < level0.size(); ++r)
+      if (level0[r] == FlatHashMap::kMissing || !same_floats(base->continuous(), level0[r], next.continuous(), r, D))
+        rows.push_back(r);
+    put_sorted(w, rows);
+    w.put(kFloat32);
+    w.put(static_cast<uint8_t>(D));
+    for (uint64_t r : rows) w.append(next.continuous().data() + r * D, sizeof(float) * D);
+  }
+  return std::move(w.bytes);
+}
+
+uint64_t map_delta_base(std::span<const uint8_t> body) {
+  In r(body);
+  if (r.get<uint32_t>("magic") != kMapDeltaMagic) In::fail("bad magic (not a DNMD body)");
+  const auto version = r.get<uint16_t>("format version");
+  if (version != kMapDeltaVersion)
+    In::fail("unsupported format version " + std::to_string(version) + " (this build reads " +
+             std::to_string(kMapDeltaVersion) + ")");
+  if (r.get<uint16_t>("flags") != 0) In::fail("unknown flags");
+  return r.get<uint64_t>("base version");
+}
+
+BakedMap apply_map_delta(const BakedMap* base, std::span<const uint8_t> body, const SharedModel& shared,
+                         MapDeltaSummary* summary) {
+  const uint64_t base_version = map_delta_base(body);
+  In r(body.subspan(std::min(body.size(), kFixedHeader)));
+  if (base_version == 0 && base) In::fail("a snapshot applied to a base");
+  if (base_version != 0 && !base) In::fail("a delta against v" + std::to_string(base_version) + " without its base");
+  BakedMap out;
+  out.config_ = get_config(r);
+  const ModelConfig& c = out.config_;
+  const int L = c.feature_levels, D = c.feature_dim, B = c.bits;
+  if (base && !same_config(base->config(), c)) In::fail("the delta's configuration differs from its base's");
+  // The shared parts (decoder, offsets W1 - W0, bias) exactly as bake() derives them from the model.
+  BakedMap derived;
+  try {
+    NeuralMap empty(c);
+    empty.set_shared_model(shared);
+    derived = bake(empty);
+  } catch (const Error& e) {
+    In::fail(std::string("the named shared model does not fit: ") + e.what());
+  }
+
+  // A leaf costs at least one varint byte and real key gaps compress far less than 1:64; the absolute cap
+  // is well above a region's surface at the finest level (a 60 m square at 0.2 m is 90 000 leaves a layer).
+  constexpr uint64_t kMaxLeaves = uint64_t{1} << 22;
+  const uint64_t bound = std::min<uint64_t>(static_cast<uint64_t>(body.size()) * 64, kMaxLeaves);
+  const std::vector<uint64_t> added = get_sorted(r, bound, uint64_t{1} << (3 * kMortonBits), "leaf key");
+  std::vector<uint64_t> keys = base ? base->octree().voxel_keys(L - 1) : std::vector<uint64_t>{};
+  const size_t base_leaves = keys.size();
+  keys.insert(keys.end(), added.begin(), added.end());
+  std::sort(keys.begin(), keys.end());
+  if (std::adjacent_find(keys.begin(), keys.end()) != keys.end()) In::fail("a new leaf the base already holds");
+  std::vector<Vec3i> leaves(keys.size());
+  std::transform(keys.begin(), keys.end(), leaves.begin(), morton_decode);
+  out.tree_ = FeatureOctree(c.leaf_size, L);
+  try {
+    out.tree_.allocate_leaves(leaves);
+  } catch (const Error& e) {
+    In::fail(e.what());
+  }
+  out.resize_for_tree();
+  out.decoder_ = derived.decoder_;
+  out.offsets_ = derived.offsets_;
+  out.bias_ = derived.bias_;
+
+  uint64_t changed = 0;
+  std::vector<uint32_t> level0;
+  auto group_header = [&](uint8_t kind, int width) {
+    if (r.get<uint8_t>("element kind") != kind || r.get<uint8_t>("row width") != width)
+      In::fail("a row group of another element kind or width than the map stores");
+  };
+  auto check_new_rows_listed = [](const std::vector<uint32_t>& from, const std::vector<uint64_t>& rows) {
+    size_t i = 0;
+    for (size_t row = 0; row < from.size(); ++row) {
+      const bool listed = i < rows.size() && rows[i] == row;
+      if (listed) ++i;
+      if (!listed && from[row] == FlatHashMap::kMissing) In::fail("a new corner row without its value");
+    }
+  };
+  for (int l = 0; l < L; ++l) {
+    const std::vector<uint32_t> from = base_rows(base ? &base->octree() : nullptr, out.tree_, l);
+    const std::vector<uint64_t> rows = get_sorted(r, from.size(), from.size(), "row index");
+    check_new_rows_listed(from, rows);
+    changed += rows.size();
+    if (c.has_codes()) {
+      group_header(kPackedCodes, B);
+      const auto packed = r.take((rows.size() * B + 7) / 8, "codes");
+      std::span<uint8_t> dst = out.codes_[l];
+      for (size_t row = 0; row < from.size(); ++row)
+        if (from[row] != FlatHashMap::kMissing) set_bits(dst, row * B, B, base->code(l, from[row]));
+      for (size_t i = 0; i < rows.size(); ++i) set_bits(dst, rows[i] * B, B, get_bits(packed, i * B, B));
+    } else {
+      group_header(kFloat32, D);
+      const auto values = r.take(rows.size() * D * sizeof(float), "features");
+      float* dst = out.features_[l].data();
+      for (size_t row = 0; row < from.size(); ++row)
+        if (from[row] != FlatHashMap::kMissing)
+          std::memcpy(dst + row * D, base->features(l).data() + from[row] * D, sizeof(float) * D);
+      for (size_t i = 0; i < rows.size(); ++i)
+        std::memcpy(dst + rows[i] * D, values.data() + i * D * sizeof(float), sizeof(float) * D);
+    }
+    if (l == 0) level0 = from;
+  }
+  if (c.has_continuous()) {
+    const std::vector<uint64_t> rows = get_sorted(r, level0.size(), level0.size(), "continuous row index");
+    check_new_rows_listed(level0, rows);
+    changed += rows.size();
+    group_header(kFloat32, D);
+    const auto values = r.take(rows.size() * D * sizeof(float), "continuous rows");
+    float* dst = out.continuous_.data();
+    for (size_t row = 0; row < level0.size(); ++row)
+      if (level0[row] != FlatHashMap::kMissing)
+        std::memcpy(dst + row * D, base->continuous().data() + level0[row] * D, sizeof(float) * D);
+    for (size_t i = 0; i < rows.size(); ++i)
+      std::memcpy(dst + rows[i] * D, values.data() + i * D * sizeof(float), sizeof(float) * D);
+  }
+  if (r.remaining() != 0) In::fail(std::to_string(r.remaining()) + " trailing bytes");
+  out.derive();
+  if (summary) *summary = {base_version, keys.size() - base_leaves, changed};
+  return out;
+}
+
+}  // namespace dnmap

@@ -1,0 +1,117 @@
+// Map deltas: a chain of deltas rebuilds every version bit for bit (the oracle is the server's own bake
+// and its .dnm encoding, which covers codes, rows, octree and the shared parts derived from the model);
+// a delta is much smaller than a snapshot when little changed; hostile bodies are refused, never crash.
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <random>
+
+#include "dnmap/baked_map.hpp"
+#include "dnmap/tile_delta.hpp"
+#include "growing_map.hpp"
+
+namespace dnmap {
+namespace {
+
+using testing_support::GrowingMap;
+
+void expect_identical(const BakedMap& a, const BakedMap& b) {
+  ASSERT_EQ(encode_map(a), encode_map(b));
+}
+
+class MapDeltaModes : public testing::TestWithParam<FeatureMode> {};
+
+TEST_P(MapDeltaModes, ChainRebuildsEveryVersionBitForBit) {
+  GrowingMap g(GetParam());
+  std::vector<BakedMap> versions;
+  for (int i = 0; i < 4; ++i) versions.push_back(g.step(i, 5));
+  versions.push_back(g.step(1, 5));  // a step with no new leaf (the same patch again): rows only
+  BakedMap held = apply_map_delta(nullptr, encode_map_delta(nullptr, 0, versions[0]), g.shared());
+  expect_identical(held, versions[0]);
+  for (size_t v = 1; v < versions.size(); ++v) {
+    const auto body = encode_map_delta(&versions[v - 1], v, versions[v]);
+    EXPECT_EQ(map_delta_base(body), v);
+    MapDeltaSummary summary;
+    held = apply_map_delta(&held, body, g.shared(), &summary);
+    expect_identical(held, versions[v]);
+    EXPECT_EQ(summary.base_version, v);
+    EXPECT_EQ(summary.new_leaves,
+              versions[v].octree().num_voxels(2) - versions[v - 1].octree().num_voxels(2));
+    // The snapshot of the same version decodes to the same map.
+    expect_identical(apply_map_delta(nullptr, encode_map_delta(nullptr, 0, versions[v]), g.shared()), held);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Modes, MapDeltaModes,
+                         testing::Values(FeatureMode::kDnmap, FeatureMode::kDnmapDiscrete, FeatureMode::kShine,
+                                         FeatureMode::kVq),
+                         [](const testing::TestParamInfo<FeatureMode>& mode) {
+                           std::string n = feature_mode_name(mode.param);
+                           for (auto& ch : n)
+                             if (ch == '-') ch = '_';
+                           return n;
+                         });
+
+TEST(MapDelta, UnchangedMapIsTinyAndSnapshotCarriesNoSharedModel) {
+  GrowingMap g(FeatureMode::kDnmap);
+  const BakedMap v1 = g.step(0, 5);
+  const auto snapshot = encode_map_delta(nullptr, 0, v1);
+  const auto same = encode_map_delta(&v1, 1, v1);
+  EXPECT_LT(same.size(), 200u);  // headers and empty lists only
+  // The .dnm carries the decoder and the offsets; the snapshot names the model instead.
+  const size_t shared_bytes = (v1.decoder().size() + 3 * (v1.offsets(0).size() + v1.bias(0).size())) * 4;
+  EXPECT_LT(snapshot.size() + shared_bytes / 2, encode_map(v1).size());
+}
+
+TEST(MapDelta, RefusesAWrongBaseOrModel) {
+  GrowingMap g(FeatureMode::kDnmap);
+  const BakedMap v1 = g.step(0, 3);
+  const BakedMap v2 = g.step(1, 3);
+  const auto delta = encode_map_delta(&v1, 1, v2);
+  EXPECT_THROW(apply_map_delta(nullptr, delta, g.shared()), Error);  // no base
+  // Against a base that lacks leaves the delta does not list, new rows would have no value.
+  GrowingMap other(FeatureMode::kDnmap);
+  const BakedMap unrelated = other.step(3, 1);
+  EXPECT_THROW(apply_map_delta(&unrelated, delta, g.shared()), Error);
+  // The newer map is no extension of... the older one seen the other way round.
+  EXPECT_THROW(encode_map_delta(&v2, 2, v1), Error);
+  SharedModel wrong = g.shared();
+  wrong.components.pop_back();
+  EXPECT_THROW(apply_map_delta(&v1, delta, wrong), Error);
+}
+
+TEST(MapDelta, HostileBodiesAreRefusedNeverCrash) {
+  GrowingMap g(FeatureMode::kDnmap);
+  const BakedMap v1 = g.step(0, 3);
+  const BakedMap v2 = g.step(1, 3);
+  const auto delta = encode_map_delta(&v1, 1, v2);
+  const auto snapshot = encode_map_delta(nullptr, 0, v2);
+  for (const auto* body : {&delta, &snapshot}) {
+    const BakedMap* base = body == &delta ? &v1 : nullptr;
+    for (size_t n = 0; n < body->size(); n += 1 + n / 64) {
+      std::vector<uint8_t> cut(body->begin(), body->begin() + n);
+      EXPECT_THROW(apply_map_delta(base, cut, g.shared()), Error) << "truncated to " << n;
+    }
+    auto longer = *body;
+    longer.push_back(0);
+    EXPECT_THROW(apply_map_delta(base, longer, g.shared()), Error);
+    std::mt19937 rng(5);
+    for (int i = 0; i < 400; ++i) {
+      auto bad = *body;
+      bad[rng() % bad.size()] ^= static_cast<uint8_t>(1u << (rng() % 8));
+      try {
+        apply_map_delta(base, bad, g.shared());  // a flipped value bit is a valid (other) map
+      } catch (const Error&) {
+      }
+    }
+  }
+  // Forged counts: the leaf count of a snapshot far beyond what its bytes could hold.
+  auto forged = snapshot;
+  const size_t count_at = 16 + 23;
+  const uint64_t huge = uint64_t{1} << 40;
+  std::memcpy(forged.data() + count_at, &huge, 8);
+  EXPECT_THROW(apply_map_delta(nullptr, forged, g.shared()), Error);
+}
+
+}  // namespace
+}  // namespace dnmap
