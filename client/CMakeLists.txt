@@ -1,5 +1,5 @@
 # The client SDK: follow tiles, query SDFs locally, publish submaps; and the dnmap-client tool.
-add_library(dnmap_client STATIC tile_set.cpp)
+add_library(dnmap_client STATIC tile_set.cpp tile_assembler.cpp)
 target_include_directories(dnmap_client PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(dnmap_client PUBLIC dnmap_core PRIVATE dnmap_warnings)
 

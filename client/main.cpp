@@ -11,6 +11,8 @@
 #include "dnmap/args.hpp"
 #include "dnmap/dataset.hpp"
 #include "dnmap/mesher.hpp"
+#include "dnmap/tile_codec.hpp"
+#include "dnmap/tile_delta.hpp"
 #include "submap_publisher.hpp"
 #include "tile_follower.hpp"
 
@@ -232,8 +234,12 @@ int cmd_mesh(int argc, char** argv) {
   const TriangleMesh mesh = extract_mesh(f.tiles(), mc);
   write_ply(args.require("out"), mesh);
   const auto st = f.stats();
-  uint64_t map_bytes = 0;  // what the client holds now: the current version of every tile
-  for (const auto& [key, entry] : *f.tiles().snapshot()) map_bytes += entry.bytes;
+  // What the client holds now: the current version of every tile as a full snapshot would carry it.
+  uint64_t map_bytes = 0;
+  for (const auto& [key, entry] : *f.tiles().snapshot()) {
+    if (const auto map = std::dynamic_pointer_cast<const BakedMap>(entry.field))
+      map_bytes += kTileHeaderSize + encode_map_delta(nullptr, 0, *map).size();
+  }
   double qps = 0, gqps = 0;
   if (const auto n = static_cast<size_t>(args.get_int("query-bench", 0)); n > 0 && !mesh.vertices.empty()) {
     // Points within 10 cm of the surface, batches of 64k as a planner would send them.
@@ -265,11 +271,15 @@ int cmd_mesh(int argc, char** argv) {
   }
   std::printf(
       "{\"tiles\": %zu, \"tile_bytes\": %llu, \"tiles_received\": %llu, \"tiles_rejected\": %llu, "
+      "\"bytes_streamed\": %llu, \"snapshots_received\": %llu, \"deltas_received\": %llu, "
+      "\"deltas_applied\": %llu, \"delta_gaps\": %llu, "
       "\"map_bytes\": %llu, \"triangles\": %zu, \"queries_per_s\": %.0f, \"grad_queries_per_s\": %.0f, "
       "\"out\": \"%s\"}\n",
       f.tiles().size(), static_cast<unsigned long long>(st.tile_bytes),
       static_cast<unsigned long long>(st.tiles_installed), static_cast<unsigned long long>(st.tiles_rejected),
-      static_cast<unsigned long long>(map_bytes), mesh.triangles.size(), qps, gqps,
+      static_cast<unsigned long long>(st.bytes_received), static_cast<unsigned long long>(st.snapshots_received),
+      static_cast<unsigned long long>(st.deltas_received), static_cast<unsigned long long>(st.deltas_applied),
+      static_cast<unsigned long long>(st.delta_gaps), static_cast<unsigned long long>(map_bytes), mesh.triangles.size(), qps, gqps,
       args.require("out").c_str());
   return 0;
 }

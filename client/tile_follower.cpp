@@ -2,8 +2,6 @@
 
 #include <cmath>
 
-#include "dnmap/baked_map.hpp"
-#include "dnmap/tile_codec.hpp"
 
 namespace dnmap::client {
 
@@ -13,7 +11,8 @@ TileFollower::TileFollower(transport::Participant& participant, const RegionGrid
     : grid_(grid),
       tiles_(grid),
       models_(participant.create_reader<msg::GlobalModel>(transport::kModelTopic, transport::map_qos())),
-      updates_(participant.create_reader<msg::TileUpdate>(transport::kTileTopic, transport::map_qos())) {
+      updates_(participant.create_reader<msg::TileUpdate>(transport::kTileTopic, transport::map_qos())),
+      deltas_(participant.create_reader<msg::TileUpdate>(transport::kTileDeltaTopic, transport::delta_qos())) {
   thread_ = std::thread([this] { loop(); });
 }
 
@@ -47,84 +46,98 @@ bool TileFollower::in_area(const RegionKey& key) const {
 }
 
 void TileFollower::set_area(const AreaOfInterest& area) {
+  std::lock_guard assemble(assemble_mutex_);
   std::lock_guard lock(mutex_);
   area_ = area;
   for (const auto& [key, entry] : *tiles_.snapshot())
-    if (!in_area(key)) tiles_.remove(key);
+    if (!in_area(key)) {
+      tiles_.remove(key);
+      assembler_.remove(key);  // a region followed again starts from its snapshot
+    }
 }
 
 void TileFollower::handle(const msg::GlobalModel& model) {
-  std::vector<msg::TileUpdate> ready;
+  std::vector<AssembledTile> ready;
+  std::vector<std::string> errors;
   {
-    std::lock_guard lock(mutex_);
-    ++stats_.models_received;
-    stats_.model_version = std::max(stats_.model_version, model.version);
-    for (auto it = waiting_.begin(); it != waiting_.end();) {
-      if (it->second.model_version <= stats_.model_version) {
-        ready.push_back(std::move(it->second));
-        it = waiting_.erase(it);
-      } else {
-        ++it;
-      }
+    std::lock_guard assemble(assemble_mutex_);
+    try {
+      ready = assembler_.add_model(model.version, SharedModel::decode(model.payload), errors);
+    } catch (const std::exception& e) {
+      errors.push_back("model v" + std::to_string(model.version) + " rejected: " + e.what());
     }
-    stats_.tiles_waiting = waiting_.size();
+    {
+      std::lock_guard lock(mutex_);
+      ++stats_.models_received;
+      stats_.model_version = std::max(stats_.model_version, model.version);
+    }
+    install(ready, errors, assembler_.stats(), {}, 0);
   }
-  changed_.notify_all();
-  for (const auto& u : ready) install(u);
 }
 
 void TileFollower::handle(const msg::TileUpdate& update) {
-  const RegionKey key{update.region_x, update.region_y};
-  {
-    std::lock_guard lock(mutex_);
-    if (!in_area(key)) {
-      ++stats_.tiles_outside_area;
-      return;
-    }
-    if (update.op == msg::TileOp::update && update.model_version > stats_.model_version) {
-      waiting_[key] = update;  // a newer update of the region replaces an older waiting one
-      stats_.tiles_waiting = waiting_.size();
-      return;
-    }
-  }
-  install(update);
+  offer(update, false);
 }
 
-void TileFollower::install(const msg::TileUpdate& update) {
+void TileFollower::handle_delta(const msg::TileUpdate& update) {
+  offer(update, true);
+}
+
+void TileFollower::offer(const msg::TileUpdate& update, bool delta) {
   const RegionKey key{update.region_x, update.region_y};
-  std::string error;
-  bool installed = false;
-  if (update.op == msg::TileOp::remove) {
-    tiles_.remove(key);
-  } else {
-    try {
-      const DecodedTile tile = decode_tile(update.payload);
-      const TileHeader& h = tile.header;
-      if (h.region_x != update.region_x || h.region_y != update.region_y ||
-          h.tile_version != update.tile_version || h.model_version != update.model_version)
-        throw Error("tile header (" + std::to_string(h.region_x) + "," + std::to_string(h.region_y) + ") v" +
-                    std::to_string(h.tile_version) + " does not match its update");
-      auto map = std::make_shared<BakedMap>(decode_map(tile.body));
-      installed = tiles_.put(key, {map, update.tile_version, update.model_version, update.payload.size()});
-    } catch (const std::exception& e) {
-      error = "tile (" + std::to_string(key.x) + "," + std::to_string(key.y) + ") v" +
-              std::to_string(update.tile_version) + " rejected: " + e.what();
+  std::vector<AssembledTile> ready;
+  std::vector<std::string> errors;
+  {
+    std::lock_guard assemble(assemble_mutex_);
+    {
+      std::lock_guard lock(mutex_);
+      stats_.bytes_received += update.payload.size();
+      ++(delta ? stats_.deltas_received : stats_.snapshots_received);
+      if (!in_area(key)) {
+        ++stats_.tiles_outside_area;
+        return;
+      }
     }
+    if (update.op == msg::TileOp::remove) {
+      assembler_.remove(key);
+      tiles_.remove(key);
+    } else {
+      try {
+        ready = assembler_.offer(update, delta);
+      } catch (const std::exception& e) {
+        errors.push_back("tile (" + std::to_string(key.x) + "," + std::to_string(key.y) + ") v" +
+                         std::to_string(update.tile_version) + (delta ? " delta" : "") + " rejected: " + e.what());
+      }
+    }
+    install(ready, errors, assembler_.stats(), key, update.tile_version);
   }
+}
+
+// Called with assemble_mutex_ held, so versions reach the tile set in the order they were assembled.
+void TileFollower::install(const std::vector<AssembledTile>& ready, const std::vector<std::string>& errors,
+                           const AssemblerStats& a, const RegionKey& key, uint64_t version) {
+  std::vector<std::pair<RegionKey, uint64_t>> installed;
+  for (const auto& t : ready)
+    if (tiles_.put(t.region, {t.map, t.tile_version, t.model_version, t.bytes}))
+      installed.push_back({t.region, t.tile_version});
   std::function<void(const RegionKey&, uint64_t, const std::string&)> callback;
   {
     std::lock_guard lock(mutex_);
-    if (!error.empty()) {
+    for (const auto& e : errors) {
       ++stats_.tiles_rejected;
-      stats_.last_error = error;
-    } else if (installed) {
-      ++stats_.tiles_installed;
-      stats_.tile_bytes += update.payload.size();
+      stats_.last_error = e;
     }
+    for (const auto& t : ready) stats_.tile_bytes += t.bytes;
+    stats_.tiles_installed += installed.size();
+    stats_.tiles_waiting = a.waiting;
+    stats_.deltas_applied = a.deltas_applied;
+    stats_.delta_gaps = a.gaps;
     callback = callback_;
   }
   changed_.notify_all();
-  if (callback) callback(key, update.tile_version, error);
+  if (!callback) return;
+  for (const auto& [region, v] : installed) callback(region, v, "");
+  for (const auto& e : errors) callback(key, version, e);
 }
 
 void TileFollower::loop() {
@@ -138,7 +151,11 @@ void TileFollower::loop() {
       handle(*u);
       any = true;
     }
-    if (!any) updates_.wait_for_data(20ms);
+    while (auto u = deltas_.take()) {
+      handle_delta(*u);
+      any = true;
+    }
+    if (!any) updates_.wait_for_data(10ms);
   }
 }
 

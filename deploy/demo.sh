@@ -82,7 +82,7 @@ print(f"\nmerged mesh        {out}/merged_mesh.ply ({cl['triangles']} triangles,
 print(f"F-score            {100 * f:.2f} %   (threshold {100 * min_f:.0f} %, at 10 cm); precision {100 * ev['precision']:.1f} % (threshold {100 * min_p:.0f} %), recall {100 * ev['recall']:.1f} %")
 print(f"Chamfer-L1         {100 * c:.2f} cm  (threshold {100 * max_c:.0f} cm); accuracy {ev['accuracy_cm']:.2f} cm, completion {ev['completion_cm']:.2f} cm")
 print(f"map held           {cl['map_bytes'] / 1e6:.2f} MB of tiles for {sub / 1e6:.1f} MB of submaps received ({100 * cl['map_bytes'] / sub:.2f} %)")
-print(f"tiles streamed     {cl['tile_bytes'] / 1e6:.2f} MB in {cl['tiles_received']} tile versions ({100 * cl['tile_bytes'] / sub:.2f} % of the submaps)")
+print(f"tiles streamed     {cl['bytes_streamed'] / 1e6:.2f} MB ({cl['snapshots_received']} snapshots, {cl['deltas_received']} deltas, {cl['delta_gaps']} gaps) for a final map of {cl['map_bytes'] / 1e6:.2f} MB: {cl['bytes_streamed'] / max(cl['map_bytes'], 1):.2f}x")
 print(f"client queries     {cl['queries_per_s'] / 1e6:.1f} M SDF/s, {cl['grad_queries_per_s'] / 1e6:.1f} M SDF+gradient/s")
 print(f"logs and results   {out}/ (server.log, robot_*.json, client.json, eval.json)")
 robots = [json.load(open(p)) for p in glob.glob(f"{out}/robot_*.json")]

@@ -8,7 +8,8 @@ target_link_libraries(dnmap_server PUBLIC dnmap_core PRIVATE dnmap_warnings SQLi
 if(TARGET dnmap_wire)
   add_library(dnmap_server_daemon STATIC mapping_server.cpp)
   target_link_libraries(dnmap_server_daemon PUBLIC dnmap_server dnmap_wire PRIVATE dnmap_warnings)
-  target_compile_definitions(dnmap_server_daemon PRIVATE DNMAP_DDS_PROFILE_DIR="${DNMAP_DDS_PROFILE_DIR}")
+  target_compile_definitions(dnmap_server_daemon PRIVATE DNMAP_DDS_PROFILE_DIR="${DNMAP_DDS_PROFILE_DIR}"
+    DNMAP_MODEL_DIR="${PROJECT_SOURCE_DIR}/deploy/models")
   add_executable(dnmap-server main.cpp)
   target_link_libraries(dnmap-server PRIVATE dnmap_server_daemon dnmap_warnings)
 endif()

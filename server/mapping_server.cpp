@@ -1,10 +1,12 @@
 #include "mapping_server.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <thread>
 
 #include "dnmap/tile_codec.hpp"
+#include "dnmap/tile_delta.hpp"
 
 namespace dnmap::server {
 namespace {
@@ -20,8 +22,16 @@ double unix_now() {
   return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
 }
 
-// Tile bodies are the engine's .dnm map encoding (docs/protocol.md, "Tile envelope").
-constexpr uint32_t kBodyDnmMap = 1;
+// Tile bodies are map deltas naming the shared model version (docs/protocol.md, "Map delta body"); a
+// snapshot is the delta from nothing.
+constexpr uint32_t kBodyMapDelta = 2;
+// A delta is sent only when it is below this share of the snapshot: otherwise the snapshot costs little
+// more and also serves late joiners.
+constexpr double kDeltaMaxShare = 0.7;
+// Submap-to-tile latencies the status log summarises (the most recent ones).
+constexpr size_t kLatencyWindow = 512;
+// The pre-trained shared model in deploy/models (made by deploy/make-shared-model.sh).
+constexpr const char* kShippedModel = "shared-model.dnsm";
 
 void log_line(const std::string& text) {
   std::fprintf(stderr, "[dnmap-server] %s\n", text.c_str());
@@ -45,6 +55,7 @@ MappingServer::MappingServer(const ServerConfig& config, std::unique_ptr<transpo
       participant_(std::move(participant)),
       receiver_(*participant_, [this](const Submap& s) { return answer(s); }),
       tiles_(participant_->create_writer<msg::TileUpdate>(transport::kTileTopic, transport::map_qos())),
+      deltas_(participant_->create_writer<msg::TileUpdate>(transport::kTileDeltaTopic, transport::delta_qos())),
       models_(participant_->create_writer<msg::GlobalModel>(transport::kModelTopic, transport::map_qos())),
       status_(
           participant_->create_writer<msg::ServerStatus>(transport::kStatusTopic, transport::status_qos())) {
@@ -113,15 +124,30 @@ void MappingServer::republish_stored() {
   if (model_version_ || n)
     log_line("republished model v" + std::to_string(model_version_) + " and " + std::to_string(n) +
              " tiles (" + std::to_string(bytes / 1024) + " kB) from " + config_.store);
-  if (!config_.model_file.empty()) install_model_file();
+  if (!model_file().empty()) install_model_file();
+}
+
+// server.model_file, or with bootstrap.mode pretrained and no file named, the model shipped with the server.
+std::string MappingServer::model_file() const {
+  if (!config_.model_file.empty() || config_.bootstrap_mode != "pretrained") return config_.model_file;
+  return std::string(DNMAP_MODEL_DIR) + "/" + kShippedModel;
 }
 
 // A shared model trained elsewhere (server.model_file). When it differs from the stored one it becomes a
 // new version: every region is dirty again, and each tile is re-trained against it and republished
 // naming it; until then the published tiles keep naming the version they were trained with.
 void MappingServer::install_model_file() {
-  const auto shared = load_shared_model(config_.model_file);
-  NeuralMap(training_.model).set_shared_model(shared);  // refuses a model of another mode, D, B or width
+  const std::string file = model_file();
+  const auto shared = load_shared_model(file);
+  try {
+    NeuralMap(training_.model).set_shared_model(shared);  // refuses a model of another mode, D, B or width
+  } catch (const Error& e) {
+    throw Error(file + ": " + e.what() +
+                (config_.model_file.empty()
+                     ? " (the shipped model fits the default model.* keys: set server.model_file or "
+                       "bootstrap.mode=joint)"
+                     : ""));
+  }
   const auto payload = shared.encode();
   const auto stored = store_.latest_model();
   if (stored && stored->second == payload) return;
@@ -132,7 +158,7 @@ void MappingServer::install_model_file() {
   regions_.clear();  // trainers were built on the previous shared model
   store_.mark_all_dirty();
   publish_model(version, payload);
-  log_line("shared model v" + std::to_string(version) + " loaded from " + config_.model_file +
+  log_line("shared model v" + std::to_string(version) + " loaded from " + file +
            (stored ? ": every tile is re-trained against it" : ""));
 }
 
@@ -225,39 +251,82 @@ void MappingServer::update_region(const RegionState& state, int iterations) {
     return;
   }
   const double loss = trainer.train(iterations);
-  const BakedMap baked = trainer.bake();
-  const auto body = encode_map(baked);
-  TileHeader header;
-  header.region_x = state.region.x;
-  header.region_y = state.region.y;
-  header.tile_version = state.tile_version + 1;
-  header.model_version = model_version_;
-  header.body_format = kBodyDnmMap;
-  TileRecord record{state.region, header.tile_version, model_version_, encode_tile(header, body)};
-  store_.put_tile(record, state.generation);
-  tiles_.write(msg::TileUpdate{state.region.x, state.region.y, record.tile_version, record.model_version,
-                               msg::TileOp::update, record.payload});
+  const auto [record, sent] = publish_tile(state.region, state.tile_version + 1, state.generation, trainer.bake());
   log_latency(state.region, record.tile_version);
   {
     std::lock_guard lock(counters_mutex_);
-    ++counters_.tiles_published;
-    counters_.tile_bytes_published += record.payload.size();
     counters_.training_iterations += static_cast<uint64_t>(iterations);
   }
+  const Region& published = regions_[state.region];
   char line[256];
   std::snprintf(
       line, sizeof(line),
-      "tile (%d,%d) v%llu model v%llu: +%zu submaps, %zu samples, %d it (loss %.4f), %.1f kB, %.2f s",
+      "tile (%d,%d) v%llu model v%llu: +%zu submaps, %zu samples, %d it (loss %.4f), %s %.1f kB of %.1f kB, %.2f s",
       state.region.x, state.region.y, static_cast<unsigned long long>(record.tile_version),
       static_cast<unsigned long long>(model_version_), added, trainer.num_samples(), iterations, loss,
+      published.chain > 0 ? "delta" : "snapshot", static_cast<double>(sent) / 1024.0,
       static_cast<double>(record.payload.size()) / 1024.0, seconds_since(start));
   log_line(line);
+}
+
+std::pair<TileRecord, size_t> MappingServer::publish_tile(const RegionKey& key, uint64_t version,
+                                                          uint64_t generation, BakedMap baked) {
+  Region& r = regions_[key];
+  const uint64_t model = model_version_;
+  TileHeader header;
+  header.region_x = key.x;
+  header.region_y = key.y;
+  header.tile_version = version;
+  header.model_version = model;
+  header.body_format = kBodyMapDelta;
+  const auto snapshot = encode_tile(header, encode_map_delta(nullptr, 0, baked));
+  std::vector<uint8_t> delta;
+  if (r.published && r.published_model == model && r.published_version + 1 == version &&
+      r.chain + 1 < transport::kDeltaDepth) {
+    try {
+      auto body = encode_map_delta(r.published.get(), r.published_version, baked);
+      if (body.size() < kDeltaMaxShare * static_cast<double>(snapshot.size())) delta = encode_tile(header, body);
+    } catch (const Error&) {
+      // Not an extension of the published version (cannot happen while leaves only grow): a snapshot.
+    }
+  }
+  TileRecord record{key, version, model, snapshot};
+  store_.put_tile(record, generation);  // durable before any client sees the version
+  const bool is_delta = !delta.empty();
+  const auto& payload = is_delta ? delta : snapshot;
+  (is_delta ? deltas_ : tiles_)
+      .write(msg::TileUpdate{key.x, key.y, version, model, msg::TileOp::update, payload});
+  r.chain = is_delta ? r.chain + 1 : 0;
+  r.published = std::make_shared<const BakedMap>(std::move(baked));
+  r.published_version = version;
+  r.published_model = model;
+  {
+    std::lock_guard lock(counters_mutex_);
+    ++counters_.tiles_published;
+    counters_.tile_bytes_published += payload.size();
+    ++(is_delta ? counters_.deltas_published : counters_.snapshots_published);
+    if (is_delta) counters_.delta_bytes_published += payload.size();
+  }
+  return {std::move(record), payload.size()};
 }
 
 // One JSON line per submap a published tile includes for the first time: the submap's stamp (the robot
 // sets it at publication) and the tile's publication time, both unix seconds (docs/benchmarks.md).
 void MappingServer::log_latency(const RegionKey& region, uint64_t tile_version) {
   auto& pending = regions_[region].unpublished;
+  {
+    const double now = unix_now();
+    std::lock_guard lock(counters_mutex_);
+    for (const auto& entry : pending) {
+      const double latency = now - entry.second;
+      if (recent_latencies_.size() < kLatencyWindow) {
+        recent_latencies_.push_back(latency);
+      } else {
+        recent_latencies_[latency_next_] = latency;
+        latency_next_ = (latency_next_ + 1) % kLatencyWindow;
+      }
+    }
+  }
   if (latency_log_) {
     const double now = unix_now();
     for (const auto& [key, stamp] : pending)
@@ -297,13 +366,22 @@ void MappingServer::status_loop(const std::atomic<bool>& stop) {
     last_iterations = c.training_iterations;
     try {
       publish_status(rate);
-      char line[220];
+      std::vector<double> lat;
+      {
+        std::lock_guard lock(counters_mutex_);
+        lat = recent_latencies_;
+      }
+      std::sort(lat.begin(), lat.end());
+      auto pct = [&](double p) { return lat.empty() ? 0.0 : lat[std::min(lat.size() - 1, size_t(p * lat.size()))]; };
+      char line[320];
       std::snprintf(
           line, sizeof(line),
-          "status: %llu submaps stored, %zu dirty regions, %.0f it/s, %llu tiles (%llu kB) published",
+          "status: %llu submaps stored, %zu dirty regions, %.0f it/s, %llu tiles (%llu snapshots, %llu deltas; "
+          "%llu kB) published, latency p50 %.2f s p95 %.2f s (last %zu submaps)",
           static_cast<unsigned long long>(store_.submap_count()), store_.dirty_regions().size(), rate,
-          static_cast<unsigned long long>(c.tiles_published),
-          static_cast<unsigned long long>(c.tile_bytes_published / 1024));
+          static_cast<unsigned long long>(c.tiles_published), static_cast<unsigned long long>(c.snapshots_published),
+          static_cast<unsigned long long>(c.deltas_published),
+          static_cast<unsigned long long>(c.tile_bytes_published / 1024), pct(0.5), pct(0.95), lat.size());
       log_line(line);
     } catch (const std::exception& e) {
       log_line(std::string("status: ") + e.what());

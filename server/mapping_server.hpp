@@ -3,6 +3,7 @@
 // frozen shared model (decoder + component sets), publish tiles and the model. Thin over the store,
 // the engine and the transport; the daemon (main.cpp) only parses the configuration and runs it.
 #include <atomic>
+#include <mutex>
 #include <cstdio>
 #include <map>
 #include <memory>
@@ -20,6 +21,7 @@ namespace dnmap::server {
 
 struct ServerCounters {
   uint64_t tiles_published = 0, tile_bytes_published = 0, models_published = 0;
+  uint64_t snapshots_published = 0, deltas_published = 0, delta_bytes_published = 0;
   uint64_t training_iterations = 0;
 };
 
@@ -38,6 +40,7 @@ class MappingServer {
   void republish_stored();
   bool ensure_shared_model();
   void install_model_file();
+  std::string model_file() const;
   void bootstrap_shared_model();
   void publish_model(uint64_t version, const std::vector<uint8_t>& payload);
   // One tile update of `region`: replay its new submaps, train, bake, store, publish.
@@ -55,6 +58,7 @@ class MappingServer {
   std::unique_ptr<transport::Participant> participant_;
   transport::SubmapReceiver receiver_;  // answers every copy through ingest_
   transport::Writer<msg::TileUpdate> tiles_;
+  transport::Writer<msg::TileUpdate> deltas_;
   transport::Writer<msg::GlobalModel> models_;
   transport::Writer<msg::ServerStatus> status_;
 
@@ -64,12 +68,24 @@ class MappingServer {
     std::unique_ptr<RegionTrainer> trainer;
     std::set<SubmapKey> replayed;
     std::vector<std::pair<SubmapKey, double>> unpublished;  // fed since the last tile, with their stamps
+    // The last published version as clients hold it: the base of the next delta.
+    std::shared_ptr<const BakedMap> published;
+    uint64_t published_version = 0, published_model = 0;
+    int chain = 0;  // deltas since the region's last snapshot
   };
+  // Publishes `baked` as `version` of the region: a delta against the last published version when there
+  // is one and it is clearly smaller, else a snapshot (and a snapshot at least every kDeltaDepth versions,
+  // so the delta stream's history always reaches back to the latest snapshot). Returns the snapshot
+  // envelope (stored, with `generation`, before anything is written) and the bytes written.
+  std::pair<TileRecord, size_t> publish_tile(const RegionKey& key, uint64_t version, uint64_t generation,
+                                             BakedMap baked);
   std::map<RegionKey, Region> regions_;
   std::atomic<double> first_submap_time_{0.0};
   std::unique_ptr<std::FILE, int (*)(std::FILE*)> latency_log_{nullptr, &std::fclose};
   mutable std::mutex counters_mutex_;
   ServerCounters counters_;
+  std::vector<double> recent_latencies_;  // submap stamp to first tile, the last kLatencyWindow (guarded
+  size_t latency_next_ = 0;               // by counters_mutex_), for the status log's p50 / p95
 };
 
 // The participant the configuration asks for, in the loopback profiles of `dds.profile_dir`.

@@ -90,8 +90,7 @@ const std::vector<Key>& table() {
       real("server.status_period", &ServerConfig::status_period, 0.0, 3600.0,
            "seconds between status samples"),
       text("server.model_file", &ServerConfig::model_file,
-           "shared model (decoder + component sets) trained elsewhere; empty: bootstrap from the first "
-           "submaps"),
+           "shared model (decoder + component sets) trained elsewhere; empty: see bootstrap.mode"),
       text("server.latency_log", &ServerConfig::latency_log,
            "append one JSON line per submap when a tile first includes it (empty: off)"),
       text("dds.vendor", &ServerConfig::vendor, "DDS implementation", {"fastdds", "cyclonedds"}),
@@ -114,6 +113,10 @@ const std::vector<Key>& table() {
               "steps a region keeps getting while the server is idle"),
       integer("update.refine_chunk", &ServerConfig::refine_chunk, 1, 1000000,
               "steps per refinement update while idle (each publishes a tile)"),
+      text("bootstrap.mode", &ServerConfig::bootstrap_mode,
+           "pretrained: serve from the first submap with server.model_file (empty: the model shipped in "
+           "deploy/models); joint: train the shared model on the first submaps",
+           {"pretrained", "joint"}),
       integer("bootstrap.submaps", &ServerConfig::bootstrap_submaps, 1, 100000,
               "accepted submaps before the shared model is trained"),
       integer("bootstrap.iterations", &ServerConfig::bootstrap_iterations, 1, 1000000,

@@ -32,6 +32,9 @@ struct ServerConfig {
   int refine_iterations = 3000;       // a region keeps training while idle until it has had this many
   int refine_chunk = 500;             // steps per refinement update (one tile published per chunk)
   // bootstrap.*
+  // "pretrained": serve from the first submap with server.model_file, or when that is empty the model
+  // shipped in deploy/models; "joint": train the shared model on the first submaps (below).
+  std::string bootstrap_mode = "pretrained";
   int bootstrap_submaps = 6;  // accepted submaps before the shared model is trained
   int bootstrap_iterations = 1500;
   double bootstrap_wait = 10.0;  // s after the first submap: bootstrap with what there is

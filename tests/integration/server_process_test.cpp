@@ -18,6 +18,7 @@
 #include "dnmap/dataset.hpp"
 #include "dnmap/neural_map.hpp"
 #include "dnmap/tile_codec.hpp"
+#include "dnmap/tile_delta.hpp"
 #include "store.hpp"
 #include "submap_publisher.hpp"
 #include "tile_follower.hpp"
@@ -84,6 +85,8 @@ class ServerProcess {
                                     vendor,
                                     "--domain",
                                     d,
+                                    "--set",
+                                    "bootstrap.mode=joint",  // these tests cover the joint bootstrap
                                     "--set",
                                     "bootstrap.submaps=3",
                                     "--set",
@@ -335,7 +338,7 @@ TEST(ServerModelVersion, ANewModelRetrainsAndRepublishesEveryTile) {
   const RegionGrid grid(40.0, 0.0);
   size_t compared = 0;
   for (const auto& t : store.tiles()) {
-    const BakedMap server_map = decode_map(decode_tile(t.payload).body);
+    const BakedMap server_map = apply_map_delta(nullptr, decode_tile(t.payload).body, shared);
     std::vector<Vec3f> pts;
     server_map.for_each_leaf([&](const Vec3i& v) {
       const Vec3f c = (v.cast<float>() + Vec3f(0.3f, 0.5f, 0.7f)) * server_map.leaf_size();

@@ -25,6 +25,14 @@ TopicQos map_qos() {
   return q;
 }
 
+TopicQos delta_qos() {
+  TopicQos q;
+  q.durability = Durability::transient_local;
+  q.depth = kDeltaDepth;
+  q.max_instances = 65536;  // as the tiles (histories are allocated as they fill)
+  return q;
+}
+
 TopicQos submap_qos() {
   TopicQos q;
   q.durability = Durability::transient_local;

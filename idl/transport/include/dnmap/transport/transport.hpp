@@ -55,6 +55,11 @@ struct TopicQos {
 
 // Presets (docs/protocol.md). Map topics: reliable, transient-local, the last sample of every key.
 TopicQos map_qos();
+// The tile delta stream: reliable, transient-local, the last kDeltaDepth deltas of every region, so a
+// late joiner can continue from the region's latest snapshot (the server writes a snapshot at least
+// every kDeltaDepth versions).
+inline constexpr int32_t kDeltaDepth = 16;
+TopicQos delta_qos();
 // Submaps and acks: reliable, transient-local, a short per-robot history; completeness comes from
 // the application-level acks and re-sends, not from DDS.
 TopicQos submap_qos();
@@ -75,6 +80,7 @@ inline constexpr const char* kSubmapTopic = "dnmap/submaps";
 inline constexpr const char* kSubmapAckTopic = "dnmap/submap_acks";
 inline constexpr const char* kModelTopic = "dnmap/model";
 inline constexpr const char* kTileTopic = "dnmap/tiles";
+inline constexpr const char* kTileDeltaTopic = "dnmap/tile_deltas";  // type TileUpdate, payload a delta
 inline constexpr const char* kStatusTopic = "dnmap/status";
 
 struct MatchStatus {
