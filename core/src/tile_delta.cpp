@@ -1,6 +1,6 @@
 // The map delta body (docs/protocol.md, "Map delta body"): encoder and decoder side by side.
 //
-// "DNMD" | u16 format version | u16 flags (0) | u64 base version | config (23 bytes, as in .dnm)
+// "DNMD" | u16 format version | u16 flags (0) | u64 base version | config (24 bytes, as in .dnm version 2)
 // | u64 new leaf count | u64 compressed length | zstd(varint gaps of the sorted new finest-level keys)
 // | row groups: one per level (codes, or shine features), then the continuous rows (dnmap)
 // row group: u64 rows | u64 compressed length | zstd(varint gaps of the sorted row indices)
@@ -15,6 +15,7 @@
 #include <sstream>
 #include <string>
 
+#include "dnmap/half.hpp"
 #include "dnmap/morton.hpp"
 
 namespace dnmap {
@@ -29,6 +30,7 @@ constexpr int kZstdLevel = 9;  // on the update path: most of the ratio of 19 at
 // another storage precision gets its own kind, so a delta always carries rows as the map holds them.
 constexpr uint8_t kPackedCodes = 0;  // width bits per row, LSB first, rows packed back to back
 constexpr uint8_t kFloat32 = 1;      // width little-endian IEEE floats per row
+constexpr uint8_t kFloat16 = 2;      // width little-endian IEEE binary16 values per row (half_continuous)
 
 class Out {
  public:
@@ -84,6 +86,7 @@ void put_config(Out& w, const ModelConfig& c) {
   w.put(c.sigma);
   w.put(static_cast<uint8_t>(c.efficient));
   w.put(c.seed);
+  w.put(static_cast<uint8_t>(c.half_continuous));
 }
 
 ModelConfig get_config(In& r) {
@@ -100,6 +103,9 @@ ModelConfig get_config(In& r) {
   c.sigma = r.get<float>("sigma");
   c.efficient = r.get<uint8_t>("efficient") != 0;
   c.seed = r.get<uint64_t>("seed");
+  const auto half = r.get<uint8_t>("half_continuous");
+  if (half > 1) In::fail("half_continuous flag " + std::to_string(half) + " is not 0 or 1");
+  c.half_continuous = half != 0;
   try {
     c.validate();
   } catch (const Error& e) {
@@ -111,7 +117,7 @@ ModelConfig get_config(In& r) {
 bool same_config(const ModelConfig& a, const ModelConfig& b) {
   return a.leaf_size == b.leaf_size && a.feature_levels == b.feature_levels && a.feature_dim == b.feature_dim &&
          a.bits == b.bits && a.mode == b.mode && a.hidden_dim == b.hidden_dim && a.sigma == b.sigma &&
-         a.efficient == b.efficient && a.seed == b.seed;
+         a.efficient == b.efficient && a.seed == b.seed && a.half_continuous == b.half_continuous;
 }
 
 // Sorted distinct values as varint gaps (the first from 0), zstd-compressed: count, length, frame.
@@ -264,9 +270,16 @@ std::vector<uint8_t> encode_map_delta(const BakedMap* base, uint64_t base_versio
       if (level0[r] == FlatHashMap::kMissing || !same_floats(base->continuous(), level0[r], next.continuous(), r, D))
         rows.push_back(r);
     put_sorted(w, rows);
-    w.put(kFloat32);
+    w.put(c.half_continuous ? kFloat16 : kFloat32);
     w.put(static_cast<uint8_t>(D));
-    for (uint64_t r : rows) w.append(next.continuous().data() + r * D, sizeof(float) * D);
+    for (uint64_t r : rows) {
+      const float* row = next.continuous().data() + r * D;
+      if (!c.half_continuous) {
+        w.append(row, sizeof(float) * D);
+        continue;
+      }
+      for (int d = 0; d < D; ++d) w.put(float_to_half(row[d]));  // exact: the baked values are halves
+    }
   }
   return std::move(w.bytes);
 }
@@ -368,14 +381,23 @@ BakedMap apply_map_delta(const BakedMap* base, std::span<const uint8_t> body, co
     const std::vector<uint64_t> rows = get_sorted(r, level0.size(), level0.size(), "continuous row index");
     check_new_rows_listed(level0, rows);
     changed += rows.size();
-    group_header(kFloat32, D);
-    const auto values = r.take(rows.size() * D * sizeof(float), "continuous rows");
+    const size_t element = c.half_continuous ? sizeof(uint16_t) : sizeof(float);
+    group_header(c.half_continuous ? kFloat16 : kFloat32, D);
+    const auto values = r.take(rows.size() * D * element, "continuous rows");
     float* dst = out.continuous_.data();
     for (size_t row = 0; row < level0.size(); ++row)
       if (level0[row] != FlatHashMap::kMissing)
         std::memcpy(dst + row * D, base->continuous().data() + level0[row] * D, sizeof(float) * D);
-    for (size_t i = 0; i < rows.size(); ++i)
-      std::memcpy(dst + rows[i] * D, values.data() + i * D * sizeof(float), sizeof(float) * D);
+    for (size_t i = 0; i < rows.size(); ++i) {
+      if (!c.half_continuous) {
+        std::memcpy(dst + rows[i] * D, values.data() + i * D * sizeof(float), sizeof(float) * D);
+        continue;
+      }
+      for (int d = 0; d < D; ++d) {
+        const size_t at = (i * D + static_cast<size_t>(d)) * 2;
+        dst[rows[i] * D + d] = half_to_float(static_cast<uint16_t>(values[at] | values[at + 1] << 8));
+      }
+    }
   }
   if (r.remaining() != 0) In::fail(std::to_string(r.remaining()) + " trailing bytes");
   out.derive();
