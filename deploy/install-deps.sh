@@ -11,6 +11,7 @@ PACKAGES=(
   cyclonedds-dev cyclonedds-tools
   clang libclang-rt-14-dev clang-format
   iproute2 procps python3
+  libboost-dev chromium libjs-three python3-websocket python3-pil
 )
 
 missing=()
