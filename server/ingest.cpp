@@ -36,6 +36,10 @@ std::optional<msg::SubmapAck> Ingest::handle(const Submap& s) {
       auto& t = tallies_[tally_key];
       ++t.accepted;
       t.points += s.points.size();
+      if (t.accepted == 1 || s.sequence >= t.last_seq) {
+        t.last_position = s.position;
+        t.last_orientation = s.orientation;
+      }
       t.last_seq = std::max(t.last_seq, s.sequence);
     }
   } catch (const std::exception& e) {

@@ -15,6 +15,8 @@ namespace dnmap::server {
 
 struct RobotTally {
   uint64_t accepted = 0, duplicate = 0, rejected = 0, points = 0, last_seq = 0;
+  Vec3d last_position = Vec3d::Zero();  // the pose of the accepted submap with the highest seq
+  Eigen::Quaterniond last_orientation = Eigen::Quaterniond::Identity();
 };
 
 // A submap's points in the map frame.

@@ -278,7 +278,8 @@ void MappingServer::publish_status(double iterations_per_s) {
   status.stamp.sec = static_cast<int32_t>(now);
   status.stamp.nanosec = static_cast<uint32_t>((now - std::floor(now)) * 1e9);
   for (const auto& [robot, t] : ingest_.tallies())
-    status.robots.push_back({robot, t.accepted, t.duplicate, t.rejected, t.points, t.last_seq});
+    status.robots.push_back(
+        {robot, t.accepted, t.duplicate, t.rejected, t.points, t.last_seq, t.last_position, t.last_orientation});
   status.queue_depth = static_cast<uint32_t>(store_.dirty_regions().size());
   status.training_rate = iterations_per_s;
   status.model_version = model_version_.load();

@@ -137,6 +137,8 @@ TEST_P(TransportPair, LateJoinerGetsLatestModelAndStatus) {
   status.server_id = "server_0";
   status.stamp = {1700000123, 5};
   status.robots = {{"robot_a", 10, 1, 2, 123456, 12}, {"robot_b", 3, 0, 0, 999, 2}};
+  status.robots[0].last_position = Vec3d(12.5, -3.25, 1.75);
+  status.robots[0].last_orientation = Eigen::Quaterniond(0.5, 0.5, -0.5, 0.5);
   status.queue_depth = 4;
   status.training_rate = 37.5;
   status.model_version = 3;
@@ -162,6 +164,9 @@ TEST_P(TransportPair, LateJoinerGetsLatestModelAndStatus) {
   EXPECT_EQ(got->robots[0].submaps_rejected, 2u);
   EXPECT_EQ(got->robots[0].points_accepted, 123456u);
   EXPECT_EQ(got->robots[0].last_seq, 12u);
+  EXPECT_EQ(got->robots[0].last_position, Vec3d(12.5, -3.25, 1.75));
+  EXPECT_EQ(got->robots[0].last_orientation.coeffs(), Eigen::Quaterniond(0.5, 0.5, -0.5, 0.5).coeffs());
+  EXPECT_EQ(got->robots[1].last_position, Vec3d::Zero());
   EXPECT_EQ(got->robots[1].robot_id, "robot_b");
   EXPECT_EQ(got->queue_depth, 4u);
   EXPECT_EQ(got->training_rate, 37.5);

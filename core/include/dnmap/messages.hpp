@@ -69,6 +69,9 @@ struct RobotCounts {
   uint64_t submaps_rejected = 0;
   uint64_t points_accepted = 0;
   uint64_t last_seq = 0;
+  // The sensor pose of the accepted submap with the highest seq (a viewer draws the robots from it).
+  Vec3d last_position = Vec3d::Zero();
+  Eigen::Quaterniond last_orientation = Eigen::Quaterniond::Identity();
 };
 
 struct ServerStatus {

@@ -171,8 +171,11 @@ struct CycloneType<msg::ServerStatus> {
     h.wire.stamp = {in.stamp.sec, in.stamp.nanosec};
     h.robots.clear();
     for (const auto& r : in.robots) {
+      const auto& q = r.last_orientation;
       h.robots.push_back({borrow(r.robot_id), r.submaps_accepted, r.submaps_duplicate, r.submaps_rejected,
-                          r.points_accepted, r.last_seq});
+                          r.points_accepted, r.last_seq,
+                          {{r.last_position.x(), r.last_position.y(), r.last_position.z()},
+                           {q.x(), q.y(), q.z(), q.w()}}});
     }
     h.wire.robots = borrow_seq<dds_sequence_dnmap_msgs_RobotCounts>(h.robots);
     h.wire.queue_depth = in.queue_depth;
@@ -185,8 +188,11 @@ struct CycloneType<msg::ServerStatus> {
     out.robots.clear();
     for (uint32_t i = 0; i < w.robots._length; ++i) {
       const auto& c = w.robots._buffer[i];
+      const auto& p = c.last_pose;
       out.robots.push_back({copy_str(c.robot_id), c.submaps_accepted, c.submaps_duplicate, c.submaps_rejected,
-                            c.points_accepted, c.last_seq});
+                            c.points_accepted, c.last_seq, Vec3d(p.position.x, p.position.y, p.position.z),
+                            Eigen::Quaterniond(p.orientation.w, p.orientation.x, p.orientation.y,
+                                               p.orientation.z)});
     }
     out.queue_depth = w.queue_depth;
     out.training_rate = w.training_rate;

@@ -161,6 +161,13 @@ struct FastType<msg::ServerStatus> {
       c.submaps_rejected(r.submaps_rejected);
       c.points_accepted(r.points_accepted);
       c.last_seq(r.last_seq);
+      c.last_pose().position().x(r.last_position.x());
+      c.last_pose().position().y(r.last_position.y());
+      c.last_pose().position().z(r.last_position.z());
+      c.last_pose().orientation().x(r.last_orientation.x());
+      c.last_pose().orientation().y(r.last_orientation.y());
+      c.last_pose().orientation().z(r.last_orientation.z());
+      c.last_pose().orientation().w(r.last_orientation.w());
       out.robots().push_back(std::move(c));
     }
     out.queue_depth(in.queue_depth);
@@ -172,8 +179,12 @@ struct FastType<msg::ServerStatus> {
     out.stamp = from_wire(in.stamp());
     out.robots.clear();
     for (auto& c : in.robots()) {
+      const auto& p = c.last_pose();
       out.robots.push_back({std::move(c.robot_id()), c.submaps_accepted(), c.submaps_duplicate(),
-                            c.submaps_rejected(), c.points_accepted(), c.last_seq()});
+                            c.submaps_rejected(), c.points_accepted(), c.last_seq(),
+                            Vec3d(p.position().x(), p.position().y(), p.position().z()),
+                            Eigen::Quaterniond(p.orientation().w(), p.orientation().x(), p.orientation().y(),
+                                               p.orientation().z())});
     }
     out.queue_depth = in.queue_depth();
     out.training_rate = in.training_rate();
