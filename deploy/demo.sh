@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The whole product on one machine, on embedded defaults, over loopback DDS only:
-# a simulated city with exact ground truth, dnmap-server, three robots on different routes (one of them
-# on Cyclone DDS, the others on Fast DDS: the vendors interoperate), and a client that follows the tiles,
-# meshes the merged map and times local SDF queries. Exits 0 only if the map is complete and correct
+# a simulated city with exact ground truth, dnmap-server, dnmap-viewer (a web page showing the map grow,
+# its URL printed), three robots on different routes (one of them on Cyclone DDS, the others on Fast DDS:
+# the vendors interoperate), and a client that follows the tiles, meshes the merged map and times local
+# SDF queries. Exits 0 only if the map is complete and correct
 # to the thresholds printed at the end.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -30,12 +31,15 @@ export CYCLONEDDS_URI="file://$root/deploy/dds/cyclonedds-loopback.xml"
 dnmap="$bin/core/dnmap"
 server="$bin/server/dnmap-server"
 client="$bin/client/dnmap-client"
+viewer="$bin/client/dnmap-viewer"
+viewer_port=${DEMO_VIEWER_PORT:-8090}  # loopback only; DEMO_VIEWER=0 runs without the viewer
 
 rm -rf "$out"
 mkdir -p "$out"
 pids=()
 cleanup() { for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done; wait 2>/dev/null || true; }
 trap cleanup EXIT
+trap 'exit 143' TERM INT  # the EXIT trap then stops every process the demo started
 start=$(date +%s)
 say() { echo "[demo $(( $(date +%s) - start ))s] $*"; }
 
@@ -46,6 +50,27 @@ say "2/5 starting dnmap-server (store $out/server.db, DDS domain $domain)"
 "$server" --store "$out/server.db" --domain "$domain" --vendor fastdds --config "$server_config" \
   > "$out/server.log" 2>&1 &
 pids+=($!)
+
+viewer_url=""
+if [[ ${DEMO_VIEWER:-1} == 1 && -x $viewer ]]; then
+  for port in "$viewer_port" 0; do  # 0: any free port when the usual one is taken
+    "$viewer" --domain "$domain" --vendor fastdds --port "$port" > "$out/viewer.log" 2>&1 &
+    viewer_pid=$!
+    for _ in $(seq 100); do
+      grep -q "serving" "$out/viewer.log" 2>/dev/null && break
+      kill -0 "$viewer_pid" 2>/dev/null || break
+      sleep 0.1
+    done
+    viewer_url=$(grep -o 'http://[^ ]*' "$out/viewer.log" | head -n 1 || true)
+    if [[ -n $viewer_url ]]; then pids+=("$viewer_pid"); break; fi
+    kill "$viewer_pid" 2>/dev/null || true
+  done
+  if [[ -n $viewer_url ]]; then
+    say "   viewer: open $viewer_url in a browser to watch the map grow (log $out/viewer.log)"
+  else
+    say "   viewer: did not start (see $out/viewer.log); the demo goes on without it"
+  fi
+fi
 
 say "3/5 robots publish their scans at 2 Hz each"
 robot_pids=()
@@ -71,7 +96,8 @@ cat "$out/client.json"
 say "5/5 evaluating the merged mesh against the city's ground truth (observed surfaces)"
 "$dnmap" eval "$out/merged_mesh.ply" --gt "$out/city/gt_observed.ply" --set eval.sample_count="$eval_samples" --json > "$out/eval.json"
 
-python3 - "$out" "$min_fscore" "$max_chamfer" "$min_precision" <<'PY'
+status=0
+python3 - "$out" "$min_fscore" "$max_chamfer" "$min_precision" <<'PY' || status=$?
 import json, sys, glob
 out, min_f, max_c, min_p = sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
 ev = json.load(open(f"{out}/eval.json"))
@@ -92,3 +118,8 @@ ok = complete and f >= min_f and c <= max_c and ev["precision"] >= min_p and cl[
 print("demo: PASS" if ok else "demo: FAIL (below the thresholds)")
 sys.exit(0 if ok else 1)
 PY
+if [[ ${DEMO_HOLD:-0} == 1 && -n $viewer_url ]]; then
+  say "the viewer stays at $viewer_url with the server running: Ctrl-C to stop"
+  wait
+fi
+exit "$status"

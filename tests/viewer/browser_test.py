@@ -12,10 +12,11 @@ from PIL import Image  # python3-pil (Debian)
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 OUT = os.environ.get("DEMO_OUT", os.path.join(ROOT, "out", "viewer_browser"))
 # The demo city (dnmap sim defaults: centred on the origin, about 170 m across) seen from the south, the same for both shots.
-VIEW = os.environ.get("VIEWER_TEST_VIEW", "-90,-130,150,0,0,0")
+VIEW = os.environ.get("VIEWER_TEST_VIEW", "-55,-115,105,0,-5,0")
 MIN_COVER = float(os.environ.get("VIEWER_TEST_MIN_COVER", "0.05"))  # share of the canvas the map covers
 MIN_GROWTH = float(os.environ.get("VIEWER_TEST_MIN_GROWTH", "1.05"))  # second shot over the first
 CLEAR = (0x10, 0x14, 0x1A)  # the page's background
+SECOND_SHOT_MAX_S = float(os.environ.get("VIEWER_TEST_SECOND_SHOT_MAX_S", "100"))
 
 
 def log(*a):
@@ -144,12 +145,16 @@ def main():
         c1, s1 = shot(cdp, "browser_1.png")
         log(f"shot 1: coverage {100 * c1:.1f} %, {s1['regions']} regions, {s1['triangles']} triangles")
 
-        # Second shot: some seconds later, once the map has changed (more regions or triangles).
-        deadline = time.time() + 90
+        # Second shot: at least 8 s later, once the server has trained every region and the page holds the
+        # mesh of every tile's latest version (or after SECOND_SHOT_MAX_S).
+        deadline = t_first + SECOND_SHOT_MAX_S
         while time.time() < deadline:
             time.sleep(2.0)
-            s = json.loads(cdp.eval("JSON.stringify(window.dnmapStats)"))
-            if time.time() - t_first >= 8 and s["triangles"] > 1.2 * s1["triangles"]:
+            done = cdp.eval("""(() => { const s = window.dnmapState; if (!s || !s.server) return false;
+                const idle = s.server.queue_depth === 0 && s.server.training_rate === 0 && s.server.model_version > 0;
+                return idle && s.tiles.length > 0 && s.tiles.every(t => t.meshed_version === t.version)
+                  && window.dnmapStats.regions >= s.tiles.length; })()""")
+            if time.time() - t_first >= 8 and done:
                 break
         time.sleep(1.0)
         c2, s2 = shot(cdp, "browser_2.png")

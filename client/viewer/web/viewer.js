@@ -48,7 +48,7 @@ const material = new THREE.ShaderMaterial({
     uniform float zmin, zmax; uniform vec3 light; varying float vZ; varying vec3 vN;
     vec3 ramp(float t) {
       t = clamp(t, 0.0, 1.0);
-      vec3 a = vec3(0.18, 0.20, 0.55), b = vec3(0.10, 0.62, 0.70), c = vec3(0.55, 0.82, 0.30), d = vec3(0.98, 0.80, 0.25), e = vec3(0.90, 0.30, 0.20);
+      vec3 a = vec3(0.36, 0.42, 0.85), b = vec3(0.20, 0.72, 0.78), c = vec3(0.55, 0.82, 0.30), d = vec3(0.98, 0.80, 0.25), e = vec3(0.90, 0.30, 0.20);
       if (t < 0.25) return mix(a, b, t / 0.25);
       if (t < 0.5) return mix(b, c, (t - 0.25) / 0.25);
       if (t < 0.75) return mix(c, d, (t - 0.5) / 0.25);
@@ -57,7 +57,7 @@ const material = new THREE.ShaderMaterial({
     void main() {
       vec3 n = normalize(vN);
       if (!gl_FrontFacing) n = -n;
-      float shade = 0.35 + 0.65 * max(dot(n, light), 0.0);
+      float shade = 0.45 + 0.55 * max(dot(n, light), 0.0);
       gl_FragColor = vec4(ramp((vZ - zmin) / max(zmax - zmin, 0.1)) * shade, 1.0);
     }`,
   side: THREE.DoubleSide,
@@ -188,6 +188,7 @@ function updateRobots(robots) {
 const fmtBytes = b => b > 1e6 ? (b / 1e6).toFixed(2) + ' MB' : (b / 1e3).toFixed(1) + ' kB';
 function updateStatus(s) {
   lastState = s;
+  window.dnmapState = s;  // read by the browser test
   regionSize = s.region_size;
   const sv = s.server;
   const rows = [];
