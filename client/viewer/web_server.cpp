@@ -188,9 +188,9 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   }
 
   void fail(beast::error_code ec) {
-    if (ec != websocket::error::closed && ec != asio::error::operation_aborted && ec != asio::error::eof &&
-        ec != asio::error::connection_reset)
-      ++server_->bad_frames;  // a protocol error: Beast has failed the connection as RFC 6455 asks
+    // A protocol error (a malformed frame, a bad opcode, an over-long message): Beast has failed the
+    // connection as RFC 6455 asks. A browser that closes or goes away is not one.
+    if (ec.category() == beast::error_code(websocket::error::bad_opcode).category()) ++server_->bad_frames;
     if (!closed_) {
       closed_ = true;
       server_->remove(shared_from_this());

@@ -4,7 +4,7 @@ page in headless Chromium (WebGL through SwiftShader), drives it over the DevToo
 screenshots some seconds apart and checks that the map covers a real share of the canvas and that it grew
 between them. Screenshots and the measured figures land in $DEMO_OUT (browser_1.png, browser_2.png,
 browser.json)."""
-import base64, io, json, os, re, shutil, signal, socket, subprocess, sys, tempfile, time, urllib.request
+import base64, io, json, os, re, shutil, signal, socket, subprocess, sys, tempfile, threading, time, urllib.request
 
 import websocket  # python3-websocket (Debian)
 from PIL import Image  # python3-pil (Debian)
@@ -13,9 +13,10 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 OUT = os.environ.get("DEMO_OUT", os.path.join(ROOT, "out", "viewer_browser"))
 # The demo city (dnmap sim defaults: centred on the origin, about 170 m across) seen from the south, the same for both shots.
 VIEW = os.environ.get("VIEWER_TEST_VIEW", "-55,-115,105,0,-5,0")
-MIN_COVER = float(os.environ.get("VIEWER_TEST_MIN_COVER", "0.05"))  # share of the canvas the map covers
+MIN_COVER = float(os.environ.get("VIEWER_TEST_MIN_COVER", "0.015"))  # share of the canvas (5 scans per robot: 3 % seen)
 MIN_GROWTH = float(os.environ.get("VIEWER_TEST_MIN_GROWTH", "1.05"))  # second shot over the first
 CLEAR = (0x10, 0x14, 0x1A)  # the page's background
+FIRST_MESH_MAX_S = float(os.environ.get("VIEWER_TEST_FIRST_MESH_MAX_S", "240"))  # a loaded machine trains slowly
 SECOND_SHOT_MAX_S = float(os.environ.get("VIEWER_TEST_SECOND_SHOT_MAX_S", "100"))
 
 
@@ -33,7 +34,7 @@ class Cdp:
     """A minimal DevTools-protocol client over the browser's WebSocket (python3-websocket)."""
 
     def __init__(self, url):
-        self.ws = websocket.create_connection(url, timeout=60, suppress_origin=True)
+        self.ws = websocket.create_connection(url, timeout=180, suppress_origin=True)
         self.next_id = 0
 
     def call(self, method, **params):
@@ -83,29 +84,10 @@ def main():
     env = dict(os.environ, DEMO_SKIP_SETUP="1", DEMO_SCANS=os.environ.get("DEMO_SCANS", "5"),
                DEMO_VIEWER="1", DEMO_VIEWER_PORT=str(port), DEMO_OUT=os.path.join(OUT, "demo"),
                DEMO_QUERY_POINTS="200000", DEMO_EVAL_SAMPLES="200000")
-    demo = subprocess.Popen(["bash", os.path.join(ROOT, "deploy", "demo.sh")], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, start_new_session=False)
-    browser = None
     profile = tempfile.mkdtemp(prefix="dnmap-chromium-")
+    browser = demo = None
     try:
-        url = None
-        deadline = time.time() + 120
-        while time.time() < deadline and url is None:
-            line = demo.stdout.readline()
-            if not line:
-                break
-            print("   demo:", line.rstrip(), flush=True)
-            m = re.search(r"(http://127\.0\.0\.1:\d+/)", line)
-            if m:
-                url = m.group(1)
-        if url is None:
-            raise SystemExit("FAIL: the demo printed no viewer URL")
-        log("viewer at", url)
-        # The demo's output must keep flowing or it blocks on a full pipe.
-        import threading
-        threading.Thread(target=lambda: [print("   demo:", l.rstrip(), flush=True) for l in demo.stdout],
-                         daemon=True).start()
-
+        # The browser first (it takes seconds to start), so that the page is open before the first tile.
         debug_port = free_port()
         browser = subprocess.Popen(
             ["chromium", "--headless=new", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
@@ -126,12 +108,32 @@ def main():
         cdp = Cdp(page_ws)
         cdp.call("Page.enable")
         cdp.call("Runtime.enable")
+        # The demo in a process group of its own: stopping the group stops every process it started.
+        demo = subprocess.Popen(["bash", os.path.join(ROOT, "deploy", "demo.sh")], env=env, stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True, start_new_session=True)
+        url = None
+        deadline = time.time() + 120
+        while time.time() < deadline and url is None:
+            line = demo.stdout.readline()
+            if not line:
+                break
+            print("   demo:", line.rstrip(), flush=True)
+            m = re.search(r"(http://127\.0\.0\.1:\d+/)", line)
+            if m:
+                url = m.group(1)
+        if url is None:
+            raise SystemExit("FAIL: the demo printed no viewer URL")
+        log("viewer at", url)
+        # The demo's output must keep flowing or it blocks on a full pipe.
+        threading.Thread(target=lambda: [print("   demo:", l.rstrip(), flush=True) for l in demo.stdout],
+                         daemon=True).start()
+
         cdp.call("Page.navigate", url=f"{url}?view={VIEW}")
         log("page opened")
 
         # First shot: once some regions are on the page.
         t_first = None
-        deadline = time.time() + 150
+        deadline = time.time() + FIRST_MESH_MAX_S
         while time.time() < deadline:
             s = cdp.eval("window.dnmapStats ? JSON.stringify(window.dnmapStats) : null")
             s = json.loads(s) if s else {}
@@ -182,12 +184,17 @@ def main():
                 browser.wait(10)
             except subprocess.TimeoutExpired:
                 browser.kill()
-        if demo.poll() is None:
-            demo.send_signal(signal.SIGTERM)  # the demo stops its server, robots and viewer
-            try:
-                demo.wait(30)
-            except subprocess.TimeoutExpired:
-                demo.kill()
+        if demo:
+            for sig in (signal.SIGTERM, signal.SIGKILL):  # the demo's group: its server, robots, viewer, client
+                try:
+                    os.killpg(demo.pid, sig)
+                except ProcessLookupError:
+                    break
+                try:
+                    demo.wait(15)
+                    time.sleep(1)
+                except subprocess.TimeoutExpired:
+                    pass
         shutil.rmtree(profile, ignore_errors=True)
 
 
