@@ -3,6 +3,7 @@
 #include <csignal>
 #include <cstdio>
 #include <iostream>
+#include <memory>
 #include <thread>
 
 #include "dnmap/args.hpp"
@@ -69,9 +70,13 @@ int run(int argc, char** argv) {
   const RegionGrid grid(args.get_double("region-size", 50.0), args.get_double("margin", 3.0));
 
   client::TileFollower follower(*participant, grid);
-  viewer::Viewer view(follower.tiles(), vc);
-  follower.on_tile([&view](const RegionKey& key, uint64_t version, const std::string& error) {
-    if (error.empty()) view.tile_changed(key, version);  // a rejected tile leaves the region as it was
+  // Shared with the follower's callback, which may still run on the follower's thread while run() returns.
+  const auto shared_view = std::make_shared<viewer::Viewer>(follower.tiles(), vc);
+  viewer::Viewer& view = *shared_view;
+  follower.on_tile([weak = std::weak_ptr<viewer::Viewer>(shared_view)](const RegionKey& key, uint64_t version,
+                                                                       const std::string& error) {
+    // A rejected tile leaves the region as it was.
+    if (const auto v = weak.lock(); v && error.empty()) v->tile_changed(key, version);
   });
   follower.set_area({args.get_double("x", 0), args.get_double("y", 0), args.get_double("radius", 0)});
   // Tiles installed before the callback was set (transient-local history arriving at once).
