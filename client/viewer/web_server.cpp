@@ -190,7 +190,8 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   void fail(beast::error_code ec) {
     // A protocol error (a malformed frame, a bad opcode, an over-long message): Beast has failed the
     // connection as RFC 6455 asks. A browser that closes or goes away is not one.
-    if (ec.category() == beast::error_code(websocket::error::bad_opcode).category()) ++server_->bad_frames;
+    if (ec.category() == beast::error_code(websocket::error::bad_opcode).category() && ec != websocket::error::closed)
+      ++server_->bad_frames;
     if (!closed_) {
       closed_ = true;
       server_->remove(shared_from_this());
