@@ -180,9 +180,10 @@ std::string Viewer::handle_text(const std::string& text) {
   } catch (const std::exception&) {
     return "{\"type\": \"error\", \"error\": \"not JSON\"}";
   }
+  const pt::ptree none;  // get_child's default is returned by reference: it must outlive the loop
   auto numbers = [&](const char* key) {
     std::vector<double> v;
-    for (const auto& child : tree.get_child(key, pt::ptree())) v.push_back(child.second.get_value<double>(NAN));
+    for (const auto& child : tree.get_child(key, none)) v.push_back(child.second.get_value<double>(NAN));
     return v;
   };
   const std::string type = tree.get<std::string>("type", "");
