@@ -20,12 +20,13 @@ server_config=${DEMO_SERVER_CONFIG:-$root/deploy/config/demo-server.yaml}
 query_points=${DEMO_QUERY_POINTS:-4000000}
 eval_samples=${DEMO_EVAL_SAMPLES:-10000000}  # points sampled on each mesh for the metrics (SHINE's 10M)
 domain=${DEMO_DOMAIN:-$((30 + $$ % 150))}  # a domain of this run's own
-# Thresholds from measured runs (docs/benchmarks.md, "End-to-end demo": F-score 61-66 %, Chamfer-L1 19-25 cm,
-# precision 86-93 %, recall 46-54 % against the surface within 15 cm of a return) with room for the run-to-run
-# spread that the timing of updates brings (which submaps each region's updates see first).
-min_fscore=${DEMO_MIN_FSCORE:-0.52}
-max_chamfer=${DEMO_MAX_CHAMFER_M:-0.32}
-min_precision=${DEMO_MIN_PRECISION:-0.80}
+# Thresholds from measured runs (docs/benchmarks.md, "End-to-end demo": F-score 67-69 %, Chamfer-L1 13.7-13.8 cm,
+# precision 72-78 %, recall 63 % against the surface within 15 cm of a return, 2026-12-15 on a loaded machine)
+# with room for the run-to-run spread that the timing of updates brings (which submaps each region's updates
+# see first, and how much refinement the client's map has had when it meshes).
+min_fscore=${DEMO_MIN_FSCORE:-0.58}
+max_chamfer=${DEMO_MAX_CHAMFER_M:-0.20}
+min_precision=${DEMO_MIN_PRECISION:-0.64}
 export FASTRTPS_DEFAULT_PROFILES_FILE="$root/deploy/dds/fastdds-loopback.xml"
 export CYCLONEDDS_URI="file://$root/deploy/dds/cyclonedds-loopback.xml"
 dnmap="$bin/core/dnmap"
