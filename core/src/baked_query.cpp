@@ -197,29 +197,18 @@ BakedQuery::BakedQuery(const BakedMap& map) {
 
 void BakedQuery::closed_box_fallback(Scratch& ws, const Vec3f& p, int s) const {
   const int L = static_cast<int>(levels_.size());
-  const float tol = FeatureOctree::kFaceTolerance;
-  int steps[3][2], count[3];
-  bool near_face = false;
-  for (int a = 0; a < 3; ++a) {
-    const float t = ws.t[L - 1][a][s];
-    steps[a][0] = 0;
-    count[a] = 1;
-    if (t < tol)
-      steps[a][count[a]++] = -1;
-    else if (t > 1.0f - tol)
-      steps[a][count[a]++] = 1;
-    near_face |= count[a] > 1;
-  }
-  if (!near_face) return;
+  const float t[3] = {ws.t[L - 1][0][s], ws.t[L - 1][1][s], ws.t[L - 1][2][s]};
+  const FaceNeighbours n = face_neighbours(t);
+  if (!n.near_face) return;
   const float inv = levels_[L - 1].inv_size;
   const int base[3] = {static_cast<int>(std::floor(p.x() * inv)), static_cast<int>(std::floor(p.y() * inv)),
                        static_cast<int>(std::floor(p.z() * inv))};
   // The same neighbour order as FeatureOctree::neighbour_leaf, so both paths pick the same leaf.
-  for (int i = 0; i < count[0]; ++i)
-    for (int j = 0; j < count[1]; ++j)
-      for (int k = 0; k < count[2]; ++k) {
+  for (int i = 0; i < n.count[0]; ++i)
+    for (int j = 0; j < n.count[1]; ++j)
+      for (int k = 0; k < n.count[2]; ++k) {
         if (i == 0 && j == 0 && k == 0) continue;
-        const int v[3] = {base[0] + steps[0][i], base[1] + steps[1][j], base[2] + steps[2][k]};
+        const int v[3] = {base[0] + n.steps[0][i], base[1] + n.steps[1][j], base[2] + n.steps[2][k]};
         if (!morton_in_range(Vec3i(v[0], v[1], v[2]))) continue;
         uint64_t payload = 0;
         if (!probe(levels_[L - 1], pack_key(v[0], v[1], v[2]), payload)) continue;

@@ -203,26 +203,16 @@ void FeatureOctree::locate_batch(int level, const Vec3f* points, int n, CornerWe
 bool FeatureOctree::neighbour_leaf(const Vec3f& p, Vec3i& leaf) const {
   const float inv = levels_.back().inv_size;
   const Vec3i base = leaf_of(p);
-  // Per axis: the floor leaf, and the one across a face p lies on (within the tolerance).
-  int steps[3][2], count[3];
-  bool near_face = false;
-  for (int a = 0; a < 3; ++a) {
-    const float t = p[a] * inv - static_cast<float>(base[a]);
-    steps[a][0] = 0;
-    count[a] = 1;
-    if (t < kFaceTolerance)
-      steps[a][count[a]++] = -1;
-    else if (t > 1.0f - kFaceTolerance)
-      steps[a][count[a]++] = 1;
-    near_face |= count[a] > 1;
-  }
-  if (!near_face) return false;
+  float t[3];
+  for (int a = 0; a < 3; ++a) t[a] = p[a] * inv - static_cast<float>(base[a]);
+  const FaceNeighbours n = face_neighbours(t);
+  if (!n.near_face) return false;
   const int finest = levels() - 1;
-  for (int i = 0; i < count[0]; ++i)
-    for (int j = 0; j < count[1]; ++j)
-      for (int k = 0; k < count[2]; ++k) {
+  for (int i = 0; i < n.count[0]; ++i)
+    for (int j = 0; j < n.count[1]; ++j)
+      for (int k = 0; k < n.count[2]; ++k) {
         if (i == 0 && j == 0 && k == 0) continue;  // the floor leaf: the caller found it absent
-        const Vec3i v = base + Vec3i(steps[0][i], steps[1][j], steps[2][k]);
+        const Vec3i v = base + Vec3i(n.steps[0][i], n.steps[1][j], n.steps[2][k]);
         if (find_voxel(finest, v) != FlatHashMap::kMissing) {
           leaf = v;
           return true;

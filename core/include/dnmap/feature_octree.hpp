@@ -130,6 +130,28 @@ class FeatureOctree {
   std::vector<Level> levels_;
 };
 
+// The leaves across the faces a point lies on: per axis the floor leaf (step 0) and, when the point's
+// fractional position t in it is within FeatureOctree::kFaceTolerance of a face, the leaf beyond (-1 or
+// +1). Shared by the octree and the baked kernel so that both search the same neighbours in the same order.
+struct FaceNeighbours {
+  int steps[3][2];
+  int count[3];
+  bool near_face = false;
+};
+inline FaceNeighbours face_neighbours(const float t[3]) {
+  FaceNeighbours n;
+  for (int a = 0; a < 3; ++a) {
+    n.steps[a][0] = 0;
+    n.count[a] = 1;
+    if (t[a] < FeatureOctree::kFaceTolerance)
+      n.steps[a][n.count[a]++] = -1;
+    else if (t[a] > 1.0f - FeatureOctree::kFaceTolerance)
+      n.steps[a][n.count[a]++] = 1;
+    n.near_face |= n.count[a] > 1;
+  }
+  return n;
+}
+
 // Smoothstep weight 3t^2 - 2t^3 (SHINE's polynomial interpolation) and its derivative.
 inline float smoothstep(float t) {
   return t * t * (3.0f - 2.0f * t);
