@@ -18,6 +18,7 @@
 #include "dnmap/crc32c.hpp"
 #include "dnmap/half.hpp"
 #include "dnmap/morton.hpp"
+#include "model_config_codec.hpp"
 #include "dnmap/neural_map.hpp"
 
 namespace dnmap {
@@ -124,47 +125,6 @@ std::span<const uint8_t> unwrap(std::span<const uint8_t> bytes, const char* magi
   return body;
 }
 
-void put_config(Writer& w, const ModelConfig& c) {
-  w.put(c.leaf_size);
-  w.put(static_cast<uint8_t>(c.feature_levels));
-  w.put(static_cast<uint8_t>(c.feature_dim));
-  w.put(static_cast<uint8_t>(c.bits));
-  w.put(static_cast<uint8_t>(c.mode));
-  w.put(static_cast<uint16_t>(c.hidden_dim));
-  w.put(c.sigma);
-  w.put(static_cast<uint8_t>(c.efficient));
-  w.put(c.seed);
-  w.put(static_cast<uint8_t>(c.half_continuous));
-}
-
-ModelConfig get_config(Reader& r, uint32_t version) {
-  ModelConfig c;
-  c.leaf_size = r.get<float>("leaf_size");
-  c.feature_levels = r.get<uint8_t>("feature_levels");
-  c.feature_dim = r.get<uint8_t>("feature_dim");
-  c.bits = r.get<uint8_t>("bits");
-  const auto mode = r.get<uint8_t>("mode");
-  if (mode > static_cast<uint8_t>(FeatureMode::kDecompositionNaive))
-    r.fail("unknown feature mode " + std::to_string(mode));
-  c.mode = static_cast<FeatureMode>(mode);
-  c.hidden_dim = r.get<uint16_t>("hidden_dim");
-  c.sigma = r.get<float>("sigma");
-  c.efficient = r.get<uint8_t>("efficient") != 0;
-  c.seed = r.get<uint64_t>("seed");
-  c.half_continuous = false;
-  if (version >= 2) {
-    const auto half = r.get<uint8_t>("half_continuous");
-    if (half > 1) r.fail("half_continuous flag " + std::to_string(half) + " is not 0 or 1");
-    c.half_continuous = half != 0;
-  }
-  try {
-    c.validate();
-  } catch (const Error& e) {
-    r.fail(e.what());
-  }
-  return c;
-}
-
 void put_varint(std::vector<uint8_t>& out, uint64_t v) {
   while (v >= 0x80) {
     out.push_back(static_cast<uint8_t>(v | 0x80));
@@ -180,7 +140,7 @@ std::vector<uint8_t> encode_map(const BakedMap& map) {
   const int L = c.feature_levels;
   if (map.octree().levels() != L) throw Error("encode_map: the map is empty (not baked)");
   Writer w;
-  put_config(w, c);
+  put_model_config(w, c);
   // Octree: sorted finest-level keys, delta-coded as varints, then zstd. Coarser levels are their parents.
   std::vector<uint64_t> keys = map.octree().voxel_keys(L - 1);
   std::sort(keys.begin(), keys.end());
@@ -218,7 +178,7 @@ BakedMap decode_map(std::span<const uint8_t> bytes) {
   uint32_t version = kMapVersion;
   Reader r(unwrap(bytes, kMapMagic, version, what, 1), what);
   BakedMap out;
-  out.config_ = get_config(r, version);
+  out.config_ = get_model_config(r, version >= 2);
   const ModelConfig& c = out.config_;
   const auto count = r.get<uint64_t>("leaf count");
   const auto zn = r.get<uint64_t>("octree length");

@@ -17,6 +17,7 @@
 
 #include "dnmap/half.hpp"
 #include "dnmap/morton.hpp"
+#include "model_config_codec.hpp"
 
 namespace dnmap {
 
@@ -75,44 +76,6 @@ class In {
   std::span<const uint8_t> bytes_;
   size_t pos_ = 0;
 };
-
-void put_config(Out& w, const ModelConfig& c) {
-  w.put(c.leaf_size);
-  w.put(static_cast<uint8_t>(c.feature_levels));
-  w.put(static_cast<uint8_t>(c.feature_dim));
-  w.put(static_cast<uint8_t>(c.bits));
-  w.put(static_cast<uint8_t>(c.mode));
-  w.put(static_cast<uint16_t>(c.hidden_dim));
-  w.put(c.sigma);
-  w.put(static_cast<uint8_t>(c.efficient));
-  w.put(c.seed);
-  w.put(static_cast<uint8_t>(c.half_continuous));
-}
-
-ModelConfig get_config(In& r) {
-  ModelConfig c;
-  c.leaf_size = r.get<float>("leaf_size");
-  c.feature_levels = r.get<uint8_t>("feature_levels");
-  c.feature_dim = r.get<uint8_t>("feature_dim");
-  c.bits = r.get<uint8_t>("bits");
-  const auto mode = r.get<uint8_t>("mode");
-  if (mode > static_cast<uint8_t>(FeatureMode::kDecompositionNaive))
-    In::fail("unknown feature mode " + std::to_string(mode));
-  c.mode = static_cast<FeatureMode>(mode);
-  c.hidden_dim = r.get<uint16_t>("hidden_dim");
-  c.sigma = r.get<float>("sigma");
-  c.efficient = r.get<uint8_t>("efficient") != 0;
-  c.seed = r.get<uint64_t>("seed");
-  const auto half = r.get<uint8_t>("half_continuous");
-  if (half > 1) In::fail("half_continuous flag " + std::to_string(half) + " is not 0 or 1");
-  c.half_continuous = half != 0;
-  try {
-    c.validate();
-  } catch (const Error& e) {
-    In::fail(e.what());
-  }
-  return c;
-}
 
 bool same_config(const ModelConfig& a, const ModelConfig& b) {
   return a.leaf_size == b.leaf_size && a.feature_levels == b.feature_levels && a.feature_dim == b.feature_dim &&
@@ -231,7 +194,7 @@ std::vector<uint8_t> encode_map_delta(const BakedMap* base, uint64_t base_versio
   w.put(kMapDeltaVersion);
   w.put(uint16_t{0});
   w.put(base_version);
-  put_config(w, c);
+  put_model_config(w, c);
   std::vector<uint64_t> leaves;
   for (uint64_t k : next.octree().voxel_keys(L - 1))
     if (!base || base->octree().find_voxel(L - 1, morton_decode(k)) == FlatHashMap::kMissing) leaves.push_back(k);
@@ -302,7 +265,7 @@ BakedMap apply_map_delta(const BakedMap* base, std::span<const uint8_t> body, co
   if (base_version == 0 && base) In::fail("a snapshot applied to a base");
   if (base_version != 0 && !base) In::fail("a delta against v" + std::to_string(base_version) + " without its base");
   BakedMap out;
-  out.config_ = get_config(r);
+  out.config_ = get_model_config(r, true);
   const ModelConfig& c = out.config_;
   const int L = c.feature_levels, D = c.feature_dim, B = c.bits;
   if (base && !same_config(base->config(), c)) In::fail("the delta's configuration differs from its base's");
