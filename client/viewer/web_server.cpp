@@ -60,11 +60,19 @@ struct Item {
 
 class WsSession;
 
-struct WebServer::Impl : std::enable_shared_from_this<WebServer::Impl> {
+// Lifetime: handlers and sessions point at the Impl without owning it (a shared_ptr there would be a
+// cycle through the io_context's queued handlers, which leaks every session still queued at shutdown).
+// ~WebServer stops and joins the I/O thread, then destroys the Impl; destroying `io` destroys the queued
+// handlers and with them the sessions they hold. Members are declared so that what those sessions touch
+// while they die (the counters) outlives `io`, and the I/O objects (acceptor, timer, sessions) die first.
+struct WebServer::Impl {
   WebConfig config;
   TextHandler on_text;
   std::function<std::string()> extra_stats;
   std::map<std::string, Asset> assets;
+  // Read by stats() from any thread.
+  std::atomic<uint64_t> connections{0}, open{0}, websockets{0}, websockets_open{0}, http_requests{0},
+      refused{0}, messages_sent{0}, bytes_sent{0}, dropped_slow{0}, bad_frames{0};
   asio::io_context io;
   tcp::acceptor acceptor{io};
   asio::steady_timer watchdog{io};
@@ -72,9 +80,6 @@ struct WebServer::Impl : std::enable_shared_from_this<WebServer::Impl> {
   std::map<RegionKey, std::shared_ptr<const std::string>> regions;
   std::shared_ptr<const std::string> state;
   std::set<std::shared_ptr<WsSession>> sessions;
-  // Read by stats() from any thread.
-  std::atomic<uint64_t> connections{0}, open{0}, websockets{0}, websockets_open{0}, http_requests{0},
-      refused{0}, messages_sent{0}, bytes_sent{0}, dropped_slow{0}, bad_frames{0};
 
   void accept();
   void check_stalls();
@@ -91,8 +96,8 @@ namespace {
 
 // Counts an open connection for its lifetime.
 struct ConnectionToken {
-  std::shared_ptr<WebServer::Impl> server;
-  explicit ConnectionToken(std::shared_ptr<WebServer::Impl> s) : server(std::move(s)) { ++server->open; }
+  WebServer::Impl* server;
+  explicit ConnectionToken(WebServer::Impl* s) : server(s) { ++server->open; }
   ~ConnectionToken() { --server->open; }
   ConnectionToken(const ConnectionToken&) = delete;
   ConnectionToken& operator=(const ConnectionToken&) = delete;
@@ -102,9 +107,8 @@ struct ConnectionToken {
 
 class WsSession : public std::enable_shared_from_this<WsSession> {
  public:
-  WsSession(std::shared_ptr<WebServer::Impl> server, beast::tcp_stream&& stream,
-            std::unique_ptr<ConnectionToken> token)
-      : server_(std::move(server)), ws_(std::move(stream)), token_(std::move(token)) {}
+  WsSession(WebServer::Impl* server, beast::tcp_stream&& stream, std::unique_ptr<ConnectionToken> token)
+      : server_(server), ws_(std::move(stream)), token_(std::move(token)) {}
 
   void start(http::request<http::string_body> req) {
     beast::get_lowest_layer(ws_).expires_never();
@@ -214,7 +218,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     });
   }
 
-  std::shared_ptr<WebServer::Impl> server_;
+  WebServer::Impl* server_;
   websocket::stream<beast::tcp_stream> ws_;
   std::unique_ptr<ConnectionToken> token_;
   beast::flat_buffer in_;
@@ -228,8 +232,8 @@ namespace {
 
 class HttpSession : public std::enable_shared_from_this<HttpSession> {
  public:
-  HttpSession(std::shared_ptr<WebServer::Impl> server, tcp::socket&& socket)
-      : server_(std::move(server)), stream_(std::move(socket)), token_(std::make_unique<ConnectionToken>(server_)) {}
+  HttpSession(WebServer::Impl* server, tcp::socket&& socket)
+      : server_(server), stream_(std::move(socket)), token_(std::make_unique<ConnectionToken>(server_)) {}
 
   void read() {
     parser_.emplace();
@@ -281,7 +285,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     });
   }
 
-  std::shared_ptr<WebServer::Impl> server_;
+  WebServer::Impl* server_;
   beast::tcp_stream stream_;
   std::unique_ptr<ConnectionToken> token_;
   beast::flat_buffer buffer_;
@@ -291,7 +295,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
 }  // namespace
 
 void WebServer::Impl::accept() {
-  acceptor.async_accept([self = shared_from_this()](beast::error_code ec, tcp::socket socket) {
+  acceptor.async_accept([self = this](beast::error_code ec, tcp::socket socket) {
     if (ec == asio::error::operation_aborted) return;
     if (!ec) {
       ++self->connections;
@@ -309,7 +313,7 @@ void WebServer::Impl::accept() {
 
 void WebServer::Impl::check_stalls() {
   watchdog.expires_after(std::chrono::milliseconds(500));
-  watchdog.async_wait([self = shared_from_this()](beast::error_code ec) {
+  watchdog.async_wait([self = this](beast::error_code ec) {
     if (ec) return;
     const auto now = Clock::now();
     std::vector<std::shared_ptr<WsSession>> stalled;
@@ -328,7 +332,7 @@ void WebServer::Impl::add(const std::shared_ptr<WsSession>& s) {
 }
 
 WebServer::WebServer(WebConfig config, TextHandler on_text, std::function<std::string()> extra_stats)
-    : impl_(std::make_shared<Impl>()) {
+    : impl_(std::make_unique<Impl>()) {
   config.validate();
   impl_->config = config;
   impl_->on_text = std::move(on_text);
@@ -350,12 +354,12 @@ WebServer::WebServer(WebConfig config, TextHandler on_text, std::function<std::s
   port_ = impl_->acceptor.local_endpoint().port();
   impl_->accept();
   impl_->check_stalls();
-  thread_ = std::thread([impl = impl_] { impl->io.run(); });
+  thread_ = std::thread([impl = impl_.get()] { impl->io.run(); });
 }
 
 WebServer::~WebServer() {
   std::promise<void> closed;
-  asio::post(impl_->io, [impl = impl_, &closed] {
+  asio::post(impl_->io, [impl = impl_.get(), &closed] {
     beast::error_code ec;
     impl->acceptor.close(ec);
     impl->watchdog.cancel();
@@ -365,6 +369,7 @@ WebServer::~WebServer() {
   closed.get_future().wait_for(std::chrono::seconds(2));
   impl_->io.stop();
   thread_.join();
+  impl_.reset();  // after the thread: destroys the handlers still queued and the sessions they hold
 }
 
 std::string WebServer::url() const {
@@ -374,7 +379,7 @@ std::string WebServer::url() const {
 }
 
 void WebServer::put_region(const RegionKey& region, std::shared_ptr<const std::string> message) {
-  asio::post(impl_->io, [impl = impl_, region, message = std::move(message)] {
+  asio::post(impl_->io, [impl = impl_.get(), region, message = std::move(message)] {
     if (!message->empty() && (*message)[0] == 2)  // a removal: late browsers need not hear of the region
       impl->regions.erase(region);
     else
@@ -385,7 +390,7 @@ void WebServer::put_region(const RegionKey& region, std::shared_ptr<const std::s
 
 void WebServer::put_state(std::string json) {
   auto message = std::make_shared<const std::string>(std::move(json));
-  asio::post(impl_->io, [impl = impl_, message] {
+  asio::post(impl_->io, [impl = impl_.get(), message] {
     impl->state = message;
     for (const auto& s : std::vector(impl->sessions.begin(), impl->sessions.end())) s->send({message, false, 1, {}});
   });

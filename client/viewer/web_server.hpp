@@ -60,7 +60,7 @@ class WebServer {
   struct Impl;
 
  private:
-  std::shared_ptr<Impl> impl_;
+  std::unique_ptr<Impl> impl_;
   uint16_t port_ = 0;
   std::thread thread_;
 };
