@@ -110,7 +110,7 @@ int cmd_robot(int argc, char** argv) {
 }
 
 // Waits until the follower holds at least `min_tiles` tiles and no tile has arrived for `settle`
-// seconds; with `status`, also until the server reports itself idle (no dirty region, no training)
+// seconds; with `status`, also until the server reports itself idle (no dirty region, no refinement left)
 // in every status sample of that window. Gives up after `timeout` seconds.
 void wait_for_map(const client::TileFollower& f, double settle, double timeout, size_t min_tiles,
                   transport::Reader<msg::ServerStatus>* status = nullptr) {
@@ -123,7 +123,8 @@ void wait_for_map(const client::TileFollower& f, double settle, double timeout, 
     if (st.tiles_installed != last) last = st.tiles_installed, last_change = Clock::now();
     if (status)
       while (auto s = status->take()) {
-        const bool now_idle = s->queue_depth == 0 && s->training_rate == 0.0 && s->model_version > 0;
+        // `work` lists refinement still to come; between two refinement updates nothing else shows it.
+        const bool now_idle = s->queue_depth == 0 && s->work.empty() && s->model_version > 0;
         if (!now_idle) last_change = Clock::now();
         idle = now_idle;
       }
@@ -210,7 +211,7 @@ int cmd_mesh(int argc, char** argv) {
         << "usage: dnmap-client mesh --out FILE.ply [--resolution M] [--box x0,y0,z0,x1,y1,z1] [--settle S]\n"
            "Follows the map until no tile arrived for --settle seconds, then meshes it (or a box) to PLY.\n"
            "--query-bench N then times N SDF queries (and N with gradient) at points near the mesh.\n"
-           "--wait-idle also waits for the server's status to report no dirty region and no training.\n"
+           "--wait-idle also waits for the server's status to report no dirty region and no refinement left.\n"
         << kDdsHelp;
     return 0;
   }

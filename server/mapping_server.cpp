@@ -200,7 +200,7 @@ void MappingServer::bootstrap_shared_model() {
   tc.freeze_shared = false;
   Trainer trainer(map, tc);
   trainer.set_samples(samples);
-  const TrainStats stats = trainer.train(config_.bootstrap_iterations);
+  const TrainStats stats = trainer.train(config_.bootstrap_iterations, [this](const TrainStats&) { ++steps_run_; });
   shared_ = map.shared_model();
   model_version_ = 1;
   const auto payload = shared_->encode();
@@ -250,7 +250,7 @@ void MappingServer::update_region(const RegionState& state, int iterations) {
     store_.mark_trained(state.region, state.generation);
     return;
   }
-  const double loss = trainer.train(iterations);
+  const double loss = trainer.train(iterations, [this] { ++steps_run_; });
   const auto [record, sent] = publish_tile(state.region, state.tile_version + 1, state.generation, trainer.bake());
   log_latency(state.region, record.tile_version);
   {
@@ -349,22 +349,56 @@ void MappingServer::publish_status(double iterations_per_s) {
   for (const auto& [robot, t] : ingest_.tallies())
     status.robots.push_back(
         {robot, t.accepted, t.duplicate, t.rejected, t.points, t.last_seq, t.last_position, t.last_orientation});
-  status.queue_depth = static_cast<uint32_t>(store_.dirty_regions().size());
+  const auto dirty = store_.dirty_regions();  // most stale first
+  status.queue_depth = static_cast<uint32_t>(dirty.size());
   status.training_rate = iterations_per_s;
   status.model_version = model_version_.load();
+  std::vector<msg::RegionWork> refining;
+  {
+    std::lock_guard lock(counters_mutex_);
+    refining = refinement_left_;
+  }
+  auto left = [&](const RegionKey& key) -> uint32_t {
+    for (const auto& w : refining)
+      if (w.region_x == key.x && w.region_y == key.y) return w.refine_iterations_left;
+    return 0;
+  };
+  for (const auto& r : dirty)
+    status.work.push_back({r.region.x, r.region.y, r.dirty_since > 0.0 ? std::max(0.0, now - r.dirty_since) : 0.0,
+                           left(r.region)});
+  for (const auto& w : refining) {
+    const bool listed = std::any_of(dirty.begin(), dirty.end(), [&](const RegionState& r) {
+      return r.region.x == w.region_x && r.region.y == w.region_y;
+    });
+    if (!listed) status.work.push_back(w);
+  }
   status_.write(status);
+}
+
+void MappingServer::note_refinement_left() {
+  std::vector<msg::RegionWork> left;
+  for (const auto& r : store_.regions()) {
+    if (r.tile_version == 0) continue;
+    auto it = regions_.find(r.region);
+    const uint64_t done = it == regions_.end() || !it->second.trainer ? 0 : it->second.trainer->iterations();
+    const auto want = static_cast<uint64_t>(config_.refine_iterations);
+    if (done < want) left.push_back({r.region.x, r.region.y, 0.0, static_cast<uint32_t>(want - done)});
+  }
+  std::lock_guard lock(counters_mutex_);
+  refinement_left_ = std::move(left);
 }
 
 void MappingServer::status_loop(const std::atomic<bool>& stop) {
   auto last = Clock::now();
-  uint64_t last_iterations = counters().training_iterations;
+  uint64_t last_steps = steps_run_;
   while (!stop) {
     std::this_thread::sleep_for(20ms);
     if (seconds_since(last) < config_.status_period) continue;
     const auto c = counters();
-    const double rate = static_cast<double>(c.training_iterations - last_iterations) / seconds_since(last);
+    const uint64_t steps = steps_run_;  // counted as they run: a long refinement step shows its rate
+    const double rate = static_cast<double>(steps - last_steps) / seconds_since(last);
     last = Clock::now();
-    last_iterations = c.training_iterations;
+    last_steps = steps;
     try {
       publish_status(rate);
       std::vector<double> lat;
@@ -410,6 +444,7 @@ void MappingServer::run(const std::atomic<bool>& stop) {
     bool worked = false;
     try {
       if (ensure_shared_model()) {
+        note_refinement_left();
         const auto dirty = store_.dirty_regions();  // most stale first
         if (!dirty.empty()) {
           update_region(dirty.front(), config_.update_iterations);

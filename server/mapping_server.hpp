@@ -47,6 +47,8 @@ class MappingServer {
   void update_region(const RegionState& state, int iterations);
   RegionTrainer& trainer_for(const RegionKey& region);
   void publish_status(double iterations_per_s);
+  // Records which regions still have idle refinement to run (training thread; read by the status).
+  void note_refinement_left();
   void status_loop(const std::atomic<bool>& stop);
   void log_latency(const RegionKey& region, uint64_t tile_version);
 
@@ -84,6 +86,8 @@ class MappingServer {
   std::unique_ptr<std::FILE, int (*)(std::FILE*)> latency_log_{nullptr, &std::fclose};
   mutable std::mutex counters_mutex_;
   ServerCounters counters_;
+  std::vector<msg::RegionWork> refinement_left_;  // guarded by counters_mutex_: regions still to refine
+  std::atomic<uint64_t> steps_run_{0};            // every optimisation step, counted as it runs
   std::vector<double> recent_latencies_;  // submap stamp to first tile, the last kLatencyWindow (guarded
   size_t latency_next_ = 0;               // by counters_mutex_), for the status log's p50 / p95
 };

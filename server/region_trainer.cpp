@@ -51,13 +51,14 @@ size_t RegionTrainer::add_samples(const SampleSet& samples) {
   return kept;
 }
 
-double RegionTrainer::train(int iterations) {
+double RegionTrainer::train(int iterations, const std::function<void()>& on_step) {
   if (samples_.empty()) throw Error("region has no samples to train on");
   if (samples_changed_) {
     trainer_->set_samples(samples_);
     samples_changed_ = false;
   }
-  TrainStats stats = trainer_->train(iterations);
+  TrainStats stats = on_step ? trainer_->train(iterations, [&](const TrainStats&) { on_step(); })
+                             : trainer_->train(iterations);
   iterations_ += static_cast<uint64_t>(iterations);
   return stats.loss;
 }

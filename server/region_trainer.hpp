@@ -2,6 +2,7 @@
 // One region's tile while the server maps: its neural map (octree over the region plus its margin),
 // the replay buffer of the region's ray samples, and its trainer. Submaps add samples and voxels;
 // each update trains a few hundred iterations against the frozen shared model, then bakes.
+#include <functional>
 #include <memory>
 #include <random>
 
@@ -35,8 +36,9 @@ class RegionTrainer {
   // Keeps the samples inside the region's box (x-y, with margin) and allocates their voxels.
   // Returns how many samples were kept.
   size_t add_samples(const SampleSet& samples);
-  // Trains `iterations` steps; returns the mean loss of the last step.
-  double train(int iterations);
+  // Trains `iterations` steps; returns the mean loss of the last step. `on_step` (optional) runs after
+  // every step (the server counts its training rate with it).
+  double train(int iterations, const std::function<void()>& on_step = {});
   BakedMap bake() const { return dnmap::bake(*map_); }
 
   const RegionKey& region() const { return region_; }

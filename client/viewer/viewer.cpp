@@ -120,7 +120,13 @@ std::string Viewer::state_json() const {
     for (const auto& r : status_->robots) submaps += r.submaps_accepted, points += r.points_accepted;
     o << "{\"id\": \"" << json_escape(status_->server_id) << "\", \"submaps\": " << submaps
       << ", \"points\": " << points << ", \"queue_depth\": " << status_->queue_depth
-      << ", \"training_rate\": " << fmt("%.1f", status_->training_rate)
+      << ", \"training_rate\": " << fmt("%.1f", status_->training_rate);
+    double oldest = 0.0;
+    uint64_t refine_left = 0;
+    for (const auto& w : status_->work)
+      oldest = std::max(oldest, w.oldest_unpublished_age_s), refine_left += w.refine_iterations_left;
+    o << ", \"work_regions\": " << status_->work.size() << ", \"oldest_unpublished_s\": " << fmt("%.1f", oldest)
+      << ", \"refine_iterations_left\": " << refine_left
       << ", \"model_version\": " << status_->model_version
       << ", \"age_s\": " << fmt("%.1f", now - status_received_unix_) << "}";
   } else {

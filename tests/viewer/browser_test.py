@@ -153,7 +153,7 @@ def main():
         while time.time() < deadline:
             time.sleep(2.0)
             done = cdp.eval("""(() => { const s = window.dnmapState; if (!s || !s.server) return false;
-                const idle = s.server.queue_depth === 0 && s.server.training_rate === 0 && s.server.model_version > 0;
+                const idle = s.server.queue_depth === 0 && s.server.work_regions === 0 && s.server.model_version > 0;
                 return idle && s.tiles.length > 0 && s.tiles.every(t => t.meshed_version === t.version)
                   && window.dnmapStats.regions >= s.tiles.length; })()""")
             if time.time() - t_first >= 8 and done:

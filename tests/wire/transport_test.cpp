@@ -142,6 +142,7 @@ TEST_P(TransportPair, LateJoinerGetsLatestModelAndStatus) {
   status.queue_depth = 4;
   status.training_rate = 37.5;
   status.model_version = 3;
+  status.work = {{-2, 7, 4.25, 0}, {3, -1, 0.0, 1500}};
   status_writer.write(status);
 
   auto& rp = reader_side(GetParam().reader);
@@ -171,6 +172,12 @@ TEST_P(TransportPair, LateJoinerGetsLatestModelAndStatus) {
   EXPECT_EQ(got->queue_depth, 4u);
   EXPECT_EQ(got->training_rate, 37.5);
   EXPECT_EQ(got->model_version, 3u);
+  ASSERT_EQ(got->work.size(), 2u);
+  EXPECT_EQ(got->work[0].region_x, -2);
+  EXPECT_EQ(got->work[0].region_y, 7);
+  EXPECT_EQ(got->work[0].oldest_unpublished_age_s, 4.25);
+  EXPECT_EQ(got->work[1].region_x, 3);
+  EXPECT_EQ(got->work[1].refine_iterations_left, 1500u);
 }
 
 TEST_P(TransportPair, AcksCarryStatusAndReason) {

@@ -195,7 +195,10 @@ function updateStatus(s) {
   if (sv) {
     rows.push(['server', sv.id + (sv.age_s > 5 ? ` (silent ${sv.age_s.toFixed(0)} s)` : '')]);
     rows.push(['submaps', sv.submaps + ' (' + (sv.points / 1e6).toFixed(1) + ' M points)']);
-    rows.push(['training', sv.training_rate.toFixed(0) + ' it/s, ' + sv.queue_depth + ' regions queued']);
+    rows.push(['training', sv.training_rate.toFixed(0) + ' it/s, ' + sv.queue_depth + ' regions queued'
+      + (sv.oldest_unpublished_s > 0 ? `, oldest scan ${sv.oldest_unpublished_s.toFixed(1)} s` : '')]);
+    rows.push(['refining', sv.work_regions === 0 ? 'idle'
+      : `${sv.work_regions} regions, ${sv.refine_iterations_left} iterations left`]);
     rows.push(['model', 'v' + sv.model_version]);
   } else rows.push(['server', 'no status yet']);
   rows.push(['tiles', s.tiles.length + ', ' + fmtBytes(s.tiles.reduce((a, t) => a + t.tile_bytes, 0))]);

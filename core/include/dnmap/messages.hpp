@@ -74,13 +74,21 @@ struct RobotCounts {
   Eigen::Quaterniond last_orientation = Eigen::Quaterniond::Identity();
 };
 
+// A region the server still has work for (ServerStatus::work).
+struct RegionWork {
+  int32_t region_x = 0, region_y = 0;
+  double oldest_unpublished_age_s = 0.0;  // 0: every submap it holds is in a published tile
+  uint32_t refine_iterations_left = 0;
+};
+
 struct ServerStatus {
   std::string server_id;
   Time stamp;
   std::vector<RobotCounts> robots;
-  uint32_t queue_depth = 0;
+  uint32_t queue_depth = 0;  // regions holding submaps not yet in a published tile
   double training_rate = 0.0;
   uint64_t model_version = 0;
+  std::vector<RegionWork> work;  // empty: the server is idle (nothing to train, nothing to refine)
 };
 
 }  // namespace dnmap::msg

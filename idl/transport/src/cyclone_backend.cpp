@@ -165,6 +165,7 @@ struct CycloneType<msg::ServerStatus> {
   struct Holder {
     Wire wire{};
     std::vector<dnmap_msgs_RobotCounts> robots;
+    std::vector<dnmap_msgs_RegionWork> work;
   };
   static void to(const msg::ServerStatus& in, Holder& h) {
     h.wire.server_id = borrow(in.server_id);
@@ -181,6 +182,10 @@ struct CycloneType<msg::ServerStatus> {
     h.wire.queue_depth = in.queue_depth;
     h.wire.training_rate = in.training_rate;
     h.wire.model_version = in.model_version;
+    h.work.clear();
+    for (const auto& w : in.work)
+      h.work.push_back({w.region_x, w.region_y, w.oldest_unpublished_age_s, w.refine_iterations_left});
+    h.wire.work = borrow_seq<dds_sequence_dnmap_msgs_RegionWork>(h.work);
   }
   static void from(const Wire& w, msg::ServerStatus& out) {
     out.server_id = copy_str(w.server_id);
@@ -197,6 +202,11 @@ struct CycloneType<msg::ServerStatus> {
     out.queue_depth = w.queue_depth;
     out.training_rate = w.training_rate;
     out.model_version = w.model_version;
+    out.work.clear();
+    for (uint32_t i = 0; i < w.work._length; ++i) {
+      const auto& c = w.work._buffer[i];
+      out.work.push_back({c.region_x, c.region_y, c.oldest_unpublished_age_s, c.refine_iterations_left});
+    }
   }
 };
 

@@ -173,6 +173,15 @@ struct FastType<msg::ServerStatus> {
     out.queue_depth(in.queue_depth);
     out.training_rate(in.training_rate);
     out.model_version(in.model_version);
+    out.work().clear();
+    for (const auto& w : in.work) {
+      dnmap_msgs::RegionWork c;
+      c.region_x(w.region_x);
+      c.region_y(w.region_y);
+      c.oldest_unpublished_age_s(w.oldest_unpublished_age_s);
+      c.refine_iterations_left(w.refine_iterations_left);
+      out.work().push_back(c);
+    }
   }
   static void from(Wire& in, msg::ServerStatus& out) {
     out.server_id = std::move(in.server_id());
@@ -189,6 +198,9 @@ struct FastType<msg::ServerStatus> {
     out.queue_depth = in.queue_depth();
     out.training_rate = in.training_rate();
     out.model_version = in.model_version();
+    out.work.clear();
+    for (const auto& c : in.work())
+      out.work.push_back({c.region_x(), c.region_y(), c.oldest_unpublished_age_s(), c.refine_iterations_left()});
   }
 };
 
