@@ -236,10 +236,13 @@ int cmd_mesh(int argc, char** argv) {
   write_ply(args.require("out"), mesh);
   const auto st = f.stats();
   // What the client holds now: the current version of every tile as a full snapshot would carry it.
-  uint64_t map_bytes = 0;
+  // Beside it, the paper's count of the same tiles (Rep. + 8 bytes per octree voxel, margins included).
+  uint64_t map_bytes = 0, paper_total_bytes = 0;
   for (const auto& [key, entry] : *f.tiles().snapshot()) {
-    if (const auto map = std::dynamic_pointer_cast<const BakedMap>(entry.field))
+    if (const auto map = std::dynamic_pointer_cast<const BakedMap>(entry.field)) {
       map_bytes += kTileHeaderSize + encode_map_delta(nullptr, 0, *map).size();
+      paper_total_bytes += storage(*map).total_bytes;
+    }
   }
   double qps = 0, gqps = 0;
   if (const auto n = static_cast<size_t>(args.get_int("query-bench", 0)); n > 0 && !mesh.vertices.empty()) {
@@ -274,13 +277,14 @@ int cmd_mesh(int argc, char** argv) {
       "{\"tiles\": %zu, \"tile_bytes\": %llu, \"tiles_received\": %llu, \"tiles_rejected\": %llu, "
       "\"bytes_streamed\": %llu, \"snapshots_received\": %llu, \"deltas_received\": %llu, "
       "\"deltas_applied\": %llu, \"delta_gaps\": %llu, "
-      "\"map_bytes\": %llu, \"triangles\": %zu, \"queries_per_s\": %.0f, \"grad_queries_per_s\": %.0f, "
+      "\"map_bytes\": %llu, \"paper_total_bytes\": %llu, \"triangles\": %zu, \"queries_per_s\": %.0f, \"grad_queries_per_s\": %.0f, "
       "\"out\": \"%s\"}\n",
       f.tiles().size(), static_cast<unsigned long long>(st.tile_bytes),
       static_cast<unsigned long long>(st.tiles_installed), static_cast<unsigned long long>(st.tiles_rejected),
       static_cast<unsigned long long>(st.bytes_received), static_cast<unsigned long long>(st.snapshots_received),
       static_cast<unsigned long long>(st.deltas_received), static_cast<unsigned long long>(st.deltas_applied),
-      static_cast<unsigned long long>(st.delta_gaps), static_cast<unsigned long long>(map_bytes), mesh.triangles.size(), qps, gqps,
+      static_cast<unsigned long long>(st.delta_gaps), static_cast<unsigned long long>(map_bytes),
+      static_cast<unsigned long long>(paper_total_bytes), mesh.triangles.size(), qps, gqps,
       args.require("out").c_str());
   return 0;
 }

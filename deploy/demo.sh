@@ -20,13 +20,13 @@ server_config=${DEMO_SERVER_CONFIG:-$root/deploy/config/demo-server.yaml}
 query_points=${DEMO_QUERY_POINTS:-4000000}
 eval_samples=${DEMO_EVAL_SAMPLES:-10000000}  # points sampled on each mesh for the metrics (SHINE's 10M)
 domain=${DEMO_DOMAIN:-$((30 + $$ % 150))}  # a domain of this run's own
-# Thresholds from measured runs (docs/benchmarks.md, "End-to-end demo": F-score 67-69 %, Chamfer-L1 13.7-13.8 cm,
-# precision 72-78 %, recall 63 % against the surface within 15 cm of a return, 2026-12-15 on a loaded machine)
-# with room for the run-to-run spread that the timing of updates brings (which submaps each region's updates
-# see first, and how much refinement the client's map has had when it meshes).
-min_fscore=${DEMO_MIN_FSCORE:-0.58}
-max_chamfer=${DEMO_MAX_CHAMFER_M:-0.20}
-min_precision=${DEMO_MIN_PRECISION:-0.64}
+# Thresholds from measured runs (docs/benchmarks.md, "End-to-end demo", runs 7 and 8 on 2026-12-16: F-score
+# 85.8 %, Chamfer-L1 8.7 cm, precision 91.5 %, recall 80.8 % against the surface within 15 cm of a return)
+# with room for the run-to-run spread that the timing of updates brings (which submaps each region's first
+# updates see); the client meshes once the server reports no work left, refinement included.
+min_fscore=${DEMO_MIN_FSCORE:-0.80}
+max_chamfer=${DEMO_MAX_CHAMFER_M:-0.12}
+min_precision=${DEMO_MIN_PRECISION:-0.85}
 export FASTRTPS_DEFAULT_PROFILES_FILE="$root/deploy/dds/fastdds-loopback.xml"
 export CYCLONEDDS_URI="file://$root/deploy/dds/cyclonedds-loopback.xml"
 dnmap="$bin/core/dnmap"
@@ -109,6 +109,8 @@ print(f"\nmerged mesh        {out}/merged_mesh.ply ({cl['triangles']} triangles,
 print(f"F-score            {100 * f:.2f} %   (threshold {100 * min_f:.0f} %, at 10 cm); precision {100 * ev['precision']:.1f} % (threshold {100 * min_p:.0f} %), recall {100 * ev['recall']:.1f} %")
 print(f"Chamfer-L1         {100 * c:.2f} cm  (threshold {100 * max_c:.0f} cm); accuracy {ev['accuracy_cm']:.2f} cm, completion {ev['completion_cm']:.2f} cm")
 print(f"map held           {cl['map_bytes'] / 1e6:.2f} MB of tiles for {sub / 1e6:.1f} MB of submaps received ({100 * cl['map_bytes'] / sub:.2f} %)")
+if cl.get("paper_total_bytes"):
+    print(f"                   {100 * cl['map_bytes'] / cl['paper_total_bytes']:.1f} % of the same tiles' size in the paper's count ({cl['paper_total_bytes'] / 1e6:.2f} MB Total)")
 print(f"tiles streamed     {cl['bytes_streamed'] / 1e6:.2f} MB ({cl['snapshots_received']} snapshots, {cl['deltas_received']} deltas, {cl['delta_gaps']} gaps) for a final map of {cl['map_bytes'] / 1e6:.2f} MB: {cl['bytes_streamed'] / max(cl['map_bytes'], 1):.2f}x")
 print(f"client queries     {cl['queries_per_s'] / 1e6:.1f} M SDF/s, {cl['grad_queries_per_s'] / 1e6:.1f} M SDF+gradient/s")
 print(f"logs and results   {out}/ (server.log, robot_*.json, client.json, eval.json)")

@@ -273,6 +273,8 @@ std::pair<TileRecord, size_t> MappingServer::publish_tile(const RegionKey& key, 
                                                           uint64_t generation, BakedMap baked) {
   Region& r = regions_[key];
   const uint64_t model = model_version_;
+  if (r.published && r.published_model == model && config_.publish_tolerance > 0.0)
+    baked = settle_onto(*r.published, baked, static_cast<float>(config_.publish_tolerance));
   TileHeader header;
   header.region_x = key.x;
   header.region_y = key.y;

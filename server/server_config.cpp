@@ -113,6 +113,14 @@ const std::vector<Key>& table() {
               "steps a region keeps getting while the server is idle"),
       integer("update.refine_chunk", &ServerConfig::refine_chunk, 1, 1000000,
               "steps per refinement update while idle (each publishes a tile)"),
+      {{"update.publish_tolerance", "[0, 1]",
+        "a float row clients hold is re-sent once it moved by more than this (0: every change)"},
+       [](ServerConfig& c, const std::string& t) {
+         const double v = parse_double(t, "config key update.publish_tolerance");
+         if (!(v >= 0.0 && v <= 1.0)) out_of_range("update.publish_tolerance", t, "[0, 1]");
+         c.publish_tolerance = v;
+       },
+       [](const ServerConfig& c) { return show(c.publish_tolerance); }},
       text("bootstrap.mode", &ServerConfig::bootstrap_mode,
            "pretrained: serve from the first submap with server.model_file (empty: the model shipped in "
            "deploy/models); joint: train the shared model on the first submaps",

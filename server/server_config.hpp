@@ -31,6 +31,9 @@ struct ServerConfig {
   size_t replay_samples = 1'500'000;  // replay buffer per region
   int refine_iterations = 3000;       // a region keeps training while idle until it has had this many
   int refine_chunk = 500;             // steps per refinement update (one tile published per chunk)
+  // A continuous row (shine: feature row) clients hold is re-sent once it moved by more than this in
+  // some component (settle_onto); 0 sends every change, exactly.
+  double publish_tolerance = 0.0;
   // bootstrap.*
   // "pretrained": serve from the first submap with server.model_file, or when that is empty the model
   // shipped in deploy/models; "joint": train the shared model on the first submaps (below).

@@ -77,7 +77,7 @@ if(TARGET dnmap-server AND TARGET dnmap_client_dds)
   # integration tests draw from (20-199), so parallel ctest jobs never share a DDS domain.
   add_test(NAME demo_short COMMAND bash ${PROJECT_SOURCE_DIR}/deploy/demo.sh)
   set_tests_properties(demo_short PROPERTIES LABELS integration TIMEOUT 900 RESOURCE_LOCK dnmap_demo ENVIRONMENT
-    "DEMO_SKIP_SETUP=1;DEMO_VIEWER=0;BUILD_DIR=${PROJECT_BINARY_DIR};DEMO_OUT=${PROJECT_BINARY_DIR}/demo_short;DEMO_SCANS=5;DEMO_DOMAIN=210;DEMO_SERVER_CONFIG=${PROJECT_SOURCE_DIR}/deploy/config/demo-short-server.yaml;DEMO_QUERY_POINTS=500000;DEMO_EVAL_SAMPLES=1000000;DEMO_MIN_FSCORE=0.33;DEMO_MAX_CHAMFER_M=0.30;DEMO_MIN_PRECISION=0.35")
+    "DEMO_SKIP_SETUP=1;DEMO_VIEWER=0;BUILD_DIR=${PROJECT_BINARY_DIR};DEMO_OUT=${PROJECT_BINARY_DIR}/demo_short;DEMO_SCANS=5;DEMO_DOMAIN=210;DEMO_SERVER_CONFIG=${PROJECT_SOURCE_DIR}/deploy/config/demo-short-server.yaml;DEMO_QUERY_POINTS=500000;DEMO_EVAL_SAMPLES=1000000;DEMO_MIN_FSCORE=0.62;DEMO_MAX_CHAMFER_M=0.20;DEMO_MIN_PRECISION=0.70")
 endif()
 
 # dnmap-viewer: its WebSocket stream over loopback TCP (no DDS), and the page in headless Chromium on the
@@ -92,5 +92,5 @@ if(TARGET dnmap-viewer AND TARGET dnmap-server)
   add_test(NAME viewer_browser COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tests/viewer/browser_test.py)
   # Not beside demo_short (RESOURCE_LOCK): two training servers at once would slow both.
   set_tests_properties(viewer_browser PROPERTIES LABELS browser TIMEOUT 420 RESOURCE_LOCK dnmap_demo ENVIRONMENT
-    "BUILD_DIR=${PROJECT_BINARY_DIR};DEMO_OUT=${PROJECT_BINARY_DIR}/viewer_browser;DEMO_DOMAIN=211;DEMO_SERVER_CONFIG=${PROJECT_SOURCE_DIR}/deploy/config/demo-short-server.yaml;DEMO_HOLD=1;DEMO_MIN_FSCORE=0.33;DEMO_MAX_CHAMFER_M=0.30;DEMO_MIN_PRECISION=0.35")
+    "BUILD_DIR=${PROJECT_BINARY_DIR};DEMO_OUT=${PROJECT_BINARY_DIR}/viewer_browser;DEMO_DOMAIN=211;DEMO_SERVER_CONFIG=${PROJECT_SOURCE_DIR}/deploy/config/demo-short-server.yaml;DEMO_HOLD=1;DEMO_MIN_FSCORE=0.62;DEMO_MAX_CHAMFER_M=0.20;DEMO_MIN_PRECISION=0.70")
 endif()

@@ -11,6 +11,7 @@
 
 #include <algorithm>
 #include <bit>
+#include <cmath>
 #include <cstring>
 #include <sstream>
 #include <string>
@@ -180,7 +181,42 @@ bool same_floats(std::span<const float> a, size_t ra, std::span<const float> b, 
   return std::memcmp(a.data() + ra * width, b.data() + rb * width, sizeof(float) * width) == 0;
 }
 
+// Puts back the rows of `rows` (width D) whose every component is within `tol` of the base row.
+size_t settle_rows(std::vector<float>& rows, std::span<const float> base, const std::vector<uint32_t>& from, int D,
+                   float tol) {
+  size_t kept = 0;
+  for (size_t r = 0; r < from.size(); ++r) {
+    if (from[r] == FlatHashMap::kMissing) continue;
+    float* row = rows.data() + r * D;
+    const float* old = base.data() + static_cast<size_t>(from[r]) * D;
+    bool near = true;
+    for (int d = 0; d < D && near; ++d) near = std::abs(row[d] - old[d]) <= tol;
+    if (!near) continue;
+    std::copy(old, old + D, row);
+    ++kept;
+  }
+  return kept;
+}
+
 }  // namespace
+
+BakedMap settle_onto(const BakedMap& published, const BakedMap& next, float tolerance) {
+  const ModelConfig& c = next.config();
+  if (!(tolerance > 0.0f) || !same_config(published.config(), c) || next.octree().levels() != c.feature_levels)
+    return next;
+  const int L = c.feature_levels, D = c.feature_dim;
+  if (next.octree().num_voxels(L - 1) < published.octree().num_voxels(L - 1)) return next;
+  BakedMap out = next;
+  if (c.mode == FeatureMode::kShine)
+    for (int l = 0; l < L; ++l)
+      settle_rows(out.features_[l], published.features(l), base_rows(&published.octree(), out.octree(), l), D,
+                  tolerance);
+  if (c.has_continuous())
+    settle_rows(out.continuous_, published.continuous(), base_rows(&published.octree(), out.octree(), 0), D,
+                tolerance);
+  out.derive();
+  return out;
+}
 
 std::vector<uint8_t> encode_map_delta(const BakedMap* base, uint64_t base_version, const BakedMap& next) {
   const ModelConfig& c = next.config();

@@ -7,8 +7,8 @@ regions:
   margin: 3
 update:
   iterations: 100
-  refine_iterations: 2000
-  refine_chunk: 1000
+  refine_iterations: 4000
+  refine_chunk: 2000
 bootstrap:
   submaps: 6
   iterations: 1000

@@ -3,10 +3,13 @@
 // a delta is much smaller than a snapshot when little changed; hostile bodies are refused, never crash.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <random>
 
 #include "dnmap/baked_map.hpp"
+#include "dnmap/morton.hpp"
 #include "dnmap/tile_delta.hpp"
 #include "growing_map.hpp"
 
@@ -61,6 +64,85 @@ TEST(MapDelta, UnchangedMapIsTinyAndSnapshotCarriesNoSharedModel) {
   // The .dnm carries the decoder and the offsets; the snapshot names the model instead.
   const size_t shared_bytes = (v1.decoder().size() + 3 * (v1.offsets(0).size() + v1.bias(0).size())) * 4;
   EXPECT_LT(snapshot.size() + shared_bytes / 2, encode_map(v1).size());
+}
+
+// The publisher's dead band: each float row of a corner both versions hold is either the published row
+// (and then it moved by at most the tolerance) or the new one (and then it moved by more); codes and new
+// corners are the new map's; a delta against the published map rebuilds the settled map bit for bit and
+// leaves the settled rows out.
+TEST(MapDelta, SettledRowsStayWithinToleranceAndTheDeltaLeavesThemOut) {
+  for (const FeatureMode mode : {FeatureMode::kDnmap, FeatureMode::kShine}) {
+    SCOPED_TRACE(feature_mode_name(mode));
+    GrowingMap g(mode);
+    const BakedMap v1 = g.step(0, 5);
+    const BakedMap v2 = g.step(1, 5);
+    const int D = v2.config().feature_dim;
+    const int level = 0;
+    auto rows_of = [&](const BakedMap& m) { return mode == FeatureMode::kShine ? m.features(level) : m.continuous(); };
+    // The tolerance: the median of the old corners' largest component change, so both cases occur.
+    std::vector<float> moves;
+    const auto& keys = v2.octree().corner_keys(level);
+    for (size_t r = 0; r < keys.size(); ++r) {
+      const uint32_t b = v1.octree().find_corner(level, morton_decode(keys[r]));
+      if (b == FlatHashMap::kMissing) continue;
+      float m = 0.0f;
+      for (int d = 0; d < D; ++d) m = std::max(m, std::abs(rows_of(v2)[r * D + d] - rows_of(v1)[b * D + d]));
+      moves.push_back(m);
+    }
+    ASSERT_GT(moves.size(), 20u);
+    std::nth_element(moves.begin(), moves.begin() + moves.size() / 2, moves.end());
+    const float tol = moves[moves.size() / 2];
+    ASSERT_GT(tol, 0.0f);
+
+    const BakedMap settled = settle_onto(v1, v2, tol);
+    size_t kept = 0, sent = 0, fresh = 0;
+    for (size_t r = 0; r < keys.size(); ++r) {
+      const float* now = rows_of(settled).data() + r * D;
+      const float* next = rows_of(v2).data() + r * D;
+      const uint32_t b = v1.octree().find_corner(level, morton_decode(keys[r]));
+      if (b == FlatHashMap::kMissing) {
+        ++fresh;
+        ASSERT_EQ(std::memcmp(now, next, sizeof(float) * D), 0) << "a new corner keeps its trained row";
+        continue;
+      }
+      const float* old = rows_of(v1).data() + b * D;
+      float m = 0.0f;
+      for (int d = 0; d < D; ++d) m = std::max(m, std::abs(next[d] - old[d]));
+      if (m <= tol) {
+        ++kept;
+        ASSERT_EQ(std::memcmp(now, old, sizeof(float) * D), 0) << "row " << r << " moved " << m;
+      } else {
+        ++sent;
+        ASSERT_EQ(std::memcmp(now, next, sizeof(float) * D), 0) << "row " << r << " moved " << m;
+      }
+    }
+    EXPECT_GT(kept, 0u);
+    EXPECT_GT(sent, 0u);
+    if (mode != FeatureMode::kShine)
+      for (int l = 0; l < v2.config().feature_levels; ++l)
+        ASSERT_TRUE(std::equal(settled.packed_codes(l).begin(), settled.packed_codes(l).end(),
+                               v2.packed_codes(l).begin(), v2.packed_codes(l).end()));
+    const auto exact = encode_map_delta(&v1, 1, v2);
+    const auto body = encode_map_delta(&v1, 1, settled);
+    EXPECT_LT(body.size(), exact.size());
+    expect_identical(apply_map_delta(&v1, body, g.shared()), settled);
+    // Queries answer from the settled rows (the fast kernel is rebuilt, not shared with v2).
+    std::vector<Vec3f> p;
+    v2.for_each_leaf([&](const Vec3i& k) {
+      if (p.size() < 2000) p.push_back((k.cast<float>() + Vec3f(0.5f, 0.5f, 0.5f)) * v2.leaf_size());
+    });
+    std::vector<float> a(p.size()), b(p.size()), c(p.size());
+    std::vector<uint8_t> o(p.size());
+    settled.query(p, a, o);
+    settled.query_reference(p, b, {}, o, false);
+    apply_map_delta(&v1, body, g.shared()).query(p, c, o);
+    for (size_t i = 0; i < p.size(); ++i) {
+      ASSERT_NEAR(a[i], b[i], 1e-5f);
+      ASSERT_EQ(a[i], c[i]);
+    }
+    // Tolerance 0 changes nothing.
+    expect_identical(settle_onto(v1, v2, 0.0f), v2);
+  }
 }
 
 TEST(MapDelta, RefusesAWrongBaseOrModel) {

@@ -60,6 +60,7 @@ class BakedMap : public SdfField {
   friend BakedMap decode_map(std::span<const uint8_t> bytes);
   friend BakedMap apply_map_delta(const BakedMap* base, std::span<const uint8_t> body, const SharedModel& shared,
                                   MapDeltaSummary* summary);  // tile_delta.hpp
+  friend BakedMap settle_onto(const BakedMap& published, const BakedMap& next, float tolerance);  // tile_delta.hpp
   void resize_for_tree();
   void build_model(engine::Model& model) const;
   ModelConfig config_;

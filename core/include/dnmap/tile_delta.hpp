@@ -27,6 +27,14 @@ struct MapDeltaSummary {
 // `base` missing from `next`): then only a snapshot can describe it.
 std::vector<uint8_t> encode_map_delta(const BakedMap* base, uint64_t base_version, const BakedMap& next);
 
+// `next` with the float rows (continuous rows, shine features) of every corner that `published` also
+// holds and whose values moved by at most `tolerance` in every component put back to the published
+// values: the map a publisher sends instead of `next`, so that a delta against `published` leaves those
+// rows out. Codes and new corners are always `next`'s. What clients hold then lags the trained map by at
+// most `tolerance` per component; a row is sent once its drift exceeds it. `tolerance` 0, another
+// configuration or a leaf of `published` missing from `next`: `next` as it is.
+BakedMap settle_onto(const BakedMap& published, const BakedMap& next, float tolerance);
+
 // Reads the fixed header only (magic, format version, base version); throws dnmap::Error when it is not
 // a map delta.
 uint64_t map_delta_base(std::span<const uint8_t> body);
