@@ -65,6 +65,9 @@ MappingServer::MappingServer(const ServerConfig& config, std::unique_ptr<transpo
   training_.preprocess = config_.mapping.data.preprocess;
   training_.sampling = config_.mapping.sampling_config();
   training_.max_samples = config_.replay_samples;
+  prefetch_ = std::make_unique<SamplePrefetch>(
+      [this](const Submap& s) { return sample_submap(s, training_.preprocess, training_.sampling); },
+      static_cast<size_t>(config_.prefetch_submaps));
   if (!config_.latency_log.empty()) {
     latency_log_.reset(std::fopen(config_.latency_log.c_str(), "a"));
     if (!latency_log_)
@@ -83,6 +86,8 @@ std::optional<msg::SubmapAck> MappingServer::answer(const Submap& submap) {
   auto ack = ingest_.handle(submap);
   if (!ack) return ack;
   if (ack->status == msg::AckStatus::accepted && first_submap_time_ == 0.0) first_submap_time_ = unix_now();
+  if (ack->status == msg::AckStatus::accepted && prefetch_)
+    prefetch_->offer({submap.robot_id, submap.sequence}, std::make_shared<const Submap>(submap));
   log_line(ack->robot_id + " seq " + std::to_string(ack->seq) + " " +
            (ack->status == msg::AckStatus::accepted    ? "accepted"
             : ack->status == msg::AckStatus::duplicate ? "duplicate"
@@ -229,19 +234,28 @@ void MappingServer::update_region(const RegionState& state, int iterations) {
   const auto start = Clock::now();
   RegionTrainer& trainer = trainer_for(state.region);
   size_t added = 0;
+  double sample_s = 0.0;  // of replay_s: sampling the submaps (or waiting for the prefetch worker)
   for (const auto& key : store_.submaps_in_region(state.region)) {
     if (regions_[state.region].replayed.count(key)) continue;
-    const auto submap = store_.get_submap(key.robot_id, key.sequence);
-    if (!submap) continue;
     // Sample a submap once and feed every region it touches, so a scan spanning many regions is
-    // preprocessed and sampled once, not once per region.
-    const SampleSet samples = sample_submap(*submap, training_.preprocess, training_.sampling);
+    // preprocessed and sampled once, not once per region; mostly the prefetch worker has done it.
+    const auto sample_start = Clock::now();
+    auto ready = prefetch_ ? prefetch_->take(key) : nullptr;
+    if (!ready) {
+      const auto submap = store_.get_submap(key.robot_id, key.sequence);
+      if (!submap) continue;
+      ready = std::make_shared<const SamplePrefetch::Sampled>(
+          SamplePrefetch::Sampled{sample_submap(*submap, training_.preprocess, training_.sampling), submap->stamp});
+    }
+    const SampleSet& samples = ready->samples;
+    const double stamp = ready->stamp;
+    sample_s += seconds_since(sample_start);
     for (const auto& region : store_.regions_of(key.robot_id, key.sequence)) {
       auto& r = regions_[region];
       if (r.replayed.count(key)) continue;
       trainer_for(region).add_samples(samples);
       r.replayed.insert(key);
-      r.unpublished.push_back({key, submap->stamp});
+      r.unpublished.push_back({key, stamp});
     }
     ++added;
   }
@@ -250,22 +264,32 @@ void MappingServer::update_region(const RegionState& state, int iterations) {
     store_.mark_trained(state.region, state.generation);
     return;
   }
+  const double replay_s = seconds_since(start);
+  auto mark = Clock::now();
   const double loss = trainer.train(iterations, [this] { ++steps_run_; });
-  const auto [record, sent] = publish_tile(state.region, state.tile_version + 1, state.generation, trainer.bake());
+  const double train_s = seconds_since(mark);
+  mark = Clock::now();
+  BakedMap baked = trainer.bake();
+  const double bake_s = seconds_since(mark);
+  mark = Clock::now();
+  const auto [record, sent] = publish_tile(state.region, state.tile_version + 1, state.generation, std::move(baked));
+  const double publish_s = seconds_since(mark);
   log_latency(state.region, record.tile_version);
   {
     std::lock_guard lock(counters_mutex_);
     counters_.training_iterations += static_cast<uint64_t>(iterations);
   }
   const Region& published = regions_[state.region];
-  char line[256];
+  char line[384];
   std::snprintf(
       line, sizeof(line),
-      "tile (%d,%d) v%llu model v%llu: +%zu submaps, %zu samples, %d it (loss %.4f), %s %.1f kB of %.1f kB, %.2f s",
+      "tile (%d,%d) v%llu model v%llu: +%zu submaps, %zu samples, %d it (loss %.4f), %s %.1f kB of %.1f kB, "
+      "%.2f s (replay %.2f of which sampling %.2f, train %.2f, bake %.2f, encode+store+publish %.2f)",
       state.region.x, state.region.y, static_cast<unsigned long long>(record.tile_version),
       static_cast<unsigned long long>(model_version_), added, trainer.num_samples(), iterations, loss,
       published.chain > 0 ? "delta" : "snapshot", static_cast<double>(sent) / 1024.0,
-      static_cast<double>(record.payload.size()) / 1024.0, seconds_since(start));
+      static_cast<double>(record.payload.size()) / 1024.0, seconds_since(start), replay_s, sample_s, train_s, bake_s,
+      publish_s);
   log_line(line);
 }
 
@@ -409,16 +433,18 @@ void MappingServer::status_loop(const std::atomic<bool>& stop) {
         lat = recent_latencies_;
       }
       std::sort(lat.begin(), lat.end());
+      const SamplePrefetch::Stats pf = prefetch_ ? prefetch_->stats() : SamplePrefetch::Stats{};
       auto pct = [&](double p) { return lat.empty() ? 0.0 : lat[std::min(lat.size() - 1, size_t(p * lat.size()))]; };
-      char line[320];
+      char line[400];
       std::snprintf(
           line, sizeof(line),
           "status: %llu submaps stored, %zu dirty regions, %.0f it/s, %llu tiles (%llu snapshots, %llu deltas; "
-          "%llu kB) published, latency p50 %.2f s p95 %.2f s (last %zu submaps)",
+          "%llu kB) published, latency p50 %.2f s p95 %.2f s (last %zu submaps), prefetched %llu of %llu sampled",
           static_cast<unsigned long long>(store_.submap_count()), store_.dirty_regions().size(), rate,
           static_cast<unsigned long long>(c.tiles_published), static_cast<unsigned long long>(c.snapshots_published),
           static_cast<unsigned long long>(c.deltas_published),
-          static_cast<unsigned long long>(c.tile_bytes_published / 1024), pct(0.5), pct(0.95), lat.size());
+          static_cast<unsigned long long>(c.tile_bytes_published / 1024), pct(0.5), pct(0.95), lat.size(),
+          static_cast<unsigned long long>(pf.hits), static_cast<unsigned long long>(pf.hits + pf.misses));
       log_line(line);
     } catch (const std::exception& e) {
       log_line(std::string("status: ") + e.what());

@@ -14,6 +14,7 @@
 #include "dnmap/transport/transport.hpp"
 #include "ingest.hpp"
 #include "region_trainer.hpp"
+#include "sample_prefetch.hpp"
 #include "server_config.hpp"
 #include "store.hpp"
 
@@ -88,6 +89,8 @@ class MappingServer {
   ServerCounters counters_;
   std::vector<msg::RegionWork> refinement_left_;  // guarded by counters_mutex_: regions still to refine
   std::atomic<uint64_t> steps_run_{0};            // every optimisation step, counted as it runs
+  // Last member: its worker (which reads training_) stops first.
+  std::unique_ptr<SamplePrefetch> prefetch_;
   std::vector<double> recent_latencies_;  // submap stamp to first tile, the last kLatencyWindow (guarded
   size_t latency_next_ = 0;               // by counters_mutex_), for the status log's p50 / p95
 };

@@ -121,6 +121,8 @@ const std::vector<Key>& table() {
          c.publish_tolerance = v;
        },
        [](const ServerConfig& c) { return show(c.publish_tolerance); }},
+      integer("update.prefetch_submaps", &ServerConfig::prefetch_submaps, 0, 1024,
+              "accepted submaps sampled ahead on a worker thread, queued or ready (0: none)"),
       text("bootstrap.mode", &ServerConfig::bootstrap_mode,
            "pretrained: serve from the first submap with server.model_file (empty: the model shipped in "
            "deploy/models); joint: train the shared model on the first submaps",

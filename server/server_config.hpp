@@ -34,6 +34,9 @@ struct ServerConfig {
   // A continuous row (shine: feature row) clients hold is re-sent once it moved by more than this in
   // some component (settle_onto); 0 sends every change, exactly.
   double publish_tolerance = 0.0;
+  // Accepted submaps sampled ahead on a worker thread, at most this many queued or ready (0: the
+  // training thread samples each submap itself when it first trains a region it touches).
+  int prefetch_submaps = 16;
   // bootstrap.*
   // "pretrained": serve from the first submap with server.model_file, or when that is empty the model
   // shipped in deploy/models; "joint": train the shared model on the first submaps (below).

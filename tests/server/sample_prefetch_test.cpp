@@ -1,0 +1,129 @@
+// The prefetch worker: what it hands back is what the training thread would have sampled itself (the
+// oracle is a direct call of the same sampler), it stays within its bound, a take of a submap still in the
+// queue does not wait, and a take of the one being sampled waits for it. And the region trainer's
+// one-point-per-leaf allocation builds the same octree, rows in the same order, as allocating every point.
+#include "sample_prefetch.hpp"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstring>
+#include <future>
+
+#include "dnmap/baked_map.hpp"
+#include "region_trainer.hpp"
+
+namespace dnmap::server {
+namespace {
+
+using namespace std::chrono_literals;
+
+std::shared_ptr<const Submap> make_submap(uint64_t seq) {
+  auto s = std::make_shared<Submap>();
+  s->robot_id = "robot_a";
+  s->sequence = seq;
+  s->stamp = 100.0 + static_cast<double>(seq);
+  // A ring of returns on a wall 8 m around the sensor, a little different per submap.
+  for (int i = 0; i < 2000; ++i) {
+    const float a = 6.2831853f * static_cast<float>(i) / 2000.0f;
+    s->points.emplace_back(8.0f * std::cos(a), 8.0f * std::sin(a), -1.0f + 0.001f * static_cast<float>(i % 7 + seq));
+  }
+  return s;
+}
+
+SampleSet sample(const Submap& s) {
+  return sample_submap(s, PreprocessConfig{}, SamplingConfig{});
+}
+
+bool same_samples(const SampleSet& a, const SampleSet& b) {
+  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(RaySample)) == 0;
+}
+
+TEST(SamplePrefetch, HandsBackWhatTheTrainingThreadWouldSample) {
+  SamplePrefetch prefetch(sample, 8);
+  std::vector<std::shared_ptr<const Submap>> submaps;
+  for (uint64_t k = 0; k < 4; ++k) {
+    submaps.push_back(make_submap(k));
+    prefetch.offer({"robot_a", k}, submaps.back());
+  }
+  // Wait until the worker has done them all (the queue drains in order).
+  for (int i = 0; i < 400 && prefetch.stats().sampled < 4; ++i) std::this_thread::sleep_for(10ms);
+  ASSERT_EQ(prefetch.stats().sampled, 4u);
+  for (uint64_t k = 0; k < 4; ++k) {
+    const auto got = prefetch.take({"robot_a", k});
+    ASSERT_NE(got, nullptr) << k;
+    EXPECT_EQ(got->stamp, submaps[k]->stamp);
+    EXPECT_TRUE(same_samples(got->samples, sample(*submaps[k]))) << k;
+    EXPECT_EQ(prefetch.take({"robot_a", k}), nullptr) << "taken once";
+  }
+  EXPECT_EQ(prefetch.take({"robot_b", 0}), nullptr) << "never offered";
+  const auto st = prefetch.stats();
+  EXPECT_EQ(st.hits, 4u);
+  EXPECT_EQ(st.misses, 5u);
+  EXPECT_EQ(st.dropped, 0u);
+}
+
+TEST(SamplePrefetch, StaysWithinItsBoundAndNeverWaitsForAQueuedSubmap) {
+  std::promise<void> release;
+  std::shared_future<void> gate = release.get_future().share();
+  std::atomic<int> started{0};
+  // The first sampling blocks until released, so the rest stay queued.
+  SamplePrefetch prefetch(
+      [&](const Submap& s) {
+        if (started++ == 0) gate.wait();
+        return sample(s);
+      },
+      3);
+  prefetch.offer({"robot_a", 0}, make_submap(0));
+  for (int i = 0; i < 400 && started == 0; ++i) std::this_thread::sleep_for(5ms);
+  ASSERT_EQ(started.load(), 1);
+  for (uint64_t k = 1; k < 10; ++k) prefetch.offer({"robot_a", k}, make_submap(k));
+  // One busy and at most its capacity of the rest held: the oldest queued were dropped.
+  EXPECT_GE(prefetch.stats().dropped, 6u);
+  // Submap 9 is queued behind the blocked one: take() returns at once, and it leaves the queue.
+  const auto t0 = std::chrono::steady_clock::now();
+  EXPECT_EQ(prefetch.take({"robot_a", 9}), nullptr);
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, 1s);
+  // Submap 0 is being sampled: take() waits for it and gets it.
+  auto waiting = std::async(std::launch::async, [&] { return prefetch.take({"robot_a", 0}); });
+  EXPECT_EQ(waiting.wait_for(200ms), std::future_status::timeout);
+  release.set_value();
+  const auto got = waiting.get();
+  ASSERT_NE(got, nullptr);
+  EXPECT_TRUE(same_samples(got->samples, sample(*make_submap(0))));
+}
+
+TEST(SamplePrefetch, CapacityZeroSamplesNothing) {
+  SamplePrefetch prefetch(sample, 0);
+  prefetch.offer({"robot_a", 0}, make_submap(0));
+  EXPECT_EQ(prefetch.take({"robot_a", 0}), nullptr);
+  EXPECT_EQ(prefetch.stats().offered, 0u);
+}
+
+TEST(RegionTrainer, OnePointPerLeafAllocatesTheSameMapAsEveryPoint) {
+  RegionTrainingConfig cfg;
+  const Aabb box{Vec3f(-6, -20, -20), Vec3f(20, 20, 20)};  // cuts the ring: some samples are outside
+  RegionTrainer trainer({0, 0}, box, cfg, nullptr);
+  ModelConfig mc = cfg.model;
+  mc.seed ^= std::hash<int64_t>{}(0);  // RegionTrainer's per-region seed for region (0, 0)
+  NeuralMap direct(mc);
+  for (uint64_t k = 0; k < 3; ++k) {
+    const SampleSet samples = sample(*make_submap(k));
+    trainer.add_samples(samples);
+    std::vector<Vec3f> surface;
+    for (const auto& s : samples)
+      if (s.near_surface && s.x >= box.min.x() && s.x < box.max.x() && s.y >= box.min.y() && s.y < box.max.y())
+        surface.push_back(s.position());
+    direct.allocate(surface);
+  }
+  for (int l = 0; l < cfg.model.feature_levels; ++l) {
+    EXPECT_EQ(trainer.map().octree().voxel_keys(l), direct.octree().voxel_keys(l)) << l;
+    EXPECT_EQ(trainer.map().octree().corner_keys(l), direct.octree().corner_keys(l)) << l;
+  }
+  // Same rows in the same order, with the same initial values: the same baked map.
+  EXPECT_EQ(encode_map(trainer.bake()), encode_map(bake(direct)));
+}
+
+}  // namespace
+}  // namespace dnmap::server
