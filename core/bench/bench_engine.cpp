@@ -1,4 +1,5 @@
-// `dnmap bench train|query`: training and query throughput of the engine on a generated street scene.
+// `dnmap bench train|query|deltas`: training and query throughput of the engine on a generated street
+// scene, and the size of tile deltas between training stages.
 // Prints one JSON object per run.
 #include <omp.h>
 
@@ -12,6 +13,7 @@
 #include "commands.hpp"
 #include "dnmap/args.hpp"
 #include "dnmap/baked_map.hpp"
+#include "dnmap/tile_delta.hpp"
 #include "dnmap/trainer.hpp"
 #include "quality_bench.hpp"
 #include "synthetic_scene.hpp"
@@ -148,6 +150,41 @@ int bench_query(const Args& args) {
   return kExitOk;
 }
 
+// How much of a map a tile version re-sends: train the street map in stages, bake after each, and size
+// the delta against the previous bake, exact and with each dead band on the float rows (settle_onto).
+int bench_deltas(const Args& args) {
+  const ModelConfig mc = model_config(args);
+  const Street street = make_street(static_cast<size_t>(args.get_int("hits", 135000)), 2);
+  NeuralMap map(mc);
+  map.allocate(street.near);
+  TrainConfig tc;
+  tc.threads = static_cast<int>(args.get_int("threads", 0));
+  tc.batch = static_cast<int>(args.get_int("batch", 4096));
+  Trainer trainer(map, tc);
+  trainer.set_samples(street.samples);
+  const std::vector<float> tolerances = {0.05f, 0.2f, 1.0f, 1e30f};
+  int done = 0;
+  BakedMap previous;
+  for (const int steps : {100, 200, 1000, 2000, 4000}) {
+    trainer.train(steps - done);
+    BakedMap next = bake(map);
+    if (done > 0) {
+      std::printf("{\"bench\": \"deltas\", \"method\": \"%s\", \"bits\": %d, \"steps\": %d, \"since\": %d, "
+                  "\"snapshot_bytes\": %zu, \"delta_bytes\": %zu",
+                  feature_mode_name(mc.mode), mc.bits, steps, steps - done, encode_map_delta(nullptr, 0, next).size(),
+                  encode_map_delta(&previous, 1, next).size());
+      for (const float tol : tolerances)
+        std::printf(", \"%s\": %zu", tol > 1e29f ? "delta_bytes_rows_kept" : ("delta_bytes_band_" + std::to_string(tol).substr(0, 4)).c_str(),
+                    encode_map_delta(&previous, 1, settle_onto(previous, next, tol)).size());
+      std::printf(", \"load_average\": %.2f}\n", load_average());
+      std::fflush(stdout);
+    }
+    previous = std::move(next);
+    done = steps;
+  }
+  return kExitOk;
+}
+
 struct BenchEntry {
   const char* name;
   int (*run)(const Args&);
@@ -158,6 +195,7 @@ struct BenchEntry {
 const BenchEntry kBenches[] = {
     {"train", bench_train, nullptr},
     {"query", bench_query, nullptr},
+    {"deltas", bench_deltas, nullptr},
     {"quality", bench::bench_quality, bench::kQualityHelp},
 };
 
@@ -193,7 +231,7 @@ int cmd_bench(int argc, const char* const* argv) {
       return kExitOk;
     }
   if (args.flag("help") || args.positional().empty()) {
-    std::cout << "usage: dnmap bench <train|query> [--method dnmap] [--bits 8] [--batch 8192] [--threads N]\n"
+    std::cout << "usage: dnmap bench <train|query|deltas> [--method dnmap] [--bits 8] [--batch 8192] [--threads N]\n"
                  "       [--iterations 500] [--hits 135000] [--train-iterations 200] [--repeats 5] [--trainable]\n"
                  "       dnmap bench quality --out DIR [...]   (dnmap bench quality --help)\n";
     return args.flag("help") ? kExitOk : kExitUsage;
