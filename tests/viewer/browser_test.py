@@ -160,11 +160,16 @@ def main():
                 break
         time.sleep(1.0)
         c2, s2 = shot(cdp, "browser_2.png")
-        fps = s2.get("fps", 0)
-        log(f"shot 2: coverage {100 * c2:.1f} %, {s2['regions']} regions, {s2['triangles']} triangles, {fps:.1f} fps")
+        # Frames per second the page can draw with the whole map (10 frames back to back, each finished).
+        draw_fps = cdp.eval("window.dnmapBenchFrames(10)") or 0
+        log(f"shot 2: coverage {100 * c2:.1f} %, {s2['regions']} regions, {s2['triangles']} triangles, "
+            f"{s2.get('frame_ms', 0):.0f} ms per frame, {draw_fps:.1f} fps drawing back to back")
         stats = json.load(urllib.request.urlopen(url + "stats", timeout=5))
+        log(f"tile -> browser p50 {stats.get('browser_latency_p50_s')} s, p95 {stats.get('browser_latency_p95_s')} s "
+            f"({stats.get('browser_acks')} updates in place), {stats.get('bytes_sent')} bytes sent, "
+            f"{stats.get('dropped_slow')} browsers dropped as slow")
         result = {"coverage_1": c1, "coverage_2": c2, "page_1": s1, "page_2": s2, "seconds_between": time.time() - t_first,
-                  "viewer": stats}
+                  "draw_fps": draw_fps, "viewer": stats}
         with open(os.path.join(OUT, "browser.json"), "w") as f:
             json.dump(result, f, indent=1)
         log("viewer stats", json.dumps(stats))

@@ -20,6 +20,12 @@ controls.screenSpacePanning = true;
 controls.update();
 let userMoved = false;
 controls.addEventListener('start', () => { userMoved = true; });
+// Frames are drawn on demand: when the camera moves, a region mesh or the state changes. A page that
+// redraws 60 times a second keeps a software renderer (and the main thread that reads the WebSocket)
+// busy for nothing.
+let needsRender = true;
+const redraw = () => { needsRender = true; };
+controls.addEventListener('change', redraw);
 
 // ?view=cx,cy,cz,tx,ty,tz fixes the camera (a test's screenshots are then comparable); otherwise the
 // camera frames the map as it grows, until the user moves it.
@@ -70,7 +76,7 @@ const robotGroup = new THREE.Group();
 scene.add(mapGroup, borderGroup, robotGroup);
 let regionSize = 50;
 let lastState = null;
-const stats = { messages: 0, bytes: 0, regions: 0, triangles: 0, frames: 0, fps: 0, updates: 0 };
+const stats = { messages: 0, bytes: 0, regions: 0, triangles: 0, frames: 0, fps: 0, updates: 0, frame_ms: 0 };
 window.dnmapStats = stats;  // read by the browser test
 
 function decodeRegion(buffer) {
@@ -158,6 +164,7 @@ function applyRegion(m) {
   stats.triangles = [...regions.values()].reduce((s, x) => s + x.triangles, 0);
   updateHeightRange();
   frameMap();
+  redraw();
   // An update in place (not the initial map): tell the viewer, which times tile-to-browser latency.
   if (replacing) { stats.updates++; send({ type: 'ack', region: [m.rx, m.ry], version: m.version }); }
 }
@@ -206,11 +213,12 @@ function updateStatus(s) {
   const v = s.viewer;
   rows.push(['latency', 'tile→mesh p95 ' + (1000 * v.mesh_latency_p95_s).toFixed(0) + ' ms, tile→browser p95 ' +
     (1000 * v.browser_latency_p95_s).toFixed(0) + ' ms']);
-  rows.push(['page', stats.fps.toFixed(0) + ' fps']);
+  rows.push(['page', stats.frame_ms.toFixed(0) + ' ms per frame, drawn on change']);
   for (const rb of s.robots) rows.push([rb.id, rb.submaps + ' submaps, at ' + rb.position.map(x => x.toFixed(0)).join(', ')]);
   document.getElementById('status-body').innerHTML =
     '<table>' + rows.map(r => `<tr><td>${esc(r[0])}</td><td>${esc(r[1])}</td></tr>`).join('') + '</table>';
   updateRobots(s.robots);
+  redraw();  // labels' ages, robots
   const tileOf = new Map(s.tiles.map(t => [t.region[0] + ',' + t.region[1], t]));
   for (const [key, r] of regions) r.tile = tileOf.get(key);
 }
@@ -251,6 +259,7 @@ renderer.domElement.addEventListener('pointerup', e => {
   if (!hit) return;
   marker.position.copy(hit.point);
   marker.visible = true;
+  redraw();
   send({ type: 'query', p: [hit.point.x, hit.point.y, hit.point.z] });
 });
 const marker = new THREE.Mesh(new THREE.SphereBufferGeometry(0.6, 12, 8), new THREE.MeshBasicMaterial({ color: 0xffffff }));
@@ -292,17 +301,34 @@ window.addEventListener('resize', () => {
   camera.aspect = window.innerWidth / window.innerHeight;
   camera.updateProjectionMatrix();
   renderer.setSize(window.innerWidth, window.innerHeight);
+  redraw();
 });
 
+// stats.fps: frames drawn per second (on demand, so low while nothing changes); stats.frame_ms: the
+// time of the latest frame, drawn to completion (readPixels waits for the renderer).
 let fpsFrames = 0, fpsSince = performance.now();
-function animate() {
-  requestAnimationFrame(animate);
-  controls.update();
+const pixel = new Uint8Array(4);
+function drawFrame() {
+  const t0 = performance.now();
   renderer.render(scene, camera);
+  const gl = renderer.getContext();
+  gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, pixel);
+  stats.frame_ms = performance.now() - t0;
   updateLabels();
   stats.frames++;
   fpsFrames++;
+}
+function animate() {
+  requestAnimationFrame(animate);
+  controls.update();
+  if (needsRender) { needsRender = false; drawFrame(); }
   const t = performance.now();
   if (t - fpsSince > 1000) { stats.fps = 1000 * fpsFrames / (t - fpsSince); fpsFrames = 0; fpsSince = t; }
 }
 animate();
+// For benchmarks: draws `n` frames back to back and returns the frames per second the page can draw.
+window.dnmapBenchFrames = n => {
+  const t0 = performance.now();
+  for (let i = 0; i < n; ++i) drawFrame();
+  return 1000 * n / (performance.now() - t0);
+};
