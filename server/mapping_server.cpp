@@ -398,6 +398,8 @@ void MappingServer::publish_status(double iterations_per_s) {
     });
     if (!listed) status.work.push_back(w);
   }
+  // Bounded, so the status stays one small sample however large the map: the most urgent entries.
+  if (status.work.size() > kMaxStatusWork) status.work.resize(kMaxStatusWork);
   status_.write(status);
 }
 

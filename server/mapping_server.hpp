@@ -26,6 +26,9 @@ struct ServerCounters {
   uint64_t training_iterations = 0;
 };
 
+// At most this many regions in ServerStatus::work (the most stale first; non-empty means not idle).
+inline constexpr size_t kMaxStatusWork = 1000;
+
 class MappingServer {
  public:
   MappingServer(const ServerConfig& config, std::unique_ptr<transport::Participant> participant);
