@@ -17,20 +17,20 @@ SamplePrefetch::~SamplePrefetch() {
   if (worker_.joinable()) worker_.join();
 }
 
-void SamplePrefetch::drop_oldest_locked() {
+bool SamplePrefetch::drop_oldest_locked() {
   // Ready results go first (they hold the memory); then the oldest queued submap.
   while (!ready_order_.empty()) {
     const SubmapKey key = ready_order_.front();
     ready_order_.pop_front();
     if (ready_.erase(key) > 0) {
       ++stats_.dropped;
-      return;
+      return true;
     }
   }
-  if (!queue_.empty()) {
-    queue_.pop_front();
-    ++stats_.dropped;
-  }
+  if (queue_.empty()) return false;
+  queue_.pop_front();
+  ++stats_.dropped;
+  return true;
 }
 
 void SamplePrefetch::offer(const SubmapKey& key, std::shared_ptr<const Submap> submap) {
@@ -41,8 +41,8 @@ void SamplePrefetch::offer(const SubmapKey& key, std::shared_ptr<const Submap> s
         std::any_of(queue_.begin(), queue_.end(), [&](const auto& q) { return q.first == key; }))
       return;
     ++stats_.offered;
-    while (queue_.size() + ready_.size() + (busy_ ? 1 : 0) >= capacity_ && (!ready_.empty() || !queue_.empty()))
-      drop_oldest_locked();
+    while (queue_.size() + ready_.size() + (busy_ ? 1 : 0) >= capacity_ && drop_oldest_locked()) {
+    }
     queue_.emplace_back(key, std::move(submap));
   }
   changed_.notify_all();

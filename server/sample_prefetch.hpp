@@ -50,7 +50,7 @@ class SamplePrefetch {
 
  private:
   void work();
-  void drop_oldest_locked();
+  bool drop_oldest_locked();  // false: nothing left to drop
 
   Sampler sampler_;
   size_t capacity_;
