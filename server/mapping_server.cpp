@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <limits>
 #include <thread>
 
 #include "dnmap/tile_codec.hpp"
@@ -384,36 +385,37 @@ void MappingServer::publish_status(double iterations_per_s) {
     std::lock_guard lock(counters_mutex_);
     refining = refinement_left_;
   }
-  auto left = [&](const RegionKey& key) -> uint32_t {
-    for (const auto& w : refining)
-      if (w.region_x == key.x && w.region_y == key.y) return w.refine_iterations_left;
-    return 0;
-  };
-  for (const auto& r : dirty)
+  // Dirty regions first (with their refinement left, if any), then the regions only left to refine.
+  std::map<RegionKey, uint32_t> left;
+  for (const auto& w : refining) left[{w.region_x, w.region_y}] = w.refine_iterations_left;
+  for (const auto& r : dirty) {
+    const auto it = left.find(r.region);
     status.work.push_back({r.region.x, r.region.y, r.dirty_since > 0.0 ? std::max(0.0, now - r.dirty_since) : 0.0,
-                           left(r.region)});
-  for (const auto& w : refining) {
-    const bool listed = std::any_of(dirty.begin(), dirty.end(), [&](const RegionState& r) {
-      return r.region.x == w.region_x && r.region.y == w.region_y;
-    });
-    if (!listed) status.work.push_back(w);
+                           it == left.end() ? 0u : it->second});
+    if (it != left.end()) left.erase(it);
   }
+  for (const auto& w : refining)
+    if (left.count({w.region_x, w.region_y})) status.work.push_back(w);
   // Bounded, so the status stays one small sample however large the map: the most urgent entries.
   if (status.work.size() > kMaxStatusWork) status.work.resize(kMaxStatusWork);
   status_.write(status);
 }
 
-void MappingServer::note_refinement_left() {
-  std::vector<msg::RegionWork> left;
+std::vector<std::pair<RegionState, uint64_t>> MappingServer::refinement_left() {
+  std::vector<std::pair<RegionState, uint64_t>> left;
+  std::vector<msg::RegionWork> work;
+  const auto want = static_cast<uint64_t>(config_.refine_iterations);
   for (const auto& r : store_.regions()) {
     if (r.tile_version == 0) continue;
     auto it = regions_.find(r.region);
     const uint64_t done = it == regions_.end() || !it->second.trainer ? 0 : it->second.trainer->iterations();
-    const auto want = static_cast<uint64_t>(config_.refine_iterations);
-    if (done < want) left.push_back({r.region.x, r.region.y, 0.0, static_cast<uint32_t>(want - done)});
+    if (done >= want) continue;
+    left.emplace_back(r, want - done);
+    work.push_back({r.region.x, r.region.y, 0.0, static_cast<uint32_t>(std::min<uint64_t>(want - done, std::numeric_limits<uint32_t>::max()))});
   }
   std::lock_guard lock(counters_mutex_);
-  refinement_left_ = std::move(left);
+  refinement_left_ = std::move(work);
+  return left;
 }
 
 void MappingServer::status_loop(const std::atomic<bool>& stop) {
@@ -474,26 +476,17 @@ void MappingServer::run(const std::atomic<bool>& stop) {
     bool worked = false;
     try {
       if (ensure_shared_model()) {
-        note_refinement_left();
+        const auto refining = refinement_left();  // also what the status reports
         const auto dirty = store_.dirty_regions();  // most stale first
         if (!dirty.empty()) {
           update_region(dirty.front(), config_.update_iterations);
           worked = true;
-        } else {
-          // Idle: refine the regions, most stale first, until each has had its share of iterations.
-          for (const auto& r : store_.regions()) {
-            auto it = regions_.find(r.region);
-            const uint64_t done =
-                it == regions_.end() || !it->second.trainer ? 0 : it->second.trainer->iterations();
-            if (done < static_cast<uint64_t>(config_.refine_iterations) && r.tile_version > 0) {
-              // Larger steps than on ingest: fewer tile versions to stream for the same training.
-              const uint64_t left = static_cast<uint64_t>(config_.refine_iterations) - done;
-              update_region(
-                  r, static_cast<int>(std::min<uint64_t>(left, static_cast<uint64_t>(config_.refine_chunk))));
-              worked = true;
-              break;
-            }
-          }
+        } else if (!refining.empty()) {
+          // Idle: refine the regions, in the store's order, until each has had its share of iterations;
+          // larger steps than on ingest: fewer tile versions to stream for the same training.
+          const auto& [r, left] = refining.front();
+          update_region(r, static_cast<int>(std::min<uint64_t>(left, static_cast<uint64_t>(config_.refine_chunk))));
+          worked = true;
         }
       }
     } catch (const std::exception& e) {

@@ -51,8 +51,9 @@ class MappingServer {
   void update_region(const RegionState& state, int iterations);
   RegionTrainer& trainer_for(const RegionKey& region);
   void publish_status(double iterations_per_s);
-  // Records which regions still have idle refinement to run (training thread; read by the status).
-  void note_refinement_left();
+  // The regions that still have idle refinement to run, with the steps left, in the store's order;
+  // also recorded for the status (training thread).
+  std::vector<std::pair<RegionState, uint64_t>> refinement_left();
   void status_loop(const std::atomic<bool>& stop);
   void log_latency(const RegionKey& region, uint64_t tile_version);
 

@@ -63,6 +63,20 @@ Street make_street(size_t hits, uint64_t seed) {
   return s;
 }
 
+// The street scene ready to train: its samples, a map allocated over their near-surface points and a
+// trainer fed with them (the set-up every engine benchmark shares).
+struct StreetRun {
+  Street street;
+  NeuralMap map;
+  Trainer trainer;
+  StreetRun(const Args& args, const ModelConfig& mc, const TrainConfig& tc, uint64_t seed)
+      : street(make_street(static_cast<size_t>(args.get_int("hits", 135000)), seed)),
+        map(mc),
+        trainer((map.allocate(street.near), map), tc) {
+    trainer.set_samples(street.samples);
+  }
+};
+
 ModelConfig model_config(const Args& args) {
   ModelConfig mc;
   mc.mode = parse_feature_mode(args.get_or("method", "dnmap"));
@@ -88,11 +102,10 @@ int bench_train(const Args& args) {
   // 500 steps: a mapping run is thousands, and train() ends by bringing every row's Adam state up to date
   // (a one-off pass over all rows that 100 steps would over-weight); it is inside the timed part.
   const int iterations = static_cast<int>(args.get_int("iterations", 500));
-  const Street street = make_street(static_cast<size_t>(args.get_int("hits", 135000)), 1);
-  NeuralMap map(mc);
-  map.allocate(street.near);
-  Trainer trainer(map, tc);
-  trainer.set_samples(street.samples);
+  StreetRun run(args, mc, tc, 1);
+  const Street& street = run.street;
+  NeuralMap& map = run.map;
+  Trainer& trainer = run.trainer;
   trainer.train(3);  // warm-up: first-touch allocation of optimiser state
   const auto t0 = std::chrono::steady_clock::now();
   const double c0 = cpu_seconds();
@@ -114,14 +127,12 @@ int bench_train(const Args& args) {
 
 int bench_query(const Args& args) {
   const ModelConfig mc = model_config(args);
-  const Street street = make_street(static_cast<size_t>(args.get_int("hits", 135000)), 2);
-  NeuralMap map(mc);
-  map.allocate(street.near);
   TrainConfig tc;
   tc.threads = static_cast<int>(args.get_int("threads", 0));
-  Trainer trainer(map, tc);
-  trainer.set_samples(street.samples);
-  trainer.train(static_cast<int>(args.get_int("train-iterations", 200)));
+  StreetRun run(args, mc, tc, 2);
+  const Street& street = run.street;
+  const NeuralMap& map = run.map;
+  run.trainer.train(static_cast<int>(args.get_int("train-iterations", 200)));
   const BakedMap baked = bake(map);
   const SdfField& field = args.flag("trainable") ? static_cast<const SdfField&>(map) : baked;
   const std::vector<Vec3f>& pts = street.near;
@@ -154,14 +165,12 @@ int bench_query(const Args& args) {
 // the delta against the previous bake, exact and with each dead band on the float rows (settle_onto).
 int bench_deltas(const Args& args) {
   const ModelConfig mc = model_config(args);
-  const Street street = make_street(static_cast<size_t>(args.get_int("hits", 135000)), 2);
-  NeuralMap map(mc);
-  map.allocate(street.near);
   TrainConfig tc;
   tc.threads = static_cast<int>(args.get_int("threads", 0));
   tc.batch = static_cast<int>(args.get_int("batch", 4096));
-  Trainer trainer(map, tc);
-  trainer.set_samples(street.samples);
+  StreetRun run(args, mc, tc, 2);
+  const NeuralMap& map = run.map;
+  Trainer& trainer = run.trainer;
   const std::vector<float> tolerances = {0.05f, 0.2f, 1.0f, 1e30f};
   int done = 0;
   BakedMap previous;
