@@ -1,10 +1,5 @@
 #include "region_trainer.hpp"
 
-#include <limits>
-#include <unordered_set>
-
-#include "dnmap/morton.hpp"
-
 namespace dnmap::server {
 
 SampleSet sample_submap(const Submap& submap, const PreprocessConfig& preprocess,
@@ -36,32 +31,12 @@ RegionTrainer::RegionTrainer(const RegionKey& region, const Aabb& box, const Reg
 }
 
 size_t RegionTrainer::add_samples(const SampleSet& samples) {
-  // One surface point per new leaf reaches allocate() (a scan puts dozens in each leaf, and allocating
-  // walks every level's voxel table per point): the first point of each leaf the octree does not hold yet,
-  // so leaves and their rows are allocated in the same order as from every point. Points outside the
-  // Morton range go through, to be refused there.
   std::vector<Vec3f> surface;
-  std::unordered_set<uint64_t> leaves;
-  const FeatureOctree& tree = map_->octree();
-  const int finest = tree.levels() - 1;
-  Vec3i last_leaf(std::numeric_limits<int>::min(), 0, 0);  // consecutive returns mostly share a leaf
   size_t kept = 0;
   for (const auto& s : samples) {
     if (s.x < box_.min.x() || s.x >= box_.max.x() || s.y < box_.min.y() || s.y >= box_.max.y()) continue;
     ++kept;
-    if (s.near_surface) {
-      const Vec3f p = s.position();
-      // Within a million leaves of the origin the integer leaf key is well defined (and in Morton range).
-      const bool near = p.allFinite() && p.cwiseAbs().maxCoeff() < 1e6f * tree.leaf_size();
-      const Vec3i leaf = near ? tree.leaf_of(p) : Vec3i::Zero();
-      if (!near || !morton_in_range(leaf)) {
-        surface.push_back(p);
-      } else if (leaf != last_leaf && tree.find_voxel(finest, leaf) == FlatHashMap::kMissing &&
-                 leaves.insert(morton_encode(leaf)).second) {
-        surface.push_back(p);  // a leaf the octree does not hold yet, first seen here
-      }
-      last_leaf = leaf;
-    }
+    if (s.near_surface) surface.push_back(s.position());
     ++seen_;
     if (samples_.size() < config_.max_samples) {
       samples_.push_back(s);

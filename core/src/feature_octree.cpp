@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <sstream>
 
 #include "dnmap/morton.hpp"
@@ -76,6 +77,10 @@ void FeatureOctree::add_voxel(Level& level, const Vec3i& v) {
 }
 
 void FeatureOctree::allocate(std::span<const Vec3f> points) {
+  // A scan puts dozens of points in each leaf: a point in the previous point's leaf, or in a leaf that is
+  // already allocated (and so are its parents), costs one lookup, not one insertion attempt per level.
+  const int finest = levels() - 1;
+  Vec3i last(std::numeric_limits<int>::min(), 0, 0);
   for (size_t i = 0; i < points.size(); ++i) {
     const Vec3f& p = points[i];
     if (!p.allFinite()) {
@@ -91,6 +96,9 @@ void FeatureOctree::allocate(std::span<const Vec3f> points) {
       throw Error(msg.str());
     }
     const Vec3i leaf = leaf_of(p);
+    if (leaf == last) continue;
+    last = leaf;
+    if (find_voxel(finest, leaf) != FlatHashMap::kMissing) continue;
     allocate_leaves(std::span<const Vec3i>(&leaf, 1));
   }
 }

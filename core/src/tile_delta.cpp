@@ -182,20 +182,16 @@ bool same_floats(std::span<const float> a, size_t ra, std::span<const float> b, 
 }
 
 // Puts back the rows of `rows` (width D) whose every component is within `tol` of the base row.
-size_t settle_rows(std::vector<float>& rows, std::span<const float> base, const std::vector<uint32_t>& from, int D,
-                   float tol) {
-  size_t kept = 0;
+void settle_rows(std::vector<float>& rows, std::span<const float> base, const std::vector<uint32_t>& from, int D,
+                 float tol) {
   for (size_t r = 0; r < from.size(); ++r) {
     if (from[r] == FlatHashMap::kMissing) continue;
     float* row = rows.data() + r * D;
     const float* old = base.data() + static_cast<size_t>(from[r]) * D;
     bool near = true;
     for (int d = 0; d < D && near; ++d) near = std::abs(row[d] - old[d]) <= tol;
-    if (!near) continue;
-    std::copy(old, old + D, row);
-    ++kept;
+    if (near) std::copy(old, old + D, row);
   }
-  return kept;
 }
 
 }  // namespace

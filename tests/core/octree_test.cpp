@@ -114,6 +114,32 @@ TEST(FeatureOctree, IncrementalAllocationKeepsRows) {
   }
 }
 
+// allocate() skips points whose leaf is the previous point's or already allocated; the oracle allocates
+// every point's leaf one by one. Same voxels, same corner rows, in the same order, across calls.
+TEST(FeatureOctree, AllocationSkippingKnownLeavesMatchesLeafByLeaf) {
+  std::mt19937 rng(5);
+  std::vector<Vec3f> scan = random_points(3000, 4.0f, 3);
+  // Runs of points in one leaf, as a scan has them, and points revisiting earlier leaves.
+  for (int i = 0; i < 2000; ++i) {
+    const Vec3f& p = scan[rng() % scan.size()];
+    scan.push_back(p + Vec3f(0.01f, -0.01f, 0.005f) * static_cast<float>(i % 3));
+  }
+  std::vector<Vec3f> later = random_points(1000, 6.0f, 4);
+  FeatureOctree fast(0.2f, 3), oracle(0.2f, 3);
+  for (const std::vector<Vec3f>* batch : {&scan, &later, &scan}) {
+    fast.allocate(*batch);
+    for (const Vec3f& p : *batch) {
+      const Vec3i leaf = oracle.leaf_of(p);
+      oracle.allocate_leaves(std::span<const Vec3i>(&leaf, 1));
+    }
+  }
+  for (int l = 0; l < 3; ++l) {
+    ASSERT_EQ(fast.voxel_keys(l), oracle.voxel_keys(l)) << l;
+    ASSERT_EQ(fast.corner_keys(l), oracle.corner_keys(l)) << l;
+    for (size_t v = 0; v < fast.num_voxels(l); ++v) ASSERT_EQ(fast.voxel_corners(l, v), oracle.voxel_corners(l, v));
+  }
+}
+
 TEST(FeatureOctree, SmoothstepWeightsAndGradientMatchBruteForce) {
   FeatureOctree tree(0.2f, 3);
   const auto pts = random_points(400, 2.0f, 5);

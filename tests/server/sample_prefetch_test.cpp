@@ -1,7 +1,6 @@
 // The prefetch worker: what it hands back is what the training thread would have sampled itself (the
 // oracle is a direct call of the same sampler), it stays within its bound, a take of a submap still in the
-// queue does not wait, and a take of the one being sampled waits for it. And the region trainer's
-// one-point-per-leaf allocation builds the same octree, rows in the same order, as allocating every point.
+// queue does not wait, and a take of the one being sampled waits for it.
 #include "sample_prefetch.hpp"
 
 #include <gtest/gtest.h>
@@ -11,7 +10,6 @@
 #include <cstring>
 #include <future>
 
-#include "dnmap/baked_map.hpp"
 #include "region_trainer.hpp"
 
 namespace dnmap::server {
@@ -99,30 +97,6 @@ TEST(SamplePrefetch, CapacityZeroSamplesNothing) {
   prefetch.offer({"robot_a", 0}, make_submap(0));
   EXPECT_EQ(prefetch.take({"robot_a", 0}), nullptr);
   EXPECT_EQ(prefetch.stats().offered, 0u);
-}
-
-TEST(RegionTrainer, OnePointPerLeafAllocatesTheSameMapAsEveryPoint) {
-  RegionTrainingConfig cfg;
-  const Aabb box{Vec3f(-6, -20, -20), Vec3f(20, 20, 20)};  // cuts the ring: some samples are outside
-  RegionTrainer trainer({0, 0}, box, cfg, nullptr);
-  ModelConfig mc = cfg.model;
-  mc.seed ^= std::hash<int64_t>{}(0);  // RegionTrainer's per-region seed for region (0, 0)
-  NeuralMap direct(mc);
-  for (uint64_t k = 0; k < 3; ++k) {
-    const SampleSet samples = sample(*make_submap(k));
-    trainer.add_samples(samples);
-    std::vector<Vec3f> surface;
-    for (const auto& s : samples)
-      if (s.near_surface && s.x >= box.min.x() && s.x < box.max.x() && s.y >= box.min.y() && s.y < box.max.y())
-        surface.push_back(s.position());
-    direct.allocate(surface);
-  }
-  for (int l = 0; l < cfg.model.feature_levels; ++l) {
-    EXPECT_EQ(trainer.map().octree().voxel_keys(l), direct.octree().voxel_keys(l)) << l;
-    EXPECT_EQ(trainer.map().octree().corner_keys(l), direct.octree().corner_keys(l)) << l;
-  }
-  // Same rows in the same order, with the same initial values: the same baked map.
-  EXPECT_EQ(encode_map(trainer.bake()), encode_map(bake(direct)));
 }
 
 }  // namespace
