@@ -60,7 +60,7 @@ BakedMap bake(const NeuralMap& map) {
   std::sort(keys.begin(), keys.end());
   std::vector<Vec3i> leaves(keys.size());
   std::transform(keys.begin(), keys.end(), leaves.begin(), morton_decode);
-  out.tree_ = FeatureOctree(mc.leaf_size, L);
+  out.tree_ = FeatureOctree(mc.leaf_size, L, mc.interpolation);
   out.tree_.allocate_leaves(leaves);
   out.resize_for_tree();
 

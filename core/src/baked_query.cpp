@@ -133,6 +133,7 @@ BakedQuery::BakedQuery(const BakedMap& map) {
   const FeatureOctree& tree = map.octree();
   const int L = mc.feature_levels, B = mc.bits, codes = 1 << B;
   sigma_ = mc.sigma;
+  interpolation_ = mc.interpolation;
   levels_.resize(L);
   for (int l = 0; l < L; ++l) {
     // e(c) for every code c: M b(c) + beta (Eq. 11, 14), or the vq codebook row.
@@ -280,7 +281,7 @@ void BakedQuery::chunk(Scratch& ws, const Vec3f* points, int n, float* sdf, Vec3
       const Level& level = levels_[l];
       float s1[3], s0[3];
       for (int a = 0; a < 3; ++a) {
-        s1[a] = smoothstep(ws.t[l][a][s]);
+        s1[a] = axis_weight(interpolation_, ws.t[l][a][s]);
         s0[a] = 1.0f - s1[a];
       }
       // Corner k = 4 dx + 2 dy + dz (FeatureOctree's order).
@@ -301,7 +302,8 @@ void BakedQuery::chunk(Scratch& ws, const Vec3f* points, int n, float* sdf, Vec3
         continue;
       }
       float d1[3];
-      for (int a = 0; a < 3; ++a) d1[a] = smoothstep_derivative(ws.t[l][a][s]) * level.inv_size;
+      for (int a = 0; a < 3; ++a)
+        d1[a] = axis_weight_derivative(interpolation_, ws.t[l][a][s]) * level.inv_size;
       const V8 dx = {-d1[0], -d1[0], -d1[0], -d1[0], d1[0], d1[0], d1[0], d1[0]};
       const V8 dy = {-d1[1], -d1[1], d1[1], d1[1], -d1[1], -d1[1], d1[1], d1[1]};
       const V8 dz = {-d1[2], d1[2], -d1[2], d1[2], -d1[2], d1[2], -d1[2], d1[2]};

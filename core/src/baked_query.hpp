@@ -59,6 +59,7 @@ class BakedQuery {
   // absent; leaves it unobserved otherwise.
   void closed_box_fallback(Scratch& ws, const Vec3f& p, int s) const;
   std::vector<Level> levels_;
+  Interpolation interpolation_ = Interpolation::kTrilinear;
   float sigma_ = 1.0f;
   // Decoder, with the transposes the input gradient needs: A1 (32 x 8), c1, A2 (32 x 32), c2, a3, c3,
   // A2^T, A1^T.

@@ -105,6 +105,12 @@ FeatureMode parse_mode(const std::string& text) {
 std::string show_mode(FeatureMode m) {
   return feature_mode_name(m);
 }
+Interpolation parse_interp(const std::string& text) {
+  return parse_interpolation(text);
+}
+std::string show_interp(Interpolation i) {
+  return interpolation_name(i);
+}
 std::string show_free_mode(FreeSpaceMode m) {
   return to_string(m);
 }
@@ -206,6 +212,9 @@ const std::vector<KeyImpl>& table() {
     t.push_back(bool_key(
         "model.half_continuous", [](C& c) -> bool& { return c.model.half_continuous; },
         "baked maps store the continuous embeddings at half precision"));
+    t.push_back(enum_key<Interpolation>(
+        "model.interpolation", [](C& c) -> Interpolation& { return c.model.interpolation; }, parse_interp,
+        show_interp, "one of trilinear smoothstep", "corner interpolation (paper: trilinear)"));
     // train
     t.push_back(int_key<int>(
         "train.iterations", [](C& c) -> int& { return c.train.iterations; }, 0, 100000000,

@@ -45,7 +45,8 @@ void FlatHashMap::rehash(size_t capacity) {
     if (s.key != kEmpty) insert(s.key, s.value);
 }
 
-FeatureOctree::FeatureOctree(float leaf_size, int levels) : leaf_size_(leaf_size), levels_(levels) {
+FeatureOctree::FeatureOctree(float leaf_size, int levels, Interpolation interpolation)
+    : leaf_size_(leaf_size), interpolation_(interpolation), levels_(levels) {
   for (int l = 0; l < levels; ++l) {
     // Power-of-two scaling is exact in float, so floor(p * inv_size) at a coarse level equals the finest
     // level's voxel shifted right: allocation and lookup always agree on a point's voxels.
@@ -128,13 +129,14 @@ uint32_t FeatureOctree::find_corner(int level, const Vec3i& c) const {
 }
 
 namespace {
-// Smoothstep weights of the 8 corners (and their gradient) from the fractional position t in the voxel.
-inline void corner_weights(const float t[3], float inv_size, CornerWeights& out, bool with_gradient) {
+// Weights of the 8 corners (and their gradient) from the fractional position t in the voxel.
+inline void corner_weights(Interpolation interpolation, const float t[3], float inv_size, CornerWeights& out,
+                           bool with_gradient) {
   float s1[3], s0[3], d1[3];
   for (int a = 0; a < 3; ++a) {
-    s1[a] = smoothstep(t[a]);
+    s1[a] = axis_weight(interpolation, t[a]);
     s0[a] = 1.0f - s1[a];
-    d1[a] = smoothstep_derivative(t[a]) * inv_size;
+    d1[a] = axis_weight_derivative(interpolation, t[a]) * inv_size;
   }
   for (int k = 0; k < 8; ++k) {
     const int bx = (k >> 2) & 1, by = (k >> 1) & 1, bz = k & 1;
@@ -196,7 +198,7 @@ void FeatureOctree::locate_batch(int level, const Vec3f* points, int n, CornerWe
       found[first + i] = voxel[i] != FlatHashMap::kMissing;
       if (found[first + i]) {
         out[first + i].row = lv.voxel_corners[voxel[i]];
-        corner_weights(frac[i], lv.inv_size, out[first + i], with_gradient);
+        corner_weights(interpolation_, frac[i], lv.inv_size, out[first + i], with_gradient);
       } else if (keys[i] != ~0ULL) {
         Vec3i leaf;
         if (neighbour_leaf(p, leaf)) {
@@ -248,7 +250,7 @@ void FeatureOctree::locate_in_leaf(int level, const Vec3i& leaf, const Vec3f& p,
   float t[3];
   for (int a = 0; a < 3; ++a) t[a] = std::clamp(p[a] * lv.inv_size - static_cast<float>(v[a]), 0.0f, 1.0f);
   out.row = lv.voxel_corners[index];
-  corner_weights(t, lv.inv_size, out, with_gradient);
+  corner_weights(interpolation_, t, lv.inv_size, out, with_gradient);
 }
 
 bool FeatureOctree::observed(const Vec3f& p) const {

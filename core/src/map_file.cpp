@@ -2,7 +2,8 @@
 //
 // .dnm layout: "DNMP" | u32 format version | u64 body length | u32 CRC32C(body) | body
 // body: config (leaf_size f32, levels u8, D u8, B u8, mode u8, H u16, sigma f32, efficient u8, seed u64,
-//       and from version 2 half_continuous u8)
+//       from version 2 half_continuous u8, from version 3 interpolation u8: 0 smoothstep, 1 trilinear;
+//       earlier versions were all smoothstep)
 //       | u64 leaf count | u64 compressed length | zstd(varint deltas of the sorted finest-level Morton keys)
 //       | decoder floats | per level: offsets floats, bias floats, packed codes (or shine features)
 //       | continuous: binary16 values when half_continuous, else floats (version 1: always floats)
@@ -29,8 +30,8 @@ namespace {
 
 constexpr char kMapMagic[4] = {'D', 'N', 'M', 'P'};
 constexpr char kSharedMagic[4] = {'D', 'N', 'S', 'M'};
-constexpr uint32_t kMapVersion = 2;  // version 1 (no half_continuous) is still read
-constexpr uint32_t kSharedVersion = 1;
+constexpr uint32_t kMapVersion = 3;     // versions 1 (no half_continuous) and 2 (no interpolation) are still read
+constexpr uint32_t kSharedVersion = 2;  // version 1 (no interpolation: smoothstep) is still read
 constexpr size_t kHeaderSize = 4 + 4 + 8 + 4;
 
 class Writer {
@@ -178,7 +179,9 @@ BakedMap decode_map(std::span<const uint8_t> bytes) {
   uint32_t version = kMapVersion;
   Reader r(unwrap(bytes, kMapMagic, version, what, 1), what);
   BakedMap out;
-  out.config_ = get_model_config(r, version >= 2);
+  out.config_ = get_model_config(r, version == 1   ? ModelConfigForm::kNoHalfFlag
+                                    : version == 2 ? ModelConfigForm::kNoInterpolation
+                                                   : ModelConfigForm::kCurrent);
   const ModelConfig& c = out.config_;
   const auto count = r.get<uint64_t>("leaf count");
   const auto zn = r.get<uint64_t>("octree length");
@@ -210,7 +213,7 @@ BakedMap decode_map(std::span<const uint8_t> bytes) {
     leaves.push_back(morton_decode(key));
   }
   if (pos != deltas.size()) r.fail("trailing bytes in the octree block");
-  out.tree_ = FeatureOctree(c.leaf_size, c.feature_levels);
+  out.tree_ = FeatureOctree(c.leaf_size, c.feature_levels, c.interpolation);
   try {
     out.tree_.allocate_leaves(leaves);
   } catch (const Error& e) {
@@ -301,6 +304,7 @@ std::vector<uint8_t> SharedModel::encode() const {
   w.put(static_cast<uint8_t>(feature_dim));
   w.put(static_cast<uint8_t>(bits));
   w.put(static_cast<uint16_t>(hidden_dim));
+  w.put(static_cast<uint8_t>(interpolation));
   w.put(static_cast<uint32_t>(decoder.size()));
   w.put_floats(decoder);
   w.put(static_cast<uint32_t>(components.size()));
@@ -314,7 +318,7 @@ std::vector<uint8_t> SharedModel::encode() const {
 SharedModel SharedModel::decode(std::span<const uint8_t> bytes) {
   const std::string what = "shared model";
   uint32_t version = kSharedVersion;
-  Reader r(unwrap(bytes, kSharedMagic, version, what, kSharedVersion), what);
+  Reader r(unwrap(bytes, kSharedMagic, version, what, 1), what);
   SharedModel s;
   const auto mode = r.get<uint8_t>("mode");
   if (mode > static_cast<uint8_t>(FeatureMode::kDecompositionNaive)) r.fail("unknown feature mode");
@@ -323,6 +327,12 @@ SharedModel SharedModel::decode(std::span<const uint8_t> bytes) {
   s.feature_dim = r.get<uint8_t>("feature_dim");
   s.bits = r.get<uint8_t>("bits");
   s.hidden_dim = r.get<uint16_t>("hidden_dim");
+  s.interpolation = Interpolation::kSmoothstep;  // version 1
+  if (version >= 2) {
+    const auto interp = r.get<uint8_t>("interpolation");
+    if (interp > static_cast<uint8_t>(Interpolation::kTrilinear)) r.fail("unknown interpolation");
+    s.interpolation = static_cast<Interpolation>(interp);
+  }
   ModelConfig c;
   c.mode = s.mode;
   c.feature_levels = s.feature_levels;

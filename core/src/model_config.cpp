@@ -40,6 +40,22 @@ const char* feature_mode_name(FeatureMode mode) {
   return "unknown";
 }
 
+Interpolation parse_interpolation(std::string_view name) {
+  if (name == "trilinear") return Interpolation::kTrilinear;
+  if (name == "smoothstep") return Interpolation::kSmoothstep;
+  throw Error("unknown interpolation '" + std::string(name) + "' (allowed: trilinear, smoothstep)");
+}
+
+const char* interpolation_name(Interpolation interpolation) {
+  switch (interpolation) {
+    case Interpolation::kTrilinear:
+      return "trilinear";
+    case Interpolation::kSmoothstep:
+      return "smoothstep";
+  }
+  return "unknown";
+}
+
 void ModelConfig::validate() const {
   require(std::isfinite(leaf_size) && leaf_size >= 0.01f && leaf_size <= 100.0f, "leaf_size", leaf_size,
           "0.01 .. 100 m");
@@ -51,6 +67,8 @@ void ModelConfig::validate() const {
           "dnmap, dnmap-discrete, shine, vq, decomposition-naive");
   require(hidden_dim >= 1 && hidden_dim <= 256, "hidden_dim", hidden_dim, "1 .. 256");
   require(std::isfinite(sigma) && sigma > 0.0f && sigma <= 10.0f, "sigma", sigma, "(0, 10] m");
+  require(interpolation == Interpolation::kTrilinear || interpolation == Interpolation::kSmoothstep,
+          "interpolation", static_cast<int>(interpolation), "trilinear, smoothstep");
 }
 
 int ModelConfig::table_width() const {

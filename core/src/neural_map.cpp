@@ -23,7 +23,7 @@ void fill_normal(float* out, size_t n, float stddev, std::mt19937_64& rng) {
 
 NeuralMap::NeuralMap(const ModelConfig& config) : config_(config) {
   config_.validate();
-  tree_ = FeatureOctree(config_.leaf_size, config_.feature_levels);
+  tree_ = FeatureOctree(config_.leaf_size, config_.feature_levels, config_.interpolation);
   rng_.seed(config_.seed);
   const auto dims = engine::decoder_dims(config_.feature_dim, config_.hidden_dim);
   decoder_.assign(dims.size, 0.0f);
@@ -172,6 +172,7 @@ SharedModel NeuralMap::shared_model() const {
   s.feature_dim = config_.feature_dim;
   s.bits = config_.bits;
   s.hidden_dim = config_.hidden_dim;
+  s.interpolation = config_.interpolation;
   s.decoder = decoder_;
   s.components = components_;
   return s;
@@ -180,13 +181,14 @@ SharedModel NeuralMap::shared_model() const {
 void NeuralMap::set_shared_model(const SharedModel& shared) {
   if (shared.mode != config_.mode || shared.feature_levels != config_.feature_levels ||
       shared.feature_dim != config_.feature_dim || shared.bits != config_.bits ||
-      shared.hidden_dim != config_.hidden_dim) {
+      shared.hidden_dim != config_.hidden_dim || shared.interpolation != config_.interpolation) {
     std::ostringstream msg;
     msg << "shared model (" << feature_mode_name(shared.mode) << ", levels " << shared.feature_levels
-        << ", D " << shared.feature_dim << ", B " << shared.bits << ", H " << shared.hidden_dim
-        << ") does not match the map (" << feature_mode_name(config_.mode) << ", levels "
-        << config_.feature_levels << ", D " << config_.feature_dim << ", B " << config_.bits << ", H "
-        << config_.hidden_dim << ")";
+        << ", D " << shared.feature_dim << ", B " << shared.bits << ", H " << shared.hidden_dim << ", "
+        << interpolation_name(shared.interpolation) << ") does not match the map ("
+        << feature_mode_name(config_.mode) << ", levels " << config_.feature_levels << ", D "
+        << config_.feature_dim << ", B " << config_.bits << ", H " << config_.hidden_dim << ", "
+        << interpolation_name(config_.interpolation) << ")";
     throw Error(msg.str());
   }
   if (shared.decoder.size() != decoder_.size() || shared.components.size() != components_.size())

@@ -1,6 +1,6 @@
 // The map delta body (docs/protocol.md, "Map delta body"): encoder and decoder side by side.
 //
-// "DNMD" | u16 format version | u16 flags (0) | u64 base version | config (24 bytes, as in .dnm version 2)
+// "DNMD" | u16 format version | u16 flags (0) | u64 base version | config (25 bytes, as in .dnm version 3)
 // | u64 new leaf count | u64 compressed length | zstd(varint gaps of the sorted new finest-level keys)
 // | row groups: one per level (codes, or shine features), then the continuous rows (dnmap)
 // row group: u64 rows | u64 compressed length | zstd(varint gaps of the sorted row indices)
@@ -297,7 +297,7 @@ BakedMap apply_map_delta(const BakedMap* base, std::span<const uint8_t> body, co
   if (base_version == 0 && base) In::fail("a snapshot applied to a base");
   if (base_version != 0 && !base) In::fail("a delta against v" + std::to_string(base_version) + " without its base");
   BakedMap out;
-  out.config_ = get_model_config(r, true);
+  out.config_ = get_model_config(r, ModelConfigForm::kCurrent);
   const ModelConfig& c = out.config_;
   const int L = c.feature_levels, D = c.feature_dim, B = c.bits;
   if (base && !same_config(base->config(), c)) In::fail("the delta's configuration differs from its base's");
@@ -323,7 +323,7 @@ BakedMap apply_map_delta(const BakedMap* base, std::span<const uint8_t> body, co
   if (std::adjacent_find(keys.begin(), keys.end()) != keys.end()) In::fail("a new leaf the base already holds");
   std::vector<Vec3i> leaves(keys.size());
   std::transform(keys.begin(), keys.end(), leaves.begin(), morton_decode);
-  out.tree_ = FeatureOctree(c.leaf_size, L);
+  out.tree_ = FeatureOctree(c.leaf_size, L, c.interpolation);
   try {
     out.tree_.allocate_leaves(leaves);
   } catch (const Error& e) {

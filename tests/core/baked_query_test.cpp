@@ -74,7 +74,7 @@ void expect_matches_reference(const BakedMap& baked, const std::vector<Vec3f>& p
   baked.query(pts, fast, fast_obs);
   baked.query_gradient(pts, fast_g_sdf, fast_g, fast_g_obs);
   baked.query_reference(pts, ref, ref_g, ref_obs, true);
-  size_t observed = 0;
+  size_t observed = 0, one_sided = 0;
   for (size_t i = 0; i < n; ++i) {
     ASSERT_EQ(fast_obs[i], ref_obs[i]) << "point " << i << ": " << pts[i].transpose();
     ASSERT_EQ(fast_g_obs[i], ref_obs[i]) << "point " << i;
@@ -83,9 +83,24 @@ void expect_matches_reference(const BakedMap& baked, const std::vector<Vec3f>& p
     ASSERT_NEAR(fast[i], ref[i], tol) << "point " << i << ": " << pts[i].transpose();
     ASSERT_EQ(fast_g_sdf[i], fast[i]) << "point " << i;
     const float gtol = 1e-4f * (1.0f + ref_g[i].norm());
-    ASSERT_LE((fast_g[i] - ref_g[i]).norm(), gtol)
-        << "point " << i << ": " << fast_g[i].transpose() << " vs " << ref_g[i].transpose();
+    if ((fast_g[i] - ref_g[i]).norm() <= gtol) continue;
+    // The gradient jumps across a voxel face (trilinear weights) and a ReLU kink of the decoder; exactly
+    // there the two paths' float rounding may pick different sides. Such a point must show one of the
+    // generic path's one-sided gradients, 10 um away along a direction that crosses faces and kinks.
+    ++one_sided;
+    bool matches_a_side = false;
+    for (const float sign : {1.0f, -1.0f}) {
+      const std::vector<Vec3f> q = {pts[i] + sign * 1e-5f * Vec3f(1.0f, 0.7f, 0.3f)};
+      std::vector<float> qs(1);
+      std::vector<Vec3f> qg(1);
+      std::vector<uint8_t> qo(1);
+      baked.query_reference(q, qs, qg, qo, true);
+      matches_a_side |= qo[0] && (fast_g[i] - qg[0]).norm() <= 1e-3f * (1.0f + qg[0].norm());
+    }
+    EXPECT_TRUE(matches_a_side) << "point " << i << " (" << pts[i].transpose() / baked.config().leaf_size
+                                << " leaves): " << fast_g[i].transpose() << " vs " << ref_g[i].transpose();
   }
+  EXPECT_LE(one_sided, n / 100 + 1) << "gradients differ at more points than lie on faces and kinks";
   EXPECT_GT(observed, n / 4);
   EXPECT_LT(observed, n);
 }
@@ -113,9 +128,9 @@ TEST_P(BakedQueryTest, FastKernelEqualsGenericPath) {
 TEST_P(BakedQueryTest, GradientMatchesFiniteDifferences) {
   std::vector<Vec3f> probes;
   const BakedMap baked = trained_baked(GetParam(), probes);
-  // Points well inside observed voxels of every level, away from faces where smoothstep's second
-  // derivative and the ReLU kinks make differences noisy: take those whose difference stencil keeps every
-  // level's voxel, and compare in the aggregate.
+  // Points well inside observed voxels of every level, away from faces where the gradient jumps (trilinear)
+  // or bends (smoothstep) and the ReLU kinks make differences noisy: take those whose difference stencil
+  // keeps every level's voxel, and compare in the aggregate.
   const float h = 1e-3f, leaf = baked.config().leaf_size;
   std::vector<Vec3f> pts;
   for (size_t i = 0; i < probes.size() && pts.size() < 300; i += 5) {

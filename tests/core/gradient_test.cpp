@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <random>
+#include <utility>
 
 #include "dnmap/trainer.hpp"
 #include "reference_model.hpp"
@@ -145,10 +146,20 @@ TEST(Gradient, VqLogitsAndCodebook) {
 TEST(Gradient, DecompositionNaive) {
   check_gradients(config_for(FeatureMode::kDecompositionNaive, 6), true);
 }
+TEST(Gradient, DnmapSmoothstep) {
+  ModelConfig c = config_for(FeatureMode::kDnmap, 6);
+  c.interpolation = Interpolation::kSmoothstep;
+  check_gradients(c, true);
+}
 
 TEST(Gradient, SpatialGradientMatchesFiniteDifferences) {
-  for (FeatureMode mode : {FeatureMode::kDnmap, FeatureMode::kShine, FeatureMode::kVq}) {
-    NeuralMap map(config_for(mode, 4));
+  for (const auto& [mode, interp] : {std::pair{FeatureMode::kDnmap, Interpolation::kTrilinear},
+                                     std::pair{FeatureMode::kShine, Interpolation::kTrilinear},
+                                     std::pair{FeatureMode::kVq, Interpolation::kTrilinear},
+                                     std::pair{FeatureMode::kDnmap, Interpolation::kSmoothstep}}) {
+    ModelConfig config = config_for(mode, 4);
+    config.interpolation = interp;
+    NeuralMap map(config);
     Scene scene = make_scene(3, 64);
     map.allocate(scene.surface);
     randomise(map, 9);
@@ -173,7 +184,8 @@ TEST(Gradient, SpatialGradientMatchesFiniteDifferences) {
         xp[a] += h;
         xm[a] -= h;
         const double fd = s * (ref.output(xp) - ref.output(xm)) / (2 * h);
-        EXPECT_NEAR(grad[i][a], fd, 1e-3 * std::fabs(fd) + 1e-4) << feature_mode_name(mode) << " point " << i;
+        EXPECT_NEAR(grad[i][a], fd, 1e-3 * std::fabs(fd) + 1e-4)
+            << feature_mode_name(mode) << " " << interpolation_name(interp) << " point " << i;
       }
     }
     EXPECT_GT(observed, 10);

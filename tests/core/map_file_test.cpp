@@ -11,6 +11,7 @@
 #include "../../core/bench/synthetic_scene.hpp"
 #include "dnmap/baked_map.hpp"
 #include "dnmap/crc32c.hpp"
+#include "dnmap/half.hpp"
 #include "dnmap/morton.hpp"
 #include "dnmap/trainer.hpp"
 
@@ -22,10 +23,12 @@ struct Trained {
   std::vector<Vec3f> probes;
 };
 
-Trained trained_map(FeatureMode mode, int bits, int iterations = 10, bool street = false) {
+Trained trained_map(FeatureMode mode, int bits, int iterations = 10, bool street = false,
+                    Interpolation interpolation = Interpolation::kTrilinear) {
   ModelConfig mc;
   mc.mode = mode;
   mc.bits = bits;
+  mc.interpolation = interpolation;
   Trained t;
   t.map = std::make_unique<NeuralMap>(mc);
   const auto hits = street ? synthetic::street_hits(20.0f, 5.0f, 4.0f, 20000, 3)
@@ -81,7 +84,14 @@ TEST_P(BakeTest, CodesBitForBitAndSameSdf) {
     }
   }
   if (mode != FeatureMode::kVq) {
-    expect_same_answers(map, baked, t.probes, 2e-5f);
+    // The baked map holds the continuous embeddings at half precision: compare with the trainable map
+    // rounded the same way (else a probe near a ReLU kink of the decoder may see another one-sided
+    // gradient, whatever the interpolation).
+    NeuralMap rounded = map;
+    for (auto& g : rounded.parameters())
+      if (g.name == "continuous" && map.config().half_continuous)
+        for (float& v : g.values) v = round_to_half(v);
+    expect_same_answers(rounded, baked, t.probes, 2e-5f);
   } else {
     // vq trains with the softmax mixture and bakes the argmax: a map with (near) one-hot logits agrees.
     NeuralMap hard = map;
@@ -194,6 +204,66 @@ TEST(MapFile, ConsistentChecksumButBadBodyIsRejected) {
     }
   }
   EXPECT_GT(rejected, 50);  // the rest decode to a different but well-formed map
+}
+
+// The bytes of an older format: the same file without the one-byte field at `offset` (from the start of
+// the file), under `version`, with the body length and checksum made consistent again.
+std::vector<uint8_t> without_field(const std::vector<uint8_t>& bytes, size_t offset, uint32_t version) {
+  std::vector<uint8_t> old = bytes;
+  old.erase(old.begin() + static_cast<std::ptrdiff_t>(offset));
+  std::memcpy(old.data() + 4, &version, 4);
+  const uint64_t body = old.size() - 20;
+  std::memcpy(old.data() + 8, &body, 8);
+  const uint32_t crc = crc32c({old.data() + 20, old.size() - 20});
+  std::memcpy(old.data() + 16, &crc, 4);
+  return old;
+}
+
+TEST(MapFile, InterpolationIsRecordedAndVersion2ReadsAsSmoothstep) {
+  Trained smooth = trained_map(FeatureMode::kDnmap, 8, 10, false, Interpolation::kSmoothstep);
+  Trained tri = trained_map(FeatureMode::kDnmap, 8, 10, false, Interpolation::kTrilinear);
+  const BakedMap bs = bake(*smooth.map), bt = bake(*tri.map);
+  EXPECT_EQ(decode_map(encode_map(bs)).config().interpolation, Interpolation::kSmoothstep);
+  EXPECT_EQ(decode_map(encode_map(bt)).config().interpolation, Interpolation::kTrilinear);
+  expect_same_answers(bs, decode_map(encode_map(bs)), smooth.probes, 0.0f);
+  // Version 2 (no interpolation byte: config byte 24 of the body, file offset 44) was all smoothstep.
+  const std::vector<uint8_t> v3 = encode_map(bs);
+  ASSERT_EQ(v3[44], static_cast<uint8_t>(Interpolation::kSmoothstep));
+  const BakedMap old = decode_map(without_field(v3, 44, 2));
+  EXPECT_EQ(old.config().interpolation, Interpolation::kSmoothstep);
+  expect_same_answers(bs, old, smooth.probes, 0.0f);
+  // The byte decides the field: the trilinear map read as smoothstep answers differently.
+  std::vector<uint8_t> relabelled = encode_map(bt);
+  relabelled[44] = static_cast<uint8_t>(Interpolation::kSmoothstep);
+  const uint32_t crc = crc32c({relabelled.data() + 20, relabelled.size() - 20});
+  std::memcpy(relabelled.data() + 16, &crc, 4);
+  std::vector<float> a(tri.probes.size()), b(tri.probes.size());
+  std::vector<uint8_t> oa(a.size()), ob(b.size());
+  bt.query(tri.probes, a, oa);
+  decode_map(relabelled).query(tri.probes, b, ob);
+  EXPECT_NE(a, b);
+  relabelled[44] = 2;  // no such interpolation
+  const uint32_t crc2 = crc32c({relabelled.data() + 20, relabelled.size() - 20});
+  std::memcpy(relabelled.data() + 16, &crc2, 4);
+  EXPECT_THROW(decode_map(relabelled), Error);
+}
+
+TEST(SharedModel, InterpolationMustMatchAndVersion1ReadsAsSmoothstep) {
+  Trained a = trained_map(FeatureMode::kDnmap, 8, 5, false, Interpolation::kSmoothstep);
+  const SharedModel s = a.map->shared_model();
+  EXPECT_EQ(SharedModel::decode(s.encode()).interpolation, Interpolation::kSmoothstep);
+  ModelConfig mc;  // trilinear, the default
+  NeuralMap tri(mc);
+  EXPECT_THROW(tri.set_shared_model(s), Error);
+  mc.interpolation = Interpolation::kSmoothstep;
+  NeuralMap smooth(mc);
+  smooth.set_shared_model(s);
+  EXPECT_TRUE(std::ranges::equal(smooth.decoder(), a.map->decoder()));
+  // Version 1 had no interpolation byte (body byte 6, after hidden_dim; file offset 26).
+  const SharedModel old = SharedModel::decode(without_field(s.encode(), 26, 1));
+  EXPECT_EQ(old.interpolation, Interpolation::kSmoothstep);
+  EXPECT_EQ(old.decoder, s.decoder);
+  EXPECT_EQ(old.components, s.components);
 }
 
 TEST(SharedModel, RoundTripAndMismatch) {

@@ -1,4 +1,5 @@
-// Morton coding, corner sharing, incremental allocation and smoothstep interpolation against brute force.
+// Morton coding, corner sharing, incremental allocation, and trilinear and smoothstep interpolation
+// against brute force.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -60,7 +61,7 @@ std::vector<Vec3f> random_points(int n, float extent, uint32_t seed) {
 }
 
 TEST(FeatureOctree, CornersAreSharedAndMatchBruteForce) {
-  FeatureOctree tree(0.2f, 3);
+  FeatureOctree tree(0.2f, 3, Interpolation::kTrilinear);
   const auto pts = random_points(3000, 4.0f, 7);
   tree.allocate(pts);
   for (int l = 0; l < 3; ++l) {
@@ -93,7 +94,7 @@ TEST(FeatureOctree, CornersAreSharedAndMatchBruteForce) {
 }
 
 TEST(FeatureOctree, IncrementalAllocationKeepsRows) {
-  FeatureOctree tree(0.2f, 3);
+  FeatureOctree tree(0.2f, 3, Interpolation::kTrilinear);
   const auto a = random_points(500, 3.0f, 1), b = random_points(500, 5.0f, 2);
   tree.allocate(a);
   std::vector<std::vector<uint64_t>> keys(3);
@@ -103,7 +104,7 @@ TEST(FeatureOctree, IncrementalAllocationKeepsRows) {
     for (size_t i = 0; i < tree.num_voxels(l); ++i) corners[l].push_back(tree.voxel_corners(l, i));
   }
   tree.allocate(b);
-  FeatureOctree all(0.2f, 3);
+  FeatureOctree all(0.2f, 3, Interpolation::kTrilinear);
   all.allocate(a);
   all.allocate(b);
   for (int l = 0; l < 3; ++l) {
@@ -125,7 +126,7 @@ TEST(FeatureOctree, AllocationSkippingKnownLeavesMatchesLeafByLeaf) {
     scan.push_back(p + Vec3f(0.01f, -0.01f, 0.005f) * static_cast<float>(i % 3));
   }
   std::vector<Vec3f> later = random_points(1000, 6.0f, 4);
-  FeatureOctree fast(0.2f, 3), oracle(0.2f, 3);
+  FeatureOctree fast(0.2f, 3, Interpolation::kTrilinear), oracle(0.2f, 3, Interpolation::kTrilinear);
   for (const std::vector<Vec3f>* batch : {&scan, &later, &scan}) {
     fast.allocate(*batch);
     for (const Vec3f& p : *batch) {
@@ -140,50 +141,59 @@ TEST(FeatureOctree, AllocationSkippingKnownLeavesMatchesLeafByLeaf) {
   }
 }
 
-TEST(FeatureOctree, SmoothstepWeightsAndGradientMatchBruteForce) {
-  FeatureOctree tree(0.2f, 3);
+TEST(FeatureOctree, InterpolationWeightsAndGradientMatchBruteForce) {
   const auto pts = random_points(400, 2.0f, 5);
-  tree.allocate(pts);
-  for (int l = 0; l < 3; ++l) {
-    const double size = tree.voxel_size(l);
-    for (const auto& p : pts) {
-      CornerWeights cw;
-      ASSERT_TRUE(tree.locate(l, p, cw, true));
-      double sum = 0;
-      for (int k = 0; k < 8; ++k) {
-        double w = 1;
-        for (int a = 0; a < 3; ++a) {
-          const double g = p[a] / size, t = g - std::floor(g), s = t * t * (3 - 2 * t);
-          w *= ((k >> (2 - a)) & 1) ? s : 1 - s;
+  for (const Interpolation interp : {Interpolation::kTrilinear, Interpolation::kSmoothstep}) {
+    SCOPED_TRACE(interpolation_name(interp));
+    FeatureOctree tree(0.2f, 3, interp);
+    tree.allocate(pts);
+    for (int l = 0; l < 3; ++l) {
+      const double size = tree.voxel_size(l);
+      for (const auto& p : pts) {
+        CornerWeights cw;
+        ASSERT_TRUE(tree.locate(l, p, cw, true));
+        double sum = 0;
+        for (int k = 0; k < 8; ++k) {
+          double w = 1;
+          for (int a = 0; a < 3; ++a) {
+            const double g = p[a] / size, t = g - std::floor(g),
+                         s = interp == Interpolation::kTrilinear ? t : t * t * (3 - 2 * t);
+            w *= ((k >> (2 - a)) & 1) ? s : 1 - s;
+          }
+          ASSERT_NEAR(cw.w[k], w, 2e-5);
+          sum += cw.w[k];
         }
-        ASSERT_NEAR(cw.w[k], w, 2e-5);
-        sum += cw.w[k];
-      }
-      ASSERT_NEAR(sum, 1.0, 1e-5);
-      // Gradient of the weights: central differences inside the voxel.
-      for (int a = 0; a < 3; ++a) {
-        const float h = 1e-3f;
-        Vec3f pp = p, pm = p;
-        pp[a] += h;
-        pm[a] -= h;
-        CornerWeights cp, cm;
-        if (!tree.locate(l, pp, cp, false) || !tree.locate(l, pm, cm, false) || cp.row != cw.row ||
-            cm.row != cw.row)
-          continue;  // crossed a voxel boundary
-        for (int k = 0; k < 8; ++k) ASSERT_NEAR(cw.dw[k][a], (cp.w[k] - cm.w[k]) / (2 * h), 2e-2 / size);
+        ASSERT_NEAR(sum, 1.0, 1e-5);
+        // Gradient of the weights: central differences inside the voxel.
+        for (int a = 0; a < 3; ++a) {
+          const float h = 1e-3f;
+          Vec3f pp = p, pm = p;
+          pp[a] += h;
+          pm[a] -= h;
+          CornerWeights cp, cm;
+          // Skip a stencil that leaves the open voxel: beyond a face the weights are another voxel's, or
+          // (within the face tolerance of an absent neighbour) clamped.
+          if (std::floor(pp[a] / size) != std::floor(p[a] / size) ||
+              std::floor(pm[a] / size) != std::floor(p[a] / size))
+            continue;
+          if (!tree.locate(l, pp, cp, false) || !tree.locate(l, pm, cm, false) || cp.row != cw.row ||
+              cm.row != cw.row)
+            continue;  // crossed a voxel boundary
+          for (int k = 0; k < 8; ++k) ASSERT_NEAR(cw.dw[k][a], (cp.w[k] - cm.w[k]) / (2 * h), 2e-2 / size);
+        }
       }
     }
+    // A point in no allocated voxel is not located and not observed.
+    CornerWeights cw;
+    EXPECT_FALSE(tree.locate(2, Vec3f(50, 50, 50), cw, false));
+    EXPECT_FALSE(tree.observed(Vec3f(50, 50, 50)));
+    EXPECT_TRUE(tree.observed(pts[0]));
+    EXPECT_FALSE(tree.observed(Vec3f(std::nanf(""), 0, 0)));
   }
-  // A point in no allocated voxel is not located and not observed.
-  CornerWeights cw;
-  EXPECT_FALSE(tree.locate(2, Vec3f(50, 50, 50), cw, false));
-  EXPECT_FALSE(tree.observed(Vec3f(50, 50, 50)));
-  EXPECT_TRUE(tree.observed(pts[0]));
-  EXPECT_FALSE(tree.observed(Vec3f(std::nanf(""), 0, 0)));
 }
 
 TEST(FeatureOctree, RejectsPointsOutsideTheMortonRange) {
-  FeatureOctree tree(0.2f, 3);
+  FeatureOctree tree(0.2f, 3, Interpolation::kTrilinear);
   std::vector<Vec3f> far = {Vec3f(1e6f, 0, 0)};
   EXPECT_THROW(tree.allocate(far), Error);
   std::vector<Vec3f> nan = {Vec3f(std::nanf(""), 0, 0)};
@@ -200,59 +210,64 @@ namespace {
 // allocated leaf whose neighbour beyond is absent is observed and interpolated in that leaf (t = 1), at
 // every level; the same point one leaf further out is not.
 TEST(FeatureOctree, ClosedLeafBoxesAreObservedWhereTheNeighbourIsAbsent) {
-  FeatureOctree tree(0.2f, 3);
-  // One leaf [0.2, 0.4) x [0.4, 0.6) x [0.6, 0.8): every face borders an absent leaf, and the top face
-  // z = 0.8 is also a face of the coarsest voxel (0.8 m), whose neighbour above is absent too.
-  const std::vector<Vec3i> leaves = {Vec3i(1, 2, 3)};
-  tree.allocate_leaves(leaves);
-  const Vec3f lo(0.2f, 0.4f, 0.6f), hi(0.4f, 0.6f, 0.8f);
-  std::mt19937 rng(3);
-  std::uniform_real_distribution<float> u(0.0f, 1.0f);
-  for (int trial = 0; trial < 2000; ++trial) {
-    // A point of the closed box with 1..3 coordinates on a face (faces, edges, corners).
-    Vec3f p;
-    int on_face = 0;
-    for (int a = 0; a < 3; ++a) {
-      const float r = u(rng);
-      p[a] = r < 0.25f ? lo[a] : (r < 0.5f ? hi[a] : lo[a] + (hi[a] - lo[a]) * u(rng));
-      on_face += r < 0.5f;
-    }
-    if (on_face == 0) continue;
-    ASSERT_TRUE(tree.observed(p)) << p.transpose();
-    for (int l = 0; l < 3; ++l) {
-      CornerWeights cw, ref;
-      ASSERT_TRUE(tree.locate(l, p, cw, true)) << "level " << l << " " << p.transpose();
-      tree.locate_in_leaf(l, leaves[0], p, ref, true);
-      EXPECT_EQ(cw.row, ref.row);
-      // The oracle: smoothstep weights of the position in the leaf's ancestor, clamped to [0, 1].
-      const double size = tree.voxel_size(l);
-      const Vec3i v = Vec3i(1 >> (2 - l), 2 >> (2 - l), 3 >> (2 - l));
-      double sum = 0;
-      for (int k = 0; k < 8; ++k) {
-        double w = 1;
-        for (int a = 0; a < 3; ++a) {
-          const double t = std::clamp(p[a] / size - v[a], 0.0, 1.0), s = t * t * (3 - 2 * t);
-          w *= ((k >> (2 - a)) & 1) ? s : 1 - s;
-        }
-        EXPECT_NEAR(cw.w[k], w, 1e-5);
-        sum += cw.w[k];
+  for (const Interpolation interp : {Interpolation::kTrilinear, Interpolation::kSmoothstep}) {
+    SCOPED_TRACE(interpolation_name(interp));
+    FeatureOctree tree(0.2f, 3, interp);
+    // One leaf [0.2, 0.4) x [0.4, 0.6) x [0.6, 0.8): every face borders an absent leaf, and the top face
+    // z = 0.8 is also a face of the coarsest voxel (0.8 m), whose neighbour above is absent too.
+    const std::vector<Vec3i> leaves = {Vec3i(1, 2, 3)};
+    tree.allocate_leaves(leaves);
+    const Vec3f lo(0.2f, 0.4f, 0.6f), hi(0.4f, 0.6f, 0.8f);
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<float> u(0.0f, 1.0f);
+    for (int trial = 0; trial < 2000; ++trial) {
+      // A point of the closed box with 1..3 coordinates on a face (faces, edges, corners).
+      Vec3f p;
+      int on_face = 0;
+      for (int a = 0; a < 3; ++a) {
+        const float r = u(rng);
+        p[a] = r < 0.25f ? lo[a] : (r < 0.5f ? hi[a] : lo[a] + (hi[a] - lo[a]) * u(rng));
+        on_face += r < 0.5f;
       }
-      EXPECT_NEAR(sum, 1.0, 1e-5);
+      if (on_face == 0) continue;
+      ASSERT_TRUE(tree.observed(p)) << p.transpose();
+      for (int l = 0; l < 3; ++l) {
+        CornerWeights cw, ref;
+        ASSERT_TRUE(tree.locate(l, p, cw, true)) << "level " << l << " " << p.transpose();
+        tree.locate_in_leaf(l, leaves[0], p, ref, true);
+        EXPECT_EQ(cw.row, ref.row);
+        // The oracle: the weights (t, or smoothstep) of the position in the leaf's ancestor, clamped to [0,
+        // 1].
+        const double size = tree.voxel_size(l);
+        const Vec3i v = Vec3i(1 >> (2 - l), 2 >> (2 - l), 3 >> (2 - l));
+        double sum = 0;
+        for (int k = 0; k < 8; ++k) {
+          double w = 1;
+          for (int a = 0; a < 3; ++a) {
+            const double t = std::clamp(p[a] / size - v[a], 0.0, 1.0),
+                         s = interp == Interpolation::kTrilinear ? t : t * t * (3 - 2 * t);
+            w *= ((k >> (2 - a)) & 1) ? s : 1 - s;
+          }
+          EXPECT_NEAR(cw.w[k], w, 1e-5);
+          sum += cw.w[k];
+        }
+        EXPECT_NEAR(sum, 1.0, 1e-5);
+      }
+      // Within the face tolerance outside the box (float rounding of a point meant to be on it): observed.
+      Vec3f q = p;
+      for (int a = 0; a < 3; ++a)
+        if (p[a] == hi[a]) q[a] += 1e-5f;
+      EXPECT_TRUE(tree.observed(q)) << q.transpose();
     }
-    // Within the face tolerance outside the box (float rounding of a point meant to be on it): observed.
-    Vec3f q = p;
-    for (int a = 0; a < 3; ++a)
-      if (p[a] == hi[a]) q[a] += 1e-5f;
-    EXPECT_TRUE(tree.observed(q)) << q.transpose();
+    // A leaf further out, and just beyond the tolerance, is not observed.
+    EXPECT_FALSE(tree.observed(Vec3f(0.3f, 0.5f, 0.9f)));
+    EXPECT_FALSE(tree.observed(Vec3f(0.3f, 0.5f, 0.8f + 0.01f)));
+    EXPECT_FALSE(tree.observed(Vec3f(0.2f - 0.01f, 0.5f, 0.7f)));
+    CornerWeights cw;
+    EXPECT_FALSE(tree.locate(2, Vec3f(0.3f, 0.5f, 0.81f), cw, false));
+    // At the coarsest level the voxel above exists for neither: p at z = 0.85 is in no voxel of level 0.
+    EXPECT_FALSE(tree.locate(0, Vec3f(0.3f, 0.5f, 0.85f), cw, false));
   }
-  // A leaf further out, and just beyond the tolerance, is not observed.
-  EXPECT_FALSE(tree.observed(Vec3f(0.3f, 0.5f, 0.9f)));
-  EXPECT_FALSE(tree.observed(Vec3f(0.3f, 0.5f, 0.8f + 0.01f)));
-  EXPECT_FALSE(tree.observed(Vec3f(0.2f - 0.01f, 0.5f, 0.7f)));
-  CornerWeights cw;
-  EXPECT_FALSE(tree.locate(2, Vec3f(0.3f, 0.5f, 0.81f), cw, false));
-  // At the coarsest level the voxel above exists for neither: p at z = 0.85 is in no voxel of level 0.
-  EXPECT_FALSE(tree.locate(0, Vec3f(0.3f, 0.5f, 0.85f), cw, false));
 }
 
 }  // namespace

@@ -1,7 +1,7 @@
 #pragma once
 // An independent double-precision re-implementation of the neural map's forward pass and loss, written
-// from the paper's equations (per-corner composition, smoothstep interpolation, ReLU MLP, BCE + Eikonal),
-// used as the oracle for finite-difference gradient checks.
+// from the paper's equations (per-corner composition, trilinear or smoothstep interpolation, ReLU MLP, BCE +
+// Eikonal), used as the oracle for finite-difference gradient checks.
 #include <cmath>
 #include <span>
 #include <vector>
@@ -87,7 +87,9 @@ struct ReferenceModel {
         const int o[3] = {(k >> 2) & 1, (k >> 1) & 1, k & 1};
         double w = 1, dw[3] = {1, 1, 1};
         for (int a = 0; a < 3; ++a) {
-          const double s = t[a] * t[a] * (3 - 2 * t[a]), ds = 6 * t[a] * (1 - t[a]) / size;
+          const bool tri = config.interpolation == Interpolation::kTrilinear;
+          const double s = tri ? t[a] : t[a] * t[a] * (3 - 2 * t[a]),
+                       ds = (tri ? 1.0 : 6 * t[a] * (1 - t[a])) / size;
           const double wa = o[a] ? s : 1 - s, da = o[a] ? ds : -ds;
           w *= wa;
           for (int b = 0; b < 3; ++b) dw[b] *= (a == b) ? da : wa;

@@ -7,6 +7,7 @@
 #include <span>
 #include <vector>
 
+#include "dnmap/model_config.hpp"
 #include "dnmap/types.hpp"
 
 namespace dnmap {
@@ -49,7 +50,8 @@ class FlatHashMap {
 };
 
 // Where a point falls at one level: its voxel's 8 corner rows (z fastest: k = 4dx + 2dy + dz), the
-// smoothstep interpolation weights and their spatial gradient (per metre).
+// interpolation weights (trilinear or smoothstep, ModelConfig::interpolation) and their spatial gradient
+// (per metre).
 struct CornerWeights {
   std::array<uint32_t, 8> row;
   std::array<float, 8> w;
@@ -59,10 +61,11 @@ struct CornerWeights {
 class FeatureOctree {
  public:
   FeatureOctree() = default;
-  FeatureOctree(float leaf_size, int levels);
+  FeatureOctree(float leaf_size, int levels, Interpolation interpolation);
 
   int levels() const { return static_cast<int>(levels_.size()); }
   float leaf_size() const { return leaf_size_; }
+  Interpolation interpolation() const { return interpolation_; }
   float voxel_size(int level) const { return levels_[level].size; }
   // 1 / voxel_size(level) exactly as locate() scales points (a power-of-two multiple of 1 / leaf_size).
   float inv_voxel_size(int level) const { return levels_[level].inv_size; }
@@ -127,6 +130,7 @@ class FeatureOctree {
   // observing_leaf() once floor(p)'s leaf is known to be absent: false at once unless p is near a face.
   bool neighbour_leaf(const Vec3f& p, Vec3i& leaf) const;
   float leaf_size_ = 0.2f;
+  Interpolation interpolation_ = Interpolation::kTrilinear;
   std::vector<Level> levels_;
 };
 
@@ -152,12 +156,13 @@ inline FaceNeighbours face_neighbours(const float t[3]) {
   return n;
 }
 
-// Smoothstep weight 3t^2 - 2t^3 (SHINE's polynomial interpolation) and its derivative.
-inline float smoothstep(float t) {
-  return t * t * (3.0f - 2.0f * t);
+// Weight of the far corner along one axis at fractional position t in [0, 1], and its derivative in t:
+// trilinear t (the paper) or smoothstep 3t^2 - 2t^3 (SHINE's polynomial interpolation).
+inline float axis_weight(Interpolation interpolation, float t) {
+  return interpolation == Interpolation::kTrilinear ? t : t * t * (3.0f - 2.0f * t);
 }
-inline float smoothstep_derivative(float t) {
-  return 6.0f * t * (1.0f - t);
+inline float axis_weight_derivative(Interpolation interpolation, float t) {
+  return interpolation == Interpolation::kTrilinear ? 1.0f : 6.0f * t * (1.0f - t);
 }
 
 }  // namespace dnmap

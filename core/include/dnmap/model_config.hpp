@@ -19,6 +19,18 @@ enum class FeatureMode : uint8_t {
 FeatureMode parse_feature_mode(std::string_view name);
 const char* feature_mode_name(FeatureMode mode);
 
+// How a point's feature is interpolated from its voxel's 8 corners, per axis weight of the far corner at
+// fractional position t: trilinear (t, the paper's interp operator) or smoothstep (3t^2 - 2t^3,
+// SHINE-Mapping's polynomial interpolation). Smoothstep's weights are flat at every voxel face, and the faces
+// of all levels coincide at multiples of the coarsest voxel, so a surface a few centimetres from such a face
+// can only be reached through the decoder's curvature: a level plane 3 cm above z = 0 seen at a grazing angle
+// lost 7-9 % of its returns with smoothstep and keeps all but 1.3 % with trilinear (tests/fidelity).
+enum class Interpolation : uint8_t { kSmoothstep = 0, kTrilinear = 1 };
+
+// Accepts "trilinear", "smoothstep"; throws dnmap::Error otherwise.
+Interpolation parse_interpolation(std::string_view name);
+const char* interpolation_name(Interpolation interpolation);
+
 struct ModelConfig {
   float leaf_size = 0.2f;  // finest voxel edge (m)
   int feature_levels = 3;  // 0.8 / 0.4 / 0.2 m with the default leaf
@@ -32,6 +44,7 @@ struct ModelConfig {
   // The baked map (files, tiles) keeps the continuous embeddings at half precision (IEEE binary16, 11
   // significant bits); the trainable map always trains them in float32.
   bool half_continuous = true;
+  Interpolation interpolation = Interpolation::kTrilinear;
 
   // Throws dnmap::Error naming the field and its allowed range.
   void validate() const;

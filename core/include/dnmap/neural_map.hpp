@@ -50,6 +50,7 @@ struct Composition;
 struct SharedModel {
   FeatureMode mode = FeatureMode::kDnmap;
   int feature_levels = 0, feature_dim = 0, bits = 0, hidden_dim = 0;
+  Interpolation interpolation = Interpolation::kTrilinear;  // the decoder was trained on these features
   std::vector<float> decoder;
   std::vector<std::vector<float>> components;  // per level, ModelConfig::component_size() floats
 

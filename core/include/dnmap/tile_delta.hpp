@@ -14,7 +14,7 @@
 namespace dnmap {
 
 inline constexpr uint32_t kMapDeltaMagic = 0x444D4E44;  // "DNMD" in file order
-inline constexpr uint16_t kMapDeltaVersion = 1;
+inline constexpr uint16_t kMapDeltaVersion = 2;         // 2: the config holds the interpolation
 
 struct MapDeltaSummary {
   uint64_t base_version = 0;  // 0: a full snapshot
