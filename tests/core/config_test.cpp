@@ -25,7 +25,7 @@ TEST(Config, DefaultsAreThePapersMaiCityValues) {
   EXPECT_EQ(c.model.hidden_dim, 32);
   EXPECT_FLOAT_EQ(c.model.leaf_size, 0.2f);
   EXPECT_FLOAT_EQ(c.mesh.resolution, 0.1f);
-  EXPECT_EQ(c.mesh.min_component_triangles, 300);
+  EXPECT_EQ(c.mesh.min_component_triangles, 0);
   EXPECT_FLOAT_EQ(c.data.preprocess.voxel_size, 0.05f);
   EXPECT_FLOAT_EQ(c.eval.threshold, 0.1f);
   EXPECT_FLOAT_EQ(c.eval.trunc_acc, 0.2f);

@@ -170,22 +170,11 @@ std::vector<double> recall_per_plane(const TriangleMesh& mesh, const Observed& o
   return out;
 }
 
-// The bar is the issue's, 98 % of every plane's returns, except where this build measurably falls short
-// (2026-12-15, the numbers of the three resolutions; the baked map and the tile set agree with the
-// trainable map to 0.1 point):
-// - the level plane 3 cm above z = 0, a face of every feature level at once, where the smoothstep
-//   interpolation of all three levels is flat: 91.9-93.4 %;
-// - the outer planes of the tilted and wall scenes, which reach to the sensor's range and hold most of
-//   the far grazing returns: tilted 97.3-98.0 %, walls 95.1-98.0 %.
-// Issue 12 stays open on these; their bars sit under the measured values, so the test guards what holds
-// without hiding what does not (before the closed leaf boxes, planes near leaf faces were lost whole).
-double required(const std::string& scene, int plane) {
-  const bool outer = plane == 0 || plane == kPlanes - 1;
-  if (scene == "horizontal" && plane == 1) return 0.90;
-  if (scene == "tilted" && outer) return 0.96;
-  if (scene == "walls" && outer) return 0.94;
-  return 0.98;
-}
+// The issue's bar for every plane: 98 % of its returns within 10 cm of the mesh. Measured 2026-12-16
+// (trilinear interpolation, every mesh piece kept; 1500 steps): horizontal 98.7-100 %, tilted 98.2-99.9 %,
+// walls 98.5-100 %. With smoothstep weights the level plane 3 cm above z = 0 (a face of every level)
+// kept 91.4-93.0 %; with pieces under 300 triangles removed the outer walls kept 94.7-98.2 %.
+constexpr double kRequired = 0.98;
 
 void expect_complete(const SdfField& field, const Observed& obs, const std::string& scene, const std::string& what) {
   for (const float resolution : {0.1f, 0.07f, 0.05f}) {
@@ -204,7 +193,7 @@ void expect_complete(const SdfField& field, const Observed& obs, const std::stri
         std::snprintf(buf, sizeof buf, " (%.2f %.2f %.3f)", p.x(), p.y(), p.z());
         where += buf;
       }
-      EXPECT_GE(recall[static_cast<size_t>(i)], required(scene, i))
+      EXPECT_GE(recall[static_cast<size_t>(i)], kRequired)
           << what << " at " << resolution << " m: plane at offset " << kOffsets[i] << " m ("
           << obs.returns[static_cast<size_t>(i)].size() << " returns), missed for example" << where;
     }

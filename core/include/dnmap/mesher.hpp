@@ -28,7 +28,7 @@ enum class MeshMethod { kMarchingCubes, kMarchingTetrahedra };
 struct MesherConfig {
   float resolution = 0.1f;            // m, requested grid spacing (paper: 10 cm); see mesh_spacing()
   MeshMethod method = MeshMethod::kMarchingCubes;
-  int min_component_triangles = 300;  // connected pieces with fewer triangles are removed (0 keeps all)
+  int min_component_triangles = 0;  // connected pieces with fewer triangles are removed (0 keeps all)
   int block_cells = 32;               // cells per block edge; a block's grid values are all that is held
   std::optional<Aabb> box;            // default: the bounds of the allocated leaves
   bool observed_only = true;          // mesh only observed space (false: every cell of the box)
