@@ -22,7 +22,7 @@ using namespace dnmap;
 using namespace std::chrono_literals;
 using Clock = std::chrono::steady_clock;
 
-const std::set<std::string> kDdsOptions = {"vendor", "domain", "profile-dir"};
+const std::set<std::string> kDdsOptions = {"vendor", "domain", "profile-dir", "security", "identity"};
 
 std::set<std::string> with_dds(std::set<std::string> options) {
   options.insert(kDdsOptions.begin(), kDdsOptions.end());
@@ -33,8 +33,16 @@ std::unique_ptr<transport::Participant> participant(const Args& args) {
   const auto vendor = transport::parse_vendor(args.get_or("vendor", "fastdds"));
   const int domain = static_cast<int>(args.get_int("domain", 0));
   if (domain < 0 || domain > 232) throw Error("--domain must be in [0, 232]");
-  return transport::Participant::create(
-      transport::loopback_config(vendor, domain, args.get_or("profile-dir", DNMAP_DDS_PROFILE_DIR)));
+  auto pc = transport::loopback_config(vendor, domain, args.get_or("profile-dir", DNMAP_DDS_PROFILE_DIR));
+  if (auto dir = args.get("security")) {
+    // A robot's identity is its robot id unless named; a reader names its own (e.g. client_0).
+    const auto identity = args.get("identity") ? args.get("identity") : args.get("robot-id");
+    if (!identity) throw Error("--security needs --identity NAME (the identity's folder in " + *dir + ")");
+    pc.security = transport::security_files(*dir, *identity);
+  } else if (args.get("identity")) {
+    throw Error("--identity needs --security DIR");
+  }
+  return transport::Participant::create(pc);
 }
 
 // The server's regions.size and regions.margin: tiles are keyed by the first, and the second bounds how far
@@ -47,6 +55,8 @@ constexpr const char* kDdsHelp =
     "  --vendor fastdds|cyclonedds   DDS implementation (default fastdds)\n"
     "  --domain N                    DDS domain (default 0)\n"
     "  --profile-dir DIR             loopback profiles (default: the project's deploy/dds)\n"
+    "  --security DIR                DDS-Security with the PKI folder of deploy/security/dnmap-pki.sh\n"
+    "  --identity NAME               the identity in it (default for a robot: its --robot-id)\n"
     "  --region-size M, --margin M   the server's regions.size and regions.margin (default 50, 3);\n"
     "                                tiles are blended across borders over +-margin/2\n";
 

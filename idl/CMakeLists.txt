@@ -16,6 +16,11 @@ endif()
 if(DNMAP_WITH_CYCLONEDDS)
   add_library(dnmap_wire_cyclone STATIC transport/src/cyclone_backend.cpp)
   target_link_libraries(dnmap_wire_cyclone PRIVATE dnmap_wire_common dnmap_idl_cyclone dnmap_warnings)
+  # DDS-Security: Cyclone loads its builtin plugins by path at run time (Debian: libddsc0debian/).
+  target_compile_definitions(dnmap_wire_cyclone PRIVATE
+    DNMAP_CYCLONE_SECURITY_AUTH="$<TARGET_FILE:CycloneDDS::dds_security_auth>"
+    DNMAP_CYCLONE_SECURITY_AC="$<TARGET_FILE:CycloneDDS::dds_security_ac>"
+    DNMAP_CYCLONE_SECURITY_CRYPTO="$<TARGET_FILE:CycloneDDS::dds_security_crypto>")
   list(APPEND backends dnmap_wire_cyclone)
 endif()
 

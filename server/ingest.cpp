@@ -51,6 +51,11 @@ std::optional<msg::SubmapAck> Ingest::handle(const Submap& s) {
   return ack;
 }
 
+void Ingest::count_refused(const std::string& robot) {
+  std::lock_guard lock(mutex_);
+  ++tallies_[robot].rejected;
+}
+
 std::map<std::string, RobotTally> Ingest::tallies() const {
   std::lock_guard lock(mutex_);
   return tallies_;

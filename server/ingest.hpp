@@ -30,6 +30,8 @@ class Ingest {
   // fails (disk full) there is no answer (nullopt): the robot re-sends later and nothing is lost.
   std::optional<msg::SubmapAck> handle(const Submap& submap);
   std::map<std::string, RobotTally> tallies() const;
+  // A submap refused before it reached handle() (its writer wrote as another robot): a rejection of `robot`.
+  void count_refused(const std::string& robot);
 
  private:
   Store& store_;

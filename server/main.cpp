@@ -63,8 +63,9 @@ int main(int argc, char** argv) {
     std::signal(SIGINT, on_signal);
     std::signal(SIGTERM, on_signal);
     dnmap::server::MappingServer server(config, dnmap::server::make_participant(config));
-    std::fprintf(stderr, "[dnmap-server] serving: store %s, %s domain %d, regions %.0f m (+%.1f m margin)\n",
-                 config.store.c_str(), config.vendor.c_str(), config.domain, config.region_size,
+    std::fprintf(stderr, "[dnmap-server] serving: store %s, %s domain %d%s, regions %.0f m (+%.1f m margin)\n",
+                 config.store.c_str(), config.vendor.c_str(), config.domain,
+                 config.security ? (", secured as " + config.security_identity).c_str() : "", config.region_size,
                  config.region_margin);
     server.run(g_stop);
     std::fprintf(stderr, "[dnmap-server] stopped\n");

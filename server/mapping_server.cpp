@@ -45,7 +45,15 @@ std::unique_ptr<transport::Participant> make_participant(const ServerConfig& con
   const auto vendor = transport::parse_vendor(config.vendor);
   const std::string dir =
       config.profile_dir.empty() ? std::string(DNMAP_DDS_PROFILE_DIR) : config.profile_dir;
-  return transport::Participant::create(transport::loopback_config(vendor, config.domain, dir));
+  auto pc = transport::loopback_config(vendor, config.domain, dir);
+  if (config.security) {
+    try {
+      pc.security = transport::security_files(config.security_dir, config.security_identity);
+    } catch (const Error& e) {
+      throw Error(std::string("config keys security.dir / security.identity: ") + e.what());
+    }
+  }
+  return transport::Participant::create(pc);
 }
 
 MappingServer::MappingServer(const ServerConfig& config, std::unique_ptr<transport::Participant> participant)
@@ -54,7 +62,10 @@ MappingServer::MappingServer(const ServerConfig& config, std::unique_ptr<transpo
       grid_(config.region_size, config.region_margin),
       ingest_(store_, grid_, config.limits),
       participant_(std::move(participant)),
-      receiver_(*participant_, [this](const Submap& s) { return answer(s); }),
+      receiver_(*participant_, [this](const Submap& s) { return answer(s); },
+                [this](const std::string& writer, const std::string& claimed, uint64_t seq, const std::string& why) {
+                  refused(writer, claimed, seq, why);
+                }),
       tiles_(participant_->create_writer<msg::TileUpdate>(transport::kTileTopic, transport::map_qos())),
       deltas_(participant_->create_writer<msg::TileUpdate>(transport::kTileDeltaTopic, transport::delta_qos())),
       models_(participant_->create_writer<msg::GlobalModel>(transport::kModelTopic, transport::map_qos())),
@@ -94,6 +105,14 @@ std::optional<msg::SubmapAck> MappingServer::answer(const Submap& submap) {
             : ack->status == msg::AckStatus::duplicate ? "duplicate"
                                                        : "rejected: " + ack->reason));
   return ack;
+}
+
+// A submap whose writer is not the robot it names (secured domains): never stored, never acknowledged,
+// counted as rejected for the writer (when it is a known robot).
+void MappingServer::refused(const std::string& writer, const std::string& claimed, uint64_t seq,
+                            const std::string& why) {
+  if (!writer.empty()) ingest_.count_refused(writer);
+  log_line("refused a submap naming " + claimed + " seq " + std::to_string(seq) + ": " + why);
 }
 
 void MappingServer::ingest_loop(const std::atomic<bool>& stop) {

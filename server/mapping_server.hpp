@@ -41,6 +41,7 @@ class MappingServer {
  private:
   void ingest_loop(const std::atomic<bool>& stop);
   std::optional<msg::SubmapAck> answer(const Submap& submap);
+  void refused(const std::string& writer, const std::string& claimed, uint64_t seq, const std::string& why);
   void republish_stored();
   bool ensure_shared_model();
   void install_model_file();

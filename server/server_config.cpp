@@ -97,6 +97,17 @@ const std::vector<Key>& table() {
       integer("dds.domain", &ServerConfig::domain, 0, 232, "DDS domain id"),
       text("dds.profile_dir", &ServerConfig::profile_dir,
            "folder with fastdds-loopback.xml and cyclonedds-loopback.xml (empty: the installed deploy/dds)"),
+      {{"security.enabled", "false | true",
+        "DDS-Security: authenticated, access-controlled, encrypted; robots write only as themselves"},
+       [](ServerConfig& c, const std::string& t) {
+         if (t != "true" && t != "false") out_of_range("security.enabled", t, "false | true");
+         c.security = t == "true";
+       },
+       [](const ServerConfig& c) { return std::string(c.security ? "true" : "false"); }},
+      text("security.dir", &ServerConfig::security_dir,
+           "PKI folder made by deploy/security/dnmap-pki.sh (CAs, governance, CRL, one folder per identity)"),
+      text("security.identity", &ServerConfig::security_identity,
+           "this server's identity: the folder of security.dir holding cert.pem, key.pem, permissions.p7s"),
       real("regions.size", &ServerConfig::region_size, 1.0, 10000.0, "edge of a square region (m)"),
       {{"regions.margin", "[0, regions.size / 2)", "overlap of a tile beyond its region (m)"},
        [](ServerConfig& c, const std::string& t) {
@@ -155,6 +166,8 @@ ServerConfig::ServerConfig() {
 }
 
 void ServerConfig::validate() const {
+  if (security && security_dir.empty())
+    throw Error("config key security.dir: security.enabled is true but no PKI folder is named");
   if (!(region_margin < region_size / 2))
     throw Error("config key regions.margin: " + show(region_margin) + " must be below regions.size / 2 (" +
                 show(region_size / 2) + ")");

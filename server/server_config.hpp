@@ -23,6 +23,10 @@ struct ServerConfig {
   std::string vendor = "fastdds";
   int domain = 0;
   std::string profile_dir;  // folder with fastdds-loopback.xml / cyclonedds-loopback.xml; empty: built-in
+  // security.* (docs/security.md): DDS-Security with the PKI folder of deploy/security/dnmap-pki.sh
+  bool security = false;
+  std::string security_dir;
+  std::string security_identity = "server";
   // regions.*
   double region_size = 50.0;
   double region_margin = 3.0;

@@ -43,6 +43,13 @@ if(TARGET dnmap_wire)
   endif()
 endif()
 
+# The participants of the security tests (tests/security), each run as its own process.
+if(TARGET dnmap_wire)
+  add_executable(dnmap_secure_peer security/peer/secure_peer.cpp)
+  target_link_libraries(dnmap_secure_peer PRIVATE dnmap_wire dnmap_core dnmap_warnings)
+  target_compile_definitions(dnmap_secure_peer PRIVATE DNMAP_DDS_PROFILE_DIR="${DNMAP_DDS_PROFILE_DIR}")
+endif()
+
 dnmap_test_suite(dnmap_server_tests server unit)
 if(TARGET dnmap_server_tests)
   target_link_libraries(dnmap_server_tests PRIVATE dnmap_server dnmap_core)

@@ -33,6 +33,7 @@ constexpr const char* kHelp =
     "  --vendor fastdds|cyclonedds   DDS implementation (default fastdds)\n"
     "  --domain N                    DDS domain (default 0)\n"
     "  --profile-dir DIR             loopback profiles (default: the project's deploy/dds)\n"
+    "  --security DIR --identity NAME  DDS-Security with that identity of a deploy/security/dnmap-pki.sh PKI\n"
     "  --region-size M, --margin M   the server's regions.size and regions.margin (default 50, 3)\n"
     "Prints the page's URL on its first line of output.\n";
 
@@ -40,7 +41,7 @@ int run(int argc, char** argv) {
   const Args args(argc, argv,
                   {"vendor", "domain", "profile-dir", "region-size", "margin", "bind", "port", "resolution",
                    "min-component", "x", "y", "radius", "max-connections", "stall-seconds", "web-dir",
-                   "three-dir", "duration"},
+                   "three-dir", "duration", "security", "identity"},
                   {"help"});
   if (args.flag("help")) {
     std::cout << kHelp;
@@ -65,8 +66,15 @@ int run(int argc, char** argv) {
   const auto vendor = transport::parse_vendor(args.get_or("vendor", "fastdds"));
   const int domain = static_cast<int>(args.get_int("domain", 0));
   if (domain < 0 || domain > 232) throw Error("--domain must be in [0, 232]");
-  auto participant = transport::Participant::create(
-      transport::loopback_config(vendor, domain, args.get_or("profile-dir", DNMAP_DDS_PROFILE_DIR)));
+  auto pc = transport::loopback_config(vendor, domain, args.get_or("profile-dir", DNMAP_DDS_PROFILE_DIR));
+  if (auto dir = args.get("security")) {
+    const auto identity = args.get("identity");
+    if (!identity) throw Error("--security needs --identity NAME (the viewer's identity folder in " + *dir + ")");
+    pc.security = transport::security_files(*dir, *identity);
+  } else if (args.get("identity")) {
+    throw Error("--identity needs --security DIR");
+  }
+  auto participant = transport::Participant::create(pc);
   const RegionGrid grid(args.get_double("region-size", 50.0), args.get_double("margin", 3.0));
 
   client::TileFollower follower(*participant, grid);
@@ -83,8 +91,8 @@ int run(int argc, char** argv) {
   for (const auto& [key, entry] : *follower.tiles().snapshot()) view.tile_changed(key, entry.tile_version);
   auto status = participant->create_reader<msg::ServerStatus>(transport::kStatusTopic, transport::status_qos());
 
-  std::printf("dnmap-viewer: serving %s (domain %d, %s)\n", view.url().c_str(), domain,
-              args.get_or("vendor", "fastdds").c_str());
+  std::printf("dnmap-viewer: serving %s (domain %d, %s%s)\n", view.url().c_str(), domain,
+              args.get_or("vendor", "fastdds").c_str(), participant->secure() ? ", secured" : "");
   std::fflush(stdout);
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);

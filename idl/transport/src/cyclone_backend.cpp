@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <map>
 #include <mutex>
+#include <vector>
 
 #include "backends.hpp"
 #include "dnmap.h"
@@ -278,11 +279,34 @@ struct CycloneCore {
   dds_domainid_t domain_id = 0;
   bool domain_acquired = false;
   dds_entity_t participant = 0;
+  bool secure = false;
   std::mutex mutex;
   std::map<std::string, std::pair<dds_entity_t, const dds_topic_descriptor_t*>> topics;
+  // One publisher and one subscriber per set of partitions (the empty set: the default partition).
+  std::map<std::vector<std::string>, dds_entity_t> publishers, subscribers;
+
+  std::string denied_hint() const { return secure ? " (not allowed by this participant's permissions?)" : ""; }
+
+  dds_entity_t group(const std::vector<std::string>& partitions, bool publisher) {
+    std::lock_guard lock(mutex);
+    auto& e = (publisher ? publishers : subscribers)[partitions];
+    if (e > 0) return e;
+    dds_qos_t* q = dds_create_qos();
+    std::vector<const char*> names;
+    for (const auto& p : partitions) names.push_back(p.c_str());
+    if (!names.empty()) dds_qset_partition(q, static_cast<uint32_t>(names.size()), names.data());
+    e = publisher ? dds_create_publisher(participant, q, nullptr) : dds_create_subscriber(participant, q, nullptr);
+    dds_delete_qos(q);
+    if (e < 0) {
+      const dds_return_t rc = e;
+      e = 0;
+      fail(std::string("create_") + (publisher ? "publisher" : "subscriber") + denied_hint(), rc);
+    }
+    return e;
+  }
 
   ~CycloneCore() {
-    if (participant > 0) dds_delete(participant);
+    if (participant > 0) dds_delete(participant);  // and its publishers, subscribers, topics
     if (domain_acquired) DomainRegistry::instance().release(domain_id);
   }
 
@@ -308,10 +332,10 @@ class CycloneWriter final : public detail::WriterImpl {
   CycloneWriter(std::shared_ptr<CycloneCore> core, const std::string& name, const TopicQos& qos)
       : core_(std::move(core)), topic_name_(name) {
     dds_qos_t* q = make_qos(qos, resolve_limits(qos, name));
-    writer_ =
-        dds_create_writer(core_->participant, core_->topic(name, CycloneType<Plain>::desc()), q, nullptr);
+    writer_ = dds_create_writer(core_->group(qos.partitions, true), core_->topic(name, CycloneType<Plain>::desc()),
+                                q, nullptr);
     dds_delete_qos(q);
-    check(writer_, "create_writer on " + name);
+    check(writer_, "create_writer on " + name + core_->denied_hint());
   }
   ~CycloneWriter() override { dds_delete(writer_); }
 
@@ -342,10 +366,10 @@ class CycloneReader final : public detail::ReaderImpl {
   CycloneReader(std::shared_ptr<CycloneCore> core, const std::string& name, const TopicQos& qos)
       : core_(std::move(core)) {
     dds_qos_t* q = make_qos(qos, resolve_limits(qos, name));
-    reader_ =
-        dds_create_reader(core_->participant, core_->topic(name, CycloneType<Plain>::desc()), q, nullptr);
+    reader_ = dds_create_reader(core_->group(qos.partitions, false),
+                                core_->topic(name, CycloneType<Plain>::desc()), q, nullptr);
     dds_delete_qos(q);
-    check(reader_, "create_reader on " + name);
+    check(reader_, "create_reader on " + name + core_->denied_hint());
     waitset_ = check(dds_create_waitset(core_->participant), "create_waitset");
     condition_ = check(dds_create_readcondition(reader_, DDS_NOT_READ_SAMPLE_STATE), "create_readcondition");
     check(dds_waitset_attach(waitset_, condition_, 0), "waitset_attach");
@@ -355,13 +379,14 @@ class CycloneReader final : public detail::ReaderImpl {
     dds_delete(reader_);  // also deletes the read condition
   }
 
-  bool take(void* message) override {
+  bool take(void* message, SampleOrigin* origin) override {
     for (;;) {
       void* samples[1] = {nullptr};
       dds_sample_info_t info[1];
       const dds_return_t n = dds_take(reader_, samples, info, 1, 1);
       if (n <= 0) return false;
       const bool valid = info[0].valid_data;
+      if (valid && origin != nullptr) *origin = origin_of(info[0].publication_handle);
       try {
         if (valid) {
           CycloneType<Plain>::from(*static_cast<const typename CycloneType<Plain>::Wire*>(samples[0]),
@@ -385,7 +410,29 @@ class CycloneReader final : public detail::ReaderImpl {
   }
 
  private:
+  // The partitions of the matched writer `handle` (as discovered), remembered per writer.
+  SampleOrigin origin_of(dds_instance_handle_t handle) {
+    if (auto it = origins_.find(handle); it != origins_.end()) return it->second;
+    SampleOrigin o;
+    if (dds_builtintopic_endpoint_t* ep = dds_get_matched_publication_data(reader_, handle)) {
+      uint32_t n = 0;
+      char** names = nullptr;
+      o.known = true;
+      if (ep->qos != nullptr && dds_qget_partition(ep->qos, &n, &names)) {
+        for (uint32_t i = 0; i < n; ++i) {
+          o.partitions.emplace_back(names[i]);
+          dds_free(names[i]);
+        }
+        dds_free(names);
+      }
+      dds_builtintopic_free_endpoint(ep);
+      origins_[handle] = o;  // a writer's partitions do not change after it matched (QoS is fixed)
+    }
+    return o;
+  }
+
   std::shared_ptr<CycloneCore> core_;
+  std::map<dds_instance_handle_t, SampleOrigin> origins_;
   dds_entity_t reader_ = 0;
   dds_entity_t waitset_ = 0;
   dds_entity_t condition_ = 0;
@@ -394,7 +441,8 @@ class CycloneReader final : public detail::ReaderImpl {
 class CycloneParticipant final : public Participant {
  public:
   explicit CycloneParticipant(const ParticipantConfig& config)
-      : Participant(Vendor::cyclonedds, config.domain_id), core_(std::make_shared<CycloneCore>()) {
+      : Participant(Vendor::cyclonedds, config.domain_id, config.security.has_value()),
+        core_(std::make_shared<CycloneCore>()) {
     if (!std::filesystem::is_regular_file(config.profile_file)) {
       throw Error("cyclonedds: configuration file " + config.profile_file + " does not exist");
     }
@@ -404,8 +452,39 @@ class CycloneParticipant final : public Participant {
     core_->domain_id = static_cast<dds_domainid_t>(config.domain_id);
     DomainRegistry::instance().acquire(core_->domain_id, std::filesystem::absolute(config.profile_file));
     core_->domain_acquired = true;
-    core_->participant =
-        check(dds_create_participant(core_->domain_id, nullptr, nullptr), "create_participant");
+    dds_qos_t* q = dds_create_qos();
+    if (config.security) add_security(*config.security, q);
+    core_->secure = config.security.has_value();
+    core_->participant = dds_create_participant(core_->domain_id, q, nullptr);
+    dds_delete_qos(q);
+    check(core_->participant,
+          config.security ? "create_participant with DDS-Security (check the identity, CA, governance and "
+                            "permissions files, and that the certificate is not revoked)"
+                          : "create_participant");
+  }
+
+ private:
+  // The builtin plugins (docs/security.md), loaded from the paths CMake found; Cyclone takes file: URIs.
+  static void add_security(const SecurityFiles& f, dds_qos_t* q) {
+    if (!f.access_control) throw Error("cyclonedds: DDS-Security needs access control (its plugins come as a set)");
+    const auto plugin = [&](const std::string& kind, const char* path, const std::string& name) {
+      dds_qset_prop(q, ("dds.sec." + kind + ".library.path").c_str(), path);
+      dds_qset_prop(q, ("dds.sec." + kind + ".library.init").c_str(), ("init_" + name).c_str());
+      dds_qset_prop(q, ("dds.sec." + kind + ".library.finalize").c_str(), ("finalize_" + name).c_str());
+    };
+    plugin("auth", DNMAP_CYCLONE_SECURITY_AUTH, "authentication");
+    plugin("access", DNMAP_CYCLONE_SECURITY_AC, "access_control");
+    plugin("crypto", DNMAP_CYCLONE_SECURITY_CRYPTO, "crypto");
+    const auto file = [&](const char* prop, const std::string& path) {
+      dds_qset_prop(q, prop, ("file:" + path).c_str());
+    };
+    file("dds.sec.auth.identity_ca", f.identity_ca);
+    file("dds.sec.auth.identity_certificate", f.identity_certificate);
+    file("dds.sec.auth.private_key", f.private_key);
+    if (!f.crl.empty()) file("org.eclipse.cyclonedds.sec.auth.crl", f.crl);
+    file("dds.sec.access.permissions_ca", f.permissions_ca);
+    file("dds.sec.access.governance", f.governance);
+    file("dds.sec.access.permissions", f.permissions);
   }
 
  protected:

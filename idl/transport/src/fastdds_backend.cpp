@@ -2,6 +2,9 @@
 #include <cstring>
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
+#include <fastdds/dds/domain/DomainParticipantListener.hpp>
+#include <fastdds/rtps/builtin/data/WriterProxyData.h>
+#include <fastdds/rtps/writer/WriterDiscoveryInfo.h>
 #include <fastdds/dds/publisher/DataWriter.hpp>
 #include <fastdds/dds/publisher/Publisher.hpp>
 #include <fastdds/dds/publisher/qos/DataWriterQos.hpp>
@@ -12,6 +15,7 @@
 #include <fastdds/dds/topic/Topic.hpp>
 #include <fastdds/dds/topic/TypeSupport.hpp>
 #include <filesystem>
+#include <map>
 #include <mutex>
 #include <set>
 
@@ -224,19 +228,73 @@ void apply_common(const TopicQos& qos, const ResolvedLimits& limits, Q& q) {
 
 // ---- participant, writers, readers ----------------------------------------------------------
 
+// The partitions every discovered remote writer announced, by its GUID: where a sample came from (Fast DDS
+// 2.9 does not implement DataReader::get_matched_publication_data).
+class WriterPartitions final : public fdds::DomainParticipantListener {
+ public:
+  void on_publisher_discovery(fdds::DomainParticipant*, eprosima::fastrtps::rtps::WriterDiscoveryInfo&& info) override {
+    using Status = eprosima::fastrtps::rtps::WriterDiscoveryInfo::DISCOVERY_STATUS;
+    std::lock_guard lock(mutex_);
+    if (info.status == Status::REMOVED_WRITER) {
+      partitions_.erase(info.info.guid());
+    } else {
+      partitions_[info.info.guid()] = info.info.m_qos.m_partition.names();
+    }
+  }
+  std::optional<std::vector<std::string>> find(const eprosima::fastrtps::rtps::GUID_t& writer) const {
+    std::lock_guard lock(mutex_);
+    const auto it = partitions_.find(writer);
+    if (it == partitions_.end()) return std::nullopt;
+    return it->second;
+  }
+
+ private:
+  mutable std::mutex mutex_;
+  std::map<eprosima::fastrtps::rtps::GUID_t, std::vector<std::string>> partitions_;
+};
+
 // The vendor entities, shared by the participant and its endpoints so that an endpoint that
 // outlives its Participant object still deletes itself safely.
 struct FastCore {
   std::mutex mutex;
   std::set<std::string> registered;
+  WriterPartitions writers;  // outlives the participant it listens to (declared before it is deleted)
   fdds::DomainParticipant* participant = nullptr;
-  fdds::Publisher* publisher = nullptr;
-  fdds::Subscriber* subscriber = nullptr;
+  // One publisher and one subscriber per set of partitions (the empty set: the default partition).
+  std::map<std::vector<std::string>, fdds::Publisher*> publishers;
+  std::map<std::vector<std::string>, fdds::Subscriber*> subscribers;
+  bool secure = false;
 
   ~FastCore() {
     if (participant == nullptr) return;
     participant->delete_contained_entities();
     fdds::DomainParticipantFactory::get_instance()->delete_participant(participant);
+  }
+
+  fdds::Publisher* publisher(const std::vector<std::string>& partitions) {
+    std::lock_guard lock(mutex);
+    auto& p = publishers[partitions];
+    if (p == nullptr) {
+      fdds::PublisherQos q = fdds::PUBLISHER_QOS_DEFAULT;
+      for (const auto& name : partitions) q.partition().push_back(name.c_str());
+      p = participant->create_publisher(q);
+      if (p == nullptr) throw Error("fastdds: cannot create a publisher" + denied_hint());
+    }
+    return p;
+  }
+  fdds::Subscriber* subscriber(const std::vector<std::string>& partitions) {
+    std::lock_guard lock(mutex);
+    auto& s = subscribers[partitions];
+    if (s == nullptr) {
+      fdds::SubscriberQos q = fdds::SUBSCRIBER_QOS_DEFAULT;
+      for (const auto& name : partitions) q.partition().push_back(name.c_str());
+      s = participant->create_subscriber(q);
+      if (s == nullptr) throw Error("fastdds: cannot create a subscriber" + denied_hint());
+    }
+    return s;
+  }
+  std::string denied_hint() const {
+    return secure ? " (not allowed by this participant's permissions?)" : "";
   }
 
   // One Topic per name per participant, shared by its writers and readers.
@@ -258,7 +316,7 @@ struct FastCore {
       return static_cast<fdds::Topic*>(existing);
     }
     fdds::Topic* t = participant->create_topic(name, type_name, fdds::TOPIC_QOS_DEFAULT);
-    if (t == nullptr) throw Error("fastdds: cannot create topic " + name);
+    if (t == nullptr) throw Error("fastdds: cannot create topic " + name + denied_hint());
     return t;
   }
 };
@@ -273,10 +331,11 @@ class FastWriter final : public detail::WriterImpl {
     apply_common(qos, limits, wqos);
     // Fast DDS heartbeats only periodically after the last write: acks wait for the next one.
     wqos.reliable_writer_qos().times.heartbeatPeriod = to_duration(qos.heartbeat);
-    writer_ = core_->publisher->create_datawriter(core_->topic<Plain>(name), wqos);
-    if (writer_ == nullptr) throw Error("fastdds: cannot create a writer on topic " + name);
+    publisher_ = core_->publisher(qos.partitions);
+    writer_ = publisher_->create_datawriter(core_->topic<Plain>(name), wqos);
+    if (writer_ == nullptr) throw Error("fastdds: cannot create a writer on topic " + name + core_->denied_hint());
   }
-  ~FastWriter() override { core_->publisher->delete_datawriter(writer_); }
+  ~FastWriter() override { publisher_->delete_datawriter(writer_); }
 
   void write(const void* message) override {
     typename FastType<Plain>::Wire wire;
@@ -296,6 +355,7 @@ class FastWriter final : public detail::WriterImpl {
  private:
   std::shared_ptr<FastCore> core_;
   std::string topic_name_;
+  fdds::Publisher* publisher_ = nullptr;
   fdds::DataWriter* writer_ = nullptr;
 };
 
@@ -307,16 +367,22 @@ class FastReader final : public detail::ReaderImpl {
     const ResolvedLimits limits = resolve_limits(qos, name);
     fdds::DataReaderQos rqos = fdds::DATAREADER_QOS_DEFAULT;
     apply_common(qos, limits, rqos);
-    reader_ = core_->subscriber->create_datareader(core_->topic<Plain>(name), rqos);
-    if (reader_ == nullptr) throw Error("fastdds: cannot create a reader on topic " + name);
+    subscriber_ = core_->subscriber(qos.partitions);
+    reader_ = subscriber_->create_datareader(core_->topic<Plain>(name), rqos);
+    if (reader_ == nullptr) throw Error("fastdds: cannot create a reader on topic " + name + core_->denied_hint());
   }
-  ~FastReader() override { core_->subscriber->delete_datareader(reader_); }
+  ~FastReader() override { subscriber_->delete_datareader(reader_); }
 
-  bool take(void* message) override {
+  bool take(void* message, SampleOrigin* origin) override {
     typename FastType<Plain>::Wire wire;
     fdds::SampleInfo info;
     while (reader_->take_next_sample(&wire, &info) == ReturnCode_t::RETCODE_OK) {
       if (!info.valid_data) continue;  // instance state changes carry no data
+      if (origin != nullptr) {
+        const auto partitions = core_->writers.find(info.sample_identity.writer_guid());
+        origin->known = partitions.has_value();
+        origin->partitions = partitions.value_or(std::vector<std::string>{});
+      }
       FastType<Plain>::from(wire, *static_cast<Plain*>(message));
       return true;
     }
@@ -333,13 +399,15 @@ class FastReader final : public detail::ReaderImpl {
 
  private:
   std::shared_ptr<FastCore> core_;
+  fdds::Subscriber* subscriber_ = nullptr;
   fdds::DataReader* reader_ = nullptr;
 };
 
 class FastParticipant final : public Participant {
  public:
   explicit FastParticipant(const ParticipantConfig& config)
-      : Participant(Vendor::fastdds, config.domain_id), core_(std::make_shared<FastCore>()) {
+      : Participant(Vendor::fastdds, config.domain_id, config.security.has_value()),
+        core_(std::make_shared<FastCore>()) {
     if (!std::filesystem::is_regular_file(config.profile_file)) {
       throw Error("fastdds: profile file " + config.profile_file + " does not exist");
     }
@@ -348,16 +416,43 @@ class FastParticipant final : public Participant {
     if (factory->load_XML_profiles_file(config.profile_file) != ReturnCode_t::RETCODE_OK) {
       throw Error("fastdds: cannot load profile file " + config.profile_file);
     }
-    core_->participant = factory->create_participant_with_profile(config.domain_id, config.fastdds_profile);
+    fdds::DomainParticipantQos pqos;
+    if (factory->get_participant_qos_from_profile(config.fastdds_profile, pqos) != ReturnCode_t::RETCODE_OK) {
+      throw Error("fastdds: no participant profile '" + config.fastdds_profile + "' in " + config.profile_file);
+    }
+    if (config.security) add_security(*config.security, pqos);
+    core_->secure = config.security.has_value();
+    // Discovery callbacks only (where a sample came from); statuses are polled.
+    core_->participant =
+        factory->create_participant(config.domain_id, pqos, &core_->writers, fdds::StatusMask::none());
     if (core_->participant == nullptr) {
       throw Error("fastdds: no participant from profile '" + config.fastdds_profile + "' in " +
-                  config.profile_file);
+                  config.profile_file +
+                  (config.security ? " with DDS-Security: check the identity, CA, governance and permissions "
+                                     "files (and that the certificate is not revoked; Fast DDS logged why above)"
+                                   : ""));
     }
-    core_->publisher = core_->participant->create_publisher(fdds::PUBLISHER_QOS_DEFAULT);
-    core_->subscriber = core_->participant->create_subscriber(fdds::SUBSCRIBER_QOS_DEFAULT);
-    if (core_->publisher == nullptr || core_->subscriber == nullptr) {
-      throw Error("fastdds: cannot create publisher/subscriber");
+  }
+
+ private:
+  // The builtin plugins (docs/security.md); Fast DDS takes file:// URIs.
+  static void add_security(const SecurityFiles& f, fdds::DomainParticipantQos& pqos) {
+    auto& props = pqos.properties().properties();
+    const auto set = [&](const std::string& name, const std::string& value) { props.emplace_back(name, value); };
+    const std::string auth = "dds.sec.auth.builtin.PKI-DH.";
+    set("dds.sec.auth.plugin", "builtin.PKI-DH");
+    set(auth + "identity_ca", "file://" + f.identity_ca);
+    set(auth + "identity_certificate", "file://" + f.identity_certificate);
+    set(auth + "private_key", "file://" + f.private_key);
+    if (!f.crl.empty()) set(auth + "identity_crl", "file://" + f.crl);
+    if (f.access_control) {
+      const std::string access = "dds.sec.access.builtin.Access-Permissions.";
+      set("dds.sec.access.plugin", "builtin.Access-Permissions");
+      set(access + "permissions_ca", "file://" + f.permissions_ca);
+      set(access + "governance", "file://" + f.governance);
+      set(access + "permissions", "file://" + f.permissions);
     }
+    set("dds.sec.crypto.plugin", "builtin.AES-GCM-GMAC");
   }
 
  protected:

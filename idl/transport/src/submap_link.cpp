@@ -1,11 +1,46 @@
 #include "dnmap/transport/submap_link.hpp"
 
 namespace dnmap::transport {
+namespace {
+
+// The submap topic's QoS for a robot: in its own partition on a secured participant.
+TopicQos sender_qos(const Participant& participant, const std::string& robot_id) {
+  TopicQos q = submap_qos();
+  if (participant.secure()) {
+    if (!is_partition_name(robot_id))
+      throw Error("SubmapSender: robot id '" + robot_id +
+                  "' cannot name a DDS partition (no '/', '*', '?', '[', ']' or '\\' on a secured domain)");
+    q.partitions = {kRobotPartitionPrefix + robot_id};
+  }
+  return q;
+}
+
+TopicQos receiver_qos(const Participant& participant) {
+  TopicQos q = submap_qos();
+  if (participant.secure()) q.partitions = {std::string(kRobotPartitionPrefix) + "*"};
+  return q;
+}
+
+}  // namespace
+
+bool is_partition_name(const std::string& robot_id) {
+  return !robot_id.empty() && robot_id.find_first_of("/*?[]\\") == std::string::npos;
+}
+
+std::optional<std::string> robot_of_origin(const SampleOrigin& origin) {
+  if (!origin.known || origin.partitions.size() != 1) return std::nullopt;
+  const std::string& p = origin.partitions.front();
+  const std::string prefix = kRobotPartitionPrefix;
+  if (p.compare(0, prefix.size(), prefix) != 0) return std::nullopt;
+  std::string robot = p.substr(prefix.size());
+  if (!is_partition_name(robot)) return std::nullopt;
+  return robot;
+}
 
 SubmapSender::SubmapSender(Participant& participant, std::string robot_id, SubmapSenderConfig config)
     : robot_id_(std::move(robot_id)),
       config_(config),
-      writer_(participant.create_writer<Submap>(kSubmapTopic, submap_qos())),
+      writer_(participant.create_writer<Submap>(kSubmapTopic, sender_qos(participant, robot_id_))),
       acks_(participant.create_reader<msg::SubmapAck>(kSubmapAckTopic, ack_qos())) {
   if (robot_id_.empty()) throw Error("SubmapSender: robot_id must not be empty");
 }
@@ -51,28 +86,51 @@ bool SubmapSender::flush(std::chrono::milliseconds timeout) {
   }
 }
 
-SubmapReceiver::SubmapReceiver(Participant& participant, Handler handler)
+SubmapReceiver::SubmapReceiver(Participant& participant, Handler handler, RefusalHandler refused)
     : handler_(std::move(handler)),
-      submaps_(participant.create_reader<Submap>(kSubmapTopic, submap_qos())),
+      refused_(std::move(refused)),
+      bind_identity_(participant.secure()),
+      submaps_(participant.create_reader<Submap>(kSubmapTopic, receiver_qos(participant))),
       acks_(participant.create_writer<msg::SubmapAck>(kSubmapAckTopic, ack_qos())) {
   if (!handler_) throw Error("SubmapReceiver: a handler is required");
+}
+
+std::optional<std::string> SubmapReceiver::refusal(const SampleOrigin& origin,
+                                                   const std::string& claimed_robot) const {
+  if (!bind_identity_) return std::nullopt;
+  if (!origin.known) return std::string("the writer's discovery data is not at hand yet");
+  const auto writer = robot_of_origin(origin);
+  if (!writer) return std::string("the writer is in no single robot partition");
+  if (*writer != claimed_robot) return "robot " + *writer + " wrote as robot " + claimed_robot;
+  return std::nullopt;
 }
 
 size_t SubmapReceiver::poll() {
   size_t handled = 0;
   for (;;) {
     std::optional<msg::SubmapAck> ack;
+    SampleOrigin origin;
+    std::optional<std::string> refused;
+    std::string claimed;
+    uint64_t seq = 0;
     try {
-      auto s = submaps_.take();
+      auto s = submaps_.take(origin);
       if (!s) break;
-      ack = handler_(*s);
-      if (ack) {
-        ack->robot_id = s->robot_id;
-        ack->seq = s->sequence;
+      claimed = s->robot_id, seq = s->sequence;
+      refused = refusal(origin, claimed);
+      if (!refused) {
+        ack = handler_(*s);
+        if (ack) {
+          ack->robot_id = s->robot_id;
+          ack->seq = s->sequence;
+        }
       }
     } catch (const MalformedSubmap& e) {
-      ack = msg::SubmapAck{e.robot_id, e.seq, msg::AckStatus::rejected, e.reason};
+      claimed = e.robot_id, seq = e.seq;
+      refused = refusal(origin, claimed);
+      if (!refused) ack = msg::SubmapAck{e.robot_id, e.seq, msg::AckStatus::rejected, e.reason};
     }
+    if (refused && refused_) refused_(robot_of_origin(origin).value_or(""), claimed, seq, *refused);
     if (ack) acks_.write(*ack);
     ++handled;
   }

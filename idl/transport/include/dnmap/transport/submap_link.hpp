@@ -23,7 +23,9 @@ struct SubmapSenderConfig {
 // Robot side.
 class SubmapSender {
  public:
-  // Writes kSubmapTopic and reads kSubmapAckTopic of `participant`.
+  // Writes kSubmapTopic and reads kSubmapAckTopic of `participant`; on a secured participant it writes in
+  // partition robot/ROBOT_ID (the only one the robot's permissions allow), so `robot_id` must then be a
+  // plain name (no wildcard, no '/').
   SubmapSender(Participant& participant, std::string robot_id, SubmapSenderConfig config = {});
 
   // Stamps robot_id and the next sequence number (0, 1, ...), sends, and returns the sequence
@@ -55,22 +57,39 @@ class SubmapSender {
   uint64_t resends_ = 0;
 };
 
+// The robot id a secured writer may write as: ROBOT_ID of its only partition robot/ROBOT_ID; nullopt when
+// the origin names no single robot partition.
+std::optional<std::string> robot_of_origin(const SampleOrigin& origin);
+// Whether `robot_id` can name a robot partition (non-empty, no '/', no partition wildcard * ? [ ] \).
+bool is_partition_name(const std::string& robot_id);
+
 // Server side: hands every received copy to `handler` (validation, de-duplication, storage: the
 // server's ingest) and publishes its answer. The ack's robot id and sequence number are always
 // the submap's, whatever the handler fills in. A handler that cannot decide now (e.g. the store
 // failed) returns nullopt: no ack is sent and the robot re-sends later.
+// On a secured participant the identity is bound to the data: it reads the robot partitions (robot/*) and a
+// submap whose robot_id is not the robot of the partition it came in is refused before the handler, with
+// no ack (an ack would end the named robot's own wait); `refused` hears of it.
 class SubmapReceiver {
  public:
   using Handler = std::function<std::optional<msg::SubmapAck>(const Submap&)>;
+  // The robot the writer is (empty when unknown), the submap's claimed robot id and sequence, and why.
+  using RefusalHandler = std::function<void(const std::string& writer_robot, const std::string& claimed_robot,
+                                            uint64_t seq, const std::string& why)>;
   // Reads kSubmapTopic and writes kSubmapAckTopic of `participant`.
-  SubmapReceiver(Participant& participant, Handler handler);
+  SubmapReceiver(Participant& participant, Handler handler, RefusalHandler refused = nullptr);
 
   // Handles every waiting submap; returns how many. A malformed one is rejected without the handler.
   size_t poll();
   bool wait_for_data(std::chrono::milliseconds timeout) { return submaps_.wait_for_data(timeout); }
 
  private:
+  // Nullopt when the submap may pass to the handler; else why it is refused (secured participants only).
+  std::optional<std::string> refusal(const SampleOrigin& origin, const std::string& claimed_robot) const;
+
   Handler handler_;
+  RefusalHandler refused_;
+  bool bind_identity_;
   Reader<Submap> submaps_;
   Writer<msg::SubmapAck> acks_;
 };

@@ -25,6 +25,23 @@ const char* vendor_name(Vendor vendor);
 // The vendors this build was compiled with.
 std::vector<Vendor> available_vendors();
 
+// DDS-Security with the vendor's builtin plugins (docs/security.md): authentication (PKI-DH), access
+// control (signed governance and permissions) and cryptography (AES-GCM-GMAC). Absolute paths of PEM files
+// and S/MIME-signed XML documents.
+struct SecurityFiles {
+  std::string identity_ca, identity_certificate, private_key;
+  std::string permissions_ca, governance, permissions;
+  std::string crl;  // the identity CA's revocation list; empty: none
+  // Fast DDS only, for tests that play an attacker: a participant that authenticates but skips its own
+  // access control (and so presents no permissions to its peers).
+  bool access_control = true;
+};
+
+// The files of `identity` in a folder laid out by deploy/security/dnmap-pki.sh (identity_ca.pem,
+// permissions_ca.pem, governance.p7s, crl.pem when present, IDENTITY/{cert.pem,key.pem,permissions.p7s}).
+// Throws dnmap::Error naming the first file that is missing or unreadable.
+SecurityFiles security_files(const std::string& pki_dir, const std::string& identity);
+
 struct ParticipantConfig {
   Vendor vendor = Vendor::fastdds;
   int domain_id = 0;
@@ -32,6 +49,7 @@ struct ParticipantConfig {
   // Cyclone DDS: XML configuration file handed to dds_create_domain (CYCLONEDDS_URI is ignored).
   std::string profile_file;
   std::string fastdds_profile = "lo_only";
+  std::optional<SecurityFiles> security;  // none: an unsecured participant (anyone on the domain)
 };
 
 // The project's loopback profile for `vendor` in `profile_dir` (deploy/dds).
@@ -51,6 +69,9 @@ struct TopicQos {
   std::chrono::milliseconds heartbeat{100};
   // How long a reliable write may block when the history is full before it fails.
   std::chrono::milliseconds max_blocking{10'000};
+  // The endpoint's publisher or subscriber partitions; empty: the default partition. A reader's may be
+  // patterns ("robot/*").
+  std::vector<std::string> partitions;
 };
 
 // Presets (docs/protocol.md). Map topics: reliable, transient-local, the last sample of every key.
@@ -82,11 +103,21 @@ inline constexpr const char* kModelTopic = "dnmap/model";
 inline constexpr const char* kTileTopic = "dnmap/tiles";
 inline constexpr const char* kTileDeltaTopic = "dnmap/tile_deltas";  // type TileUpdate, payload a delta
 inline constexpr const char* kStatusTopic = "dnmap/status";
+// On a secured domain robot ID writes its submaps in partition "robot/ID" only (its permissions allow no
+// other), and the server takes the robot id from that partition (docs/security.md).
+inline constexpr const char* kRobotPartitionPrefix = "robot/";
 
 struct MatchStatus {
   int32_t current_count = 0;         // remote endpoints matched now
   int32_t total_count = 0;           // ever matched
   int32_t current_count_change = 0;  // since the previous match_status(): > 0 matched, < 0 unmatched
+};
+
+// Where a sample came from: the partitions its writer announced in discovery. On a secured participant the
+// announcement is authenticated and was checked against the writer's signed permissions before it matched.
+struct SampleOrigin {
+  std::vector<std::string> partitions;
+  bool known = false;  // false: the writer's discovery data was not at hand
 };
 
 enum class MessageType { submap, submap_ack, global_model, tile_update, server_status };
@@ -147,7 +178,8 @@ class WriterImpl {
 class ReaderImpl {
  public:
   virtual ~ReaderImpl() = default;
-  virtual bool take(void* message) = 0;  // false when nothing is waiting
+  // False when nothing is waiting; fills `origin` when it is not null.
+  virtual bool take(void* message, SampleOrigin* origin) = 0;
   virtual bool wait_for_data(std::chrono::milliseconds timeout) = 0;
   virtual MatchStatus match_status() = 0;
 };
@@ -177,7 +209,14 @@ class Reader {
   explicit Reader(std::unique_ptr<detail::ReaderImpl> impl) : impl_(std::move(impl)) {}
   std::optional<T> take() {
     T message;
-    if (impl_->take(&message)) return message;
+    if (impl_->take(&message, nullptr)) return message;
+    return std::nullopt;
+  }
+  // Also tells where the sample came from.
+  std::optional<T> take(SampleOrigin& origin) {
+    T message;
+    origin = {};
+    if (impl_->take(&message, &origin)) return message;
     return std::nullopt;
   }
   // Waits up to `timeout` for a sample and takes it.
@@ -199,6 +238,8 @@ class Participant {
 
   Vendor vendor() const { return vendor_; }
   int domain_id() const { return domain_id_; }
+  // True when the participant runs DDS-Security (authenticated, access-controlled, encrypted).
+  bool secure() const { return secure_; }
 
   template <class T>
   Writer<T> create_writer(const std::string& topic, const TopicQos& qos) {
@@ -210,7 +251,8 @@ class Participant {
   }
 
  protected:
-  Participant(Vendor vendor, int domain_id) : vendor_(vendor), domain_id_(domain_id) {}
+  Participant(Vendor vendor, int domain_id, bool secure)
+      : vendor_(vendor), domain_id_(domain_id), secure_(secure) {}
   virtual std::unique_ptr<detail::WriterImpl> make_writer(MessageType type, const std::string& topic,
                                                           const TopicQos& qos) = 0;
   virtual std::unique_ptr<detail::ReaderImpl> make_reader(MessageType type, const std::string& topic,
@@ -219,6 +261,7 @@ class Participant {
  private:
   Vendor vendor_;
   int domain_id_;
+  bool secure_;
 };
 
 // Waits on match status by polling; both vendors update it from their own threads.
