@@ -48,6 +48,14 @@ if(TARGET dnmap_wire)
   add_executable(dnmap_secure_peer security/peer/secure_peer.cpp)
   target_link_libraries(dnmap_secure_peer PRIVATE dnmap_wire dnmap_core dnmap_warnings)
   target_compile_definitions(dnmap_secure_peer PRIVATE DNMAP_DDS_PROFILE_DIR="${DNMAP_DDS_PROFILE_DIR}")
+  # DDS-Security with real processes (label security): a PKI made by deploy/security/dnmap-pki.sh at test time,
+  # a secured dnmap-server, peers playing the fleet and its attackers. About 15 s per vendor pairing.
+  if(TARGET dnmap-server AND TARGET dnmap-client)
+    dnmap_test_suite(dnmap_security_tests security security)
+    if(TARGET dnmap_security_tests)
+      add_dependencies(dnmap_security_tests dnmap-server dnmap-client dnmap_secure_peer)
+    endif()
+  endif()
 endif()
 
 dnmap_test_suite(dnmap_server_tests server unit)

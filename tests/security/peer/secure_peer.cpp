@@ -7,7 +7,7 @@
 //       the SubmapSender; with --claim, written raw in ID's partition but naming robot ID2. Counts the acks
 //       for the submaps' robot id and sequence numbers.
 //   read [--seconds S] [--no-acks]   counts the model, tile, delta, status and ack samples that arrive, and
-//       the forged ones among them (the marks `forge` puts on its samples)
+//       apart from them the forged ones (with the marks `forge` puts on its samples)
 //   forge --what tile|ack|model [--seconds S] [--ack-robot ID]
 //       publishes a forged sample every 100 ms on the default partition (a tile of region (999, 999), an
 //       ACCEPTED ack of sequence number 4242, or model version 999)
@@ -146,16 +146,17 @@ int run(const std::string& mode, const Args& args) {
       if (!args.flag("no-acks")) a.emplace(p->create_reader<msg::SubmapAck>(transport::kSubmapAckTopic, transport::ack_qos()));
       const auto start = Clock::now();
       while (Clock::now() - start < std::chrono::duration<double>(seconds)) {
-        while (auto x = m.take()) ++models, forged += x->version == 999;
-        while (auto x = t.take()) ++tiles, forged += x->region_x == 999;
-        while (auto x = d.take()) ++deltas, forged += x->region_x == 999;
+        // Forged samples are counted apart from the genuine ones.
+        while (auto x = m.take()) ++(x->version == 999 ? forged : models);
+        while (auto x = t.take()) ++(x->region_x == 999 ? forged : tiles);
+        while (auto x = d.take()) ++(x->region_x == 999 ? forged : deltas);
         while (auto st = s.take()) {
           ++statuses;
           for (const auto& r : st->robots)
             if (r.submaps_accepted > 0) robots.insert(r.robot_id);
         }
         if (a)
-          while (auto x = a->take()) ++acks, forged += x->seq == 4242;
+          while (auto x = a->take()) ++(x->seq == 4242 ? forged : acks);
         std::this_thread::sleep_for(50ms);
       }
     } catch (const Error& e) {
