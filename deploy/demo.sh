@@ -34,9 +34,21 @@ server="$bin/server/dnmap-server"
 client="$bin/client/dnmap-client"
 viewer="$bin/client/dnmap-viewer"
 viewer_port=${DEMO_VIEWER_PORT:-8090}  # loopback only; DEMO_VIEWER=0 runs without the viewer
+# DEMO_SECURE=1: DDS-Security on every participant, with a PKI made into the out dir by
+# deploy/security/dnmap-pki.sh (docs/security.md). Secured, Fast DDS 2.9 and Cyclone DDS 0.10 do not
+# interoperate dependably, so every participant then runs Fast DDS.
+secure=${DEMO_SECURE:-0}
+sec_server=() sec_viewer=() sec_client=() sec_robot=()
 
 rm -rf "$out"
 mkdir -p "$out"
+if [[ $secure == 1 ]]; then
+  "$root/deploy/security/dnmap-pki.sh" init "$out/pki" --robots 3 --clients 2 > "$out/pki.log"
+  sec_server=(--set security.enabled=true --set "security.dir=$out/pki" --set security.identity=server)
+  sec_viewer=(--security "$out/pki" --identity client_1)
+  sec_client=(--security "$out/pki" --identity client_0)
+  sec_robot=(--security "$out/pki")  # each robot's identity is its robot id
+fi
 pids=()
 cleanup() { for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done; wait 2>/dev/null || true; }
 trap cleanup EXIT
@@ -47,15 +59,15 @@ say() { echo "[demo $(( $(date +%s) - start ))s] $*"; }
 say "1/5 simulating the benchmark city and three robots ($scans scans each, 64 x 1024 beams)"
 "$dnmap" sim --out "$out/city" --robots 3 --scans "$scans" --seed 1 --observed-range 50 | tail -n 1  # 50 m: data.max_range
 
-say "2/5 starting dnmap-server (store $out/server.db, DDS domain $domain)"
+say "2/5 starting dnmap-server (store $out/server.db, DDS domain $domain$([[ $secure == 1 ]] && echo ", DDS-Security with the PKI in $out/pki"))"
 "$server" --store "$out/server.db" --domain "$domain" --vendor fastdds --config "$server_config" \
-  > "$out/server.log" 2>&1 &
+  "${sec_server[@]}" > "$out/server.log" 2>&1 &
 pids+=($!)
 
 viewer_url=""
 if [[ ${DEMO_VIEWER:-1} == 1 && -x $viewer ]]; then
   for port in "$viewer_port" 0; do  # 0: any free port when the usual one is taken
-    "$viewer" --domain "$domain" --vendor fastdds --port "$port" > "$out/viewer.log" 2>&1 &
+    "$viewer" --domain "$domain" --vendor fastdds --port "$port" "${sec_viewer[@]}" > "$out/viewer.log" 2>&1 &
     viewer_pid=$!
     for _ in $(seq 100); do
       grep -q "serving" "$out/viewer.log" 2>/dev/null && break
@@ -77,9 +89,9 @@ say "3/5 robots publish their scans at 2 Hz each"
 robot_pids=()
 for k in 0 1 2; do
   vendor=fastdds
-  [[ $k == 2 ]] && vendor=cyclonedds
+  [[ $k == 2 && $secure != 1 ]] && vendor=cyclonedds
   "$client" robot --data "$out/city/robot_$k" --robot-id "robot_$k" --vendor "$vendor" --domain "$domain" \
-    --rate 2 > "$out/robot_$k.json" 2> "$out/robot_$k.log" &
+    --rate 2 "${sec_robot[@]}" > "$out/robot_$k.json" 2> "$out/robot_$k.log" &
   robot_pids+=($!)
 done
 while kill -0 "${robot_pids[@]}" 2>/dev/null; do
@@ -90,8 +102,10 @@ for p in "${robot_pids[@]}"; do wait "$p" || { echo "demo: a robot failed: see $
 cat "$out"/robot_*.json
 
 say "4/5 the client follows the map until the server has finished training, then meshes it"
-"$client" mesh --out "$out/merged_mesh.ply" --domain "$domain" --vendor cyclonedds --wait-idle --settle 5 --timeout 1800 \
-  --query-bench "$query_points" > "$out/client.json"
+mesh_vendor=cyclonedds
+[[ $secure == 1 ]] && mesh_vendor=fastdds
+"$client" mesh --out "$out/merged_mesh.ply" --domain "$domain" --vendor "$mesh_vendor" --wait-idle --settle 5 --timeout 1800 \
+  --query-bench "$query_points" "${sec_client[@]}" > "$out/client.json"
 cat "$out/client.json"
 
 say "5/5 evaluating the merged mesh against the city's ground truth (observed surfaces)"

@@ -93,6 +93,10 @@ if(TARGET dnmap-server AND TARGET dnmap_client_dds)
   add_test(NAME demo_short COMMAND bash ${PROJECT_SOURCE_DIR}/deploy/demo.sh)
   set_tests_properties(demo_short PROPERTIES LABELS integration TIMEOUT 900 RESOURCE_LOCK dnmap_demo ENVIRONMENT
     "DEMO_SKIP_SETUP=1;DEMO_VIEWER=0;BUILD_DIR=${PROJECT_BINARY_DIR};DEMO_OUT=${PROJECT_BINARY_DIR}/demo_short;DEMO_SCANS=5;DEMO_DOMAIN=210;DEMO_SERVER_CONFIG=${PROJECT_SOURCE_DIR}/deploy/config/demo-short-server.yaml;DEMO_QUERY_POINTS=500000;DEMO_EVAL_SAMPLES=1000000;DEMO_MIN_FSCORE=0.62;DEMO_MAX_CHAMFER_M=0.20;DEMO_MIN_PRECISION=0.70")
+  # The same with DEMO_SECURE=1: a PKI in the out dir, every participant secured (all on Fast DDS); about 40 s.
+  add_test(NAME demo_short_secure COMMAND bash ${PROJECT_SOURCE_DIR}/deploy/demo.sh)
+  set_tests_properties(demo_short_secure PROPERTIES LABELS security TIMEOUT 900 RESOURCE_LOCK dnmap_demo ENVIRONMENT
+    "DEMO_SECURE=1;DEMO_SKIP_SETUP=1;DEMO_VIEWER=0;BUILD_DIR=${PROJECT_BINARY_DIR};DEMO_OUT=${PROJECT_BINARY_DIR}/demo_short_secure;DEMO_SCANS=5;DEMO_DOMAIN=230;DEMO_SERVER_CONFIG=${PROJECT_SOURCE_DIR}/deploy/config/demo-short-server.yaml;DEMO_QUERY_POINTS=500000;DEMO_EVAL_SAMPLES=1000000;DEMO_MIN_FSCORE=0.62;DEMO_MAX_CHAMFER_M=0.20;DEMO_MIN_PRECISION=0.70")
 endif()
 
 # dnmap-viewer: its WebSocket stream over loopback TCP (no DDS), and the page in headless Chromium on the

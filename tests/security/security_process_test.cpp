@@ -7,7 +7,7 @@
 //   so B's own submap of that sequence number is still accepted, not a "duplicate");
 // - a client cannot publish tiles, the model or acks;
 // - a revoked robot (its certificate in the CRL) is refused even when it does not load the CRL itself.
-// Each server vendor with peers of the same vendor, and the cross-vendor pairing that interoperates.
+// Each server vendor with peers of the same vendor (secured, the vendors do not interoperate dependably).
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -136,7 +136,7 @@ class SecureServer : public ::testing::TestWithParam<Vendors> {};
 TEST_P(SecureServer, OnlyEnrolledRobotsWriteAsThemselvesAndOnlyTheServerPublishes) {
   const auto [sv, pv] = GetParam();
   SecureFleet fleet(sv + "_" + pv);
-  const int domain = domain_for(sv == pv ? (sv == "fastdds" ? 0 : 6) : 12);
+  const int domain = domain_for(sv == "fastdds" ? 0 : 9);
   fleet.start_server(sv, domain);
 
   // The fleet works: robot_0 is answered, and an enrolled client reads the model and the tiles.
@@ -225,11 +225,10 @@ TEST_P(SecureServer, OnlyEnrolledRobotsWriteAsThemselvesAndOnlyTheServerPublishe
       << log;
 }
 
-// Same vendor on every side, for each vendor; and the cross-vendor pairing that interoperates under
-// security with these identities (Fast DDS server, Cyclone DDS fleet; docs/security.md, "Vendors").
+// Same vendor on every side, for each vendor. Fast DDS 2.9 and Cyclone DDS 0.10 do not interoperate
+// dependably under security (docs/security.md, "Vendors"): a secured domain runs one vendor.
 INSTANTIATE_TEST_SUITE_P(Vendors, SecureServer,
-                         ::testing::Values(Vendors{"fastdds", "fastdds"}, Vendors{"cyclonedds", "cyclonedds"},
-                                           Vendors{"fastdds", "cyclonedds"}),
+                         ::testing::Values(Vendors{"fastdds", "fastdds"}, Vendors{"cyclonedds", "cyclonedds"}),
                          [](const auto& info) { return info.param.server + "_" + info.param.peers; });
 
 // Misconfiguration is refused before anything joins the domain, naming what is missing.
