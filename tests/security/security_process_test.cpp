@@ -1,6 +1,6 @@
-// DDS-Security with real processes (docs/security.md): a PKI made at test time by deploy/security/dnmap-pki.sh,
-// a secured dnmap-server, and participants of their own (dnmap_secure_peer) that play the fleet and its
-// attackers over the loopback profiles, on a domain of this test's own:
+// DDS-Security with real processes (docs/security.md): a PKI made at test time by
+// deploy/security/dnmap-pki.sh, a secured dnmap-server, and participants of their own (dnmap_secure_peer)
+// that play the fleet and its attackers over the loopback profiles, on a domain of this test's own:
 // - a participant without a certificate neither writes submaps nor reads the model or tiles, nor forges them;
 // - robot A cannot write as robot B: not in B's partition (its permissions refuse it), not with B's signed
 //   permissions, and not by naming B in a submap in its own partition (the server refuses it without an ack,
@@ -61,14 +61,16 @@ std::string str(const std::string& json, const std::string& key) {
 
 class SecureFleet {
  public:
-  explicit SecureFleet(const std::string& name) : dir_(fs::temp_directory_path() / ("dnmap_sec_" + name + "_" +
-                                                                                   std::to_string(getpid()))) {
+  explicit SecureFleet(const std::string& name)
+      : dir_(fs::temp_directory_path() / ("dnmap_sec_" + name + "_" + std::to_string(getpid()))) {
     fs::remove_all(dir_);
     fs::create_directories(dir_);
     pki_ = dir_ / "pki";
     const std::string script = (kSource / "deploy/security/dnmap-pki.sh").string();
     const std::string log = (dir_ / "pki.log").string();
-    if (std::system((script + " init " + pki_.string() + " --robots 3 --clients 1 > " + log + " 2>&1").c_str()) != 0 ||
+    if (std::system(
+            (script + " init " + pki_.string() + " --robots 3 --clients 1 > " + log + " 2>&1").c_str()) !=
+            0 ||
         std::system((script + " revoke " + pki_.string() + " robot_2 >> " + log + " 2>&1").c_str()) != 0)
       throw std::runtime_error("dnmap-pki.sh failed: see " + log);
   }
@@ -83,10 +85,23 @@ class SecureFleet {
       const std::string exe = (kBin / "server/dnmap-server").string();
       const std::string log = (dir_ / "server.log").string();
       if (!std::freopen(log.c_str(), "a", stderr)) ::_exit(126);
-      std::vector<std::string> a = {exe, "--store", (dir_ / "map.db").string(), "--vendor", vendor, "--domain",
-                                    std::to_string(domain), "--set", "security.enabled=true", "--set",
-                                    "security.dir=" + pki_.string(), "--set", "update.iterations=20", "--set",
-                                    "update.refine_iterations=0", "--set", "server.status_period=0.5"};
+      std::vector<std::string> a = {exe,
+                                    "--store",
+                                    (dir_ / "map.db").string(),
+                                    "--vendor",
+                                    vendor,
+                                    "--domain",
+                                    std::to_string(domain),
+                                    "--set",
+                                    "security.enabled=true",
+                                    "--set",
+                                    "security.dir=" + pki_.string(),
+                                    "--set",
+                                    "update.iterations=20",
+                                    "--set",
+                                    "update.refine_iterations=0",
+                                    "--set",
+                                    "server.status_period=0.5"};
       std::vector<char*> argv;
       for (auto& s : a) argv.push_back(s.data());
       argv.push_back(nullptr);
@@ -98,7 +113,8 @@ class SecureFleet {
     if (server_ <= 0) return;
     ::kill(server_, SIGTERM);
     int status = 0;
-    for (int i = 0; i < 200 && ::waitpid(server_, &status, WNOHANG) == 0; ++i) std::this_thread::sleep_for(50ms);
+    for (int i = 0; i < 200 && ::waitpid(server_, &status, WNOHANG) == 0; ++i)
+      std::this_thread::sleep_for(50ms);
     if (::waitpid(server_, &status, WNOHANG) == 0) {
       ::kill(server_, SIGKILL);
       ::waitpid(server_, &status, 0);
@@ -140,7 +156,8 @@ TEST_P(SecureServer, OnlyEnrolledRobotsWriteAsThemselvesAndOnlyTheServerPublishe
   fleet.start_server(sv, domain);
 
   // The fleet works: robot_0 is answered, and an enrolled client reads the model and the tiles.
-  const std::string first = fleet.peer("submit", pv, domain, "robot_0", "--robot-id robot_0 --count 3 --seconds 20").get();
+  const std::string first =
+      fleet.peer("submit", pv, domain, "robot_0", "--robot-id robot_0 --count 3 --seconds 20").get();
   ASSERT_EQ(num(first, "accepted"), 3) << first << "\n" << fleet.server_log();
 
   // The attackers, at once. Only the Fast DDS peer can skip its own access control (Cyclone loads its
@@ -149,16 +166,19 @@ TEST_P(SecureServer, OnlyEnrolledRobotsWriteAsThemselvesAndOnlyTheServerPublishe
   auto no_cert_submit = fleet.peer("submit", pv, domain, "", "--robot-id robot_9 --count 1 --seconds 5");
   auto no_cert_read = fleet.peer("read", pv, domain, "", "--seconds 5");
   auto no_cert_forge = fleet.peer("forge", pv, domain, "", "--what tile --seconds 5");
-  auto claim = fleet.peer("submit", pv, domain, "robot_1", "--robot-id robot_1 --claim robot_0 --first 100 --seconds 5");
-  auto other_partition = fleet.peer("submit", pv, domain, "robot_1", "--robot-id robot_0 --first 101 --seconds 3");
+  auto claim = fleet.peer("submit", pv, domain, "robot_1",
+                          "--robot-id robot_1 --claim robot_0 --first 100 --seconds 5");
+  auto other_partition =
+      fleet.peer("submit", pv, domain, "robot_1", "--robot-id robot_0 --first 101 --seconds 3");
   auto stolen_grant = fleet.peer("submit", pv, domain, "robot_1",
                                  "--robot-id robot_0 --first 102 --seconds 4 --permissions " +
                                      (fleet.pki() / "robot_0/permissions.p7s").string());
   auto revoked = fleet.peer("submit", pv, domain, "robot_2", "--robot-id robot_2 --no-crl --seconds 5");
   auto client_tile = fleet.peer("forge", pv, domain, "client_0", "--what tile --seconds 4");
   auto client_ack = fleet.peer("forge", pv, domain, "client_0", "--what ack --seconds 4");
-  auto client_model = fleet.peer("forge", pv, domain, "client_0",
-                                 std::string("--what model --seconds 4") + (fast ? " --no-access-control" : ""));
+  auto client_model =
+      fleet.peer("forge", pv, domain, "client_0",
+                 std::string("--what model --seconds 4") + (fast ? " --no-access-control" : ""));
   auto rogue_ack = fleet.peer("forge", pv, domain, fast ? "client_0" : "",
                               std::string("--what ack --seconds 4") + (fast ? " --no-access-control" : ""));
   // Witnesses: an enrolled client and robot_0 read what arrives, forged samples included.
@@ -166,7 +186,8 @@ TEST_P(SecureServer, OnlyEnrolledRobotsWriteAsThemselvesAndOnlyTheServerPublishe
   auto robot_read = fleet.peer("read", pv, domain, "robot_0", "--seconds 5");
 
   const std::string r_no_cert_submit = no_cert_submit.get(), r_no_cert_read = no_cert_read.get();
-  // No answer at all (on Cyclone its ack reader does match the unsecured ack forger, whose acks name robot_0).
+  // No answer at all (on Cyclone its ack reader does match the unsecured ack forger, whose acks name
+  // robot_0).
   EXPECT_EQ(num(r_no_cert_submit, "accepted") + num(r_no_cert_submit, "duplicate") +
                 num(r_no_cert_submit, "rejected"),
             0)
@@ -215,7 +236,8 @@ TEST_P(SecureServer, OnlyEnrolledRobotsWriteAsThemselvesAndOnlyTheServerPublishe
   EXPECT_EQ(str(r_client, "robots_accepted"), "[\"robot_0\"]") << r_client;
 
   // robot_0's own seq 100 is new to the server: the forged copy was never stored.
-  const std::string own = fleet.peer("submit", pv, domain, "robot_0", "--robot-id robot_0 --first 100 --seconds 10").get();
+  const std::string own =
+      fleet.peer("submit", pv, domain, "robot_0", "--robot-id robot_0 --first 100 --seconds 10").get();
   EXPECT_EQ(num(own, "accepted"), 1) << own;
   EXPECT_EQ(num(own, "duplicate"), 0) << own;
   EXPECT_TRUE(fleet.server_alive());
@@ -228,7 +250,8 @@ TEST_P(SecureServer, OnlyEnrolledRobotsWriteAsThemselvesAndOnlyTheServerPublishe
 // Same vendor on every side, for each vendor. Fast DDS 2.9 and Cyclone DDS 0.10 do not interoperate
 // dependably under security (docs/security.md, "Vendors"): a secured domain runs one vendor.
 INSTANTIATE_TEST_SUITE_P(Vendors, SecureServer,
-                         ::testing::Values(Vendors{"fastdds", "fastdds"}, Vendors{"cyclonedds", "cyclonedds"}),
+                         ::testing::Values(Vendors{"fastdds", "fastdds"},
+                                           Vendors{"cyclonedds", "cyclonedds"}),
                          [](const auto& info) { return info.param.server + "_" + info.param.peers; });
 
 // Misconfiguration is refused before anything joins the domain, naming what is missing.

@@ -143,7 +143,8 @@ int run(const std::string& mode, const Args& args) {
       auto d = p->create_reader<msg::TileUpdate>(transport::kTileDeltaTopic, transport::delta_qos());
       auto s = p->create_reader<msg::ServerStatus>(transport::kStatusTopic, transport::status_qos());
       std::optional<transport::Reader<msg::SubmapAck>> a;
-      if (!args.flag("no-acks")) a.emplace(p->create_reader<msg::SubmapAck>(transport::kSubmapAckTopic, transport::ack_qos()));
+      if (!args.flag("no-acks"))
+        a.emplace(p->create_reader<msg::SubmapAck>(transport::kSubmapAckTopic, transport::ack_qos()));
       const auto start = Clock::now();
       while (Clock::now() - start < std::chrono::duration<double>(seconds)) {
         // Forged samples are counted apart from the genuine ones.
@@ -165,7 +166,8 @@ int run(const std::string& mode, const Args& args) {
     std::string list;
     for (const auto& r : robots) list += (list.empty() ? "\"" : ", \"") + json_escape(r) + "\"";
     std::printf(
-        "{\"participant\": true, \"models\": %d, \"tiles\": %d, \"deltas\": %d, \"statuses\": %d, \"acks\": %d, "
+        "{\"participant\": true, \"models\": %d, \"tiles\": %d, \"deltas\": %d, \"statuses\": %d, \"acks\": "
+        "%d, "
         "\"forged\": %d, \"robots_accepted\": [%s], \"error\": \"%s\"}\n",
         models, tiles, deltas, statuses, acks, forged, list.c_str(), json_escape(error).c_str());
     return 0;
@@ -204,8 +206,8 @@ int run(const std::string& mode, const Args& args) {
     } catch (const Error& e) {
       error = e.what();
     }
-    std::printf("{\"participant\": true, \"written\": %d, \"readers_matched\": %d, \"error\": \"%s\"}\n", written,
-                matched, json_escape(error).c_str());
+    std::printf("{\"participant\": true, \"written\": %d, \"readers_matched\": %d, \"error\": \"%s\"}\n",
+                written, matched, json_escape(error).c_str());
     return 0;
   }
   throw Error("unknown mode '" + mode + "' (submit, read, forge)");
@@ -215,7 +217,8 @@ int run(const std::string& mode, const Args& args) {
 
 int main(int argc, char** argv) {
   if (argc < 2) {
-    std::cerr << "usage: dnmap_secure_peer submit|read|forge --vendor V --domain D [--pki DIR --identity NAME]\n";
+    std::cerr
+        << "usage: dnmap_secure_peer submit|read|forge --vendor V --domain D [--pki DIR --identity NAME]\n";
     return 2;
   }
   try {
