@@ -57,5 +57,32 @@ TEST(ServerConfig, ErrorsNameTheKeyAndRange) {
   }
 }
 
+TEST(ServerConfig, SecurityKeys) {
+  ServerConfig c;
+  EXPECT_FALSE(c.security);  // off unless asked for
+  apply_server_yaml(c, "security:\n  enabled: true\n  dir: /etc/dnmap/pki\n  identity: server_b\n", "s.yaml");
+  EXPECT_TRUE(c.security);
+  EXPECT_EQ(c.security_dir, "/etc/dnmap/pki");
+  EXPECT_EQ(c.security_identity, "server_b");
+  c.validate();
+  EXPECT_NE(to_yaml(c).find("  enabled: true"), std::string::npos);
+  try {
+    set_server_value(c, "security.enabled", "on");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("security.enabled: value 'on' is out of range (allowed: false | true)"),
+              std::string::npos)
+        << e.what();
+  }
+  ServerConfig no_dir;
+  set_server_value(no_dir, "security.enabled", "true");
+  try {
+    no_dir.validate();
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("security.dir"), std::string::npos) << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace dnmap::server
