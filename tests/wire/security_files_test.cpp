@@ -26,8 +26,8 @@ TEST(SecurityFiles, LayoutOfThePkiFolderAndMissingFilesNamed) {
   const fs::path dir = fs::temp_directory_path() / ("dnmap_secfiles_" + std::to_string(getpid()));
   fs::remove_all(dir);
   fs::create_directories(dir / "robot_0");
-  for (const char* f : {"identity_ca.pem", "permissions_ca.pem", "governance.p7s", "robot_0/cert.pem",
-                        "robot_0/key.pem"})
+  for (const char* f :
+       {"identity_ca.pem", "permissions_ca.pem", "governance.p7s", "robot_0/cert.pem", "robot_0/key.pem"})
     std::ofstream(dir / f) << "x";
   EXPECT_NE(error_of([&] { security_files(dir.string(), "robot_0"); })
                 .find("identity's signed permissions " + (dir / "robot_0/permissions.p7s").string() +
@@ -46,7 +46,8 @@ TEST(SecurityFiles, LayoutOfThePkiFolderAndMissingFilesNamed) {
   std::ofstream(dir / "crl.pem") << "x";
   EXPECT_EQ(security_files(dir.string(), "robot_0").crl, (dir / "crl.pem").string());
   fs::remove(dir / "governance.p7s");
-  EXPECT_NE(error_of([&] { security_files(dir.string(), "robot_0"); }).find("signed governance"), std::string::npos);
+  EXPECT_NE(error_of([&] { security_files(dir.string(), "robot_0"); }).find("signed governance"),
+            std::string::npos);
   EXPECT_NE(error_of([&] { security_files(dir.string(), "../robot_0"); }).find("is not a folder name"),
             std::string::npos);
   EXPECT_NE(error_of([&] { security_files((dir / "nope").string(), "robot_0"); }).find("does not exist"),
@@ -60,8 +61,8 @@ TEST(SecurityFiles, RobotOfOrigin) {
   };
   EXPECT_EQ(robot_of_origin(origin({"robot/robot_7"})), std::optional<std::string>("robot_7"));
   EXPECT_EQ(robot_of_origin(origin({"robot/robot_7"}, false)), std::nullopt);  // discovery data not at hand
-  EXPECT_EQ(robot_of_origin(origin({})), std::nullopt);                         // the default partition
-  EXPECT_EQ(robot_of_origin(origin({"robot/a", "robot/b"})), std::nullopt);     // two robots: neither
+  EXPECT_EQ(robot_of_origin(origin({})), std::nullopt);                        // the default partition
+  EXPECT_EQ(robot_of_origin(origin({"robot/a", "robot/b"})), std::nullopt);    // two robots: neither
   EXPECT_EQ(robot_of_origin(origin({"robot/*"})), std::nullopt);               // a pattern is no robot
   EXPECT_EQ(robot_of_origin(origin({"robot/"})), std::nullopt);
   EXPECT_EQ(robot_of_origin(origin({"robots/robot_7"})), std::nullopt);

@@ -272,26 +272,24 @@ struct FastCore {
   }
 
   fdds::Publisher* publisher(const std::vector<std::string>& partitions) {
-    std::lock_guard lock(mutex);
-    auto& p = publishers[partitions];
-    if (p == nullptr) {
-      fdds::PublisherQos q = fdds::PUBLISHER_QOS_DEFAULT;
-      for (const auto& name : partitions) q.partition().push_back(name.c_str());
-      p = participant->create_publisher(q);
-      if (p == nullptr) throw Error("fastdds: cannot create a publisher" + denied_hint());
-    }
-    return p;
+    return group(publishers, partitions, fdds::PUBLISHER_QOS_DEFAULT, "publisher",
+                 [this](const fdds::PublisherQos& q) { return participant->create_publisher(q); });
   }
   fdds::Subscriber* subscriber(const std::vector<std::string>& partitions) {
+    return group(subscribers, partitions, fdds::SUBSCRIBER_QOS_DEFAULT, "subscriber",
+                 [this](const fdds::SubscriberQos& q) { return participant->create_subscriber(q); });
+  }
+  template <class Group, class Qos, class Create>
+  Group* group(std::map<std::vector<std::string>, Group*>& groups, const std::vector<std::string>& partitions,
+               Qos qos, const char* what, const Create& create) {
     std::lock_guard lock(mutex);
-    auto& s = subscribers[partitions];
-    if (s == nullptr) {
-      fdds::SubscriberQos q = fdds::SUBSCRIBER_QOS_DEFAULT;
-      for (const auto& name : partitions) q.partition().push_back(name.c_str());
-      s = participant->create_subscriber(q);
-      if (s == nullptr) throw Error("fastdds: cannot create a subscriber" + denied_hint());
+    auto& g = groups[partitions];
+    if (g == nullptr) {
+      for (const auto& name : partitions) qos.partition().push_back(name.c_str());
+      g = create(qos);
+      if (g == nullptr) throw Error(std::string("fastdds: cannot create a ") + what + denied_hint());
     }
-    return s;
+    return g;
   }
   std::string denied_hint() const {
     return secure ? " (not allowed by this participant's permissions?)" : "";
