@@ -53,6 +53,7 @@ if(TARGET dnmap_wire)
   if(TARGET dnmap-server AND TARGET dnmap-client)
     dnmap_test_suite(dnmap_security_tests security security)
     if(TARGET dnmap_security_tests)
+      target_link_libraries(dnmap_security_tests PRIVATE dnmap_server dnmap_core)  # reads the server's store
       add_dependencies(dnmap_security_tests dnmap-server dnmap-client dnmap_secure_peer)
     endif()
   endif()

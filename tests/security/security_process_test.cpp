@@ -22,6 +22,8 @@
 #include <thread>
 #include <vector>
 
+#include "store.hpp"
+
 namespace {
 
 using namespace std::chrono_literals;
@@ -134,6 +136,7 @@ class SecureFleet {
     return std::async(std::launch::async, [cmd] { return run(cmd); });
   }
   const fs::path& pki() const { return pki_; }
+  fs::path store() const { return dir_ / "map.db"; }
 
  private:
   fs::path dir_, pki_;
@@ -245,6 +248,19 @@ TEST_P(SecureServer, OnlyEnrolledRobotsWriteAsThemselvesAndOnlyTheServerPublishe
   EXPECT_NE(log.find("refused a submap naming robot_0 seq 100: robot robot_1 wrote as robot robot_0"),
             std::string::npos)
       << log;
+  // The store (read after the server stopped) holds robot_0's own copy of seq 100 and nothing of the
+  // attackers: not robot_9's (no certificate), robot_1's forgery, robot_0 seq 101/102, or the revoked
+  // robot_2.
+  fleet.stop_server();
+  const dnmap::server::Store store(fleet.store());
+  const auto kept = store.get_submap("robot_0", 100);
+  ASSERT_TRUE(kept.has_value());
+  EXPECT_EQ(kept->frame_id, "lidar");  // the forger marks its copies "forged"
+  EXPECT_FALSE(store.get_submap("robot_9", 0).has_value());
+  EXPECT_FALSE(store.get_submap("robot_0", 101).has_value());
+  EXPECT_FALSE(store.get_submap("robot_0", 102).has_value());
+  EXPECT_FALSE(store.get_submap("robot_2", 0).has_value());
+  EXPECT_EQ(store.submap_count(), 4u);  // robot_0's 0, 1, 2 and 100
 }
 
 // Same vendor on every side, for each vendor. Fast DDS 2.9 and Cyclone DDS 0.10 do not interoperate

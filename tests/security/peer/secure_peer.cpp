@@ -109,6 +109,7 @@ int run(const std::string& mode, const Args& args) {
           for (const uint64_t seq : seqs) {
             Submap s = street_submap(seq);
             s.robot_id = claim;
+            s.frame_id = "forged";  // so a store holding it shows whose copy it kept
             raw->write(s);
           }
           last_raw = Clock::now();
