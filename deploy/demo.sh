@@ -35,8 +35,9 @@ client="$bin/client/dnmap-client"
 viewer="$bin/client/dnmap-viewer"
 viewer_port=${DEMO_VIEWER_PORT:-8090}  # loopback only; DEMO_VIEWER=0 runs without the viewer
 # DEMO_SECURE=1: DDS-Security on every participant, with a PKI made into the out dir by
-# deploy/security/dnmap-pki.sh (docs/security.md). Secured, Fast DDS 2.9 and Cyclone DDS 0.10 do not
-# interoperate dependably, so every participant then runs Fast DDS.
+# deploy/security/dnmap-pki.sh (docs/security.md). Secured, a Fast DDS and a Cyclone DDS participant pair
+# up only when the Cyclone one leads the handshake (robot_2 would not with a Fast server), so every
+# participant then runs Fast DDS.
 secure=${DEMO_SECURE:-0}
 sec_server=() sec_viewer=() sec_client=() sec_robot=()
 

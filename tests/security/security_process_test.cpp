@@ -7,7 +7,7 @@
 //   so B's own submap of that sequence number is still accepted, not a "duplicate");
 // - a client cannot publish tiles, the model or acks;
 // - a revoked robot (its certificate in the CRL) is refused even when it does not load the CRL itself.
-// Each server vendor with peers of the same vendor (secured, the vendors do not interoperate dependably).
+// Each server vendor with peers of the same vendor, and the cross-vendor pairing that interoperates.
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -155,7 +155,7 @@ class SecureServer : public ::testing::TestWithParam<Vendors> {};
 TEST_P(SecureServer, OnlyEnrolledRobotsWriteAsThemselvesAndOnlyTheServerPublishes) {
   const auto [sv, pv] = GetParam();
   SecureFleet fleet(sv + "_" + pv);
-  const int domain = domain_for(sv == "fastdds" ? 0 : 9);
+  const int domain = domain_for(sv != pv ? 12 : sv == "fastdds" ? 0 : 6);
   fleet.start_server(sv, domain);
 
   // The fleet works: robot_0 is answered, and an enrolled client reads the model and the tiles.
@@ -263,11 +263,14 @@ TEST_P(SecureServer, OnlyEnrolledRobotsWriteAsThemselvesAndOnlyTheServerPublishe
   EXPECT_EQ(store.submap_count(), 4u);  // robot_0's 0, 1, 2 and 100
 }
 
-// Same vendor on every side, for each vendor. Fast DDS 2.9 and Cyclone DDS 0.10 do not interoperate
-// dependably under security (docs/security.md, "Vendors"): a secured domain runs one vendor.
+// Same vendor on every side, for each vendor; and a Fast DDS server with a Cyclone DDS fleet. Secured, the
+// vendors interoperate only where the Cyclone participant leads the PKI-DH handshake, i.e. has the lower
+// GUID, which PKI-DH derives from the SHA-256 of the certificate subject (docs/security.md, "Vendors"): for
+// the script's subjects that holds for robot_0, robot_1 and client_0 against the server (robot_2, revoked
+// here, would fail the handshake anyway).
 INSTANTIATE_TEST_SUITE_P(Vendors, SecureServer,
-                         ::testing::Values(Vendors{"fastdds", "fastdds"},
-                                           Vendors{"cyclonedds", "cyclonedds"}),
+                         ::testing::Values(Vendors{"fastdds", "fastdds"}, Vendors{"cyclonedds", "cyclonedds"},
+                                           Vendors{"fastdds", "cyclonedds"}),
                          [](const auto& info) { return info.param.server + "_" + info.param.peers; });
 
 // Misconfiguration is refused before anything joins the domain, naming what is missing.
