@@ -6,7 +6,9 @@
 #       client_0..client_{M-1} (defaults: 3 robots, 1 client, server "server", 3650 days)
 #   dnmap-pki.sh enrol DIR robot|client|server NAME   one more identity (a new robot: `enrol DIR robot robot_7`)
 #   dnmap-pki.sh revoke DIR NAME                      revokes NAME's certificate and rewrites DIR/crl.pem
-#   dnmap-pki.sh show DIR                             what DIR holds: every identity and whether it is revoked
+#   dnmap-pki.sh show DIR                             every identity, whether it is revoked, and its handshake
+#                                                     order key (of a secured Fast DDS / Cyclone DDS pair, the
+#                                                     one with the lower key must run Cyclone: docs/security.md)
 # Layout of DIR (what dnmap-server's security.dir and the clients' --security take):
 #   identity_ca.pem permissions_ca.pem governance.p7s crl.pem    shared by every participant
 #   NAME/cert.pem NAME/key.pem NAME/permissions.p7s             one folder per identity (key: that host only)
@@ -19,7 +21,7 @@ set -euo pipefail
 die() { echo "dnmap-pki: $*" >&2; exit 2; }
 command -v openssl >/dev/null || die "openssl is not installed (deploy/install-deps.sh installs it)"
 
-usage() { sed -n '2,17p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+usage() { awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "${BASH_SOURCE[0]}"; }
 
 # Names end up in certificate subjects, permission grants and DDS partitions: no wildcard, slash or comma.
 check_name() {
@@ -238,7 +240,11 @@ case $cmd in
       state=valid
       openssl verify -crl_check -CAfile "$dir/identity_ca.pem" -CRLfile "$dir/crl.pem" "$cert" >/dev/null 2>&1 ||
         state=revoked
-      echo "$name $(cat "$dir/$name/role") $state"
+      # PKI-DH derives a participant's GUID from the SHA-256 of its certificate's subject (DER); the lower
+      # GUID leads the handshake. The subject is the sixth field of the TBSCertificate (after the version).
+      off=$(openssl asn1parse -in "$cert" | awk -F: '/d=2 /{k++; if (k==6) {gsub(/ /,"",$1); print $1; exit}}')
+      key=$(openssl asn1parse -in "$cert" -strparse "$off" -noout -out /dev/stdout | sha256sum | cut -c1-8)
+      echo "$name $(cat "$dir/$name/role") $state $key"
     done
     ;;
   *) die "unknown command '$cmd' (init, enrol, revoke, show)" ;;

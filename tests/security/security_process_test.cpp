@@ -17,7 +17,9 @@
 #include <cstdio>
 #include <filesystem>
 #include <future>
+#include <map>
 #include <regex>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
@@ -272,6 +274,23 @@ INSTANTIATE_TEST_SUITE_P(Vendors, SecureServer,
                          ::testing::Values(Vendors{"fastdds", "fastdds"}, Vendors{"cyclonedds", "cyclonedds"},
                                            Vendors{"fastdds", "cyclonedds"}),
                          [](const auto& info) { return info.param.server + "_" + info.param.peers; });
+
+// The script's inventory: states from the CRL, and the handshake order keys that decide which secured
+// Fast/Cyclone pairs work (the Cyclone side must have the lower key; the mixed test above relies on it).
+TEST(SecureConfig, InventoryShowsRevocationAndHandshakeOrder) {
+  SecureFleet fleet("show");
+  const std::string out =
+      run((kSource / "deploy/security/dnmap-pki.sh").string() + " show " + fleet.pki().string());
+  std::map<std::string, std::pair<std::string, std::string>> id;  // name -> (state, key)
+  std::istringstream lines(out);
+  std::string name, role, state, key;
+  while (lines >> name >> role >> state >> key) id[name] = {state, key};
+  ASSERT_EQ(id.size(), 5u) << out;
+  EXPECT_EQ(id["robot_2"].first, "revoked") << out;
+  for (const char* n : {"server", "robot_0", "robot_1", "client_0"}) EXPECT_EQ(id[n].first, "valid") << out;
+  for (const char* n : {"robot_0", "robot_1", "client_0"})
+    EXPECT_LT(id[n].second, id["server"].second) << out;
+}
 
 // Misconfiguration is refused before anything joins the domain, naming what is missing.
 TEST(SecureConfig, MissingFilesAreNamed) {
