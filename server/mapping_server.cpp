@@ -112,7 +112,15 @@ std::optional<msg::SubmapAck> MappingServer::answer(const Submap& submap) {
 void MappingServer::refused(const std::string& writer, const std::string& claimed, uint64_t seq,
                             const std::string& why) {
   if (!writer.empty()) ingest_.count_refused(writer);
-  log_line("refused a submap naming " + claimed + " seq " + std::to_string(seq) + ": " + why);
+  // The claimed id (in `why` too) is the writer's text: printable and bounded in the log.
+  const auto printable = [](std::string text, size_t most) {
+    text.resize(std::min(text.size(), most));
+    for (char& c : text)
+      if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) c = '?';
+    return text;
+  };
+  log_line("refused a submap naming " + printable(claimed, 64) + " seq " + std::to_string(seq) + ": " +
+           printable(why, 200));
 }
 
 void MappingServer::ingest_loop(const std::atomic<bool>& stop) {
