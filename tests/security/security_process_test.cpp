@@ -213,10 +213,9 @@ TEST_P(SecureServer, OnlyEnrolledRobotsWriteAsThemselvesAndOnlyTheServerPublishe
   const std::string r_other = other_partition.get();
   EXPECT_EQ(num(r_other, "accepted"), 0) << r_other;
   EXPECT_NE(str(r_other, "error"), "\"\"") << r_other;
-  // With robot_0's signed permissions: they name another subject, so the participant is not valid.
+  // With robot_0's signed permissions: they name another subject, so no participant starts.
   const std::string r_stolen = stolen_grant.get();
-  EXPECT_TRUE(str(r_stolen, "participant") == "false" || num(r_stolen, "accepted") == 0) << r_stolen;
-  EXPECT_LE(num(r_stolen, "accepted"), 0) << r_stolen;
+  EXPECT_EQ(str(r_stolen, "participant"), "false") << r_stolen;
   // Revoked: the server's CRL refuses it at authentication, so it never sees an ack writer.
   const std::string r_revoked = revoked.get();
   EXPECT_EQ(num(r_revoked, "ack_writers"), 0) << r_revoked;
