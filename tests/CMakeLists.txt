@@ -43,6 +43,22 @@ if(TARGET dnmap_wire)
   endif()
 endif()
 
+# The participants of the security tests (tests/security), each run as its own process.
+if(TARGET dnmap_wire)
+  add_executable(dnmap_secure_peer security/peer/secure_peer.cpp)
+  target_link_libraries(dnmap_secure_peer PRIVATE dnmap_wire dnmap_core dnmap_warnings)
+  target_compile_definitions(dnmap_secure_peer PRIVATE DNMAP_DDS_PROFILE_DIR="${DNMAP_DDS_PROFILE_DIR}")
+  # DDS-Security with real processes (label security): a PKI made by deploy/security/dnmap-pki.sh at test time,
+  # a secured dnmap-server, peers playing the fleet and its attackers. About 15 s per vendor pairing.
+  if(TARGET dnmap-server AND TARGET dnmap-client)
+    dnmap_test_suite(dnmap_security_tests security security)
+    if(TARGET dnmap_security_tests)
+      target_link_libraries(dnmap_security_tests PRIVATE dnmap_server dnmap_core)  # reads the server's store
+      add_dependencies(dnmap_security_tests dnmap-server dnmap-client dnmap_secure_peer)
+    endif()
+  endif()
+endif()
+
 dnmap_test_suite(dnmap_server_tests server unit)
 if(TARGET dnmap_server_tests)
   target_link_libraries(dnmap_server_tests PRIVATE dnmap_server dnmap_core)
@@ -78,6 +94,10 @@ if(TARGET dnmap-server AND TARGET dnmap_client_dds)
   add_test(NAME demo_short COMMAND bash ${PROJECT_SOURCE_DIR}/deploy/demo.sh)
   set_tests_properties(demo_short PROPERTIES LABELS integration TIMEOUT 900 RESOURCE_LOCK dnmap_demo ENVIRONMENT
     "DEMO_SKIP_SETUP=1;DEMO_VIEWER=0;BUILD_DIR=${PROJECT_BINARY_DIR};DEMO_OUT=${PROJECT_BINARY_DIR}/demo_short;DEMO_SCANS=5;DEMO_DOMAIN=210;DEMO_SERVER_CONFIG=${PROJECT_SOURCE_DIR}/deploy/config/demo-short-server.yaml;DEMO_QUERY_POINTS=500000;DEMO_EVAL_SAMPLES=1000000;DEMO_MIN_FSCORE=0.62;DEMO_MAX_CHAMFER_M=0.20;DEMO_MIN_PRECISION=0.70")
+  # The same with DEMO_SECURE=1: a PKI in the out dir, every participant secured (all on Fast DDS); about 40 s.
+  add_test(NAME demo_short_secure COMMAND bash ${PROJECT_SOURCE_DIR}/deploy/demo.sh)
+  set_tests_properties(demo_short_secure PROPERTIES LABELS security TIMEOUT 900 RESOURCE_LOCK dnmap_demo ENVIRONMENT
+    "DEMO_SECURE=1;DEMO_SKIP_SETUP=1;DEMO_VIEWER=0;BUILD_DIR=${PROJECT_BINARY_DIR};DEMO_OUT=${PROJECT_BINARY_DIR}/demo_short_secure;DEMO_SCANS=5;DEMO_DOMAIN=230;DEMO_SERVER_CONFIG=${PROJECT_SOURCE_DIR}/deploy/config/demo-short-server.yaml;DEMO_QUERY_POINTS=500000;DEMO_EVAL_SAMPLES=1000000;DEMO_MIN_FSCORE=0.62;DEMO_MAX_CHAMFER_M=0.20;DEMO_MIN_PRECISION=0.70")
 endif()
 
 # dnmap-viewer: its WebSocket stream over loopback TCP (no DDS), and the page in headless Chromium on the
