@@ -20,6 +20,11 @@ option(DNMAP_NATIVE "Optimise for this machine's CPU (-march=native); not portab
 option(DNMAP_BUILD_FUZZERS "Build libFuzzer harnesses (needs clang)" OFF)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+# Installed programs and libraries find the dnmap libraries beside them, from any prefix.
+file(RELATIVE_PATH DNMAP_BIN_TO_LIB /${CMAKE_INSTALL_BINDIR} /${CMAKE_INSTALL_LIBDIR})
+set(CMAKE_INSTALL_RPATH "$ORIGIN/${DNMAP_BIN_TO_LIB};$ORIGIN")
 include(DnmapWarnings)
 include(DnmapIdl)
 
@@ -39,6 +44,7 @@ find_package(yaml-cpp REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
 find_package(SQLite3 REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
 
 if(NOT DNMAP_WITH_FASTDDS AND NOT DNMAP_WITH_CYCLONEDDS)
   message(STATUS "dnmap: no DDS vendor enabled: only core/ and its tools are built")
@@ -71,6 +77,27 @@ if(DNMAP_WITH_FASTDDS OR DNMAP_WITH_CYCLONEDDS)
 endif()
 add_subdirectory(server)
 add_subdirectory(client)
+
+# cmake --install: programs, libraries and headers (above), the shipped data under share/dnmap, and the
+# package a robot's own CMake project finds with find_package(dnmap): dnmap::core, dnmap::transport and
+# dnmap::client (PCL, yaml-cpp, zstd and the DDS vendors stay private to the shared libraries).
+install(FILES deploy/dds/fastdds-loopback.xml deploy/dds/cyclonedds-loopback.xml
+        DESTINATION ${CMAKE_INSTALL_DATADIR}/dnmap/dds)
+install(DIRECTORY deploy/models/ DESTINATION ${CMAKE_INSTALL_DATADIR}/dnmap/models)
+install(DIRECTORY deploy/config/ DESTINATION ${CMAKE_INSTALL_DATADIR}/dnmap/config)
+set(DNMAP_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/dnmap)
+install(EXPORT dnmapTargets NAMESPACE dnmap:: DESTINATION ${DNMAP_CMAKE_DIR})
+set(DNMAP_HAS_TRANSPORT OFF)
+if(TARGET dnmap_wire)
+  set(DNMAP_HAS_TRANSPORT ON)
+endif()
+configure_package_config_file(cmake/dnmapConfig.cmake.in ${PROJECT_BINARY_DIR}/dnmapConfig.cmake
+                              INSTALL_DESTINATION ${DNMAP_CMAKE_DIR} PATH_VARS CMAKE_INSTALL_DATADIR)
+write_basic_package_version_file(${PROJECT_BINARY_DIR}/dnmapConfigVersion.cmake
+                                 COMPATIBILITY SameMinorVersion)
+install(FILES ${PROJECT_BINARY_DIR}/dnmapConfig.cmake ${PROJECT_BINARY_DIR}/dnmapConfigVersion.cmake
+        DESTINATION ${DNMAP_CMAKE_DIR})
+
 if(DNMAP_BUILD_TESTS)
   add_subdirectory(tests)
 endif()

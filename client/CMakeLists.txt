@@ -1,19 +1,30 @@
-# The client SDK: follow tiles, query SDFs locally, publish submaps; and the dnmap-client tool.
-add_library(dnmap_client STATIC tile_set.cpp tile_assembler.cpp)
-target_include_directories(dnmap_client PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(dnmap_client PUBLIC dnmap_core PRIVATE dnmap_warnings)
-
-# The parts that talk DDS need the transport (at least one vendor).
+# The client SDK (dnmap::client when installed): hold tiles and query SDFs locally (tile set, assembler),
+# and, with a DDS vendor, follow the tiles a server publishes and publish submaps; and the dnmap-client tool.
+set(DNMAP_CLIENT_HEADERS tile_set.hpp tile_assembler.hpp)
+set(DNMAP_CLIENT_SOURCES tile_set.cpp tile_assembler.cpp)
 if(TARGET dnmap_wire)
-  add_library(dnmap_client_dds STATIC tile_follower.cpp submap_publisher.cpp)
-  target_link_libraries(dnmap_client_dds PUBLIC dnmap_client dnmap_wire PRIVATE dnmap_warnings)
+  list(APPEND DNMAP_CLIENT_HEADERS tile_follower.hpp submap_publisher.hpp)
+  list(APPEND DNMAP_CLIENT_SOURCES tile_follower.cpp submap_publisher.cpp)
 endif()
-if(TARGET dnmap_client_dds)
-  add_executable(dnmap-client main.cpp)
-  target_link_libraries(dnmap-client PRIVATE dnmap_client_dds dnmap_warnings)
-  target_compile_definitions(dnmap-client PRIVATE DNMAP_DDS_PROFILE_DIR="${DNMAP_DDS_PROFILE_DIR}")
+add_library(dnmap_client SHARED ${DNMAP_CLIENT_SOURCES})
+set_target_properties(dnmap_client PROPERTIES EXPORT_NAME client
+  VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
+# Installed as <dnmap/client/...>; in the build tree the folder itself is on the path.
+target_include_directories(dnmap_client PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}>
+                                               $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(dnmap_client PUBLIC dnmap_core PRIVATE dnmap_warnings)
+if(TARGET dnmap_wire)
+  target_link_libraries(dnmap_client PUBLIC dnmap_wire)
+  set(DNMAP_CLIENT_HAS_DDS ON)
 endif()
+install(TARGETS dnmap_client EXPORT dnmapTargets)
+install(FILES ${DNMAP_CLIENT_HEADERS} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/dnmap/client)
 
+if(DNMAP_CLIENT_HAS_DDS)
+  add_executable(dnmap-client main.cpp)
+  target_link_libraries(dnmap-client PRIVATE dnmap_client dnmap_warnings nlohmann_json::nlohmann_json)
+  install(TARGETS dnmap-client)
+endif()
 # dnmap-viewer (client/viewer/): region meshes to browsers over WebSocket (Boost.Beast, header-only),
 # the page served from client/viewer/web and three.js from Debian's libjs-three. The library has no DDS,
 # so the stream tests drive it with tiles of their own.
@@ -25,11 +36,12 @@ if(Boost_FOUND)
   target_include_directories(dnmap_viewer PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/viewer)
   target_link_libraries(dnmap_viewer PUBLIC dnmap_client Boost::boost Threads::Threads PRIVATE dnmap_warnings)
   set(DNMAP_VIEWER_WEB_DIR ${CMAKE_CURRENT_SOURCE_DIR}/viewer/web CACHE INTERNAL "")
-  if(TARGET dnmap_client_dds)
+  if(DNMAP_CLIENT_HAS_DDS)
     add_executable(dnmap-viewer viewer/main.cpp)
-    target_link_libraries(dnmap-viewer PRIVATE dnmap_viewer dnmap_client_dds dnmap_warnings)
-    target_compile_definitions(dnmap-viewer PRIVATE DNMAP_DDS_PROFILE_DIR="${DNMAP_DDS_PROFILE_DIR}"
-                                                    DNMAP_VIEWER_WEB_DIR="${DNMAP_VIEWER_WEB_DIR}")
+    target_link_libraries(dnmap-viewer PRIVATE dnmap_viewer dnmap_client dnmap_warnings)
+    target_compile_definitions(dnmap-viewer PRIVATE DNMAP_VIEWER_WEB_DIR="${DNMAP_VIEWER_WEB_DIR}")
+    install(TARGETS dnmap-viewer)
+    install(DIRECTORY viewer/web/ DESTINATION ${CMAKE_INSTALL_DATADIR}/dnmap/viewer)
   endif()
 else()
   message(STATUS "Boost not found: dnmap-viewer is not built (apt install libboost-dev)")

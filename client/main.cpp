@@ -8,6 +8,8 @@
 #include <sstream>
 #include <thread>
 
+#include <nlohmann/json.hpp>
+
 #include "dnmap/args.hpp"
 #include "dnmap/dataset.hpp"
 #include "dnmap/mesher.hpp"
@@ -22,6 +24,11 @@ using namespace dnmap;
 using namespace std::chrono_literals;
 using Clock = std::chrono::steady_clock;
 
+// One JSON value on a line of stdout (robot ids and errors escaped; invalid UTF-8 replaced, never thrown).
+void print_json(const nlohmann::ordered_json& value) {
+  std::cout << value.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) << "\n" << std::flush;
+}
+
 const std::set<std::string> kDdsOptions = {"vendor", "domain", "profile-dir"};
 
 std::set<std::string> with_dds(std::set<std::string> options) {
@@ -34,7 +41,7 @@ std::unique_ptr<transport::Participant> participant(const Args& args) {
   const int domain = static_cast<int>(args.get_int("domain", 0));
   if (domain < 0 || domain > 232) throw Error("--domain must be in [0, 232]");
   return transport::Participant::create(
-      transport::loopback_config(vendor, domain, args.get_or("profile-dir", DNMAP_DDS_PROFILE_DIR)));
+      transport::loopback_config(vendor, domain, args.get_or("profile-dir", transport::default_profile_dir())));
 }
 
 // The server's regions.size and regions.margin: tiles are keyed by the first, and the second bounds how far
@@ -99,13 +106,12 @@ int cmd_robot(int argc, char** argv) {
   const bool answered =
       robot.wait_all_answered(std::chrono::milliseconds(args.get_int("timeout", 120) * 1000));
   const auto st = robot.stats();
-  std::printf(
-      "{\"robot\": \"%s\", \"published\": %llu, \"accepted\": %llu, \"duplicate\": %llu, \"rejected\": %llu, "
-      "\"resent\": %llu, \"unanswered\": %zu, \"point_bytes\": %llu, \"seconds\": %.2f}\n",
-      args.require("robot-id").c_str(), static_cast<unsigned long long>(st.published),
-      static_cast<unsigned long long>(st.accepted), static_cast<unsigned long long>(st.duplicate),
-      static_cast<unsigned long long>(st.rejected), static_cast<unsigned long long>(st.resent), st.in_flight,
-      static_cast<unsigned long long>(bytes), std::chrono::duration<double>(Clock::now() - start).count());
+  const nlohmann::ordered_json summary = {
+      {"robot", args.require("robot-id")}, {"published", st.published}, {"accepted", st.accepted},
+      {"duplicate", st.duplicate},         {"rejected", st.rejected},   {"resent", st.resent},
+      {"unanswered", st.in_flight},        {"point_bytes", bytes},
+      {"seconds", std::round(std::chrono::duration<double>(Clock::now() - start).count() * 100) / 100}};
+  print_json(summary);
   return answered && st.rejected == 0 ? 0 : 1;
 }
 
@@ -149,9 +155,11 @@ int cmd_follow(int argc, char** argv) {
   client::TileFollower f(*p, grid(args));
   f.set_area({args.get_double("x", 0), args.get_double("y", 0), args.get_double("radius", 0)});
   f.on_tile([](const RegionKey& k, uint64_t v, const std::string& error) {
-    std::printf("{\"region\": [%d, %d], \"tile_version\": %llu, \"status\": \"%s\"%s%s%s}\n", k.x, k.y,
-                static_cast<unsigned long long>(v), error.empty() ? "installed" : "rejected",
-                error.empty() ? "" : ", \"error\": \"", error.c_str(), error.empty() ? "" : "\"");
+    nlohmann::ordered_json line = {{"region", {k.x, k.y}},
+                                   {"tile_version", v},
+                                   {"status", error.empty() ? "installed" : "rejected"}};
+    if (!error.empty()) line["error"] = error;
+    print_json(line);
     std::fflush(stdout);
   });
   std::this_thread::sleep_for(std::chrono::duration<double>(args.get_double("duration", 10.0)));
@@ -273,19 +281,22 @@ int cmd_mesh(int argc, char** argv) {
     }
     gqps = static_cast<double>(n) / std::chrono::duration<double>(Clock::now() - t0).count();
   }
-  std::printf(
-      "{\"tiles\": %zu, \"tile_bytes\": %llu, \"tiles_received\": %llu, \"tiles_rejected\": %llu, "
-      "\"bytes_streamed\": %llu, \"snapshots_received\": %llu, \"deltas_received\": %llu, "
-      "\"deltas_applied\": %llu, \"delta_gaps\": %llu, "
-      "\"map_bytes\": %llu, \"paper_total_bytes\": %llu, \"triangles\": %zu, \"queries_per_s\": %.0f, \"grad_queries_per_s\": %.0f, "
-      "\"out\": \"%s\"}\n",
-      f.tiles().size(), static_cast<unsigned long long>(st.tile_bytes),
-      static_cast<unsigned long long>(st.tiles_installed), static_cast<unsigned long long>(st.tiles_rejected),
-      static_cast<unsigned long long>(st.bytes_received), static_cast<unsigned long long>(st.snapshots_received),
-      static_cast<unsigned long long>(st.deltas_received), static_cast<unsigned long long>(st.deltas_applied),
-      static_cast<unsigned long long>(st.delta_gaps), static_cast<unsigned long long>(map_bytes),
-      static_cast<unsigned long long>(paper_total_bytes), mesh.triangles.size(), qps, gqps,
-      args.require("out").c_str());
+  const nlohmann::ordered_json summary = {{"tiles", f.tiles().size()},
+                                          {"tile_bytes", st.tile_bytes},
+                                          {"tiles_received", st.tiles_installed},
+                                          {"tiles_rejected", st.tiles_rejected},
+                                          {"bytes_streamed", st.bytes_received},
+                                          {"snapshots_received", st.snapshots_received},
+                                          {"deltas_received", st.deltas_received},
+                                          {"deltas_applied", st.deltas_applied},
+                                          {"delta_gaps", st.delta_gaps},
+                                          {"map_bytes", map_bytes},
+                                          {"paper_total_bytes", paper_total_bytes},
+                                          {"triangles", mesh.triangles.size()},
+                                          {"queries_per_s", std::round(qps)},
+                                          {"grad_queries_per_s", std::round(gqps)},
+                                          {"out", args.require("out")}};
+  print_json(summary);
   return 0;
 }
 

@@ -1,22 +1,30 @@
 # The method: a plain library with no DDS and no global state.
 # Sources are globbed so that modules can be added without touching this file.
 file(GLOB DNMAP_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
-add_library(dnmap_core STATIC ${DNMAP_CORE_SOURCES})
+# Shared, so that PCL, yaml-cpp and zstd stay private to it for programs that link the installed SDK.
+add_library(dnmap_core SHARED ${DNMAP_CORE_SOURCES})
+set_target_properties(dnmap_core PROPERTIES EXPORT_NAME core VERSION ${PROJECT_VERSION}
+                                            SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
 # errno is never read: without it, sqrt in the optimiser's row loops compiles to vector instructions.
 set_source_files_properties(src/trainer.cpp PROPERTIES COMPILE_OPTIONS -fno-math-errno)
-target_include_directories(dnmap_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_compile_definitions(dnmap_core PUBLIC ${PCL_DEFINITIONS})
-target_include_directories(dnmap_core SYSTEM PUBLIC ${PCL_INCLUDE_DIRS})
+target_include_directories(dnmap_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                                             $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+# No public header includes PCL (only dataset, metrics and mesher sources do).
+target_compile_definitions(dnmap_core PRIVATE ${PCL_DEFINITIONS})
+target_include_directories(dnmap_core SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_link_libraries(dnmap_core
   PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX Threads::Threads
-  PRIVATE dnmap_warnings ${PCL_LIBRARIES} yaml-cpp PkgConfig::ZSTD)
+  PRIVATE dnmap_warnings ${PCL_LIBRARIES} yaml-cpp PkgConfig::ZSTD ${CMAKE_DL_LIBS})
+install(TARGETS dnmap_core EXPORT dnmapTargets)
+install(DIRECTORY include/dnmap DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} FILES_MATCHING PATTERN "*.hpp")
 
 # The dnmap command-line tool: one file per subcommand group, benchmarks beside the code in bench/.
 file(GLOB DNMAP_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp
      ${CMAKE_CURRENT_SOURCE_DIR}/bench/*.cpp)
 add_executable(dnmap ${DNMAP_CLI_SOURCES})
 target_include_directories(dnmap PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/cli ${CMAKE_CURRENT_SOURCE_DIR}/bench)
-target_link_libraries(dnmap PRIVATE dnmap_core dnmap_warnings)
+target_link_libraries(dnmap PRIVATE dnmap_core dnmap_warnings nlohmann_json::nlohmann_json)
+install(TARGETS dnmap)
 
 # Google Benchmark micro-benchmarks (optional).
 if(DNMAP_BUILD_BENCHMARKS)

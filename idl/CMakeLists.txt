@@ -1,10 +1,10 @@
 # The wire: IDL types generated for each enabled vendor, and the transport library over them.
 dnmap_idl_library(dnmap_idl ${CMAKE_CURRENT_SOURCE_DIR}/dnmap.idl)
 
-# Public headers of the transport (no vendor header is reachable from them), QoS presets and helpers.
-add_library(dnmap_wire_common STATIC transport/src/qos.cpp)
-target_include_directories(dnmap_wire_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/transport/include)
-target_link_libraries(dnmap_wire_common PUBLIC dnmap_core PRIVATE dnmap_warnings)
+# Public headers of the transport (no vendor header is reachable from them), for the backends.
+add_library(dnmap_wire_common INTERFACE)
+target_include_directories(dnmap_wire_common INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/transport/include)
+target_link_libraries(dnmap_wire_common INTERFACE dnmap_core)
 
 # Each backend in its own library: both vendors generate a header named dnmap.h.
 set(backends)
@@ -19,9 +19,18 @@ if(DNMAP_WITH_CYCLONEDDS)
   list(APPEND backends dnmap_wire_cyclone)
 endif()
 
-# The library the server, the client and the tools link: picks a backend at run time.
-add_library(dnmap_wire STATIC transport/src/participant.cpp transport/src/submap_link.cpp)
-target_link_libraries(dnmap_wire PUBLIC dnmap_wire_common PRIVATE ${backends} dnmap_warnings)
+# The library the server, the client and the tools link (dnmap::transport when installed): QoS presets,
+# the submap protocol, and a backend picked at run time. Shared, so the vendors stay private to it.
+add_library(dnmap_wire SHARED transport/src/participant.cpp transport/src/submap_link.cpp transport/src/qos.cpp)
+set_target_properties(dnmap_wire PROPERTIES EXPORT_NAME transport OUTPUT_NAME dnmap_transport
+  VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
+target_include_directories(dnmap_wire PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/transport/include>
+                                             $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(dnmap_wire PUBLIC dnmap_core PRIVATE ${backends} dnmap_wire_common dnmap_warnings)
+# Installed programs find <prefix>/share/dnmap/dds; the build tree falls back to the source's deploy/dds.
+target_compile_definitions(dnmap_wire PRIVATE DNMAP_DDS_PROFILE_DIR="${DNMAP_DDS_PROFILE_DIR}")
+install(TARGETS dnmap_wire EXPORT dnmapTargets)
+install(DIRECTORY transport/include/dnmap DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} FILES_MATCHING PATTERN "*.hpp")
 if(DNMAP_WITH_FASTDDS)
   target_compile_definitions(dnmap_wire PRIVATE DNMAP_WITH_FASTDDS)
 endif()
@@ -33,5 +42,4 @@ endif()
 if(DNMAP_BUILD_BENCHMARKS)
   add_executable(dnmap_wire_bench tools/wire_bench.cpp)
   target_link_libraries(dnmap_wire_bench PRIVATE dnmap_wire dnmap_warnings)
-  target_compile_definitions(dnmap_wire_bench PRIVATE DNMAP_DDS_PROFILE_DIR="${DNMAP_DDS_PROFILE_DIR}")
 endif()

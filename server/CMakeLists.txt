@@ -1,15 +1,16 @@
 # The mapping server: a library of its parts (store, ingest, regions, training) and the daemon.
-set(DNMAP_SERVER_CORE store.cpp ingest.cpp region_trainer.cpp sample_prefetch.cpp server_config.cpp)
+set(DNMAP_SERVER_CORE store.cpp ingest.cpp region_trainer.cpp sample_prefetch.cpp server_config.cpp latency_log.cpp)
 add_library(dnmap_server STATIC ${DNMAP_SERVER_CORE})
 target_include_directories(dnmap_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(dnmap_server PUBLIC dnmap_core PRIVATE dnmap_warnings SQLite::SQLite3 PkgConfig::ZSTD yaml-cpp)
+target_link_libraries(dnmap_server PUBLIC dnmap_core PRIVATE dnmap_warnings SQLite::SQLite3 PkgConfig::ZSTD yaml-cpp
+                                   nlohmann_json::nlohmann_json)
 
 # The daemon needs the transport (at least one DDS vendor).
 if(TARGET dnmap_wire)
   add_library(dnmap_server_daemon STATIC mapping_server.cpp)
   target_link_libraries(dnmap_server_daemon PUBLIC dnmap_server dnmap_wire PRIVATE dnmap_warnings)
-  target_compile_definitions(dnmap_server_daemon PRIVATE DNMAP_DDS_PROFILE_DIR="${DNMAP_DDS_PROFILE_DIR}"
-    DNMAP_MODEL_DIR="${PROJECT_SOURCE_DIR}/deploy/models")
+  target_compile_definitions(dnmap_server_daemon PRIVATE DNMAP_MODEL_DIR="${PROJECT_SOURCE_DIR}/deploy/models")
   add_executable(dnmap-server main.cpp)
   target_link_libraries(dnmap-server PRIVATE dnmap_server_daemon dnmap_warnings)
+  install(TARGETS dnmap-server)
 endif()

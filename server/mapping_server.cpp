@@ -6,8 +6,10 @@
 #include <limits>
 #include <thread>
 
+#include "dnmap/install_dirs.hpp"
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
+#include "latency_log.hpp"
 
 namespace dnmap::server {
 namespace {
@@ -44,7 +46,9 @@ void log_line(const std::string& text) {
 std::unique_ptr<transport::Participant> make_participant(const ServerConfig& config) {
   const auto vendor = transport::parse_vendor(config.vendor);
   const std::string dir =
-      config.profile_dir.empty() ? std::string(DNMAP_DDS_PROFILE_DIR) : config.profile_dir;
+      config.profile_dir.empty() ? transport::default_profile_dir() : config.profile_dir;
+  log_line(std::string(transport::vendor_name(vendor)) + " domain " + std::to_string(config.domain) +
+           ", profiles " + dir);
   return transport::Participant::create(transport::loopback_config(vendor, config.domain, dir));
 }
 
@@ -136,7 +140,7 @@ void MappingServer::republish_stored() {
 // server.model_file, or with bootstrap.mode pretrained and no file named, the model shipped with the server.
 std::string MappingServer::model_file() const {
   if (!config_.model_file.empty() || config_.bootstrap_mode != "pretrained") return config_.model_file;
-  return std::string(DNMAP_MODEL_DIR) + "/" + kShippedModel;
+  return data_dir("models", DNMAP_MODEL_DIR) + "/" + kShippedModel;
 }
 
 // A shared model trained elsewhere (server.model_file). When it differs from the stored one it becomes a
@@ -357,11 +361,8 @@ void MappingServer::log_latency(const RegionKey& region, uint64_t tile_version) 
   if (latency_log_) {
     const double now = unix_now();
     for (const auto& [key, stamp] : pending)
-      std::fprintf(latency_log_.get(),
-                   "{\"robot\": \"%s\", \"seq\": %llu, \"region\": [%d, %d], \"tile_version\": %llu, "
-                   "\"stamp\": %.6f, \"published\": %.6f, \"latency_s\": %.6f}\n",
-                   key.robot_id.c_str(), static_cast<unsigned long long>(key.sequence), region.x, region.y,
-                   static_cast<unsigned long long>(tile_version), stamp, now, now - stamp);
+      std::fprintf(latency_log_.get(), "%s\n",
+                   latency_line({key.robot_id, key.sequence, region, tile_version, stamp, now}).c_str());
     std::fflush(latency_log_.get());
   }
   pending.clear();

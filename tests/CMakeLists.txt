@@ -27,7 +27,7 @@ endfunction()
 # its JSON with yaml-cpp (JSON is a subset of YAML's flow style).
 dnmap_test_suite(dnmap_core_tests core unit ${PROJECT_SOURCE_DIR}/core/bench/quality_bench.cpp)
 if(TARGET dnmap_core_tests)
-  target_link_libraries(dnmap_core_tests PRIVATE dnmap_core yaml-cpp)
+  target_link_libraries(dnmap_core_tests PRIVATE dnmap_core yaml-cpp nlohmann_json::nlohmann_json)
   target_include_directories(dnmap_core_tests PRIVATE ${PROJECT_SOURCE_DIR}/core/bench ${PROJECT_SOURCE_DIR}/core/cli)
 endif()
 
@@ -66,10 +66,10 @@ if(DNMAP_WITH_FASTDDS OR DNMAP_WITH_CYCLONEDDS)
 endif()
 
 # Multi-process tests of the server and client (real dnmap-server processes over loopback DDS).
-if(TARGET dnmap-server AND TARGET dnmap_client_dds)
+if(TARGET dnmap-server AND TARGET dnmap-client)
   dnmap_test_suite(dnmap_integration_tests integration integration)
   if(TARGET dnmap_integration_tests)
-    target_link_libraries(dnmap_integration_tests PRIVATE dnmap_client_dds dnmap_server dnmap_core)
+    target_link_libraries(dnmap_integration_tests PRIVATE dnmap_client dnmap_server dnmap_core)
     add_dependencies(dnmap_integration_tests dnmap-server dnmap)
   endif()
   # The README's demo, shorter: 3 robots x 5 scans, a smaller training budget, 1M evaluation samples;
@@ -93,4 +93,20 @@ if(TARGET dnmap-viewer AND TARGET dnmap-server)
   # Not beside demo_short (RESOURCE_LOCK): two training servers at once would slow both.
   set_tests_properties(viewer_browser PROPERTIES LABELS browser TIMEOUT 420 RESOURCE_LOCK dnmap_demo ENVIRONMENT
     "BUILD_DIR=${PROJECT_BINARY_DIR};DEMO_OUT=${PROJECT_BINARY_DIR}/viewer_browser;DEMO_DOMAIN=211;DEMO_SERVER_CONFIG=${PROJECT_SOURCE_DIR}/deploy/config/demo-short-server.yaml;DEMO_HOLD=1;DEMO_MIN_FSCORE=0.62;DEMO_MAX_CHAMFER_M=0.20;DEMO_MIN_PRECISION=0.70")
+endif()
+
+# The installed SDK: cmake --install into a temporary prefix, an out-of-tree project built against it with
+# find_package(dnmap), run against the installed dnmap-server (domain 212, outside the other tests' ranges).
+if(TARGET dnmap-server AND TARGET dnmap-client)
+  add_test(NAME install_find_package COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/install_test.sh)
+  set_tests_properties(install_find_package PROPERTIES LABELS integration TIMEOUT 300 ENVIRONMENT
+    "BUILD_DIR=${PROJECT_BINARY_DIR};SOURCE_DIR=${PROJECT_SOURCE_DIR};DOMAIN=212")
+endif()
+
+# JSON on stdout alone (robot ids with quotes, backslashes, control characters, non-ASCII; Fast DDS's
+# own XML errors kept off stdout), parsed back by Python's json. Domain 213.
+if(TARGET dnmap-client)
+  add_test(NAME json_stdout COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/json/stdout_json_test.py)
+  set_tests_properties(json_stdout PROPERTIES LABELS integration TIMEOUT 300 ENVIRONMENT
+    "BUILD_DIR=${PROJECT_BINARY_DIR};SOURCE_DIR=${PROJECT_SOURCE_DIR};DOMAIN=213")
 endif()

@@ -7,6 +7,7 @@
 #include <thread>
 
 #include "dnmap/args.hpp"
+#include "dnmap/install_dirs.hpp"
 #include "tile_follower.hpp"
 #include "viewer.hpp"
 
@@ -51,7 +52,7 @@ int run(int argc, char** argv) {
   const long long port = args.get_int("port", 8090);
   if (port < 0 || port > 65535) throw Error("--port must be in [0, 65535]");
   vc.web.port = static_cast<uint16_t>(port);
-  vc.web.web_dir = args.get_or("web-dir", DNMAP_VIEWER_WEB_DIR);
+  vc.web.web_dir = args.get_or("web-dir", data_dir("viewer", DNMAP_VIEWER_WEB_DIR));
   vc.web.three_dir = args.get_or("three-dir", vc.web.three_dir);
   const long long max_connections = args.get_int("max-connections", 64);
   if (max_connections < 1) throw Error("--max-connections must be at least 1");
@@ -66,7 +67,7 @@ int run(int argc, char** argv) {
   const int domain = static_cast<int>(args.get_int("domain", 0));
   if (domain < 0 || domain > 232) throw Error("--domain must be in [0, 232]");
   auto participant = transport::Participant::create(
-      transport::loopback_config(vendor, domain, args.get_or("profile-dir", DNMAP_DDS_PROFILE_DIR)));
+      transport::loopback_config(vendor, domain, args.get_or("profile-dir", transport::default_profile_dir())));
   const RegionGrid grid(args.get_double("region-size", 50.0), args.get_double("margin", 3.0));
 
   client::TileFollower follower(*participant, grid);

@@ -3,6 +3,8 @@
 #include <iostream>
 #include <string>
 
+#include <nlohmann/json.hpp>
+
 #include "commands.hpp"
 #include "dnmap/args.hpp"
 #include "dnmap/baked_map.hpp"
@@ -38,21 +40,20 @@ int cmd_info(int argc, const char* const* argv) {
   const FeatureOctree& tree = map.octree();
   const StorageBreakdown st = storage(map);
   if (args.flag("json")) {
-    std::string levels = "[";
-    for (int l = 0; l < tree.levels(); ++l) {
-      char buf[160];
-      std::snprintf(buf, sizeof(buf), "%s{\"voxel_size\": %g, \"voxels\": %zu, \"corners\": %zu}",
-                    l ? ", " : "", tree.voxel_size(l), tree.num_voxels(l), tree.num_corners(l));
-      levels += buf;
-    }
-    levels += "]";
-    std::string storage_obj = storage_json(st);
-    storage_obj.pop_back();  // splice the model fields into the storage object: one flat JSON object
-    std::printf(
-        "%s, \"mode\": \"%s\", \"bits\": %d, \"feature_dim\": %d, \"feature_levels\": %d, "
-        "\"leaf_size\": %g, \"hidden_dim\": %d, \"sigma\": %g, \"levels\": %s}\n",
-        storage_obj.c_str(), feature_mode_name(c.mode), c.bits, c.feature_dim, c.feature_levels, c.leaf_size,
-        c.hidden_dim, c.sigma, levels.c_str());
+    // One flat object: the storage fields, then the model's.
+    nlohmann::ordered_json j = storage_json(st);
+    j["mode"] = feature_mode_name(c.mode);
+    j["bits"] = c.bits;
+    j["feature_dim"] = c.feature_dim;
+    j["feature_levels"] = c.feature_levels;
+    j["leaf_size"] = c.leaf_size;
+    j["hidden_dim"] = c.hidden_dim;
+    j["sigma"] = c.sigma;
+    j["levels"] = nlohmann::ordered_json::array();
+    for (int l = 0; l < tree.levels(); ++l)
+      j["levels"].push_back(
+          {{"voxel_size", tree.voxel_size(l)}, {"voxels", tree.num_voxels(l)}, {"corners", tree.num_corners(l)}});
+    std::cout << j.dump() << "\n";
     return kExitOk;
   }
   std::printf("model       %s, B = %d bits, D = %d, L = %d levels, leaf %g m, decoder %d-%d-%d-1, s = %g m\n",

@@ -7,6 +7,8 @@
 #include <optional>
 
 #include "cli_config.hpp"
+#include <nlohmann/json.hpp>
+
 #include "commands.hpp"
 #include "dnmap/mapping.hpp"
 #include "progress.hpp"
@@ -82,31 +84,44 @@ int cmd_map(int argc, const char* const* argv) {
   if (args.has("shared-out")) save_shared_model(args.require("shared-out"), r.shared);
   const StorageBreakdown st = storage(r.map);
 
-  std::cout << "frames      " << r.data.training_frames << " trained, " << r.data.holdout_frames
+  // With --json, stdout carries the JSON object alone; the human summary goes to stderr.
+  const bool json = args.flag("json");
+  std::ostream& human = json ? std::cerr : std::cout;
+  FILE* const human_file = json ? stderr : stdout;
+  human << "frames      " << r.data.training_frames << " trained, " << r.data.holdout_frames
             << " held out (" << r.data.dropped_nonfinite << " non-finite points dropped)\n"
             << "samples     "
             << r.data.rays *
                    static_cast<std::size_t>(config.sampling.surface_samples + config.sampling.free_samples)
             << " from " << r.data.rays << " rays\n";
-  std::printf("time        prepare %.1f s, train %.1f s (%.1f it/s), bake %.1f s, mesh %.1f s, eval %.1f s\n",
+  human.flush();
+  std::fprintf(human_file, "time        prepare %.1f s, train %.1f s (%.1f it/s), bake %.1f s, mesh %.1f s, eval %.1f s\n",
               r.prepare_seconds, r.train_seconds,
               r.train_seconds > 0 ? config.train.iterations / r.train_seconds : 0.0, r.bake_seconds,
               r.mesh_seconds, r.eval_seconds);
-  std::printf("final loss  %.5f\nmesh        %zu vertices, %zu triangles -> %s\n", r.last.loss,
+  std::fprintf(human_file, "final loss  %.5f\nmesh        %zu vertices, %zu triangles -> %s\n", r.last.loss,
               r.mesh.vertices.size(), r.mesh.triangles.size(), (out / "mesh.ply").c_str());
-  std::cout << storage_table(st) << "map         " << (out / "map.dnm").string() << "\n";
+  human << storage_table(st) << "map         " << (out / "map.dnm").string() << "\n";
   if (r.holdout) {
-    std::cout << "held-out frames:\n" << to_table(*r.holdout);
+    human << "held-out frames:\n" << to_table(*r.holdout);
     std::ofstream(out / "eval.json") << to_json(*r.holdout) << "\n";
   }
-  if (args.flag("json")) {
-    std::printf(
-        "{\"training_frames\": %zu, \"holdout_frames\": %zu, \"rays\": %zu, \"iterations\": %d, "
-        "\"final_loss\": %.6f, \"prepare_s\": %.3f, \"train_s\": %.3f, \"bake_s\": %.3f, \"mesh_s\": %.3f, "
-        "\"eval_s\": %.3f, \"triangles\": %zu, \"storage\": %s, \"holdout\": %s}\n",
-        r.data.training_frames, r.data.holdout_frames, r.data.rays, config.train.iterations, r.last.loss,
-        r.prepare_seconds, r.train_seconds, r.bake_seconds, r.mesh_seconds, r.eval_seconds,
-        r.mesh.triangles.size(), storage_json(st).c_str(), r.holdout ? to_json(*r.holdout).c_str() : "null");
+  if (json) {
+    const nlohmann::ordered_json out_json = {
+        {"training_frames", r.data.training_frames},
+        {"holdout_frames", r.data.holdout_frames},
+        {"rays", r.data.rays},
+        {"iterations", config.train.iterations},
+        {"final_loss", r.last.loss},
+        {"prepare_s", r.prepare_seconds},
+        {"train_s", r.train_seconds},
+        {"bake_s", r.bake_seconds},
+        {"mesh_s", r.mesh_seconds},
+        {"eval_s", r.eval_seconds},
+        {"triangles", r.mesh.triangles.size()},
+        {"storage", storage_json(st)},
+        {"holdout", r.holdout ? nlohmann::ordered_json::parse(to_json(*r.holdout)) : nlohmann::ordered_json()}};
+    std::cout << out_json.dump() << "\n";
   }
   return kExitOk;
 }

@@ -1,5 +1,6 @@
 #include "storage_report.hpp"
 
+#include <cmath>
 #include <cstdio>
 
 namespace dnmap::cli {
@@ -28,20 +29,28 @@ std::string storage_table(const StorageBreakdown& s) {
   return buf;
 }
 
-std::string storage_json(const StorageBreakdown& s) {
-  char buf[1024];
-  std::snprintf(
-      buf, sizeof(buf),
-      "{\"rep_kb\": %.3f, \"total_kb\": %.3f, \"own_kb\": %.3f, \"rep_bytes\": %zu, \"total_bytes\": %zu, "
-      "\"own_bytes\": %zu, \"code_bytes\": %zu, \"component_bytes\": %zu, \"continuous_bytes\": %zu, "
-      "\"feature_bytes\": %zu, \"octree_bytes\": %zu, \"decoder_bytes\": %zu, \"voxels\": %zu, "
-      "\"corners\": %zu, \"own_parts\": {\"codes\": %zu, \"continuous\": %zu, \"features\": %zu, "
-      "\"decoder_and_components\": %zu, \"octree\": %zu}}",
-      kb(s.rep_bytes), kb(s.total_bytes), kb(s.own_bytes), s.rep_bytes, s.total_bytes, s.own_bytes,
-      s.code_bytes, s.component_bytes, s.continuous_bytes, s.feature_bytes, s.octree_bytes, s.decoder_bytes,
-      s.voxels, s.corners, s.own_code_bytes, s.own_continuous_bytes, s.own_feature_bytes, s.own_model_bytes,
-      s.own_octree_bytes);
-  return buf;
+nlohmann::ordered_json storage_json(const StorageBreakdown& s) {
+  const auto kb3 = [](size_t bytes) { return std::round(kb(bytes) * 1000) / 1000; };
+  return {{"rep_kb", kb3(s.rep_bytes)},
+          {"total_kb", kb3(s.total_bytes)},
+          {"own_kb", kb3(s.own_bytes)},
+          {"rep_bytes", s.rep_bytes},
+          {"total_bytes", s.total_bytes},
+          {"own_bytes", s.own_bytes},
+          {"code_bytes", s.code_bytes},
+          {"component_bytes", s.component_bytes},
+          {"continuous_bytes", s.continuous_bytes},
+          {"feature_bytes", s.feature_bytes},
+          {"octree_bytes", s.octree_bytes},
+          {"decoder_bytes", s.decoder_bytes},
+          {"voxels", s.voxels},
+          {"corners", s.corners},
+          {"own_parts",
+           {{"codes", s.own_code_bytes},
+            {"continuous", s.own_continuous_bytes},
+            {"features", s.own_feature_bytes},
+            {"decoder_and_components", s.own_model_bytes},
+            {"octree", s.own_octree_bytes}}}};
 }
 
 }  // namespace dnmap::cli

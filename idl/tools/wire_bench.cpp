@@ -116,7 +116,7 @@ int main(int argc, char** argv) {
     if (count <= 0 || window <= 0 || window > 4096)
       throw Error("--count must be positive, --window in 1..4096");
     const int domain = static_cast<int>(args.get_int("domain", 10 + getpid() % 200));
-    const std::string profiles = args.get_or("profile-dir", DNMAP_DDS_PROFILE_DIR);
+    const std::string profiles = args.get_or("profile-dir", transport::default_profile_dir());
     const std::string topic = "dnmap/bench_" + std::to_string(getpid());
     const auto qos = stream_qos(static_cast<int32_t>(window));
     // The reader holds more than the writer: its history never refuses a sample.

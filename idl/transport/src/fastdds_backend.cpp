@@ -2,6 +2,8 @@
 #include <cstring>
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
+#include <fastdds/dds/log/Log.hpp>
+#include <fastdds/dds/log/StdoutErrConsumer.hpp>
 #include <fastdds/dds/publisher/DataWriter.hpp>
 #include <fastdds/dds/publisher/Publisher.hpp>
 #include <fastdds/dds/publisher/qos/DataWriterQos.hpp>
@@ -336,10 +338,24 @@ class FastReader final : public detail::ReaderImpl {
   fdds::DataReader* reader_ = nullptr;
 };
 
+// Fast DDS logs (e.g. its XML parser's errors about a FASTRTPS_DEFAULT_PROFILES_FILE) go to stdout by
+// default, where our tools print JSON: every kind goes to stderr instead. Before the factory exists, which
+// parses that file when first created.
+void log_to_stderr() {
+  static std::once_flag once;
+  std::call_once(once, [] {
+    fdds::Log::ClearConsumers();
+    auto consumer = std::make_unique<fdds::StdoutErrConsumer>();
+    consumer->stderr_threshold(fdds::Log::Kind::Info);
+    fdds::Log::RegisterConsumer(std::move(consumer));
+  });
+}
+
 class FastParticipant final : public Participant {
  public:
   explicit FastParticipant(const ParticipantConfig& config)
       : Participant(Vendor::fastdds, config.domain_id), core_(std::make_shared<FastCore>()) {
+    log_to_stderr();
     if (!std::filesystem::is_regular_file(config.profile_file)) {
       throw Error("fastdds: profile file " + config.profile_file + " does not exist");
     }

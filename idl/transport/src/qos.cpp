@@ -4,6 +4,7 @@
 #include <thread>
 
 #include "backends.hpp"
+#include "dnmap/install_dirs.hpp"
 #include "dnmap/types.hpp"
 
 namespace dnmap::transport {
@@ -15,6 +16,10 @@ ParticipantConfig loopback_config(Vendor vendor, int domain_id, const std::strin
   c.profile_file =
       profile_dir + (vendor == Vendor::fastdds ? "/fastdds-loopback.xml" : "/cyclonedds-loopback.xml");
   return c;
+}
+
+std::string default_profile_dir() {
+  return data_dir("dds", DNMAP_DDS_PROFILE_DIR);
 }
 
 TopicQos map_qos() {

@@ -36,6 +36,8 @@ struct ParticipantConfig {
 
 // The project's loopback profile for `vendor` in `profile_dir` (deploy/dds).
 ParticipantConfig loopback_config(Vendor vendor, int domain_id, const std::string& profile_dir);
+// The folder of the shipped profiles: <prefix>/share/dnmap/dds of an install, else the source's deploy/dds.
+std::string default_profile_dir();
 
 enum class Durability { volatile_, transient_local };
 

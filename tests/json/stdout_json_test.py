@@ -1,0 +1,90 @@
+#!/usr/bin/env python3
+"""JSON on stdout alone, parsed by Python's json (an independent parser), from real processes:
+- `dnmap-client robot` with robot ids holding quotes, backslashes, control characters and non-ASCII text:
+  its summary parses and names the id exactly (or, if ids like these are refused, stdout stays empty);
+- the same with FASTRTPS_DEFAULT_PROFILES_FILE naming a profile that defines our transport id again (as in
+  ROS 2 set-ups): Fast DDS's XML errors must not reach stdout;
+- `dnmap map --json` and `dnmap info --json`: stdout is one JSON object (the human summary on stderr).
+Env: BUILD_DIR, SOURCE_DIR, DOMAIN."""
+import json
+import os
+import subprocess
+import sys
+import tempfile
+
+build = os.environ["BUILD_DIR"]
+source = os.environ["SOURCE_DIR"]
+domain = os.environ.get("DOMAIN", "213")
+dnmap = os.path.join(build, "core", "dnmap")
+client = os.path.join(build, "client", "dnmap-client")
+failures = []
+
+
+def check(ok, what):
+    print(("ok: " if ok else "FAILED: ") + what)
+    if not ok:
+        failures.append(what)
+
+
+def one_json(stdout, what):
+    """stdout must be exactly one JSON value on one line."""
+    lines = [l for l in stdout.splitlines() if l.strip()]
+    try:
+        if len(lines) != 1:
+            raise ValueError(f"{len(lines)} lines")
+        return json.loads(lines[0])
+    except ValueError as e:
+        check(False, f"{what}: stdout is not one JSON line ({e}): {stdout[:400]!r}")
+        return None
+
+
+with tempfile.TemporaryDirectory(prefix="dnmap_json_test_") as tmp:
+    subprocess.run([dnmap, "sim", "--out", f"{tmp}/city", "--robots", "1", "--scans", "3", "--beams", "16",
+                    "--columns", "256", "--blocks", "1", "--seed", "5"], check=True, stdout=subprocess.DEVNULL,
+                   stderr=subprocess.DEVNULL)
+    data = f"{tmp}/city/robot_0"
+
+    # A profile file of the kind ROS 2 set-ups export: it defines "udp_lo" and "lo_only" again, which
+    # Fast DDS's parser reports as errors when our own profiles are loaded beside it.
+    conflict = f"{tmp}/ros2-profiles.xml"
+    with open(os.path.join(source, "deploy", "dds", "fastdds-loopback.xml")) as f:
+        text = f.read()
+    with open(conflict, "w") as f:
+        f.write(text)
+
+    ids = ['plain', 'quote"inside', 'back\\slash', 'tab\tnew\nline', 'bell\x07', 'caf\u00e9 \u6f22\u5b57', '"}, {"x": 1']
+    env = dict(os.environ)
+    env["FASTRTPS_DEFAULT_PROFILES_FILE"] = conflict
+    for vendor in ("fastdds", "cyclonedds"):
+        for rid in ids:
+            p = subprocess.run([client, "robot", "--data", data, "--robot-id", rid, "--vendor", vendor,
+                                "--domain", domain, "--rate", "0", "--timeout", "1"], env=env,
+                               capture_output=True, text=True, errors="surrogateescape")
+            what = f"{vendor} robot {rid!r}"
+            if p.returncode == 2 and not p.stdout.strip():
+                check("error" in p.stderr, f"{what}: refused with an error on stderr")
+                continue
+            j = one_json(p.stdout, what)
+            if j is not None:
+                check(j.get("robot") == rid, f"{what}: summary names the id exactly (got {j.get('robot')!r})")
+                check(j.get("published") == 3, f"{what}: 3 submaps published")
+
+    # dnmap map --json: only JSON on stdout; the human summary goes to stderr.
+    p = subprocess.run([dnmap, "map", "--data", data, "--out", f"{tmp}/map", "--json", "--quiet", "--holdout", "3",
+                        "--set", "train.iterations=30", "--set", "train.batch=1024",
+                        "--set", "eval.sample_count=20000"], capture_output=True, text=True)
+    check(p.returncode == 0, f"dnmap map exit {p.returncode}: {p.stderr[-300:]}")
+    j = one_json(p.stdout, "dnmap map --json")
+    if j is not None:
+        check(j.get("iterations") == 30 and isinstance(j.get("storage"), dict) and "f_score" in (j.get("holdout") or {}),
+              "dnmap map --json has iterations, storage and the holdout metrics")
+    check("frames" in p.stderr, "dnmap map's human summary is on stderr")
+
+    p = subprocess.run([dnmap, "info", f"{tmp}/map/map.dnm", "--json"], capture_output=True, text=True)
+    j = one_json(p.stdout, "dnmap info --json")
+    if j is not None:
+        check(isinstance(j.get("levels"), list) and len(j["levels"]) > 0 and "rep_kb" in j and "mode" in j,
+              "dnmap info --json: one flat object with the storage and model fields")
+
+print(f"{len(failures)} failed" if failures else "stdout_json_test: PASS")
+sys.exit(1 if failures else 0)
