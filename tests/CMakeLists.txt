@@ -110,3 +110,7 @@ if(TARGET dnmap-client)
   set_tests_properties(json_stdout PROPERTIES LABELS integration TIMEOUT 300 ENVIRONMENT
     "BUILD_DIR=${PROJECT_BINARY_DIR};SOURCE_DIR=${PROJECT_SOURCE_DIR};DOMAIN=213")
 endif()
+
+# The benchmark plots are shown in the docs (every docs/results/**/*.svg embedded, every image present).
+add_test(NAME docs_plots COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/docs/plots_test.py ${PROJECT_SOURCE_DIR})
+set_tests_properties(docs_plots PROPERTIES LABELS unit TIMEOUT 30)
