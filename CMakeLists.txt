@@ -81,8 +81,7 @@ add_subdirectory(client)
 # cmake --install: programs, libraries and headers (above), the shipped data under share/dnmap, and the
 # package a robot's own CMake project finds with find_package(dnmap): dnmap::core, dnmap::transport and
 # dnmap::client (PCL, yaml-cpp, zstd and the DDS vendors stay private to the shared libraries).
-install(FILES deploy/dds/fastdds-loopback.xml deploy/dds/cyclonedds-loopback.xml
-        DESTINATION ${CMAKE_INSTALL_DATADIR}/dnmap/dds)
+install(DIRECTORY deploy/dds/ DESTINATION ${CMAKE_INSTALL_DATADIR}/dnmap/dds FILES_MATCHING PATTERN "*.xml")
 install(DIRECTORY deploy/models/ DESTINATION ${CMAKE_INSTALL_DATADIR}/dnmap/models)
 install(DIRECTORY deploy/config/ DESTINATION ${CMAKE_INSTALL_DATADIR}/dnmap/config)
 set(DNMAP_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/dnmap)

@@ -15,6 +15,7 @@
 #include "dnmap/mesher.hpp"
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
+#include "dnmap/transport/dds_config.hpp"
 #include "submap_publisher.hpp"
 #include "tile_follower.hpp"
 
@@ -29,19 +30,15 @@ void print_json(const nlohmann::ordered_json& value) {
   std::cout << value.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) << "\n" << std::flush;
 }
 
-const std::set<std::string> kDdsOptions = {"vendor", "domain", "profile-dir"};
-
 std::set<std::string> with_dds(std::set<std::string> options) {
-  options.insert(kDdsOptions.begin(), kDdsOptions.end());
+  options.insert(transport::dds_option_names().begin(), transport::dds_option_names().end());
   return options;
 }
 
 std::unique_ptr<transport::Participant> participant(const Args& args) {
-  const auto vendor = transport::parse_vendor(args.get_or("vendor", "fastdds"));
-  const int domain = static_cast<int>(args.get_int("domain", 0));
-  if (domain < 0 || domain > 232) throw Error("--domain must be in [0, 232]");
-  return transport::Participant::create(
-      transport::loopback_config(vendor, domain, args.get_or("profile-dir", transport::default_profile_dir())));
+  const auto dds = transport::resolve_dds(transport::dds_options(args), transport::DdsEnvironment::current());
+  std::fprintf(stderr, "[dnmap-client] %s\n", dds.describe().c_str());
+  return transport::Participant::create(dds.config);
 }
 
 // The server's regions.size and regions.margin: tiles are keyed by the first, and the second bounds how far
@@ -50,10 +47,7 @@ RegionGrid grid(const Args& args) {
   return RegionGrid(args.get_double("region-size", 50.0), args.get_double("margin", 3.0));
 }
 
-constexpr const char* kDdsHelp =
-    "  --vendor fastdds|cyclonedds   DDS implementation (default fastdds)\n"
-    "  --domain N                    DDS domain (default 0)\n"
-    "  --profile-dir DIR             loopback profiles (default: the project's deploy/dds)\n"
+const std::string kDdsHelp = std::string(transport::kDdsOptionsHelp) +
     "  --region-size M, --margin M   the server's regions.size and regions.margin (default 50, 3);\n"
     "                                tiles are blended across borders over +-margin/2\n";
 

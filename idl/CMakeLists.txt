@@ -21,7 +21,8 @@ endif()
 
 # The library the server, the client and the tools link (dnmap::transport when installed): QoS presets,
 # the submap protocol, and a backend picked at run time. Shared, so the vendors stay private to it.
-add_library(dnmap_wire SHARED transport/src/participant.cpp transport/src/submap_link.cpp transport/src/qos.cpp)
+add_library(dnmap_wire SHARED transport/src/participant.cpp transport/src/submap_link.cpp transport/src/qos.cpp
+                              transport/src/dds_config.cpp)
 set_target_properties(dnmap_wire PROPERTIES EXPORT_NAME transport OUTPUT_NAME dnmap_transport
   VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
 target_include_directories(dnmap_wire PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/transport/include>

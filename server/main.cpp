@@ -17,7 +17,7 @@ void usage() {
   std::cout
       << "usage: dnmap-server [--config FILE] [--set section.key=value ...] [--store DB] [--vendor "
          "fastdds|cyclonedds]\n"
-         "                    [--domain N] [--print-config]\n\n"
+         "                    [--domain N] [--dds-profile loopback|lan|FILE] [--print-config]\n\n"
          "Ingests submaps from robots over DDS (loopback profiles of dds.profile_dir), stores them in an "
          "SQLite\n"
          "database before acknowledging, trains one DNMap tile per region against one shared model, and\n"
@@ -33,7 +33,7 @@ void usage() {
 
 int main(int argc, char** argv) {
   try {
-    const dnmap::Args args(argc - 1, argv + 1, {"config", "set", "store", "vendor", "domain"},
+    const dnmap::Args args(argc - 1, argv + 1, {"config", "set", "store", "vendor", "domain", "dds-profile"},
                            {"help", "print-config"});
     if (args.flag("help")) {
       usage();
@@ -53,6 +53,8 @@ int main(int argc, char** argv) {
         dnmap::server::set_server_value(config, "dds.vendor", value);
       } else if (key == "domain") {
         dnmap::server::set_server_value(config, "dds.domain", value);
+      } else if (key == "dds-profile") {
+        dnmap::server::set_server_value(config, "dds.profile", value);
       }
     }
     config.validate();
@@ -62,9 +64,11 @@ int main(int argc, char** argv) {
     }
     std::signal(SIGINT, on_signal);
     std::signal(SIGTERM, on_signal);
-    dnmap::server::MappingServer server(config, dnmap::server::make_participant(config));
+    auto participant = dnmap::server::make_participant(config);
+    const int domain = participant->domain_id();
+    dnmap::server::MappingServer server(config, std::move(participant));
     std::fprintf(stderr, "[dnmap-server] serving: store %s, %s domain %d, regions %.0f m (+%.1f m margin)\n",
-                 config.store.c_str(), config.vendor.c_str(), config.domain, config.region_size,
+                 config.store.c_str(), config.vendor.c_str(), domain, config.region_size,
                  config.region_margin);
     server.run(g_stop);
     std::fprintf(stderr, "[dnmap-server] stopped\n");

@@ -7,6 +7,7 @@
 #include <thread>
 
 #include "dnmap/install_dirs.hpp"
+#include "dnmap/transport/dds_config.hpp"
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
 #include "latency_log.hpp"
@@ -44,12 +45,14 @@ void log_line(const std::string& text) {
 }  // namespace
 
 std::unique_ptr<transport::Participant> make_participant(const ServerConfig& config) {
-  const auto vendor = transport::parse_vendor(config.vendor);
-  const std::string dir =
-      config.profile_dir.empty() ? transport::default_profile_dir() : config.profile_dir;
-  log_line(std::string(transport::vendor_name(vendor)) + " domain " + std::to_string(config.domain) +
-           ", profiles " + dir);
-  return transport::Participant::create(transport::loopback_config(vendor, config.domain, dir));
+  transport::DdsOptions o;
+  o.vendor = transport::parse_vendor(config.vendor);
+  if (config.domain >= 0) o.domain = config.domain;
+  o.profile = config.profile;
+  o.profile_dir = config.profile_dir;
+  const auto dds = transport::resolve_dds(o, transport::DdsEnvironment::current(), "dds.profile");
+  log_line(dds.describe());
+  return transport::Participant::create(dds.config);
 }
 
 MappingServer::MappingServer(const ServerConfig& config, std::unique_ptr<transport::Participant> participant)

@@ -94,9 +94,12 @@ const std::vector<Key>& table() {
       text("server.latency_log", &ServerConfig::latency_log,
            "append one JSON line per submap when a tile first includes it (empty: off)"),
       text("dds.vendor", &ServerConfig::vendor, "DDS implementation", {"fastdds", "cyclonedds"}),
-      integer("dds.domain", &ServerConfig::domain, 0, 232, "DDS domain id"),
+      integer("dds.domain", &ServerConfig::domain, -1, 232, "DDS domain id (-1: ROS_DOMAIN_ID, else 0)"),
+      text("dds.profile", &ServerConfig::profile,
+           "loopback, lan, or a vendor XML file (empty: FASTRTPS_DEFAULT_PROFILES_FILE or CYCLONEDDS_URI when "
+           "set, else loopback; docs/deploy.md)"),
       text("dds.profile_dir", &ServerConfig::profile_dir,
-           "folder with fastdds-loopback.xml and cyclonedds-loopback.xml (empty: the installed deploy/dds)"),
+           "folder of the named profiles <vendor>-<name>.xml (empty: the installed share/dnmap/dds)"),
       real("regions.size", &ServerConfig::region_size, 1.0, 10000.0, "edge of a square region (m)"),
       {{"regions.margin", "[0, regions.size / 2)", "overlap of a tile beyond its region (m)"},
        [](ServerConfig& c, const std::string& t) {

@@ -21,8 +21,9 @@ struct ServerConfig {
                             // shared model trained elsewhere (dnmap map --shared-out); empty: bootstrap
   // dds.*
   std::string vendor = "fastdds";
-  int domain = 0;
-  std::string profile_dir;  // folder with fastdds-loopback.xml / cyclonedds-loopback.xml; empty: built-in
+  int domain = -1;          // -1: ROS_DOMAIN_ID, else 0
+  std::string profile;      // loopback, lan, a file; empty: the vendor's variable, else loopback
+  std::string profile_dir;  // folder of the named profiles; empty: the installed share/dnmap/dds
   // regions.*
   double region_size = 50.0;
   double region_margin = 3.0;

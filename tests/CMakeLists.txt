@@ -114,3 +114,17 @@ endif()
 # The benchmark plots are shown in the docs (every docs/results/**/*.svg embedded, every image present).
 add_test(NAME docs_plots COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/docs/plots_test.py ${PROJECT_SOURCE_DIR})
 set_tests_properties(docs_plots PROPERTIES LABELS unit TIMEOUT 30)
+
+# DDS set-up by convention with real processes: ROS_DOMAIN_ID, CYCLONEDDS_URI and
+# FASTRTPS_DEFAULT_PROFILES_FILE (all naming loopback profiles) against --domain. Domains 215 and 216.
+if(TARGET dnmap-server AND TARGET dnmap-client)
+  add_test(NAME dds_convention COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/dds/convention_test.py)
+  set_tests_properties(dds_convention PROPERTIES LABELS integration TIMEOUT 120 ENVIRONMENT
+    "BUILD_DIR=${PROJECT_BINARY_DIR};SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+endif()
+# The shipped LAN profiles between two network namespaces of the test's own (root; skipped without). Domain 217.
+if(TARGET dnmap-server AND TARGET dnmap-client)
+  add_test(NAME dds_lan_netns COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/dds/lan_netns_test.sh)
+  set_tests_properties(dds_lan_netns PROPERTIES LABELS integration TIMEOUT 120 SKIP_RETURN_CODE 77 ENVIRONMENT
+    "BUILD_DIR=${PROJECT_BINARY_DIR}")
+endif()

@@ -8,6 +8,7 @@
 
 #include "dnmap/args.hpp"
 #include "dnmap/install_dirs.hpp"
+#include "dnmap/transport/dds_config.hpp"
 #include "tile_follower.hpp"
 #include "viewer.hpp"
 
@@ -31,20 +32,17 @@ constexpr const char* kHelp =
     "  --stall-seconds S             disconnect a browser that has not read for S seconds (default 10)\n"
     "  --web-dir DIR, --three-dir DIR  the page and three.js (defaults: the project's, Debian's)\n"
     "  --duration S                  stop after S seconds (default: on SIGINT/SIGTERM)\n"
-    "  --vendor fastdds|cyclonedds   DDS implementation (default fastdds)\n"
-    "  --domain N                    DDS domain (default 0)\n"
-    "  --profile-dir DIR             loopback profiles (default: the project's deploy/dds)\n"
     "  --region-size M, --margin M   the server's regions.size and regions.margin (default 50, 3)\n"
     "Prints the page's URL on its first line of output.\n";
 
 int run(int argc, char** argv) {
   const Args args(argc, argv,
-                  {"vendor", "domain", "profile-dir", "region-size", "margin", "bind", "port", "resolution",
+                  {"vendor", "domain", "profile-dir", "dds-profile", "region-size", "margin", "bind", "port", "resolution",
                    "min-component", "x", "y", "radius", "max-connections", "stall-seconds", "web-dir",
                    "three-dir", "duration"},
                   {"help"});
   if (args.flag("help")) {
-    std::cout << kHelp;
+    std::cout << kHelp << transport::kDdsOptionsHelp;
     return 0;
   }
   viewer::ViewerConfig vc;
@@ -63,11 +61,9 @@ int run(int argc, char** argv) {
   vc.mesher.validate();
   vc.web.validate();
 
-  const auto vendor = transport::parse_vendor(args.get_or("vendor", "fastdds"));
-  const int domain = static_cast<int>(args.get_int("domain", 0));
-  if (domain < 0 || domain > 232) throw Error("--domain must be in [0, 232]");
-  auto participant = transport::Participant::create(
-      transport::loopback_config(vendor, domain, args.get_or("profile-dir", transport::default_profile_dir())));
+  const auto dds = transport::resolve_dds(transport::dds_options(args), transport::DdsEnvironment::current());
+  std::fprintf(stderr, "[dnmap-viewer] %s\n", dds.describe().c_str());
+  auto participant = transport::Participant::create(dds.config);
   const RegionGrid grid(args.get_double("region-size", 50.0), args.get_double("margin", 3.0));
 
   client::TileFollower follower(*participant, grid);
@@ -84,7 +80,7 @@ int run(int argc, char** argv) {
   for (const auto& [key, entry] : *follower.tiles().snapshot()) view.tile_changed(key, entry.tile_version);
   auto status = participant->create_reader<msg::ServerStatus>(transport::kStatusTopic, transport::status_qos());
 
-  std::printf("dnmap-viewer: serving %s (domain %d, %s)\n", view.url().c_str(), domain,
+  std::printf("dnmap-viewer: serving %s (domain %d, %s)\n", view.url().c_str(), participant->domain_id(),
               args.get_or("vendor", "fastdds").c_str());
   std::fflush(stdout);
   std::signal(SIGINT, on_signal);

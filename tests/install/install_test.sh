@@ -22,6 +22,7 @@ for f in bin/dnmap bin/dnmap-server bin/dnmap-client include/dnmap/types.hpp \
          include/dnmap/transport/transport.hpp include/dnmap/client/tile_follower.hpp \
          include/dnmap/client/submap_publisher.hpp include/dnmap/client/tile_set.hpp \
          share/dnmap/dds/fastdds-loopback.xml share/dnmap/dds/cyclonedds-loopback.xml \
+         share/dnmap/dds/fastdds-lan.xml share/dnmap/dds/cyclonedds-lan.xml \
          share/dnmap/models/shared-model.dnsm share/dnmap/config/demo-server.yaml \
          lib/cmake/dnmap/dnmapConfig.cmake lib/cmake/dnmap/dnmapConfigVersion.cmake; do
   [[ -e "$prefix/$f" ]] || fail "$f is not installed"
@@ -46,7 +47,7 @@ cmake --build "$work/consumer" > "$work/consumer-build.log" 2>&1 \
 server_pid=$!
 "$work/consumer/dnmap_consumer" "$vendor" "$domain" || fail "the consumer"
 kill "$server_pid"; wait "$server_pid" || true; server_pid=
-grep -q "profiles $prefix/share/dnmap/dds" "$work/server.log" || fail "the server did not use the installed profiles"
+grep -q "profile $prefix/share/dnmap/dds/${vendor}-loopback.xml" "$work/server.log" || fail "the server did not use the installed profiles"
 grep -q "$prefix/share/dnmap/models/shared-model.dnsm" "$work/server.log" \
   || fail "the server did not load the installed model"
 echo "install_test: PASS"

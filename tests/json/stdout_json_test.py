@@ -45,7 +45,7 @@ with tempfile.TemporaryDirectory(prefix="dnmap_json_test_") as tmp:
     data = f"{tmp}/city/robot_0"
 
     # A profile file of the kind ROS 2 set-ups export: it defines "udp_lo" and "lo_only" again, which
-    # Fast DDS's parser reports as errors when our own profiles are loaded beside it.
+    # Fast DDS's parser reports as errors when our own profile is loaded beside it (--dds-profile loopback).
     conflict = f"{tmp}/ros2-profiles.xml"
     with open(os.path.join(source, "deploy", "dds", "fastdds-loopback.xml")) as f:
         text = f.read()
@@ -58,7 +58,7 @@ with tempfile.TemporaryDirectory(prefix="dnmap_json_test_") as tmp:
     for vendor in ("fastdds", "cyclonedds"):
         for rid in ids:
             p = subprocess.run([client, "robot", "--data", data, "--robot-id", rid, "--vendor", vendor,
-                                "--domain", domain, "--rate", "0", "--timeout", "1"], env=env,
+                                "--domain", domain, "--dds-profile", "loopback", "--rate", "0", "--timeout", "1"], env=env,
                                capture_output=True, text=True, errors="surrogateescape")
             what = f"{vendor} robot {rid!r}"
             if p.returncode == 2 and not p.stdout.strip():

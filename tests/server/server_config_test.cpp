@@ -40,7 +40,7 @@ TEST(ServerConfig, ErrorsNameTheKeyAndRange) {
     return std::string("no error");
   };
   EXPECT_NE(message("dds.vendor", "opensplice").find("dds.vendor"), std::string::npos);
-  EXPECT_NE(message("dds.domain", "999").find("[0, 232]"), std::string::npos);
+  EXPECT_NE(message("dds.domain", "999").find("[-1, 232]"), std::string::npos);
   EXPECT_NE(message("regions.size", "-1").find("regions.size"), std::string::npos);
   EXPECT_NE(message("server.colour", "red").find("unknown config key server.colour"), std::string::npos);
   EXPECT_NE(message("model.bits", "99").find("model.bits"), std::string::npos);

@@ -248,10 +248,10 @@ class DomainRegistry {
       ++it->second.users;
       return;
     }
-    // The configuration is handed over explicitly: CYCLONEDDS_URI and vendor defaults are ignored.
-    const std::string uri = "file://" + config_file;
+    // The configuration is handed over explicitly (a file URI, or what CYCLONEDDS_URI held when the
+    // program chose it): Cyclone's own defaults never apply.
     const dds_entity_t handle =
-        check(dds_create_domain(id, uri.c_str()), "create_domain from " + config_file);
+        check(dds_create_domain(id, config_file.c_str()), "create_domain from " + config_file);
     domains_[id] = {handle, config_file, 1};
   }
   void release(dds_domainid_t id) {
@@ -395,14 +395,17 @@ class CycloneParticipant final : public Participant {
  public:
   explicit CycloneParticipant(const ParticipantConfig& config)
       : Participant(Vendor::cyclonedds, config.domain_id), core_(std::make_shared<CycloneCore>()) {
-    if (!std::filesystem::is_regular_file(config.profile_file)) {
+    if (config.cyclone_config.empty() && !std::filesystem::is_regular_file(config.profile_file)) {
       throw Error("cyclonedds: configuration file " + config.profile_file + " does not exist");
     }
     if (config.domain_id < 0 || config.domain_id > 230) {
       throw Error("cyclonedds: domain id " + std::to_string(config.domain_id) + " outside 0..230");
     }
     core_->domain_id = static_cast<dds_domainid_t>(config.domain_id);
-    DomainRegistry::instance().acquire(core_->domain_id, std::filesystem::absolute(config.profile_file));
+    DomainRegistry::instance().acquire(
+        core_->domain_id, config.cyclone_config.empty()
+                              ? "file://" + std::filesystem::absolute(config.profile_file).string()
+                              : config.cyclone_config);
     core_->domain_acquired = true;
     core_->participant =
         check(dds_create_participant(core_->domain_id, nullptr, nullptr), "create_participant");

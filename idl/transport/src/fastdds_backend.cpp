@@ -1,4 +1,5 @@
 // Fast DDS 2.9 backend. The only file (with its generated types) that sees Fast DDS headers.
+#include <cstdlib>
 #include <cstring>
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
@@ -18,6 +19,7 @@
 #include <set>
 
 #include "backends.hpp"
+#include "dnmap/transport/dds_config.hpp"
 #include "dnmap/submap.hpp"
 #include "dnmap/types.hpp"
 #include "dnmapPubSubTypes.h"
@@ -360,14 +362,25 @@ class FastParticipant final : public Participant {
       throw Error("fastdds: profile file " + config.profile_file + " does not exist");
     }
     auto* factory = fdds::DomainParticipantFactory::get_instance();
-    // Loaded explicitly: without it Fast DDS would use its default (multicast, all interfaces).
-    if (factory->load_XML_profiles_file(config.profile_file) != ReturnCode_t::RETCODE_OK) {
-      throw Error("fastdds: cannot load profile file " + config.profile_file);
-    }
-    core_->participant = factory->create_participant_with_profile(config.domain_id, config.fastdds_profile);
-    if (core_->participant == nullptr) {
-      throw Error("fastdds: no participant from profile '" + config.fastdds_profile + "' in " +
-                  config.profile_file);
+    const char* env_file = std::getenv("FASTRTPS_DEFAULT_PROFILES_FILE");
+    if (config.fastdds_profile.empty() && env_file != nullptr && config.profile_file == env_file) {
+      // The file Fast DDS loaded itself: its default participant profile is the default QoS.
+      core_->participant = factory->create_participant(config.domain_id, fdds::PARTICIPANT_QOS_DEFAULT);
+      if (core_->participant == nullptr) {
+        throw Error("fastdds: no participant from the default profile of " + config.profile_file);
+      }
+    } else {
+      const std::string profile = config.fastdds_profile.empty()
+                                      ? fastdds_participant_profile(config.profile_file)
+                                      : config.fastdds_profile;
+      // Loaded explicitly: without it Fast DDS would use its default (multicast, all interfaces).
+      if (factory->load_XML_profiles_file(config.profile_file) != ReturnCode_t::RETCODE_OK) {
+        throw Error("fastdds: cannot load profile file " + config.profile_file);
+      }
+      core_->participant = factory->create_participant_with_profile(config.domain_id, profile);
+      if (core_->participant == nullptr) {
+        throw Error("fastdds: no participant from profile '" + profile + "' in " + config.profile_file);
+      }
     }
     core_->publisher = core_->participant->create_publisher(fdds::PUBLISHER_QOS_DEFAULT);
     core_->subscriber = core_->participant->create_subscriber(fdds::SUBSCRIBER_QOS_DEFAULT);

@@ -28,10 +28,15 @@ std::vector<Vendor> available_vendors();
 struct ParticipantConfig {
   Vendor vendor = Vendor::fastdds;
   int domain_id = 0;
-  // Fast DDS: XML profiles file, loaded explicitly, participant made from `fastdds_profile`.
-  // Cyclone DDS: XML configuration file handed to dds_create_domain (CYCLONEDDS_URI is ignored).
+  // Fast DDS: XML profiles file, loaded explicitly, participant made from `fastdds_profile`; with an
+  // empty `fastdds_profile` the file must be the one FASTRTPS_DEFAULT_PROFILES_FILE names (Fast DDS loads
+  // it itself) and participants come from its default profile.
+  // Cyclone DDS: XML configuration file handed to dds_create_domain, unless `cyclone_config` is set (a
+  // configuration string as CYCLONEDDS_URI holds one: file URIs and/or inline XML).
+  // Programs pick these by convention with resolve_dds() (dnmap/transport/dds_config.hpp).
   std::string profile_file;
   std::string fastdds_profile = "lo_only";
+  std::string cyclone_config;
 };
 
 // The project's loopback profile for `vendor` in `profile_dir` (deploy/dds).
