@@ -34,7 +34,8 @@ if(Boost_FOUND)
   add_library(dnmap_viewer STATIC viewer/mesh_codec.cpp viewer/region_mesher.cpp viewer/web_server.cpp
                                   viewer/viewer.cpp)
   target_include_directories(dnmap_viewer PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/viewer)
-  target_link_libraries(dnmap_viewer PUBLIC dnmap_client Boost::boost Threads::Threads PRIVATE dnmap_warnings)
+  target_link_libraries(dnmap_viewer PUBLIC dnmap_client Boost::boost Threads::Threads
+                                     PRIVATE dnmap_warnings nlohmann_json::nlohmann_json)
   set(DNMAP_VIEWER_WEB_DIR ${CMAKE_CURRENT_SOURCE_DIR}/viewer/web CACHE INTERNAL "")
   if(DNMAP_CLIENT_HAS_DDS)
     add_executable(dnmap-viewer viewer/main.cpp)

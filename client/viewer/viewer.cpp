@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <sstream>
+#include <nlohmann/json.hpp>
 
 namespace dnmap::viewer {
 
@@ -29,18 +30,9 @@ std::string fmt(const char* format, auto... args) {
 }  // namespace
 
 std::string json_escape(const std::string& s) {
-  std::string out;
-  for (const unsigned char c : s) {
-    if (c == '"' || c == '\\') {
-      out += '\\';
-      out += static_cast<char>(c);
-    } else if (c < 0x20) {
-      out += fmt("\\u%04x", c);
-    } else {
-      out += static_cast<char>(c);
-    }
-  }
-  return out;
+  // nlohmann-json's escaping without the quotes; bytes that are not UTF-8 become U+FFFD.
+  const std::string quoted = nlohmann::json(s).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+  return quoted.substr(1, quoted.size() - 2);
 }
 
 double percentile(std::deque<double> values, double p) {

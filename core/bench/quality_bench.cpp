@@ -8,6 +8,7 @@
 #include <iostream>
 #include <map>
 #include <sstream>
+#include <nlohmann/json.hpp>
 
 #include "commands.hpp"
 #include "dnmap/bvh.hpp"
@@ -40,14 +41,9 @@ double kb(size_t bytes) {
   return bytes / 1000.0;
 }
 
+// A JSON string literal (escaped by nlohmann-json; bytes that are not UTF-8 become U+FFFD).
 std::string json_string(const std::string& text) {
-  std::string out = "\"";
-  for (char c : text) {
-    if (c == '"' || c == '\\') out += '\\';
-    if (static_cast<unsigned char>(c) < 0x20) continue;
-    out += c;
-  }
-  return out + "\"";
+  return nlohmann::json(text).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
 }
 
 // JSON has no NaN or infinity: such a value (a failed evaluation) is written as null.

@@ -8,6 +8,7 @@
 #include <iostream>
 #include <optional>
 #include <sstream>
+#include <nlohmann/json.hpp>
 
 #include "commands.hpp"
 #include "dnmap/args.hpp"
@@ -74,14 +75,9 @@ std::string json_vec(const Vec3f& v) {
   return s.str();
 }
 
+// A JSON string literal (escaped by nlohmann-json; bytes that are not UTF-8 become U+FFFD).
 std::string json_string(const std::string& text) {
-  std::string out = "\"";
-  for (char c : text) {
-    if (c == '"' || c == '\\') out += '\\';
-    if (static_cast<unsigned char>(c) < 0x20) continue;  // control characters have no place in a path
-    out += c;
-  }
-  return out + "\"";
+  return nlohmann::json(text).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
 }
 
 struct RobotStats {
