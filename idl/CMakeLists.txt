@@ -1,5 +1,7 @@
 # The wire: IDL types generated for each enabled vendor, and the transport library over them.
 dnmap_idl_library(dnmap_idl ${CMAKE_CURRENT_SOURCE_DIR}/dnmap.idl)
+# ROS 2's own message types (sensor_msgs PointCloud2, tf2_msgs TFMessage), for ingest without a bridge.
+dnmap_idl_library(dnmap_ros_idl ${CMAKE_CURRENT_SOURCE_DIR}/ros2.idl)
 
 # Public headers of the transport (no vendor header is reachable from them), for the backends.
 add_library(dnmap_wire_common INTERFACE)
@@ -10,12 +12,14 @@ target_link_libraries(dnmap_wire_common INTERFACE dnmap_core)
 set(backends)
 if(DNMAP_WITH_FASTDDS)
   add_library(dnmap_wire_fastdds STATIC transport/src/fastdds_backend.cpp)
-  target_link_libraries(dnmap_wire_fastdds PRIVATE dnmap_wire_common dnmap_idl_fastdds dnmap_warnings)
+  target_link_libraries(dnmap_wire_fastdds PRIVATE dnmap_wire_common dnmap_idl_fastdds dnmap_ros_idl_fastdds
+                                                   dnmap_warnings)
   list(APPEND backends dnmap_wire_fastdds)
 endif()
 if(DNMAP_WITH_CYCLONEDDS)
   add_library(dnmap_wire_cyclone STATIC transport/src/cyclone_backend.cpp)
-  target_link_libraries(dnmap_wire_cyclone PRIVATE dnmap_wire_common dnmap_idl_cyclone dnmap_warnings)
+  target_link_libraries(dnmap_wire_cyclone PRIVATE dnmap_wire_common dnmap_idl_cyclone dnmap_ros_idl_cyclone
+                                                   dnmap_warnings)
   list(APPEND backends dnmap_wire_cyclone)
 endif()
 

@@ -81,6 +81,22 @@ MappingServer::MappingServer(const ServerConfig& config, std::unique_ptr<transpo
     if (!latency_log_)
       throw Error("server.latency_log: cannot open '" + config_.latency_log + "' for appending");
   }
+  if (!config_.ros_cloud_topic.empty()) {
+    RosIngestConfig rc;
+    rc.robot_id = config_.ros_robot_id;
+    rc.map_frame = config_.ros_map_frame;
+    rc.max_points = config_.limits.max_points;
+    ros_.reset(new Ros{
+        RosIngest(rc),
+        participant_->create_reader<ros2::PointCloud2>(transport::ros_topic(config_.ros_cloud_topic),
+                                                       transport::ros_cloud_qos()),
+        participant_->create_reader<ros2::TFMessage>(transport::ros_topic(config_.ros_tf_topic), transport::ros_tf_qos()),
+        participant_->create_reader<ros2::TFMessage>(transport::ros_topic(config_.ros_tf_static_topic),
+                                                     transport::ros_tf_static_qos())});
+    log_line("ros: clouds from " + transport::ros_topic(config_.ros_cloud_topic) + " posed in " +
+             config_.ros_map_frame + " by " + transport::ros_topic(config_.ros_tf_topic) + " and " +
+             transport::ros_topic(config_.ros_tf_static_topic) + ", stored as robot " + config_.ros_robot_id);
+  }
 }
 
 MappingServer::~MappingServer() = default;
@@ -103,9 +119,26 @@ std::optional<msg::SubmapAck> MappingServer::answer(const Submap& submap) {
   return ack;
 }
 
+void MappingServer::poll_ros() {
+  while (auto m = ros_->tf_static.take()) ros_->ingest.add_tf(*m, true);
+  while (auto m = ros_->tf.take()) ros_->ingest.add_tf(*m, false);
+  while (auto m = ros_->clouds.take()) ros_->ingest.add_cloud(std::move(*m), unix_now());
+  std::vector<std::string> dropped;
+  for (const Submap& s : ros_->ingest.ready(unix_now(), dropped)) answer(s);  // no ack: ROS 2 has none
+  for (const auto& d : dropped) log_line("ros: dropped " + d);
+}
+
 void MappingServer::ingest_loop(const std::atomic<bool>& stop) {
   while (!stop) {
-    if (!receiver_.wait_for_data(50ms)) continue;
+    const bool submaps = receiver_.wait_for_data(ros_ ? 10ms : 50ms);
+    if (ros_) {
+      try {
+        poll_ros();
+      } catch (const std::exception& e) {
+        log_line(std::string("ros: ") + e.what());
+      }
+    }
+    if (!submaps) continue;
     try {
       receiver_.poll();
     } catch (const std::exception& e) {

@@ -17,6 +17,7 @@
 #include "sample_prefetch.hpp"
 #include "server_config.hpp"
 #include "store.hpp"
+#include "ros_ingest.hpp"
 
 namespace dnmap::server {
 
@@ -68,6 +69,14 @@ class MappingServer {
   transport::Writer<msg::TileUpdate> deltas_;
   transport::Writer<msg::GlobalModel> models_;
   transport::Writer<msg::ServerStatus> status_;
+  // ROS 2 clouds and transforms (ros.cloud_topic), read by the ingest thread.
+  struct Ros {
+    RosIngest ingest;
+    transport::Reader<ros2::PointCloud2> clouds;
+    transport::Reader<ros2::TFMessage> tf, tf_static;
+  };
+  std::unique_ptr<Ros> ros_;
+  void poll_ros();
 
   std::optional<SharedModel> shared_;
   std::atomic<uint64_t> model_version_{0};

@@ -100,6 +100,12 @@ const std::vector<Key>& table() {
            "set, else loopback; docs/deploy.md)"),
       text("dds.profile_dir", &ServerConfig::profile_dir,
            "folder of the named profiles <vendor>-<name>.xml (empty: the installed share/dnmap/dds)"),
+      text("ros.cloud_topic", &ServerConfig::ros_cloud_topic,
+           "ROS 2 topic of sensor_msgs/msg/PointCloud2 clouds to ingest, e.g. points (empty: off)"),
+      text("ros.tf_topic", &ServerConfig::ros_tf_topic, "ROS 2 topic of tf2_msgs/msg/TFMessage transforms"),
+      text("ros.tf_static_topic", &ServerConfig::ros_tf_static_topic, "ROS 2 topic of the static transforms"),
+      text("ros.map_frame", &ServerConfig::ros_map_frame, "the frame the clouds are posed in"),
+      text("ros.robot_id", &ServerConfig::ros_robot_id, "the robot id the ROS 2 clouds are stored under"),
       real("regions.size", &ServerConfig::region_size, 1.0, 10000.0, "edge of a square region (m)"),
       {{"regions.margin", "[0, regions.size / 2)", "overlap of a tile beyond its region (m)"},
        [](ServerConfig& c, const std::string& t) {

@@ -47,6 +47,13 @@ struct ServerConfig {
   double bootstrap_wait = 10.0;  // s after the first submap: bootstrap with what there is
   // limits.*
   SubmapLimits limits;
+  // ros.* (docs/ros2.md): sensor_msgs/msg/PointCloud2 on rt/<cloud_topic>, posed by rt/<tf_topic> and
+  // rt/<tf_static_topic>; an empty cloud_topic turns it off.
+  std::string ros_cloud_topic;
+  std::string ros_tf_topic = "tf";
+  std::string ros_tf_static_topic = "tf_static";
+  std::string ros_map_frame = "map";
+  std::string ros_robot_id = "ros2";
 
   PipelineConfig mapping;  // data.preprocess, sampling, model, train
 

@@ -8,6 +8,7 @@
 
 #include "backends.hpp"
 #include "dnmap.h"
+#include "ros2.h"
 #include "dnmap/submap.hpp"
 #include "dnmap/types.hpp"
 
@@ -155,6 +156,84 @@ struct CycloneType<msg::TileUpdate> {
     out.model_version = w.model_version;
     out.op = static_cast<msg::TileOp>(w.op);
     out.payload = copy_seq<std::vector<uint8_t>>(w.payload);
+  }
+};
+
+// ROS 2's types (idl/ros2.idl).
+std_msgs_msg_dds__Header_ borrow_header(const ros2::Header& in) {
+  return {{in.stamp.sec, in.stamp.nanosec}, borrow(in.frame_id)};
+}
+ros2::Header copy_header(const std_msgs_msg_dds__Header_& w) {
+  return {{w.stamp_.sec_, w.stamp_.nanosec_}, copy_str(w.frame_id_)};
+}
+
+template <>
+struct CycloneType<ros2::PointCloud2> {
+  using Wire = sensor_msgs_msg_dds__PointCloud2_;
+  static const dds_topic_descriptor_t* desc() { return &sensor_msgs_msg_dds__PointCloud2__desc; }
+  struct Holder {
+    Wire wire{};
+    std::vector<sensor_msgs_msg_dds__PointField_> fields;
+  };
+  static void to(const ros2::PointCloud2& in, Holder& h) {
+    Wire& w = h.wire;
+    w.header_ = borrow_header(in.header);
+    w.height_ = in.height;
+    w.width_ = in.width;
+    h.fields.clear();
+    for (const auto& f : in.fields) h.fields.push_back({borrow(f.name), f.offset, f.datatype, f.count});
+    w.fields_ = borrow_seq<dds_sequence_sensor_msgs_msg_dds__PointField_>(h.fields);
+    w.is_bigendian_ = in.is_bigendian;
+    w.point_step_ = in.point_step;
+    w.row_step_ = in.row_step;
+    w.data_ = borrow_seq<dds_sequence_octet>(in.data);
+    w.is_dense_ = in.is_dense;
+  }
+  static void from(const Wire& w, ros2::PointCloud2& out) {
+    out.header = copy_header(w.header_);
+    out.height = w.height_;
+    out.width = w.width_;
+    out.fields.clear();
+    for (uint32_t i = 0; i < w.fields_._length; ++i) {
+      const auto& f = w.fields_._buffer[i];
+      out.fields.push_back({copy_str(f.name_), f.offset_, f.datatype_, f.count_});
+    }
+    out.is_bigendian = w.is_bigendian_;
+    out.point_step = w.point_step_;
+    out.row_step = w.row_step_;
+    out.data = copy_seq<std::vector<uint8_t>>(w.data_);
+    out.is_dense = w.is_dense_;
+  }
+};
+
+template <>
+struct CycloneType<ros2::TFMessage> {
+  using Wire = tf2_msgs_msg_dds__TFMessage_;
+  static const dds_topic_descriptor_t* desc() { return &tf2_msgs_msg_dds__TFMessage__desc; }
+  struct Holder {
+    Wire wire{};
+    std::vector<geometry_msgs_msg_dds__TransformStamped_> transforms;
+  };
+  static void to(const ros2::TFMessage& in, Holder& h) {
+    h.transforms.clear();
+    for (const auto& t : in.transforms)
+      h.transforms.push_back({borrow_header(t.header), borrow(t.child_frame_id),
+                              {{t.translation.x(), t.translation.y(), t.translation.z()},
+                               {t.rotation.x(), t.rotation.y(), t.rotation.z(), t.rotation.w()}}});
+    h.wire.transforms_ = borrow_seq<dds_sequence_geometry_msgs_msg_dds__TransformStamped_>(h.transforms);
+  }
+  static void from(const Wire& w, ros2::TFMessage& out) {
+    out.transforms.clear();
+    for (uint32_t i = 0; i < w.transforms_._length; ++i) {
+      const auto& c = w.transforms_._buffer[i];
+      ros2::TransformStamped t;
+      t.header = copy_header(c.header_);
+      t.child_frame_id = copy_str(c.child_frame_id_);
+      const auto& tr = c.transform_;
+      t.translation = {tr.translation_.x_, tr.translation_.y_, tr.translation_.z_};
+      t.rotation = Eigen::Quaterniond(tr.rotation_.w_, tr.rotation_.x_, tr.rotation_.y_, tr.rotation_.z_);
+      out.transforms.push_back(std::move(t));
+    }
   }
 };
 
@@ -425,6 +504,10 @@ class CycloneParticipant final : public Participant {
         return std::make_unique<CycloneWriter<msg::TileUpdate>>(core_, topic, qos);
       case MessageType::server_status:
         return std::make_unique<CycloneWriter<msg::ServerStatus>>(core_, topic, qos);
+      case MessageType::ros_point_cloud:
+        return std::make_unique<CycloneWriter<ros2::PointCloud2>>(core_, topic, qos);
+      case MessageType::ros_tf:
+        return std::make_unique<CycloneWriter<ros2::TFMessage>>(core_, topic, qos);
     }
     throw Error("cyclonedds: unknown message type");
   }
@@ -441,6 +524,10 @@ class CycloneParticipant final : public Participant {
         return std::make_unique<CycloneReader<msg::TileUpdate>>(core_, topic, qos);
       case MessageType::server_status:
         return std::make_unique<CycloneReader<msg::ServerStatus>>(core_, topic, qos);
+      case MessageType::ros_point_cloud:
+        return std::make_unique<CycloneReader<ros2::PointCloud2>>(core_, topic, qos);
+      case MessageType::ros_tf:
+        return std::make_unique<CycloneReader<ros2::TFMessage>>(core_, topic, qos);
     }
     throw Error("cyclonedds: unknown message type");
   }

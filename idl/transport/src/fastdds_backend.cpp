@@ -23,6 +23,7 @@
 #include "dnmap/submap.hpp"
 #include "dnmap/types.hpp"
 #include "dnmapPubSubTypes.h"
+#include "ros2PubSubTypes.h"
 
 namespace dnmap::transport {
 namespace {
@@ -146,6 +147,92 @@ struct FastType<msg::TileUpdate> {
     out.model_version = in.model_version();
     out.op = static_cast<msg::TileOp>(in.op());
     out.payload = std::move(in.payload());
+  }
+};
+
+// ROS 2's types (idl/ros2.idl).
+namespace rosw {
+using HeaderW = std_msgs::msg::dds_::Header_;
+void to(const ros2::Header& in, HeaderW& out) {
+  out.stamp_().sec_(in.stamp.sec);
+  out.stamp_().nanosec_(in.stamp.nanosec);
+  out.frame_id_(in.frame_id);
+}
+ros2::Header from(HeaderW& in) {
+  return {{in.stamp_().sec_(), in.stamp_().nanosec_()}, std::move(in.frame_id_())};
+}
+}  // namespace rosw
+
+template <>
+struct FastType<ros2::PointCloud2> {
+  using Wire = sensor_msgs::msg::dds_::PointCloud2_;
+  using PubSub = sensor_msgs::msg::dds_::PointCloud2_PubSubType;
+  static void to(const ros2::PointCloud2& in, Wire& out) {
+    rosw::to(in.header, out.header_());
+    out.height_(in.height);
+    out.width_(in.width);
+    out.fields_().clear();
+    for (const auto& f : in.fields) {
+      sensor_msgs::msg::dds_::PointField_ w;
+      w.name_(f.name);
+      w.offset_(f.offset);
+      w.datatype_(f.datatype);
+      w.count_(f.count);
+      out.fields_().push_back(std::move(w));
+    }
+    out.is_bigendian_(in.is_bigendian);
+    out.point_step_(in.point_step);
+    out.row_step_(in.row_step);
+    out.data_(in.data);
+    out.is_dense_(in.is_dense);
+  }
+  static void from(Wire& in, ros2::PointCloud2& out) {
+    out.header = rosw::from(in.header_());
+    out.height = in.height_();
+    out.width = in.width_();
+    out.fields.clear();
+    for (auto& f : in.fields_()) out.fields.push_back({std::move(f.name_()), f.offset_(), f.datatype_(), f.count_()});
+    out.is_bigendian = in.is_bigendian_();
+    out.point_step = in.point_step_();
+    out.row_step = in.row_step_();
+    out.data = std::move(in.data_());
+    out.is_dense = in.is_dense_();
+  }
+};
+
+template <>
+struct FastType<ros2::TFMessage> {
+  using Wire = tf2_msgs::msg::dds_::TFMessage_;
+  using PubSub = tf2_msgs::msg::dds_::TFMessage_PubSubType;
+  static void to(const ros2::TFMessage& in, Wire& out) {
+    out.transforms_().clear();
+    for (const auto& t : in.transforms) {
+      geometry_msgs::msg::dds_::TransformStamped_ w;
+      rosw::to(t.header, w.header_());
+      w.child_frame_id_(t.child_frame_id);
+      auto& tr = w.transform_();
+      tr.translation_().x_(t.translation.x());
+      tr.translation_().y_(t.translation.y());
+      tr.translation_().z_(t.translation.z());
+      tr.rotation_().x_(t.rotation.x());
+      tr.rotation_().y_(t.rotation.y());
+      tr.rotation_().z_(t.rotation.z());
+      tr.rotation_().w_(t.rotation.w());
+      out.transforms_().push_back(std::move(w));
+    }
+  }
+  static void from(Wire& in, ros2::TFMessage& out) {
+    out.transforms.clear();
+    for (auto& w : in.transforms_()) {
+      ros2::TransformStamped t;
+      t.header = rosw::from(w.header_());
+      t.child_frame_id = std::move(w.child_frame_id_());
+      const auto& tr = w.transform_();
+      t.translation = {tr.translation_().x_(), tr.translation_().y_(), tr.translation_().z_()};
+      t.rotation = Eigen::Quaterniond(tr.rotation_().w_(), tr.rotation_().x_(), tr.rotation_().y_(),
+                                      tr.rotation_().z_());
+      out.transforms.push_back(std::move(t));
+    }
   }
 };
 
@@ -403,6 +490,10 @@ class FastParticipant final : public Participant {
         return std::make_unique<FastWriter<msg::TileUpdate>>(core_, topic, qos);
       case MessageType::server_status:
         return std::make_unique<FastWriter<msg::ServerStatus>>(core_, topic, qos);
+      case MessageType::ros_point_cloud:
+        return std::make_unique<FastWriter<ros2::PointCloud2>>(core_, topic, qos);
+      case MessageType::ros_tf:
+        return std::make_unique<FastWriter<ros2::TFMessage>>(core_, topic, qos);
     }
     throw Error("fastdds: unknown message type");
   }
@@ -419,6 +510,10 @@ class FastParticipant final : public Participant {
         return std::make_unique<FastReader<msg::TileUpdate>>(core_, topic, qos);
       case MessageType::server_status:
         return std::make_unique<FastReader<msg::ServerStatus>>(core_, topic, qos);
+      case MessageType::ros_point_cloud:
+        return std::make_unique<FastReader<ros2::PointCloud2>>(core_, topic, qos);
+      case MessageType::ros_tf:
+        return std::make_unique<FastReader<ros2::TFMessage>>(core_, topic, qos);
     }
     throw Error("fastdds: unknown message type");
   }

@@ -54,6 +54,32 @@ TopicQos ack_qos() {
   return q;
 }
 
+TopicQos ros_cloud_qos() {
+  TopicQos q;
+  q.reliable = false;  // matches best-effort and reliable writers (ROS 2's sensor QoS is best effort)
+  q.durability = Durability::volatile_;
+  q.depth = 5;
+  q.max_instances = 1;
+  return q;
+}
+
+TopicQos ros_tf_qos() {
+  TopicQos q;
+  q.durability = Durability::volatile_;
+  q.depth = 100;
+  q.max_instances = 1;
+  return q;
+}
+
+TopicQos ros_tf_static_qos() {
+  TopicQos q;
+  q.durability = Durability::transient_local;
+  q.depth = 1;
+  q.keep_all = true;
+  q.max_instances = 1;
+  return q;
+}
+
 TopicQos status_qos() {
   TopicQos q;
   q.durability = Durability::transient_local;

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "dnmap/messages.hpp"
+#include "dnmap/ros2_messages.hpp"
 #include "dnmap/submap.hpp"
 #include "dnmap/types.hpp"
 
@@ -96,7 +97,7 @@ struct MatchStatus {
   int32_t current_count_change = 0;  // since the previous match_status(): > 0 matched, < 0 unmatched
 };
 
-enum class MessageType { submap, submap_ack, global_model, tile_update, server_status };
+enum class MessageType { submap, submap_ack, global_model, tile_update, server_status, ros_point_cloud, ros_tf };
 
 template <class T>
 struct MessageTraits;
@@ -104,6 +105,25 @@ template <>
 struct MessageTraits<Submap> {
   static constexpr MessageType type = MessageType::submap;
 };
+// ROS 2's own types (idl/ros2.idl, type names sensor_msgs::msg::dds_::PointCloud2_ and
+// tf2_msgs::msg::dds_::TFMessage_), on ROS 2's topic names: ros_topic("points") is "rt/points".
+template <>
+struct MessageTraits<ros2::PointCloud2> {
+  static constexpr MessageType type = MessageType::ros_point_cloud;
+};
+template <>
+struct MessageTraits<ros2::TFMessage> {
+  static constexpr MessageType type = MessageType::ros_tf;
+};
+inline std::string ros_topic(const std::string& name) {
+  return "rt/" + (name.starts_with("/") ? name.substr(1) : name);
+}
+// ROS 2's QoS for sensor data (best effort would lose clouds on a busy link: reliable, keep last 5) and
+// for /tf and /tf_static (static: transient local, every transform kept).
+TopicQos ros_cloud_qos();
+TopicQos ros_tf_qos();
+TopicQos ros_tf_static_qos();
+
 template <>
 struct MessageTraits<msg::SubmapAck> {
   static constexpr MessageType type = MessageType::submap_ack;

@@ -1,0 +1,54 @@
+#pragma once
+// The ROS 2 messages the server ingests (idl/ros2.idl), as plain structs: sensor_msgs/msg/PointCloud2 and
+// tf2_msgs/msg/TFMessage with what they contain, field for field as the public message definitions say.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "dnmap/types.hpp"
+
+namespace dnmap::ros2 {
+
+struct Time {  // builtin_interfaces/msg/Time
+  int32_t sec = 0;
+  uint32_t nanosec = 0;
+  double seconds() const { return static_cast<double>(sec) + 1e-9 * static_cast<double>(nanosec); }
+};
+
+struct Header {  // std_msgs/msg/Header
+  Time stamp;
+  std::string frame_id;
+};
+
+struct PointField {  // sensor_msgs/msg/PointField
+  enum Type : uint8_t { INT8 = 1, UINT8 = 2, INT16 = 3, UINT16 = 4, INT32 = 5, UINT32 = 6, FLOAT32 = 7, FLOAT64 = 8 };
+  std::string name;
+  uint32_t offset = 0;
+  uint8_t datatype = 0;
+  uint32_t count = 1;
+};
+
+struct PointCloud2 {  // sensor_msgs/msg/PointCloud2
+  Header header;
+  uint32_t height = 1;
+  uint32_t width = 0;
+  std::vector<PointField> fields;
+  bool is_bigendian = false;
+  uint32_t point_step = 0;
+  uint32_t row_step = 0;
+  std::vector<uint8_t> data;  // row_step * height bytes
+  bool is_dense = true;
+};
+
+struct TransformStamped {  // geometry_msgs/msg/TransformStamped: child_frame_id in header.frame_id
+  Header header;
+  std::string child_frame_id;
+  Vec3d translation = Vec3d::Zero();
+  Eigen::Quaterniond rotation = Eigen::Quaterniond::Identity();
+};
+
+struct TFMessage {  // tf2_msgs/msg/TFMessage
+  std::vector<TransformStamped> transforms;
+};
+
+}  // namespace dnmap::ros2

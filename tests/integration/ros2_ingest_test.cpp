@@ -1,0 +1,188 @@
+// A ROS 2-typed robot feeds a real dnmap-server with no bridge: sensor_msgs/msg/PointCloud2 on rt/points
+// (x, y, z float32 in a padded driver-like layout, intensity, per-point time) posed by tf2_msgs/msg/TFMessage
+// on rt/tf (map -> base_link, moving) and rt/tf_static (base_link -> lidar), published from Fast DDS and from
+// Cyclone DDS with the ROS 2 type names. The map it builds is checked against the ground plane the clouds
+// sample: the tile arrives and its SDF is the height above the plane.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+#include "dnmap/ros2_messages.hpp"
+#include "dnmap/transport/transport.hpp"
+#include "tile_follower.hpp"
+
+namespace dnmap {
+namespace {
+
+using namespace std::chrono_literals;
+namespace fs = std::filesystem;
+
+constexpr double kT0 = 1000.0;  // ROS time of the first transform
+// The robot drives along x: base_link at (19 + 2 t, 25, 0) for t seconds after kT0.
+double base_x(double t) {
+  return 19.0 + 2.0 * (t - kT0);
+}
+
+ros2::Time ros_time(double t) {
+  const double s = std::floor(t);
+  return {static_cast<int32_t>(s), static_cast<uint32_t>(std::llround((t - s) * 1e9))};
+}
+
+// The ground z = 0 seen from the lidar 1.8 m above base_link: rings on the plane, in the lidar frame, in a
+// driver's layout (x, y, z float32 at 0, 4, 8, 4 bytes of padding, intensity float32 at 16, time float64 at 24).
+ros2::PointCloud2 ground_cloud(double stamp) {
+  ros2::PointCloud2 c;
+  c.header = {ros_time(stamp), "lidar"};
+  c.fields = {{"x", 0, ros2::PointField::FLOAT32, 1},
+              {"y", 4, ros2::PointField::FLOAT32, 1},
+              {"z", 8, ros2::PointField::FLOAT32, 1},
+              {"intensity", 16, ros2::PointField::FLOAT32, 1},
+              {"time", 24, ros2::PointField::FLOAT64, 1}};
+  c.point_step = 32;
+  std::vector<Vec3f> pts;
+  for (float r = 2.0f; r <= 14.0f; r += 0.25f)
+    for (int k = 0; k < 360; ++k) {
+      const float a = static_cast<float>(k) * 3.14159265f / 180.0f;
+      pts.emplace_back(r * std::cos(a), r * std::sin(a), -1.8f);
+    }
+  c.height = 1;
+  c.width = static_cast<uint32_t>(pts.size());
+  c.row_step = c.width * c.point_step;
+  c.data.assign(c.row_step, 0);
+  for (size_t i = 0; i < pts.size(); ++i) {
+    uint8_t* p = c.data.data() + i * c.point_step;
+    std::memcpy(p, pts[i].data(), 12);
+    const float intensity = 50.0f;
+    const double t = 1e-5 * static_cast<double>(i);
+    std::memcpy(p + 16, &intensity, 4);
+    std::memcpy(p + 24, &t, 8);
+  }
+  c.is_dense = true;
+  return c;
+}
+
+class Server {
+ public:
+  Server(const fs::path& dir, int domain) : log_(dir / "server.log") {
+    pid_ = ::fork();
+    if (pid_ == 0) {
+      const std::string exe = std::string(DNMAP_BINARY_DIR) + "/server/dnmap-server";
+      if (!std::freopen(log_.c_str(), "a", stderr)) ::_exit(126);
+      std::vector<std::string> a = {exe, "--store", (dir / "s.db").string(), "--vendor", "fastdds", "--domain",
+                                    std::to_string(domain), "--dds-profile", "loopback", "--set",
+                                    "ros.cloud_topic=points", "--set", "ros.robot_id=ros_robot", "--set",
+                                    "update.iterations=300", "--set", "update.refine_iterations=0"};
+      std::vector<char*> argv;
+      for (auto& s : a) argv.push_back(s.data());
+      argv.push_back(nullptr);
+      ::execv(exe.c_str(), argv.data());
+      ::_exit(127);
+    }
+  }
+  ~Server() {
+    ::kill(pid_, SIGTERM);
+    int status = 0;
+    for (int i = 0; i < 200 && ::waitpid(pid_, &status, WNOHANG) == 0; ++i) std::this_thread::sleep_for(50ms);
+    if (::waitpid(pid_, &status, WNOHANG) == 0) {
+      ::kill(pid_, SIGKILL);
+      ::waitpid(pid_, &status, 0);
+    }
+  }
+  std::string log() const {
+    std::ifstream in(log_);
+    std::stringstream s;
+    s << in.rdbuf();
+    return s.str();
+  }
+
+ private:
+  fs::path log_;
+  pid_t pid_ = -1;
+};
+
+class Ros2Ingest : public testing::TestWithParam<transport::Vendor> {};
+
+TEST_P(Ros2Ingest, PointCloud2AndTfFromARos2TypedPublisherBuildTheMap) {
+  const int domain = 218 + static_cast<int>(GetParam());  // 218, 219: no other test uses these
+  const fs::path dir = fs::temp_directory_path() / ("dnmap_ros2_" + std::to_string(getpid()) + "_" +
+                                                    transport::vendor_name(GetParam()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  Server server(dir, domain);
+
+  auto robot = transport::Participant::create(transport::loopback_config(GetParam(), domain, DNMAP_DDS_PROFILE_DIR));
+  auto clouds = robot->create_writer<ros2::PointCloud2>(transport::ros_topic("/points"), transport::ros_cloud_qos());
+  auto tf = robot->create_writer<ros2::TFMessage>(transport::ros_topic("tf"), transport::ros_tf_qos());
+  auto tf_static = robot->create_writer<ros2::TFMessage>(transport::ros_topic("tf_static"), transport::ros_tf_static_qos());
+  ASSERT_TRUE(clouds.wait_matched(1, 30s)) << server.log();
+  ASSERT_TRUE(tf.wait_matched(1, 30s));
+  ASSERT_TRUE(tf_static.wait_matched(1, 30s));
+
+  ros2::TransformStamped mount;
+  mount.header = {ros_time(kT0), "base_link"};
+  mount.child_frame_id = "lidar";
+  mount.translation = {0, 0, 1.8};
+  tf_static.write({{mount}});
+  for (int k = 0; k <= 30; ++k) {  // 10 Hz odometry over 3 s
+    const double t = kT0 + 0.1 * k;
+    ros2::TransformStamped odom;
+    odom.header = {ros_time(t), "map"};
+    odom.child_frame_id = "base_link";
+    odom.translation = {base_x(t), 25.0, 0.0};
+    tf.write({{odom}});
+  }
+  ASSERT_TRUE(tf.wait_for_acknowledgments(10s));
+  ASSERT_TRUE(tf_static.wait_for_acknowledgments(10s));
+  for (const double s : {0.55, 1.55, 2.55}) {  // between odometry samples: interpolated
+    clouds.write(ground_cloud(kT0 + s));
+    std::this_thread::sleep_for(100ms);
+  }
+
+  auto follower_participant =
+      transport::Participant::create(transport::loopback_config(transport::Vendor::fastdds, domain, DNMAP_DDS_PROFILE_DIR));
+  const RegionGrid grid(50.0, 3.0);
+  client::TileFollower follower(*follower_participant, grid);
+  const RegionKey key = grid.key_of(22.0, 25.0);
+  ASSERT_TRUE(follower.wait_until(
+      [&](const client::FollowStats&) { return follower.tiles().snapshot()->count(key) == 1; }, 90s))
+      << server.log();
+  const std::string log = server.log();
+  EXPECT_NE(log.find("ros: clouds from rt/points"), std::string::npos) << log;
+  EXPECT_NE(log.find("ros_robot seq 1000550000 accepted"), std::string::npos) << log;  // stamp in microseconds
+  EXPECT_EQ(log.find("ros: dropped"), std::string::npos) << log;
+
+  // The SDF against the plane, inside the ring the three clouds observe.
+  std::vector<Vec3f> points;
+  std::vector<float> height;
+  for (const float x : {16.0f, 18.0f, 28.0f, 30.0f})
+    for (const float z : {-0.1f, 0.0f, 0.1f, 0.2f}) {
+      points.emplace_back(x, 26.0f, z);
+      height.push_back(z);
+    }
+  std::vector<float> sdf(points.size());
+  std::vector<uint8_t> observed(points.size());
+  follower.tiles().query(points, sdf, observed);
+  for (size_t i = 0; i < points.size(); ++i) {
+    ASSERT_TRUE(observed[i]) << points[i].transpose();
+    EXPECT_NEAR(sdf[i], height[i], 0.2) << points[i].transpose();
+  }
+  for (size_t i = 0; i + 3 < points.size(); i += 4) EXPECT_GT(sdf[i + 3], sdf[i] + 0.1f) << points[i].transpose();
+  fs::remove_all(dir);
+}
+
+INSTANTIATE_TEST_SUITE_P(Vendors, Ros2Ingest, testing::ValuesIn(transport::available_vendors()),
+                         [](const testing::TestParamInfo<transport::Vendor>& v) {
+                           return std::string(transport::vendor_name(v.param));
+                         });
+
+}  // namespace
+}  // namespace dnmap
