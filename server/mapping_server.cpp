@@ -6,8 +6,11 @@
 #include <limits>
 #include <thread>
 
+#include "dnmap/install_dirs.hpp"
+#include "dnmap/transport/dds_config.hpp"
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
+#include "latency_log.hpp"
 
 namespace dnmap::server {
 namespace {
@@ -42,18 +45,24 @@ void log_line(const std::string& text) {
 }  // namespace
 
 std::unique_ptr<transport::Participant> make_participant(const ServerConfig& config) {
-  const auto vendor = transport::parse_vendor(config.vendor);
-  const std::string dir =
-      config.profile_dir.empty() ? std::string(DNMAP_DDS_PROFILE_DIR) : config.profile_dir;
-  auto pc = transport::loopback_config(vendor, config.domain, dir);
+  transport::DdsOptions o;
+  o.vendor = transport::parse_vendor(config.vendor);
+  if (config.domain >= 0) o.domain = config.domain;
+  o.profile = config.profile;
+  o.profile_dir = config.profile_dir;
   if (config.security) {
-    try {
-      pc.security = transport::security_files(config.security_dir, config.security_identity);
-    } catch (const Error& e) {
-      throw Error(std::string("config keys security.dir / security.identity: ") + e.what());
-    }
+    o.security_dir = config.security_dir;
+    o.identity = config.security_identity;
   }
-  return transport::Participant::create(pc);
+  std::optional<transport::ResolvedDds> dds;
+  try {
+    dds = transport::resolve_dds(o, transport::DdsEnvironment::current(), "dds.profile");
+  } catch (const Error& e) {
+    if (!config.security) throw;
+    throw Error(std::string("config keys dds.* / security.dir / security.identity: ") + e.what());
+  }
+  log_line(dds->describe());
+  return transport::Participant::create(dds->config);
 }
 
 MappingServer::MappingServer(const ServerConfig& config, std::unique_ptr<transport::Participant> participant)
@@ -84,6 +93,22 @@ MappingServer::MappingServer(const ServerConfig& config, std::unique_ptr<transpo
     latency_log_.reset(std::fopen(config_.latency_log.c_str(), "a"));
     if (!latency_log_)
       throw Error("server.latency_log: cannot open '" + config_.latency_log + "' for appending");
+  }
+  if (!config_.ros_cloud_topic.empty()) {
+    RosIngestConfig rc;
+    rc.robot_id = config_.ros_robot_id;
+    rc.map_frame = config_.ros_map_frame;
+    rc.max_points = config_.limits.max_points;
+    ros_.reset(new Ros{
+        RosIngest(rc),
+        participant_->create_reader<ros2::PointCloud2>(transport::ros_topic(config_.ros_cloud_topic),
+                                                       transport::ros_cloud_qos()),
+        participant_->create_reader<ros2::TFMessage>(transport::ros_topic(config_.ros_tf_topic), transport::ros_tf_qos()),
+        participant_->create_reader<ros2::TFMessage>(transport::ros_topic(config_.ros_tf_static_topic),
+                                                     transport::ros_tf_static_qos())});
+    log_line("ros: clouds from " + transport::ros_topic(config_.ros_cloud_topic) + " posed in " +
+             config_.ros_map_frame + " by " + transport::ros_topic(config_.ros_tf_topic) + " and " +
+             transport::ros_topic(config_.ros_tf_static_topic) + ", stored as robot " + config_.ros_robot_id);
   }
 }
 
@@ -123,9 +148,26 @@ void MappingServer::refused(const std::string& writer, const std::string& claime
            printable(why, 200));
 }
 
+void MappingServer::poll_ros() {
+  while (auto m = ros_->tf_static.take()) ros_->ingest.add_tf(*m, true);
+  while (auto m = ros_->tf.take()) ros_->ingest.add_tf(*m, false);
+  while (auto m = ros_->clouds.take()) ros_->ingest.add_cloud(std::move(*m), unix_now());
+  std::vector<std::string> dropped;
+  for (const Submap& s : ros_->ingest.ready(unix_now(), dropped)) answer(s);  // no ack: ROS 2 has none
+  for (const auto& d : dropped) log_line("ros: dropped " + d);
+}
+
 void MappingServer::ingest_loop(const std::atomic<bool>& stop) {
   while (!stop) {
-    if (!receiver_.wait_for_data(50ms)) continue;
+    const bool submaps = receiver_.wait_for_data(ros_ ? 10ms : 50ms);
+    if (ros_) {
+      try {
+        poll_ros();
+      } catch (const std::exception& e) {
+        log_line(std::string("ros: ") + e.what());
+      }
+    }
+    if (!submaps) continue;
     try {
       receiver_.poll();
     } catch (const std::exception& e) {
@@ -163,7 +205,7 @@ void MappingServer::republish_stored() {
 // server.model_file, or with bootstrap.mode pretrained and no file named, the model shipped with the server.
 std::string MappingServer::model_file() const {
   if (!config_.model_file.empty() || config_.bootstrap_mode != "pretrained") return config_.model_file;
-  return std::string(DNMAP_MODEL_DIR) + "/" + kShippedModel;
+  return data_dir("models", DNMAP_MODEL_DIR) + "/" + kShippedModel;
 }
 
 // A shared model trained elsewhere (server.model_file). When it differs from the stored one it becomes a
@@ -384,11 +426,8 @@ void MappingServer::log_latency(const RegionKey& region, uint64_t tile_version) 
   if (latency_log_) {
     const double now = unix_now();
     for (const auto& [key, stamp] : pending)
-      std::fprintf(latency_log_.get(),
-                   "{\"robot\": \"%s\", \"seq\": %llu, \"region\": [%d, %d], \"tile_version\": %llu, "
-                   "\"stamp\": %.6f, \"published\": %.6f, \"latency_s\": %.6f}\n",
-                   key.robot_id.c_str(), static_cast<unsigned long long>(key.sequence), region.x, region.y,
-                   static_cast<unsigned long long>(tile_version), stamp, now, now - stamp);
+      std::fprintf(latency_log_.get(), "%s\n",
+                   latency_line({key.robot_id, key.sequence, region, tile_version, stamp, now}).c_str());
     std::fflush(latency_log_.get());
   }
   pending.clear();

@@ -94,9 +94,12 @@ const std::vector<Key>& table() {
       text("server.latency_log", &ServerConfig::latency_log,
            "append one JSON line per submap when a tile first includes it (empty: off)"),
       text("dds.vendor", &ServerConfig::vendor, "DDS implementation", {"fastdds", "cyclonedds"}),
-      integer("dds.domain", &ServerConfig::domain, 0, 232, "DDS domain id"),
+      integer("dds.domain", &ServerConfig::domain, -1, 232, "DDS domain id (-1: ROS_DOMAIN_ID, else 0)"),
+      text("dds.profile", &ServerConfig::profile,
+           "loopback, lan, or a vendor XML file (empty: FASTRTPS_DEFAULT_PROFILES_FILE or CYCLONEDDS_URI when "
+           "set, else loopback; docs/deploy.md)"),
       text("dds.profile_dir", &ServerConfig::profile_dir,
-           "folder with fastdds-loopback.xml and cyclonedds-loopback.xml (empty: the installed deploy/dds)"),
+           "folder of the named profiles <vendor>-<name>.xml (empty: the installed share/dnmap/dds)"),
       {{"security.enabled", "false | true",
         "DDS-Security: authenticated, access-controlled, encrypted; robots write only as themselves"},
        [](ServerConfig& c, const std::string& t) {
@@ -108,6 +111,12 @@ const std::vector<Key>& table() {
            "PKI folder made by deploy/security/dnmap-pki.sh (CAs, governance, CRL, one folder per identity)"),
       text("security.identity", &ServerConfig::security_identity,
            "this server's identity: the folder of security.dir holding cert.pem, key.pem, permissions.p7s"),
+      text("ros.cloud_topic", &ServerConfig::ros_cloud_topic,
+           "ROS 2 topic of sensor_msgs/msg/PointCloud2 clouds to ingest, e.g. points (empty: off)"),
+      text("ros.tf_topic", &ServerConfig::ros_tf_topic, "ROS 2 topic of tf2_msgs/msg/TFMessage transforms"),
+      text("ros.tf_static_topic", &ServerConfig::ros_tf_static_topic, "ROS 2 topic of the static transforms"),
+      text("ros.map_frame", &ServerConfig::ros_map_frame, "the frame the clouds are posed in"),
+      text("ros.robot_id", &ServerConfig::ros_robot_id, "the robot id the ROS 2 clouds are stored under"),
       real("regions.size", &ServerConfig::region_size, 1.0, 10000.0, "edge of a square region (m)"),
       {{"regions.margin", "[0, regions.size / 2)", "overlap of a tile beyond its region (m)"},
        [](ServerConfig& c, const std::string& t) {

@@ -16,13 +16,13 @@ struct ServerConfig {
   std::string id = "dnmap-server";
   std::string store = "dnmap-server.db";
   double status_period = 1.0;  // s
-  std::string model_file;
-  std::string latency_log;  // JSON lines: publication-to-tile latency of every submap (benchmarks)      // a
-                            // shared model trained elsewhere (dnmap map --shared-out); empty: bootstrap
+  std::string model_file;   // a shared model trained elsewhere (dnmap map --shared-out); empty: bootstrap
+  std::string latency_log;  // JSON lines: publication-to-tile latency of every submap (benchmarks)
   // dds.*
   std::string vendor = "fastdds";
-  int domain = 0;
-  std::string profile_dir;  // folder with fastdds-loopback.xml / cyclonedds-loopback.xml; empty: built-in
+  int domain = -1;          // -1: ROS_DOMAIN_ID, else 0
+  std::string profile;      // loopback, lan, a file; empty: the vendor's variable, else loopback
+  std::string profile_dir;  // folder of the named profiles; empty: the installed share/dnmap/dds
   // security.* (docs/security.md): DDS-Security with the PKI folder of deploy/security/dnmap-pki.sh
   bool security = false;
   std::string security_dir;
@@ -50,6 +50,13 @@ struct ServerConfig {
   double bootstrap_wait = 10.0;  // s after the first submap: bootstrap with what there is
   // limits.*
   SubmapLimits limits;
+  // ros.* (docs/ros2.md): sensor_msgs/msg/PointCloud2 on rt/<cloud_topic>, posed by rt/<tf_topic> and
+  // rt/<tf_static_topic>; an empty cloud_topic turns it off.
+  std::string ros_cloud_topic;
+  std::string ros_tf_topic = "tf";
+  std::string ros_tf_static_topic = "tf_static";
+  std::string ros_map_frame = "map";
+  std::string ros_robot_id = "ros2";
 
   PipelineConfig mapping;  // data.preprocess, sampling, model, train
 

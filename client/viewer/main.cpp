@@ -7,6 +7,8 @@
 #include <thread>
 
 #include "dnmap/args.hpp"
+#include "dnmap/install_dirs.hpp"
+#include "dnmap/transport/dds_config.hpp"
 #include "tile_follower.hpp"
 #include "viewer.hpp"
 
@@ -30,21 +32,17 @@ constexpr const char* kHelp =
     "  --stall-seconds S             disconnect a browser that has not read for S seconds (default 10)\n"
     "  --web-dir DIR, --three-dir DIR  the page and three.js (defaults: the project's, Debian's)\n"
     "  --duration S                  stop after S seconds (default: on SIGINT/SIGTERM)\n"
-    "  --vendor fastdds|cyclonedds   DDS implementation (default fastdds)\n"
-    "  --domain N                    DDS domain (default 0)\n"
-    "  --profile-dir DIR             loopback profiles (default: the project's deploy/dds)\n"
-    "  --security DIR --identity NAME  DDS-Security with that identity of a deploy/security/dnmap-pki.sh PKI\n"
     "  --region-size M, --margin M   the server's regions.size and regions.margin (default 50, 3)\n"
     "Prints the page's URL on its first line of output.\n";
 
 int run(int argc, char** argv) {
   const Args args(argc, argv,
-                  {"vendor", "domain", "profile-dir", "region-size", "margin", "bind", "port", "resolution",
+                  {"vendor", "domain", "profile-dir", "dds-profile", "region-size", "margin", "bind", "port", "resolution",
                    "min-component", "x", "y", "radius", "max-connections", "stall-seconds", "web-dir",
                    "three-dir", "duration", "security", "identity"},
                   {"help"});
   if (args.flag("help")) {
-    std::cout << kHelp;
+    std::cout << kHelp << transport::kDdsOptionsHelp;
     return 0;
   }
   viewer::ViewerConfig vc;
@@ -52,7 +50,7 @@ int run(int argc, char** argv) {
   const long long port = args.get_int("port", 8090);
   if (port < 0 || port > 65535) throw Error("--port must be in [0, 65535]");
   vc.web.port = static_cast<uint16_t>(port);
-  vc.web.web_dir = args.get_or("web-dir", DNMAP_VIEWER_WEB_DIR);
+  vc.web.web_dir = args.get_or("web-dir", data_dir("viewer", DNMAP_VIEWER_WEB_DIR));
   vc.web.three_dir = args.get_or("three-dir", vc.web.three_dir);
   const long long max_connections = args.get_int("max-connections", 64);
   if (max_connections < 1) throw Error("--max-connections must be at least 1");
@@ -63,18 +61,9 @@ int run(int argc, char** argv) {
   vc.mesher.validate();
   vc.web.validate();
 
-  const auto vendor = transport::parse_vendor(args.get_or("vendor", "fastdds"));
-  const int domain = static_cast<int>(args.get_int("domain", 0));
-  if (domain < 0 || domain > 232) throw Error("--domain must be in [0, 232]");
-  auto pc = transport::loopback_config(vendor, domain, args.get_or("profile-dir", DNMAP_DDS_PROFILE_DIR));
-  if (auto dir = args.get("security")) {
-    const auto identity = args.get("identity");
-    if (!identity) throw Error("--security needs --identity NAME (the viewer's identity folder in " + *dir + ")");
-    pc.security = transport::security_files(*dir, *identity);
-  } else if (args.get("identity")) {
-    throw Error("--identity needs --security DIR");
-  }
-  auto participant = transport::Participant::create(pc);
+  const auto dds = transport::resolve_dds(transport::dds_options(args), transport::DdsEnvironment::current());
+  std::fprintf(stderr, "[dnmap-viewer] %s\n", dds.describe().c_str());
+  auto participant = transport::Participant::create(dds.config);
   const RegionGrid grid(args.get_double("region-size", 50.0), args.get_double("margin", 3.0));
 
   client::TileFollower follower(*participant, grid);
@@ -91,7 +80,7 @@ int run(int argc, char** argv) {
   for (const auto& [key, entry] : *follower.tiles().snapshot()) view.tile_changed(key, entry.tile_version);
   auto status = participant->create_reader<msg::ServerStatus>(transport::kStatusTopic, transport::status_qos());
 
-  std::printf("dnmap-viewer: serving %s (domain %d, %s%s)\n", view.url().c_str(), domain,
+  std::printf("dnmap-viewer: serving %s (domain %d, %s%s)\n", view.url().c_str(), participant->domain_id(),
               args.get_or("vendor", "fastdds").c_str(), participant->secure() ? ", secured" : "");
   std::fflush(stdout);
   std::signal(SIGINT, on_signal);

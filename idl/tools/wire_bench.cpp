@@ -272,7 +272,7 @@ int main(int argc, char** argv) {
     setup.wv = side(pair.substr(0, dash));
     setup.rv = side(pair.substr(dash + 1));
     setup.domain = static_cast<int>(args.get_int("domain", 10 + getpid() % 200));
-    setup.profiles = args.get_or("profile-dir", DNMAP_DDS_PROFILE_DIR);
+    setup.profiles = args.get_or("profile-dir", transport::default_profile_dir());
     setup.pki = args.get("secure");
     const std::string message = args.get_or("message", "tile");
     if (message != "tile" && message != "submap") throw Error("--message takes tile or submap");

@@ -1,10 +1,13 @@
 // Fast DDS 2.9 backend. The only file (with its generated types) that sees Fast DDS headers.
+#include <cstdlib>
 #include <cstring>
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/domain/DomainParticipantListener.hpp>
 #include <fastdds/rtps/builtin/data/WriterProxyData.h>
 #include <fastdds/rtps/writer/WriterDiscoveryInfo.h>
+#include <fastdds/dds/log/Log.hpp>
+#include <fastdds/dds/log/StdoutErrConsumer.hpp>
 #include <fastdds/dds/publisher/DataWriter.hpp>
 #include <fastdds/dds/publisher/Publisher.hpp>
 #include <fastdds/dds/publisher/qos/DataWriterQos.hpp>
@@ -20,9 +23,11 @@
 #include <set>
 
 #include "backends.hpp"
+#include "dnmap/transport/dds_config.hpp"
 #include "dnmap/submap.hpp"
 #include "dnmap/types.hpp"
 #include "dnmapPubSubTypes.h"
+#include "ros2PubSubTypes.h"
 
 namespace dnmap::transport {
 namespace {
@@ -146,6 +151,92 @@ struct FastType<msg::TileUpdate> {
     out.model_version = in.model_version();
     out.op = static_cast<msg::TileOp>(in.op());
     out.payload = std::move(in.payload());
+  }
+};
+
+// ROS 2's types (idl/ros2.idl).
+namespace rosw {
+using HeaderW = std_msgs::msg::dds_::Header_;
+void to(const ros2::Header& in, HeaderW& out) {
+  out.stamp_().sec_(in.stamp.sec);
+  out.stamp_().nanosec_(in.stamp.nanosec);
+  out.frame_id_(in.frame_id);
+}
+ros2::Header from(HeaderW& in) {
+  return {{in.stamp_().sec_(), in.stamp_().nanosec_()}, std::move(in.frame_id_())};
+}
+}  // namespace rosw
+
+template <>
+struct FastType<ros2::PointCloud2> {
+  using Wire = sensor_msgs::msg::dds_::PointCloud2_;
+  using PubSub = sensor_msgs::msg::dds_::PointCloud2_PubSubType;
+  static void to(const ros2::PointCloud2& in, Wire& out) {
+    rosw::to(in.header, out.header_());
+    out.height_(in.height);
+    out.width_(in.width);
+    out.fields_().clear();
+    for (const auto& f : in.fields) {
+      sensor_msgs::msg::dds_::PointField_ w;
+      w.name_(f.name);
+      w.offset_(f.offset);
+      w.datatype_(f.datatype);
+      w.count_(f.count);
+      out.fields_().push_back(std::move(w));
+    }
+    out.is_bigendian_(in.is_bigendian);
+    out.point_step_(in.point_step);
+    out.row_step_(in.row_step);
+    out.data_(in.data);
+    out.is_dense_(in.is_dense);
+  }
+  static void from(Wire& in, ros2::PointCloud2& out) {
+    out.header = rosw::from(in.header_());
+    out.height = in.height_();
+    out.width = in.width_();
+    out.fields.clear();
+    for (auto& f : in.fields_()) out.fields.push_back({std::move(f.name_()), f.offset_(), f.datatype_(), f.count_()});
+    out.is_bigendian = in.is_bigendian_();
+    out.point_step = in.point_step_();
+    out.row_step = in.row_step_();
+    out.data = std::move(in.data_());
+    out.is_dense = in.is_dense_();
+  }
+};
+
+template <>
+struct FastType<ros2::TFMessage> {
+  using Wire = tf2_msgs::msg::dds_::TFMessage_;
+  using PubSub = tf2_msgs::msg::dds_::TFMessage_PubSubType;
+  static void to(const ros2::TFMessage& in, Wire& out) {
+    out.transforms_().clear();
+    for (const auto& t : in.transforms) {
+      geometry_msgs::msg::dds_::TransformStamped_ w;
+      rosw::to(t.header, w.header_());
+      w.child_frame_id_(t.child_frame_id);
+      auto& tr = w.transform_();
+      tr.translation_().x_(t.translation.x());
+      tr.translation_().y_(t.translation.y());
+      tr.translation_().z_(t.translation.z());
+      tr.rotation_().x_(t.rotation.x());
+      tr.rotation_().y_(t.rotation.y());
+      tr.rotation_().z_(t.rotation.z());
+      tr.rotation_().w_(t.rotation.w());
+      out.transforms_().push_back(std::move(w));
+    }
+  }
+  static void from(Wire& in, ros2::TFMessage& out) {
+    out.transforms.clear();
+    for (auto& w : in.transforms_()) {
+      ros2::TransformStamped t;
+      t.header = rosw::from(w.header_());
+      t.child_frame_id = std::move(w.child_frame_id_());
+      const auto& tr = w.transform_();
+      t.translation = {tr.translation_().x_(), tr.translation_().y_(), tr.translation_().z_()};
+      t.rotation = Eigen::Quaterniond(tr.rotation_().w_(), tr.rotation_().x_(), tr.rotation_().y_(),
+                                      tr.rotation_().z_());
+      out.transforms.push_back(std::move(t));
+    }
   }
 };
 
@@ -401,22 +492,49 @@ class FastReader final : public detail::ReaderImpl {
   fdds::DataReader* reader_ = nullptr;
 };
 
+// Fast DDS logs (e.g. its XML parser's errors about a FASTRTPS_DEFAULT_PROFILES_FILE) go to stdout by
+// default, where our tools print JSON: every kind goes to stderr instead. Before the factory exists, which
+// parses that file when first created.
+void log_to_stderr() {
+  static std::once_flag once;
+  std::call_once(once, [] {
+    fdds::Log::ClearConsumers();
+    auto consumer = std::make_unique<fdds::StdoutErrConsumer>();
+    consumer->stderr_threshold(fdds::Log::Kind::Info);
+    fdds::Log::RegisterConsumer(std::move(consumer));
+  });
+}
+
 class FastParticipant final : public Participant {
  public:
   explicit FastParticipant(const ParticipantConfig& config)
       : Participant(Vendor::fastdds, config.domain_id, config.security.has_value()),
         core_(std::make_shared<FastCore>()) {
+    log_to_stderr();
     if (!std::filesystem::is_regular_file(config.profile_file)) {
       throw Error("fastdds: profile file " + config.profile_file + " does not exist");
     }
     auto* factory = fdds::DomainParticipantFactory::get_instance();
-    // Loaded explicitly: without it Fast DDS would use its default (multicast, all interfaces).
-    if (factory->load_XML_profiles_file(config.profile_file) != ReturnCode_t::RETCODE_OK) {
-      throw Error("fastdds: cannot load profile file " + config.profile_file);
-    }
     fdds::DomainParticipantQos pqos;
-    if (factory->get_participant_qos_from_profile(config.fastdds_profile, pqos) != ReturnCode_t::RETCODE_OK) {
-      throw Error("fastdds: no participant profile '" + config.fastdds_profile + "' in " + config.profile_file);
+    std::string source;
+    const char* env_file = std::getenv("FASTRTPS_DEFAULT_PROFILES_FILE");
+    if (config.fastdds_profile.empty() && env_file != nullptr && config.profile_file == env_file) {
+      // The file Fast DDS loads itself: its default participant profile is the default QoS.
+      factory->load_profiles();
+      factory->get_default_participant_qos(pqos);
+      source = "the default profile of " + config.profile_file;
+    } else {
+      const std::string profile = config.fastdds_profile.empty()
+                                      ? fastdds_participant_profile(config.profile_file)
+                                      : config.fastdds_profile;
+      // Loaded explicitly: without it Fast DDS would use its default (multicast, all interfaces).
+      if (factory->load_XML_profiles_file(config.profile_file) != ReturnCode_t::RETCODE_OK) {
+        throw Error("fastdds: cannot load profile file " + config.profile_file);
+      }
+      if (factory->get_participant_qos_from_profile(profile, pqos) != ReturnCode_t::RETCODE_OK) {
+        throw Error("fastdds: no participant profile '" + profile + "' in " + config.profile_file);
+      }
+      source = "profile '" + profile + "' in " + config.profile_file;
     }
     if (config.security) add_security(*config.security, pqos);
     core_->secure = config.security.has_value();
@@ -424,8 +542,7 @@ class FastParticipant final : public Participant {
     core_->participant =
         factory->create_participant(config.domain_id, pqos, &core_->writers, fdds::StatusMask::none());
     if (core_->participant == nullptr) {
-      throw Error("fastdds: no participant from profile '" + config.fastdds_profile + "' in " +
-                  config.profile_file +
+      throw Error("fastdds: no participant from " + source +
                   (config.security ? " with DDS-Security: check the identity, CA, governance and permissions "
                                      "files (and that the certificate is not revoked; Fast DDS logged why above)"
                                    : ""));
@@ -467,6 +584,10 @@ class FastParticipant final : public Participant {
         return std::make_unique<FastWriter<msg::TileUpdate>>(core_, topic, qos);
       case MessageType::server_status:
         return std::make_unique<FastWriter<msg::ServerStatus>>(core_, topic, qos);
+      case MessageType::ros_point_cloud:
+        return std::make_unique<FastWriter<ros2::PointCloud2>>(core_, topic, qos);
+      case MessageType::ros_tf:
+        return std::make_unique<FastWriter<ros2::TFMessage>>(core_, topic, qos);
     }
     throw Error("fastdds: unknown message type");
   }
@@ -483,6 +604,10 @@ class FastParticipant final : public Participant {
         return std::make_unique<FastReader<msg::TileUpdate>>(core_, topic, qos);
       case MessageType::server_status:
         return std::make_unique<FastReader<msg::ServerStatus>>(core_, topic, qos);
+      case MessageType::ros_point_cloud:
+        return std::make_unique<FastReader<ros2::PointCloud2>>(core_, topic, qos);
+      case MessageType::ros_tf:
+        return std::make_unique<FastReader<ros2::TFMessage>>(core_, topic, qos);
     }
     throw Error("fastdds: unknown message type");
   }

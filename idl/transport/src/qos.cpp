@@ -4,6 +4,7 @@
 #include <thread>
 
 #include "backends.hpp"
+#include "dnmap/install_dirs.hpp"
 #include "dnmap/types.hpp"
 
 namespace dnmap::transport {
@@ -15,6 +16,10 @@ ParticipantConfig loopback_config(Vendor vendor, int domain_id, const std::strin
   c.profile_file =
       profile_dir + (vendor == Vendor::fastdds ? "/fastdds-loopback.xml" : "/cyclonedds-loopback.xml");
   return c;
+}
+
+std::string default_profile_dir() {
+  return data_dir("dds", DNMAP_DDS_PROFILE_DIR);
 }
 
 TopicQos map_qos() {
@@ -46,6 +51,32 @@ TopicQos ack_qos() {
   q.durability = Durability::transient_local;
   q.depth = 32;
   q.max_instances = 256;
+  return q;
+}
+
+TopicQos ros_cloud_qos() {
+  TopicQos q;
+  q.reliable = false;  // matches best-effort and reliable writers (ROS 2's sensor QoS is best effort)
+  q.durability = Durability::volatile_;
+  q.depth = 5;
+  q.max_instances = 1;
+  return q;
+}
+
+TopicQos ros_tf_qos() {
+  TopicQos q;
+  q.durability = Durability::volatile_;
+  q.depth = 100;
+  q.max_instances = 1;
+  return q;
+}
+
+TopicQos ros_tf_static_qos() {
+  TopicQos q;
+  q.durability = Durability::transient_local;
+  q.depth = 1;
+  q.keep_all = true;
+  q.max_instances = 1;
   return q;
 }
 

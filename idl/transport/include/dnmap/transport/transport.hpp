@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "dnmap/messages.hpp"
+#include "dnmap/ros2_messages.hpp"
 #include "dnmap/submap.hpp"
 #include "dnmap/types.hpp"
 
@@ -45,15 +46,22 @@ SecurityFiles security_files(const std::string& pki_dir, const std::string& iden
 struct ParticipantConfig {
   Vendor vendor = Vendor::fastdds;
   int domain_id = 0;
-  // Fast DDS: XML profiles file, loaded explicitly, participant made from `fastdds_profile`.
-  // Cyclone DDS: XML configuration file handed to dds_create_domain (CYCLONEDDS_URI is ignored).
+  // Fast DDS: XML profiles file, loaded explicitly, participant made from `fastdds_profile`; with an
+  // empty `fastdds_profile` the file must be the one FASTRTPS_DEFAULT_PROFILES_FILE names (Fast DDS loads
+  // it itself) and participants come from its default profile.
+  // Cyclone DDS: XML configuration file handed to dds_create_domain, unless `cyclone_config` is set (a
+  // configuration string as CYCLONEDDS_URI holds one: file URIs and/or inline XML).
+  // Programs pick these by convention with resolve_dds() (dnmap/transport/dds_config.hpp).
   std::string profile_file;
   std::string fastdds_profile = "lo_only";
+  std::string cyclone_config;
   std::optional<SecurityFiles> security;  // none: an unsecured participant (anyone on the domain)
 };
 
 // The project's loopback profile for `vendor` in `profile_dir` (deploy/dds).
 ParticipantConfig loopback_config(Vendor vendor, int domain_id, const std::string& profile_dir);
+// The folder of the shipped profiles: <prefix>/share/dnmap/dds of an install, else the source's deploy/dds.
+std::string default_profile_dir();
 
 enum class Durability { volatile_, transient_local };
 
@@ -120,7 +128,7 @@ struct SampleOrigin {
   bool known = false;  // false: the writer's discovery data was not at hand
 };
 
-enum class MessageType { submap, submap_ack, global_model, tile_update, server_status };
+enum class MessageType { submap, submap_ack, global_model, tile_update, server_status, ros_point_cloud, ros_tf };
 
 template <class T>
 struct MessageTraits;
@@ -128,6 +136,25 @@ template <>
 struct MessageTraits<Submap> {
   static constexpr MessageType type = MessageType::submap;
 };
+// ROS 2's own types (idl/ros2.idl, type names sensor_msgs::msg::dds_::PointCloud2_ and
+// tf2_msgs::msg::dds_::TFMessage_), on ROS 2's topic names: ros_topic("points") is "rt/points".
+template <>
+struct MessageTraits<ros2::PointCloud2> {
+  static constexpr MessageType type = MessageType::ros_point_cloud;
+};
+template <>
+struct MessageTraits<ros2::TFMessage> {
+  static constexpr MessageType type = MessageType::ros_tf;
+};
+inline std::string ros_topic(const std::string& name) {
+  return "rt/" + (name.starts_with("/") ? name.substr(1) : name);
+}
+// ROS 2's QoS for sensor data (best effort would lose clouds on a busy link: reliable, keep last 5) and
+// for /tf and /tf_static (static: transient local, every transform kept).
+TopicQos ros_cloud_qos();
+TopicQos ros_tf_qos();
+TopicQos ros_tf_static_qos();
+
 template <>
 struct MessageTraits<msg::SubmapAck> {
   static constexpr MessageType type = MessageType::submap_ack;
