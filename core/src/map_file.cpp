@@ -14,6 +14,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "bounded_decode.hpp"
 #include "dnmap/baked_map.hpp"
 #include "dnmap/crc32c.hpp"
 #include "dnmap/half.hpp"
@@ -32,6 +33,7 @@ constexpr char kSharedMagic[4] = {'D', 'N', 'S', 'M'};
 constexpr uint32_t kMapVersion = 2;  // version 1 (no half_continuous) is still read
 constexpr uint32_t kSharedVersion = 1;
 constexpr size_t kHeaderSize = 4 + 4 + 8 + 4;
+constexpr uint64_t kMaxVarintBytes = 10;  // LEB128 of a 64-bit value
 
 class Writer {
  public:
@@ -173,7 +175,7 @@ std::vector<uint8_t> encode_map(const BakedMap& map) {
   return wrap(kMapMagic, kMapVersion, w.bytes);
 }
 
-BakedMap decode_map(std::span<const uint8_t> bytes) {
+BakedMap decode_map(std::span<const uint8_t> bytes, const MapLimits& limits) {
   const std::string what = "map data";
   uint32_t version = kMapVersion;
   Reader r(unwrap(bytes, kMapMagic, version, what, 1), what);
@@ -183,38 +185,53 @@ BakedMap decode_map(std::span<const uint8_t> bytes) {
   const auto count = r.get<uint64_t>("leaf count");
   const auto zn = r.get<uint64_t>("octree length");
   const auto z = r.get_bytes(zn, "octree");
-  // Every leaf is at least one varint byte and every row needs data below: bound before allocating.
-  if (count > bytes.size() * 64) r.fail("implausible leaf count " + std::to_string(count));
+  // Bounded before anything is allocated for the leaves: by the hard cap, and by the rows they need, which
+  // must follow in the body (every leaf brings at least one corner row at the finest level).
+  if (count > limits.max_leaves)
+    r.fail("leaf count " + std::to_string(count) + " exceeds the limit of " + std::to_string(limits.max_leaves));
+  if (const uint64_t need = bounded::dnm_rows_bytes_at_least(c, count); need > r.remaining())
+    r.fail("leaf count " + std::to_string(count) + " needs at least " + std::to_string(need) +
+           " bytes of rows, the body holds " + std::to_string(r.remaining()));
+  // A varint holds at most 64 bits in 10 bytes: the decompressed block is bounded by the count.
   const unsigned long long raw_size = ZSTD_getFrameContentSize(z.data(), z.size());
   if (raw_size == ZSTD_CONTENTSIZE_ERROR || raw_size == ZSTD_CONTENTSIZE_UNKNOWN || raw_size < count ||
-      raw_size > count * 10)
+      raw_size > count * kMaxVarintBytes)
     r.fail("corrupt octree block");
-  std::vector<uint8_t> deltas(raw_size);
-  const size_t dn = ZSTD_decompress(deltas.data(), deltas.size(), z.data(), z.size());
-  if (ZSTD_isError(dn) || dn != raw_size) r.fail("corrupt octree block (zstd)");
-  std::vector<Vec3i> leaves;
-  leaves.reserve(count);
-  uint64_t key = 0;
-  size_t pos = 0;
-  for (uint64_t i = 0; i < count; ++i) {
-    uint64_t v = 0;
-    for (int shift = 0;; shift += 7) {
-      if (pos >= deltas.size() || shift > 63) r.fail("corrupt octree varints");
-      const uint8_t b = deltas[pos++];
-      v |= static_cast<uint64_t>(b & 0x7f) << shift;
-      if (!(b & 0x80)) break;
-    }
-    if (i > 0 && v == 0) r.fail("repeated leaf key");
-    key += v;
-    if (key >> (3 * kMortonBits)) r.fail("leaf key out of range");
-    leaves.push_back(morton_decode(key));
-  }
-  if (pos != deltas.size()) r.fail("trailing bytes in the octree block");
+  // Keys are read through a fixed buffer and the octree is built a chunk at a time, each chunk checked
+  // against the row cap and the rows the body holds: scattered leaves (eight corners each at every level)
+  // cannot make the octree outgrow the input, and nothing proportional to the claimed count is allocated
+  // before the leaves are built.
   out.tree_ = FeatureOctree(c.leaf_size, c.feature_levels);
+  const size_t rows_bytes = r.remaining();
+  auto check = [&](const FeatureOctree& tree) {
+    if (const uint64_t rows = bounded::total_corners(tree); rows > limits.max_rows)
+      r.fail(std::to_string(rows) + " corner rows exceed the limit of " + std::to_string(limits.max_rows));
+    if (const uint64_t need = bounded::dnm_rows_bytes(c, tree); need > rows_bytes)
+      r.fail("the octree needs at least " + std::to_string(need) + " bytes of rows, the body holds " +
+             std::to_string(rows_bytes));
+  };
   try {
-    out.tree_.allocate_leaves(leaves);
+    bounded::VarintFrame varints(z, raw_size);
+    std::vector<Vec3i> chunk;
+    chunk.reserve(bounded::kChunk);
+    uint64_t key = 0;
+    for (uint64_t i = 0; i < count; ++i) {
+      const uint64_t v = varints.next();
+      if (i > 0 && v == 0) r.fail("repeated leaf key");
+      if (v >= (uint64_t{1} << (3 * kMortonBits)) - key) r.fail("leaf key out of range");
+      key += v;
+      chunk.push_back(morton_decode(key));
+      if (chunk.size() == bounded::kChunk || i + 1 == count) {
+        out.tree_.allocate_leaves(chunk);
+        check(out.tree_);
+        chunk.clear();
+      }
+    }
+    varints.finish();
+    check(out.tree_);
   } catch (const Error& e) {
-    r.fail(e.what());
+    if (std::string(e.what()).rfind(what, 0) == 0) throw;
+    r.fail(std::string("octree block: ") + e.what());
   }
   out.resize_for_tree();
   r.get_floats(out.decoder_, "decoder");
@@ -336,6 +353,7 @@ SharedModel SharedModel::decode(std::span<const uint8_t> bytes) {
   }
   const auto nd = r.get<uint32_t>("decoder size");
   if (nd != static_cast<uint32_t>(c.decoder_size())) r.fail("decoder size does not match its dimensions");
+  if (static_cast<uint64_t>(nd) * sizeof(float) > r.remaining()) r.fail("truncated decoder");
   s.decoder.resize(nd);
   r.get_floats(s.decoder, "decoder");
   const auto nl = r.get<uint32_t>("level count");
@@ -345,6 +363,7 @@ SharedModel SharedModel::decode(std::span<const uint8_t> bytes) {
     const auto n = r.get<uint32_t>("component size");
     if (n != static_cast<uint32_t>(c.component_size()))
       r.fail("component set size does not match its dimensions");
+    if (static_cast<uint64_t>(n) * sizeof(float) > r.remaining()) r.fail("truncated component set");
     comp.resize(n);
     r.get_floats(comp, "components");
   }

@@ -18,6 +18,7 @@
 
 #include "dnmap/half.hpp"
 #include "dnmap/morton.hpp"
+#include "bounded_decode.hpp"
 #include "model_config_codec.hpp"
 
 namespace dnmap {
@@ -27,6 +28,7 @@ static_assert(std::endian::native == std::endian::little, "the formats are writt
 namespace {
 
 constexpr size_t kFixedHeader = 4 + 2 + 2 + 8;
+constexpr uint64_t kMaxVarintBytes = 10;  // LEB128 of a 64-bit value: bounds a list's decompressed size
 constexpr int kZstdLevel = 9;  // on the update path: most of the ratio of 19 at a fraction of its time
 // Element kinds of a row group; the width is elements per row. Kind 1 is what the base map stores today;
 // another storage precision gets its own kind, so a delta always carries rows as the map holds them.
@@ -122,30 +124,63 @@ std::vector<uint64_t> get_sorted(In& r, uint64_t max_count, uint64_t limit, cons
   }
   const unsigned long long raw_size = ZSTD_getFrameContentSize(z.data(), z.size());
   if (raw_size == ZSTD_CONTENTSIZE_ERROR || raw_size == ZSTD_CONTENTSIZE_UNKNOWN || raw_size < count ||
-      raw_size > count * 10)
+      raw_size > count * kMaxVarintBytes)
     In::fail(std::string("corrupt ") + what + " block");
-  std::vector<uint8_t> raw(raw_size);
-  const size_t dn = ZSTD_decompress(raw.data(), raw.size(), z.data(), z.size());
-  if (ZSTD_isError(dn) || dn != raw_size) In::fail(std::string("corrupt ") + what + " block (zstd)");
   std::vector<uint64_t> out;
   out.reserve(count);
-  uint64_t value = 0;
-  size_t pos = 0;
-  for (uint64_t i = 0; i < count; ++i) {
-    uint64_t d = 0;
-    for (int shift = 0;; shift += 7) {
-      if (pos >= raw.size() || shift > 63) In::fail(std::string("corrupt ") + what + " varints");
-      const uint8_t b = raw[pos++];
-      d |= static_cast<uint64_t>(b & 0x7f) << shift;
-      if (!(b & 0x80)) break;
+  try {
+    bounded::VarintFrame varints(z, raw_size);
+    uint64_t value = 0;
+    for (uint64_t i = 0; i < count; ++i) {
+      const uint64_t d = varints.next();
+      if (i > 0 && d == 0) In::fail(std::string("repeated ") + what);
+      if (d >= limit - value) In::fail(std::string(what) + " out of range");
+      value += d;
+      out.push_back(value);
     }
-    if (i > 0 && d == 0) In::fail(std::string("repeated ") + what);
-    if (d >= limit - value) In::fail(std::string(what) + " out of range");
-    value += d;
-    out.push_back(value);
+    varints.finish();
+  } catch (const Error& e) {
+    if (std::string(e.what()).rfind("map delta", 0) == 0) throw;
+    In::fail(std::string(what) + " block: " + e.what());
   }
-  if (pos != raw.size()) In::fail(std::string("trailing bytes in the ") + what + " block");
   return out;
+}
+
+// The shape of a delta body read without decompressing or allocating anything: every list's count, each
+// group's kind, width and values present. The decoder bounds the octree by it before building it.
+struct DeltaShape {
+  uint64_t new_leaves = 0;
+  std::vector<uint64_t> rows;  // listed rows per level
+};
+
+uint64_t scan_list(In& r, const char* what) {
+  const auto count = r.get<uint64_t>(what);
+  const auto zn = r.get<uint64_t>(what);
+  r.take(zn, what);
+  if (count == 0 && zn != 0) In::fail(std::string("an empty ") + what + " list with data");
+  if (count > 0 && zn == 0) In::fail(std::string("a ") + what + " list of " + std::to_string(count) + " without data");
+  return count;
+}
+
+DeltaShape scan_delta(In r, const ModelConfig& c) {
+  DeltaShape shape;
+  shape.new_leaves = scan_list(r, "leaf key");
+  auto group = [&](uint8_t kind, int width, uint64_t bits_per_row, const char* what) {
+    const uint64_t rows = scan_list(r, what);
+    if (r.get<uint8_t>("element kind") != kind || r.get<uint8_t>("row width") != width)
+      In::fail("a row group of another element kind or width than the map stores");
+    r.take(bounded::add(bounded::mul(rows, bits_per_row), 7) / 8, what);
+    return rows;
+  };
+  const uint64_t D = static_cast<uint64_t>(c.feature_dim);
+  for (int l = 0; l < c.feature_levels; ++l)
+    shape.rows.push_back(c.has_codes() ? group(kPackedCodes, c.bits, static_cast<uint64_t>(c.bits), "row index")
+                                       : group(kFloat32, c.feature_dim, D * 32, "row index"));
+  if (c.has_continuous())
+    group(c.half_continuous ? kFloat16 : kFloat32, c.feature_dim, D * (c.half_continuous ? 16 : 32),
+          "continuous row index");
+  if (r.remaining() != 0) In::fail(std::to_string(r.remaining()) + " trailing bytes");
+  return shape;
 }
 
 uint32_t get_bits(std::span<const uint8_t> packed, uint64_t bit0, int bits) {
@@ -291,7 +326,7 @@ uint64_t map_delta_base(std::span<const uint8_t> body) {
 }
 
 BakedMap apply_map_delta(const BakedMap* base, std::span<const uint8_t> body, const SharedModel& shared,
-                         MapDeltaSummary* summary) {
+                         MapDeltaSummary* summary, const MapLimits& limits) {
   const uint64_t base_version = map_delta_base(body);
   In r(body.subspan(std::min(body.size(), kFixedHeader)));
   if (base_version == 0 && base) In::fail("a snapshot applied to a base");
@@ -311,24 +346,46 @@ BakedMap apply_map_delta(const BakedMap* base, std::span<const uint8_t> body, co
     In::fail(std::string("the named shared model does not fit: ") + e.what());
   }
 
-  // A leaf costs at least one varint byte and real key gaps compress far less than 1:64; the absolute cap
-  // is well above a region's surface at the finest level (a 60 m square at 0.2 m is 90 000 leaves a layer).
-  constexpr uint64_t kMaxLeaves = uint64_t{1} << 22;
-  const uint64_t bound = std::min<uint64_t>(static_cast<uint64_t>(body.size()) * 64, kMaxLeaves);
-  const std::vector<uint64_t> added = get_sorted(r, bound, uint64_t{1} << (3 * kMortonBits), "leaf key");
+  // Bounded before anything is allocated: the structure first (every group's values present), then the new
+  // leaves by the cap and by the base's finest corners plus the finest rows listed (distinct leaves have
+  // distinct corners leaf + (0, 0, 0), each a base corner or a new one, which must be listed).
+  const DeltaShape shape = scan_delta(r, c);
+  const uint64_t base_leaves = base ? base->octree().num_voxels(L - 1) : 0;
+  if (bounded::add(shape.new_leaves, base_leaves) > limits.max_leaves)
+    In::fail(std::to_string(shape.new_leaves) + " new leaves on " + std::to_string(base_leaves) +
+             " exceed the limit of " + std::to_string(limits.max_leaves) + " leaves");
+  const uint64_t base_finest = base ? base->octree().num_corners(L - 1) : 0;
+  if (shape.new_leaves > bounded::add(base_finest, shape.rows[L - 1]))
+    In::fail(std::to_string(shape.new_leaves) + " new leaves need more corners than the base's " +
+             std::to_string(base_finest) + " and the " + std::to_string(shape.rows[L - 1]) + " finest rows listed");
+  const std::vector<uint64_t> added =
+      get_sorted(r, shape.new_leaves, uint64_t{1} << (3 * kMortonBits), "leaf key");
   std::vector<uint64_t> keys = base ? base->octree().voxel_keys(L - 1) : std::vector<uint64_t>{};
-  const size_t base_leaves = keys.size();
   keys.insert(keys.end(), added.begin(), added.end());
   std::sort(keys.begin(), keys.end());
   if (std::adjacent_find(keys.begin(), keys.end()) != keys.end()) In::fail("a new leaf the base already holds");
   std::vector<Vec3i> leaves(keys.size());
   std::transform(keys.begin(), keys.end(), leaves.begin(), morton_decode);
   out.tree_ = FeatureOctree(c.leaf_size, L);
+  // Every new corner must be listed: a level's corners never exceed the base's plus the rows listed there.
+  // Checked while the octree is built, so scattered new leaves stop it early.
+  std::vector<uint64_t> corner_bound(static_cast<size_t>(L));
+  for (int l = 0; l < L; ++l)
+    corner_bound[l] = bounded::add(base ? base->octree().num_corners(l) : 0, shape.rows[l]);
   try {
-    out.tree_.allocate_leaves(leaves);
+    bounded::allocate_checked(out.tree_, leaves, [&](const FeatureOctree& tree) {
+      if (const uint64_t rows = bounded::total_corners(tree); rows > limits.max_rows)
+        In::fail(std::to_string(rows) + " corner rows exceed the limit of " + std::to_string(limits.max_rows));
+      for (int l = 0; l < L; ++l)
+        if (tree.num_corners(l) > corner_bound[l])
+          In::fail("level " + std::to_string(l) + " has more new corners than the " + std::to_string(shape.rows[l]) +
+                   " rows listed");
+    });
   } catch (const Error& e) {
+    if (std::string(e.what()).rfind("map delta", 0) == 0) throw;
     In::fail(e.what());
   }
+  std::vector<Vec3i>().swap(leaves);
   out.resize_for_tree();
   out.decoder_ = derived.decoder_;
   out.offsets_ = derived.offsets_;

@@ -1,7 +1,11 @@
 #pragma once
 // A map that grows and trains in steps, as a server's region does: each step adds a patch of surface
 // (new leaves) and trains a few iterations with the shared model frozen, then bakes. For the delta tests.
+#include <zstd.h>
+
+#include <cstring>
 #include <memory>
+#include <span>
 
 #include "../../core/bench/synthetic_scene.hpp"
 #include "dnmap/baked_map.hpp"
@@ -75,6 +79,24 @@ inline Stream delta_stream(int n, int every) {
     s.is_delta.push_back(delta);
   }
   return s;
+}
+
+// A snapshot body (map delta, base 0) with `real`'s header and configuration that claims 4 million new
+// leaves in a zstd frame of repeated bytes, padded with zeros to 64 KiB (what the old bound of 64 leaves
+// per body byte let through): a decompression bomb.
+inline std::vector<uint8_t> bomb_snapshot_body(std::span<const uint8_t> real) {
+  std::vector<uint8_t> body(real.begin(), real.begin() + 40);  // fixed header and configuration
+  const uint64_t count = uint64_t{1} << 22;
+  std::vector<uint8_t> ones(count, 1);
+  std::vector<uint8_t> z(ZSTD_compressBound(ones.size()));
+  z.resize(ZSTD_compress(z.data(), z.size(), ones.data(), ones.size(), 19));
+  body.resize(56);
+  std::memcpy(body.data() + 40, &count, 8);
+  const uint64_t zn = z.size();
+  std::memcpy(body.data() + 48, &zn, 8);
+  body.insert(body.end(), z.begin(), z.end());
+  body.resize(size_t{64} << 10, 0);
+  return body;
 }
 
 }  // namespace dnmap::testing_support

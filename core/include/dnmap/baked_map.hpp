@@ -20,6 +20,7 @@ namespace dnmap {
 class NeuralMap;
 struct SharedModel;
 struct MapDeltaSummary;
+struct MapLimits;
 namespace engine {
 struct Model;
 class BakedQuery;
@@ -57,9 +58,9 @@ class BakedMap : public SdfField {
 
  private:
   friend BakedMap bake(const NeuralMap& map);
-  friend BakedMap decode_map(std::span<const uint8_t> bytes);
+  friend BakedMap decode_map(std::span<const uint8_t> bytes, const MapLimits& limits);
   friend BakedMap apply_map_delta(const BakedMap* base, std::span<const uint8_t> body, const SharedModel& shared,
-                                  MapDeltaSummary* summary);  // tile_delta.hpp
+                                  MapDeltaSummary* summary, const MapLimits& limits);  // tile_delta.hpp
   friend BakedMap settle_onto(const BakedMap& published, const BakedMap& next, float tolerance);  // tile_delta.hpp
   void resize_for_tree();
   void build_model(engine::Model& model) const;
@@ -95,9 +96,22 @@ struct StorageBreakdown {
 };
 StorageBreakdown storage(const BakedMap& map);
 
-// The .dnm body also carried by tiles. decode_map throws dnmap::Error on truncated or corrupt input.
+// Hard caps of the map decoders (docs/protocol.md, "Limits"). Within them, a decoder allocates only what
+// the input's bytes pay for: a leaf or a corner row is built only when the rows it needs are present, so a
+// small, highly compressible input claiming many leaves is refused before anything is allocated for them.
+struct MapLimits {
+  uint64_t max_leaves;  // finest-level leaves of one map
+  uint64_t max_rows;    // corner rows over all levels
+};
+// A map file (`dnmap map` over a whole sequence).
+inline constexpr MapLimits kMapFileLimits{uint64_t{1} << 26, uint64_t{1} << 28};
+// One region's tile: well above a region's surface (a 60 m square at 0.2 m is 90 000 leaves a layer).
+inline constexpr MapLimits kTileMapLimits{uint64_t{1} << 22, uint64_t{1} << 24};
+
+// The .dnm body also carried by tiles. decode_map throws dnmap::Error on truncated, corrupt or oversized
+// input (beyond `limits`, or a leaf count the bytes after it cannot hold) before allocating for it.
 std::vector<uint8_t> encode_map(const BakedMap& map);
-BakedMap decode_map(std::span<const uint8_t> bytes);
+BakedMap decode_map(std::span<const uint8_t> bytes, const MapLimits& limits = kMapFileLimits);
 void save_map(const std::filesystem::path& path, const BakedMap& map);
 // Throws dnmap::Error naming the file on a missing, truncated or corrupt file.
 BakedMap load_map(const std::filesystem::path& path);

@@ -41,8 +41,11 @@ uint64_t map_delta_base(std::span<const uint8_t> body);
 
 // `base` with the delta applied (base == nullptr only for a snapshot), the shared parts derived from
 // `shared`. Throws dnmap::Error naming the fault for any input that is not a valid delta against this
-// base; allocations are bounded by the input's size and the resulting octree.
+// base. Allocations are bounded by `limits` and by what the body and the base hold: the new leaves by the
+// base's finest corners plus the finest rows the body lists (each new leaf's corner leaf + (0, 0, 0) is a
+// base corner or a listed new one), every level's corners by the base's plus the rows listed there, each
+// checked before or while the octree is built, never after.
 BakedMap apply_map_delta(const BakedMap* base, std::span<const uint8_t> body, const SharedModel& shared,
-                         MapDeltaSummary* summary = nullptr);
+                         MapDeltaSummary* summary = nullptr, const MapLimits& limits = kTileMapLimits);
 
 }  // namespace dnmap
