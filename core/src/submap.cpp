@@ -11,14 +11,28 @@ Pose Submap::pose() const {
   return p;
 }
 
-std::optional<std::string> check_submap(const Submap& s, const SubmapLimits& limits) {
-  if (s.robot_id.empty()) return "robot id is empty";
-  if (s.robot_id.size() > limits.max_robot_id_length)
-    return "robot id is " + std::to_string(s.robot_id.size()) + " bytes, more than the limit of " +
+std::optional<std::string> check_robot_id(const std::string& robot_id, const SubmapLimits& limits) {
+  if (robot_id.empty()) return "robot id is empty";
+  if (robot_id.size() > limits.max_robot_id_length)
+    return "robot id is " + std::to_string(robot_id.size()) + " bytes, more than the limit of " +
            std::to_string(limits.max_robot_id_length);
-  for (unsigned char c : s.robot_id)
+  for (unsigned char c : robot_id)
     if (c < 0x20 || c == 0x7f) return "robot id contains a control character";
+  return std::nullopt;
+}
+
+std::optional<std::string> check_submap(const Submap& s, const SubmapLimits& limits) {
+  if (auto why = check_robot_id(s.robot_id, limits)) return why;
+  if (s.sequence > kMaxSubmapSequence)
+    return "sequence number " + std::to_string(s.sequence) + " is above the limit of 2^63 - 1";
+  if (s.frame_id.size() > limits.max_frame_id_length)
+    return "frame id is " + std::to_string(s.frame_id.size()) + " bytes, more than the limit of " +
+           std::to_string(limits.max_frame_id_length);
+  for (unsigned char c : s.frame_id)
+    if (c < 0x20 || c == 0x7f) return "frame id contains a control character";
   if (!std::isfinite(s.stamp)) return "stamp is not finite";
+  if (s.stamp < 0.0 || s.stamp >= kMaxSubmapStamp)
+    return "stamp " + std::to_string(s.stamp) + " s is outside the wire's range [0, 2^31) s";
   if (!s.position.allFinite()) return "pose position is not finite";
   const Eigen::Vector4d q = s.orientation.coeffs();
   if (!q.allFinite()) return "pose orientation is not finite";

@@ -35,7 +35,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   s.robot_id = in.ConsumeRandomLengthString(200);
   s.frame_id = in.ConsumeRandomLengthString(200);
   s.sequence = in.ConsumeIntegral<uint64_t>();
-  s.stamp = any_double(in);
+  s.stamp = in.ConsumeBool() ? in.ConsumeFloatingPointInRange<double>(-10.0, 3e9) : any_double(in);
   for (int i = 0; i < 3; ++i)
     s.position[i] = in.ConsumeBool() ? any_double(in) : in.ConsumeFloatingPoint<double>();
   s.orientation.coeffs() << in.ConsumeFloatingPointInRange<double>(-1.5, 1.5),
@@ -56,6 +56,11 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (s.points.empty() || s.points.size() > limits.max_points) std::abort();
   if (!s.intensity.empty() && s.intensity.size() != s.points.size()) std::abort();
   if (!std::isfinite(s.stamp) || !s.position.allFinite()) std::abort();
+  if (s.stamp < 0.0 || s.stamp >= dnmap::kMaxSubmapStamp) std::abort();
+  if (s.sequence > dnmap::kMaxSubmapSequence) std::abort();
+  if (s.frame_id.size() > limits.max_frame_id_length) std::abort();
+  for (const unsigned char c : s.robot_id + s.frame_id)
+    if (c < 0x20 || c == 0x7f) std::abort();
   if (s.position.norm() > limits.max_distance_from_origin) std::abort();
   if (std::fabs(s.orientation.coeffs().norm() - 1.0) > limits.quaternion_tolerance) std::abort();
   for (const auto& p : s.points) {
