@@ -1,12 +1,13 @@
 #include "tile_assembler.hpp"
 
+#include <algorithm>
+#include <set>
+
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
 
 namespace dnmap::client {
 namespace {
-
-constexpr size_t kModelsKept = 8;
 
 std::string name(const msg::TileUpdate& u) {
   return "tile (" + std::to_string(u.region_x) + "," + std::to_string(u.region_y) + ") v" +
@@ -23,7 +24,8 @@ DecodedTile open_envelope(const msg::TileUpdate& u) {
   return tile;
 }
 
-// The base version a delta names; throws for a delta that cannot be one.
+// The base version a delta names; throws for a delta that cannot be one. A delta steps exactly one
+// version (docs/protocol.md, "Versions and removals").
 uint64_t delta_base(const msg::TileUpdate& u) {
   const DecodedTile tile = open_envelope(u);
   if (tile.header.body_format != kBodyMapDelta)
@@ -31,6 +33,9 @@ uint64_t delta_base(const msg::TileUpdate& u) {
   const uint64_t base = map_delta_base(tile.body);
   if (base == 0 || base >= u.tile_version)
     throw Error("delta base v" + std::to_string(base) + " is not older than the tile");
+  if (u.tile_version - base != 1)
+    throw Error("a delta from v" + std::to_string(base) + " to v" + std::to_string(u.tile_version) +
+                " does not step one version");
   return base;
 }
 
@@ -38,7 +43,7 @@ uint64_t delta_base(const msg::TileUpdate& u) {
 
 const SharedModel* TileAssembler::model(uint64_t version) const {
   auto it = models_.find(version);
-  return it == models_.end() ? nullptr : &it->second;
+  return it == models_.end() ? nullptr : &it->second.shared;
 }
 
 std::optional<AssembledTile> TileAssembler::current(const RegionKey& region) const {
@@ -47,69 +52,194 @@ std::optional<AssembledTile> TileAssembler::current(const RegionKey& region) con
   return it->second.held;
 }
 
+TileAssembler::Region& TileAssembler::region_for(const RegionKey& key) {
+  auto it = regions_.find(key);
+  if (it != regions_.end()) return it->second;
+  if (regions_.size() >= limits_.max_regions)
+    throw Error("region (" + std::to_string(key.x) + "," + std::to_string(key.y) + ") refused: " +
+                std::to_string(regions_.size()) + " regions are held or waiting, the limit");
+  return regions_[key];
+}
+
+void TileAssembler::prune(const RegionKey& key) {
+  auto it = regions_.find(key);
+  if (it != regions_.end() && !it->second.held && !it->second.snapshot && it->second.deltas.empty())
+    regions_.erase(it);
+}
+
+void TileAssembler::forget_snapshot(Region& region) {
+  if (!region.snapshot) return;
+  waiting_order_.erase(region.snapshot->arrival);
+  waiting_bytes_ -= region.snapshot->update.payload.size();
+  region.snapshot.reset();
+}
+
+void TileAssembler::forget_delta(Region& region, std::map<uint64_t, Waiting>::iterator it) {
+  waiting_order_.erase(it->second.arrival);
+  waiting_bytes_ -= it->second.update.payload.size();
+  region.deltas.erase(it);
+}
+
+void TileAssembler::forget_region(std::map<RegionKey, Region>::iterator it) {
+  forget_snapshot(it->second);
+  while (!it->second.deltas.empty()) forget_delta(it->second, it->second.deltas.begin());
+  regions_.erase(it);
+}
+
 void TileAssembler::remove(const RegionKey& region) {
-  regions_.erase(region);
+  if (auto it = regions_.find(region); it != regions_.end()) forget_region(it);
   count_waiting();
 }
 
+bool TileAssembler::remove(const msg::TileUpdate& removal) {
+  if (removal.op != msg::TileOp::remove) throw Error(name(removal) + ": not a removal");
+  if (removal.tile_version == 0) throw Error(name(removal) + ": a removal must name the version it removes");
+  if (!removal.payload.empty()) throw Error(name(removal) + ": a removal carries no payload");
+  auto it = regions_.find(RegionKey{removal.region_x, removal.region_y});
+  if (it == regions_.end()) return false;
+  if (it->second.held && removal.tile_version < it->second.held->tile_version) {
+    ++stats_.stale;
+    return false;
+  }
+  forget_region(it);
+  ++stats_.removals_applied;
+  count_waiting();
+  return true;
+}
+
 void TileAssembler::count_waiting() {
-  uint64_t n = 0;
-  for (const auto& [key, r] : regions_) n += r.deltas.size() + (r.snapshot ? 1 : 0);
-  stats_.waiting = n;
+  stats_.waiting = waiting_order_.size();
+  stats_.waiting_bytes = waiting_bytes_;
+}
+
+void TileAssembler::wait_snapshot(const RegionKey& key, Region& region, const msg::TileUpdate& update) {
+  if (region.snapshot) {
+    forget_snapshot(region);
+    ++stats_.dropped;  // the newest snapshot replaces an older waiting one
+  }
+  region.snapshot = Waiting{update, ++arrivals_};
+  waiting_order_[arrivals_] = {key, true, update.tile_version};
+  waiting_bytes_ += update.payload.size();
+}
+
+void TileAssembler::wait_delta(const RegionKey& key, Region& region, const msg::TileUpdate& update) {
+  if (auto it = region.deltas.find(update.tile_version); it != region.deltas.end()) {
+    forget_delta(region, it);
+    ++stats_.dropped;
+  }
+  region.deltas[update.tile_version] = Waiting{update, ++arrivals_};
+  waiting_order_[arrivals_] = {key, false, update.tile_version};
+  waiting_bytes_ += update.payload.size();
+  while (region.deltas.size() > limits_.max_waiting_per_region) {
+    auto oldest = std::min_element(region.deltas.begin(), region.deltas.end(),
+                                   [](const auto& a, const auto& b) { return a.second.arrival < b.second.arrival; });
+    forget_delta(region, oldest);
+    ++stats_.dropped;
+  }
+}
+
+// The bounds over all regions: the oldest waiting updates go first.
+void TileAssembler::enforce_bounds() {
+  while (!waiting_order_.empty() &&
+         (waiting_order_.size() > limits_.max_waiting || waiting_bytes_ > limits_.max_waiting_bytes)) {
+    const WaitingRef ref = waiting_order_.begin()->second;
+    auto it = regions_.find(ref.region);
+    if (it == regions_.end()) {  // cannot happen: every entry belongs to a region
+      waiting_order_.erase(waiting_order_.begin());
+      continue;
+    }
+    if (ref.snapshot)
+      forget_snapshot(it->second);
+    else
+      forget_delta(it->second, it->second.deltas.find(ref.version));
+    ++stats_.dropped;
+    prune(ref.region);
+  }
 }
 
 std::vector<AssembledTile> TileAssembler::offer(const msg::TileUpdate& update, bool delta) {
   std::vector<AssembledTile> out;
   if (update.op != msg::TileOp::update) throw Error(name(update) + ": not a map update");
-  const uint64_t base = delta ? delta_base(update) : 0;  // checks the envelope of a delta up front
-  Region& region = regions_[RegionKey{update.region_x, update.region_y}];
-  const auto& held = region.held;
-  if (held && (update.tile_version <= held->tile_version && update.model_version <= held->model_version)) {
+  if (update.tile_version == 0) throw Error(name(update) + ": version 0 is not a tile version");
+  // The envelope is checked up front, so nothing corrupt waits.
+  const uint64_t base = delta ? delta_base(update) : (open_envelope(update), 0);
+  const RegionKey key{update.region_x, update.region_y};
+  if (auto it = regions_.find(key);
+      it != regions_.end() && it->second.held && tile_version_is_stale(it->second.held->tile_version, update.tile_version)) {
     ++stats_.stale;
     return out;
   }
-  if (!delta) {
-    if (!model(update.model_version)) {
-      if (region.snapshot) ++stats_.dropped;
-      region.snapshot = update;  // the newest snapshot replaces an older waiting one
-    } else {
-      apply_snapshot(region, update, out);
+  Region& region = region_for(key);
+  try {
+    const auto& held = region.held;
+    if (!delta) {
+      if (!model(update.model_version)) {
+        wait_snapshot(key, region, update);
+      } else {
+        apply_snapshot(region, update, out);
+        drain(region, out);
+      }
+    } else if (held && base == held->tile_version && update.model_version == held->model_version &&
+               model(update.model_version)) {
+      apply_delta(region, update, out);
       drain(region, out);
+    } else {
+      if (held && base > held->tile_version) ++stats_.gaps;
+      wait_delta(key, region, update);
     }
-  } else if (held && base == held->tile_version && update.model_version == held->model_version &&
-             model(update.model_version)) {
-    apply_delta(region, update, out);
-    drain(region, out);
-  } else {
-    if (held && base > held->tile_version) ++stats_.gaps;
-    region.deltas[update.tile_version] = update;
-    while (region.deltas.size() > max_waiting_) {
-      region.deltas.erase(region.deltas.begin());
-      ++stats_.dropped;
-    }
+  } catch (...) {
+    prune(key);
+    count_waiting();
+    throw;
   }
+  enforce_bounds();
+  prune(key);
   count_waiting();
   return out;
 }
 
 std::vector<AssembledTile> TileAssembler::add_model(uint64_t version, const SharedModel& shared,
                                                     std::vector<std::string>& errors) {
-  models_[version] = shared;
-  while (models_.size() > kModelsKept) models_.erase(models_.begin());
+  models_[version] = Model{shared, ++arrivals_};
+  // Bounded: the oldest arrival goes first, but never a version a held tile names while another can go
+  // (a burst of model versions from elsewhere cannot strand the tiles on the current one).
+  while (models_.size() > limits_.max_models) {
+    std::set<uint64_t> named;
+    for (const auto& [key, region] : regions_)
+      if (region.held) named.insert(region.held->model_version);
+    auto victim = models_.end();
+    for (bool spare_named : {true, false}) {
+      for (auto it = models_.begin(); it != models_.end(); ++it)
+        if (it->first != version && (!spare_named || !named.count(it->first)) &&
+            (victim == models_.end() || it->second.arrival < victim->second.arrival))
+          victim = it;
+      if (victim != models_.end()) break;
+    }
+    if (victim == models_.end()) break;  // max_models 0: only the new one is left
+    models_.erase(victim);
+  }
   std::vector<AssembledTile> out;
-  for (auto& [key, region] : regions_) {
-    if (region.snapshot && model(region.snapshot->model_version)) {
-      const msg::TileUpdate u = std::move(*region.snapshot);
+  for (auto it = regions_.begin(); it != regions_.end();) {
+    Region& region = it->second;
+    if (region.snapshot && model(region.snapshot->update.model_version)) {
+      const msg::TileUpdate u = std::move(region.snapshot->update);
+      region.snapshot->update.payload.clear();
+      waiting_order_.erase(region.snapshot->arrival);
+      waiting_bytes_ -= u.payload.size();
       region.snapshot.reset();
       try {
-        if (!region.held || u.tile_version > region.held->tile_version ||
-            u.model_version > region.held->model_version)
+        if (!region.held || !tile_version_is_stale(region.held->tile_version, u.tile_version))
           apply_snapshot(region, u, out);
+        else
+          ++stats_.stale;
       } catch (const std::exception& e) {
         errors.push_back(name(u) + " rejected: " + e.what());
       }
     }
     drain(region, out);
+    const RegionKey key = it->first;
+    ++it;
+    prune(key);
   }
   count_waiting();
   return out;
@@ -119,13 +249,15 @@ void TileAssembler::apply_snapshot(Region& region, const msg::TileUpdate& u, std
   const DecodedTile tile = open_envelope(u);
   std::shared_ptr<const BakedMap> map;
   if (tile.header.body_format == kBodyDnmMap) {
-    map = std::make_shared<const BakedMap>(decode_map(tile.body));
+    map = std::make_shared<const BakedMap>(decode_map(tile.body, kTileMapLimits));
   } else if (tile.header.body_format == kBodyMapDelta) {
     if (map_delta_base(tile.body) != 0) throw Error("a delta on the snapshot topic");
-    map = std::make_shared<const BakedMap>(apply_map_delta(nullptr, tile.body, *model(u.model_version)));
+    map = std::make_shared<const BakedMap>(
+        apply_map_delta(nullptr, tile.body, *model(u.model_version), nullptr, kTileMapLimits));
   } else {
     throw Error("unknown body format " + std::to_string(tile.header.body_format));
   }
+  if (region.held && u.tile_version < region.held->tile_version) ++stats_.resets;
   region.held = AssembledTile{{u.region_x, u.region_y}, map, u.tile_version, u.model_version, u.payload.size(), false};
   ++stats_.snapshots_applied;
   out.push_back(*region.held);
@@ -134,27 +266,36 @@ void TileAssembler::apply_snapshot(Region& region, const msg::TileUpdate& u, std
 void TileAssembler::apply_delta(Region& region, const msg::TileUpdate& u, std::vector<AssembledTile>& out) {
   const DecodedTile tile = open_envelope(u);
   auto map = std::make_shared<const BakedMap>(
-      apply_map_delta(region.held->map.get(), tile.body, *model(u.model_version)));
+      apply_map_delta(region.held->map.get(), tile.body, *model(u.model_version), nullptr, kTileMapLimits));
   region.held = AssembledTile{{u.region_x, u.region_y}, map, u.tile_version, u.model_version, u.payload.size(), true};
   ++stats_.deltas_applied;
   out.push_back(*region.held);
 }
 
-// Applies the waiting deltas that continue the held version, and forgets those it superseded.
+// Applies the waiting deltas that continue the held version, and forgets those it made stale. Deltas far
+// from the held version (below the stale window, or beyond its successor) keep waiting, within the
+// bounds: after a reset they may continue the next snapshot.
 void TileAssembler::drain(Region& region, std::vector<AssembledTile>& out) {
   if (!region.held) return;
-  for (;;) {
-    while (!region.deltas.empty() && region.deltas.begin()->first <= region.held->tile_version) {
-      region.deltas.erase(region.deltas.begin());
+  for (auto it = region.deltas.begin(); it != region.deltas.end();) {
+    auto next = std::next(it);
+    if (tile_version_is_stale(region.held->tile_version, it->first)) {
+      forget_delta(region, it);
       ++stats_.dropped;
     }
-    if (region.deltas.empty()) return;
-    const msg::TileUpdate& next = region.deltas.begin()->second;
-    if (next.model_version != region.held->model_version || !model(next.model_version) ||
-        delta_base(next) != region.held->tile_version)
-      return;  // still a gap: the next snapshot repairs it
-    const msg::TileUpdate u = std::move(region.deltas.begin()->second);
-    region.deltas.erase(region.deltas.begin());
+    it = next;
+  }
+  for (;;) {
+    const uint64_t held = region.held->tile_version;
+    if (held == UINT64_MAX) return;
+    auto it = region.deltas.find(held + 1);  // a delta steps one version: its base is `held`
+    if (it == region.deltas.end()) return;
+    const msg::TileUpdate& next = it->second.update;
+    if (next.model_version != region.held->model_version || !model(next.model_version)) return;
+    const msg::TileUpdate u = std::move(it->second.update);
+    waiting_order_.erase(it->second.arrival);
+    waiting_bytes_ -= u.payload.size();
+    region.deltas.erase(it);
     try {
       apply_delta(region, u, out);
     } catch (const std::exception&) {

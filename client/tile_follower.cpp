@@ -61,15 +61,18 @@ void TileFollower::handle(const msg::GlobalModel& model) {
   std::vector<std::string> errors;
   {
     std::lock_guard assemble(assemble_mutex_);
+    bool decoded = false;
     try {
-      ready = assembler_.add_model(model.version, SharedModel::decode(model.payload), errors);
+      const SharedModel shared = SharedModel::decode(model.payload);
+      decoded = true;
+      ready = assembler_.add_model(model.version, shared, errors);
     } catch (const std::exception& e) {
       errors.push_back("model v" + std::to_string(model.version) + " rejected: " + e.what());
     }
     {
       std::lock_guard lock(mutex_);
       ++stats_.models_received;
-      stats_.model_version = std::max(stats_.model_version, model.version);
+      if (decoded) stats_.model_version = model.version;  // the latest to arrive, not the largest
     }
     install(ready, errors, assembler_.stats(), {}, 0);
   }
@@ -98,16 +101,18 @@ void TileFollower::offer(const msg::TileUpdate& update, bool delta) {
         return;
       }
     }
-    if (update.op == msg::TileOp::remove) {
-      assembler_.remove(key);
-      tiles_.remove(key);
-    } else {
-      try {
+    try {
+      if (update.op == msg::TileOp::remove) {
+        if (delta) throw Error("a removal on the delta stream");
+        if (assembler_.remove(update)) tiles_.remove(key);
+      } else if (update.op == msg::TileOp::update) {
         ready = assembler_.offer(update, delta);
-      } catch (const std::exception& e) {
-        errors.push_back("tile (" + std::to_string(key.x) + "," + std::to_string(key.y) + ") v" +
-                         std::to_string(update.tile_version) + (delta ? " delta" : "") + " rejected: " + e.what());
+      } else {
+        throw Error("unknown op " + std::to_string(static_cast<uint32_t>(update.op)));
       }
+    } catch (const std::exception& e) {
+      errors.push_back("tile (" + std::to_string(key.x) + "," + std::to_string(key.y) + ") v" +
+                       std::to_string(update.tile_version) + (delta ? " delta" : "") + " rejected: " + e.what());
     }
     install(ready, errors, assembler_.stats(), key, update.tile_version);
   }

@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "dnmap/tile_codec.hpp"
+
 namespace dnmap::client {
 
 TileSet::TileSet(const RegionGrid& grid, double blend_half_width)
@@ -24,9 +26,7 @@ bool TileSet::put(const RegionKey& region, TileEntry entry) {
   std::lock_guard lock(write_mutex_);
   auto current = tiles_.load();
   auto it = current->find(region);
-  if (it != current->end() && it->second.tile_version >= entry.tile_version &&
-      it->second.model_version >= entry.model_version)
-    return false;
+  if (it != current->end() && tile_version_is_stale(it->second.tile_version, entry.tile_version)) return false;
   auto next = std::make_shared<Snapshot>(*current);
   (*next)[region] = std::move(entry);
   tiles_.store(std::move(next));

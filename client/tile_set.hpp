@@ -30,8 +30,9 @@ class TileSet : public SdfField {
   // answers each point from its own region's tile alone.
   explicit TileSet(const RegionGrid& grid, double blend_half_width = -1.0);
 
-  // Installs a tile for its region, replacing an older one; returns false (and keeps the current tile)
-  // when the given version is not newer than the one held.
+  // Installs a tile for its region, replacing the held one; returns false (and keeps the current tile)
+  // when the given version is stale: the held one or just below it (dnmap::tile_version_is_stale). Any
+  // other version replaces it, so that no version, however large, holds a region for good.
   bool put(const RegionKey& region, TileEntry entry);
   bool remove(const RegionKey& region);
   std::shared_ptr<const Snapshot> snapshot() const { return tiles_.load(); }

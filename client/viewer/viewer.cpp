@@ -101,6 +101,7 @@ void Viewer::server_status(const msg::ServerStatus& status) {
   status_received_unix_ = unix_now();
   for (const auto& r : status.robots) {
     if (r.submaps_accepted == 0) continue;
+    if (!robots_.count(r.robot_id) && robots_.size() >= config_.max_robots) continue;  // bounded
     auto& track = robots_[r.robot_id];
     track.last = r;
     if (track.path.empty() || (track.path.back() - r.last_position).norm() >= config_.trajectory_step)
@@ -126,7 +127,7 @@ std::string Viewer::state_json() const {
     for (const auto& w : status_->work)
       oldest = std::max(oldest, w.oldest_unpublished_age_s), refine_left += w.refine_iterations_left;
     o << ", \"work_regions\": " << status_->work.size() << ", \"oldest_unpublished_s\": " << fmt("%.1f", oldest)
-      << ", \"refine_iterations_left\": " << refine_left
+      << ", \"refine_iterations_left\": " << refine_left << ", \"quarantined\": " << status_->quarantined.size()
       << ", \"model_version\": " << status_->model_version
       << ", \"age_s\": " << fmt("%.1f", now - status_received_unix_) << "}";
   } else {

@@ -27,6 +27,7 @@ struct ViewerConfig {
     m.min_component_triangles = 50;
     return m;
   }();
+  size_t max_robots = 256;          // robots drawn (a status naming more: the first ones seen)
   size_t trajectory_points = 1000;  // per robot, the most recent
   double trajectory_step = 0.25;    // metres between kept trajectory points
 };

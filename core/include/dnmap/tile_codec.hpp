@@ -14,6 +14,16 @@ inline constexpr uint16_t kTileFormatVersion = 1;
 inline constexpr size_t kTileHeaderSize = 48;
 inline constexpr size_t kTileMaxBody = 64u << 20;  // a region's encoded map never comes near this
 
+// Tile versions (docs/protocol.md, "Versions and removals"). A region's versions count up from 1 by one
+// per published change. A snapshot (or a removal's tile) whose version is the held one or at most
+// kTileStaleWindow - 1 below it is stale and ignored; any other version replaces the held tile: a newer
+// one, or a reset (a server restarted on another store, or a version from outside the server's sequence,
+// e.g. 2^64 - 1, which the server's next snapshot replaces in turn: no version can hold a region for good).
+inline constexpr uint64_t kTileStaleWindow = 16;
+constexpr bool tile_version_is_stale(uint64_t held, uint64_t version) {
+  return version <= held && held - version < kTileStaleWindow;
+}
+
 struct TileHeader {
   int32_t region_x = 0;
   int32_t region_y = 0;
