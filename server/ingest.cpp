@@ -1,5 +1,7 @@
 #include "ingest.hpp"
 
+#include <algorithm>
+#include <chrono>
 #include <cstdio>
 
 namespace dnmap::server {
@@ -11,15 +13,56 @@ std::vector<Vec3f> world_points(const Submap& s) {
   return out;
 }
 
-Ingest::Ingest(Store& store, const RegionGrid& grid, const SubmapLimits& limits)
-    : store_(store), grid_(grid), limits_(limits) {}
+Ingest::Ingest(Store& store, const RegionGrid& grid, const SubmapLimits& limits, const IngestQuota& quota,
+               Clock clock)
+    : store_(store), grid_(grid), limits_(limits), quota_(quota), clock_(std::move(clock)) {
+  if (!clock_)
+    clock_ = [] {
+      return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+    };
+}
+
+bool Ingest::take_quota(const std::string& robot, size_t points) {
+  const double now = clock_();
+  auto [it, fresh] = buckets_.try_emplace(robot);
+  Bucket& b = it->second;
+  const double cap_submaps = quota_.submaps_per_s * quota_.burst_s, cap_points = quota_.points_per_s * quota_.burst_s;
+  if (fresh) {
+    b = {cap_submaps, cap_points, now};
+  } else {
+    const double dt = std::max(0.0, now - b.last);
+    b.submaps = std::min(cap_submaps, b.submaps + dt * quota_.submaps_per_s);
+    b.points = std::min(cap_points, b.points + dt * quota_.points_per_s);
+    b.last = now;
+  }
+  // A submap above limits.max_points is rejected below; it costs what the largest acceptable one does.
+  const double cost = static_cast<double>(std::min(points, limits_.max_points));
+  if (b.submaps < 1.0 || b.points < cost) return false;
+  b.submaps -= 1.0;
+  b.points -= cost;
+  return true;
+}
 
 std::optional<msg::SubmapAck> Ingest::handle(const Submap& s) {
   msg::SubmapAck ack{s.robot_id, s.sequence, msg::AckStatus::rejected, ""};
   std::lock_guard lock(mutex_);
-  // Tally under a bounded key: a rejected submap may carry a garbage robot id.
+  // The robot id first (cheap, bounded): the tally and the quota are kept under it.
+  // Neither is answered: an ack is keyed by the robot id, and every distinct key takes one of the ack
+  // topic's instances (transport::ack_qos, as many as quota.max_robots by default).
+  if (check_robot_id(s.robot_id, limits_)) {
+    ++tallies_[kInvalidRobot].rejected;
+    return std::nullopt;
+  }
+  if (!buckets_.count(s.robot_id) && buckets_.size() >= quota_.max_robots) {
+    ++tallies_[kOtherRobots].rejected;
+    return std::nullopt;
+  }
+  const std::string& tally_key = s.robot_id;
+  if (!take_quota(tally_key, s.points.size())) {
+    ++tallies_[tally_key].throttled;
+    return std::nullopt;
+  }
   const auto why = check_submap(s, limits_);
-  const std::string tally_key = why && why->rfind("robot id", 0) == 0 ? std::string("<invalid>") : s.robot_id;
   if (why) {
     ack.reason = *why;
     ++tallies_[tally_key].rejected;

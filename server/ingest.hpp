@@ -1,6 +1,7 @@
 #pragma once
 // Ingest: validate a submap, store it durably, then answer. The answer is only ever "accepted" for a
 // submap that is committed to the store; a re-sent submap is a duplicate and changes nothing.
+#include <functional>
 #include <map>
 #include <mutex>
 #include <optional>
@@ -15,6 +16,7 @@ namespace dnmap::server {
 
 struct RobotTally {
   uint64_t accepted = 0, duplicate = 0, rejected = 0, points = 0, last_seq = 0;
+  uint64_t throttled = 0;  // submaps not answered: over the robot's quota (re-sent later by the robot)
   Vec3d last_position = Vec3d::Zero();  // the pose of the accepted submap with the highest seq
   Eigen::Quaterniond last_orientation = Eigen::Quaterniond::Identity();
 };
@@ -22,21 +24,47 @@ struct RobotTally {
 // A submap's points in the map frame.
 std::vector<Vec3f> world_points(const Submap& submap);
 
+// Per-robot quota (server_config.hpp, quota.*): two token buckets, submaps and points, each holding
+// burst_s seconds of its rate and full at first; at most max_robots robot ids are served.
+struct IngestQuota {
+  double submaps_per_s = 20.0;
+  double points_per_s = 5e6;
+  double burst_s = 5.0;
+  size_t max_robots = 256;
+};
+
+// Tally keys that are not robot ids: submaps whose robot id is invalid, and robots beyond max_robots.
+inline constexpr const char* kInvalidRobot = "<invalid>";
+inline constexpr const char* kOtherRobots = "<other>";
+
 class Ingest {
  public:
-  Ingest(Store& store, const RegionGrid& grid, const SubmapLimits& limits);
+  using Clock = std::function<double()>;  // seconds, monotonic
+  Ingest(Store& store, const RegionGrid& grid, const SubmapLimits& limits, const IngestQuota& quota = {},
+         Clock clock = {});
 
-  // Thread-safe. Never throws for bad input: a bad submap is rejected with its reason. When the store
-  // fails (disk full) there is no answer (nullopt): the robot re-sends later and nothing is lost.
+  // Thread-safe. Never throws for bad input: a bad submap is rejected with its reason. There is no answer
+  // (nullopt) when the store fails (disk full) or the robot is over its quota (the robot re-sends later and
+  // nothing is lost), nor for an invalid robot id or one beyond max_robots (counted under kInvalidRobot and
+  // kOtherRobots). The quota is checked after the robot id and before anything that costs in proportion
+  // to the submap; every submap of a robot counts, accepted or not.
   std::optional<msg::SubmapAck> handle(const Submap& submap);
   std::map<std::string, RobotTally> tallies() const;
 
  private:
+  struct Bucket {
+    double submaps = 0, points = 0, last = 0;
+  };
+  bool take_quota(const std::string& robot, size_t points);
+
   Store& store_;
   RegionGrid grid_;
   SubmapLimits limits_;
+  IngestQuota quota_;
+  Clock clock_;
   mutable std::mutex mutex_;
-  std::map<std::string, RobotTally> tallies_;
+  std::map<std::string, RobotTally> tallies_;  // at most max_robots robots, plus the two keys above
+  std::map<std::string, Bucket> buckets_;      // the same robots
 };
 
 }  // namespace dnmap::server

@@ -6,6 +6,7 @@
 #include <limits>
 #include <thread>
 
+#include "dnmap/crc32c.hpp"
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
 
@@ -39,6 +40,19 @@ void log_line(const std::string& text) {
   std::fflush(stderr);
 }
 
+// An update that failed on one submap (reading or sampling it, or feeding its samples): counted against
+// the submap, so that one bad submap does not quarantine the regions it touches.
+class SubmapFailure : public std::runtime_error {
+ public:
+  SubmapFailure(SubmapKey submap, const std::string& why) : std::runtime_error(why), key(std::move(submap)) {}
+  SubmapKey key;
+};
+
+std::string clip(std::string text, size_t n) {
+  if (text.size() > n) text.resize(n);
+  return text;
+}
+
 }  // namespace
 
 std::unique_ptr<transport::Participant> make_participant(const ServerConfig& config) {
@@ -52,14 +66,17 @@ MappingServer::MappingServer(const ServerConfig& config, std::unique_ptr<transpo
     : config_(config),
       store_(config.store),
       grid_(config.region_size, config.region_margin),
-      ingest_(store_, grid_, config.limits),
+      ingest_(store_, grid_, config.limits,
+              IngestQuota{config.quota.submaps_per_s, config.quota.points_per_s, config.quota.burst_s,
+                          static_cast<size_t>(std::max(1, config.quota.max_robots))}),
       participant_(std::move(participant)),
       receiver_(*participant_, [this](const Submap& s) { return answer(s); }),
       tiles_(participant_->create_writer<msg::TileUpdate>(transport::kTileTopic, transport::map_qos())),
       deltas_(participant_->create_writer<msg::TileUpdate>(transport::kTileDeltaTopic, transport::delta_qos())),
       models_(participant_->create_writer<msg::GlobalModel>(transport::kModelTopic, transport::map_qos())),
-      status_(
-          participant_->create_writer<msg::ServerStatus>(transport::kStatusTopic, transport::status_qos())) {
+      status_(participant_->create_writer<msg::ServerStatus>(transport::kStatusTopic, transport::status_qos())),
+      watch_tiles_(participant_->create_reader<msg::TileUpdate>(transport::kTileTopic, transport::map_qos())),
+      watch_deltas_(participant_->create_reader<msg::TileUpdate>(transport::kTileDeltaTopic, transport::delta_qos())) {
   config_.validate();
   training_.model = config_.mapping.model;
   training_.train = config_.mapping.train;
@@ -86,7 +103,6 @@ ServerCounters MappingServer::counters() const {
 std::optional<msg::SubmapAck> MappingServer::answer(const Submap& submap) {
   auto ack = ingest_.handle(submap);
   if (!ack) return ack;
-  if (ack->status == msg::AckStatus::accepted && first_submap_time_ == 0.0) first_submap_time_ = unix_now();
   if (ack->status == msg::AckStatus::accepted && prefetch_)
     prefetch_->offer({submap.robot_id, submap.sequence}, std::make_shared<const Submap>(submap));
   log_line(ack->robot_id + " seq " + std::to_string(ack->seq) + " " +
@@ -122,8 +138,8 @@ void MappingServer::republish_stored() {
   }
   size_t n = 0, bytes = 0;
   for (const auto& t : store_.tiles()) {
-    tiles_.write(msg::TileUpdate{t.region.x, t.region.y, t.tile_version, t.model_version, msg::TileOp::update,
-                                 t.payload});
+    write_tile(tiles_, msg::TileUpdate{t.region.x, t.region.y, t.tile_version, t.model_version, msg::TileOp::update,
+                                       t.payload});
     ++n;
     bytes += t.payload.size();
   }
@@ -170,34 +186,51 @@ void MappingServer::install_model_file() {
 
 bool MappingServer::ensure_shared_model() {
   if (shared_) return true;
-  const uint64_t stored = store_.submap_count();
-  const bool waited = first_submap_time_ > 0.0 && unix_now() - first_submap_time_ > config_.bootstrap_wait;
-  if (stored >= static_cast<uint64_t>(config_.bootstrap_submaps) || (stored > 0 && waited)) {
+  scan_bootstrap_submaps();
+  const auto& pick = bootstrap_;
+  const bool waited = pick.first_usable > 0.0 && unix_now() - pick.first_usable > config_.bootstrap_wait;
+  if (pick.usable.size() >= static_cast<size_t>(config_.bootstrap_submaps) || (!pick.usable.empty() && waited)) {
     bootstrap_shared_model();
     return true;
   }
   return false;
 }
 
-// Joint training of every parameter on the first submaps (all regions), then the decoder and component
-// sets are frozen for good: every tile names this version (paper Sec. 5.3 trains them elsewhere instead).
+// The bootstrap trains on the first usable submaps in arrival order: a submap whose points all lie beyond
+// the mapping range (they pass the submap limits, but preprocessing crops them) gives no samples and is
+// skipped, so a few crafted submaps cannot stop the server from ever training.
+void MappingServer::scan_bootstrap_submaps() {
+  auto& pick = bootstrap_;
+  const auto want = static_cast<size_t>(config_.bootstrap_submaps);
+  if (pick.usable.size() >= want) return;
+  for (const auto& [arrival, key] : store_.submaps_after(pick.cursor, kBootstrapScanBatch)) {
+    pick.cursor = arrival;
+    SampleSet samples;
+    std::string why = "no samples within the mapping range";
+    try {
+      if (const auto submap = store_.get_submap(key.robot_id, key.sequence))
+        samples = sample_submap(*submap, training_.preprocess, training_.sampling);
+    } catch (const std::exception& e) {
+      why = e.what();
+    }
+    if (std::none_of(samples.begin(), samples.end(), [](const RaySample& x) { return x.near_surface != 0; })) {
+      ++pick.unusable;
+      log_line("bootstrap: skips " + key.robot_id + "#" + std::to_string(key.sequence) + ": " + why);
+      continue;
+    }
+    pick.samples.insert(pick.samples.end(), samples.begin(), samples.end());
+    pick.usable.push_back(key);
+    if (pick.first_usable == 0.0) pick.first_usable = unix_now();
+    if (pick.usable.size() >= want) break;
+  }
+}
+
+// Joint training of every parameter on the first usable submaps (all regions), then the decoder and
+// component sets are frozen for good: every tile names this version (paper Sec. 5.3 trains them elsewhere).
 void MappingServer::bootstrap_shared_model() {
   const auto start = Clock::now();
   NeuralMap map(training_.model);
-  SampleSet samples;
-  std::set<SubmapKey> keys;
-  for (const auto& r : store_.regions())
-    for (const auto& k : store_.submaps_in_region(r.region)) keys.insert(k);
-  size_t used = 0;
-  for (const auto& k : keys) {
-    if (used >= static_cast<size_t>(config_.bootstrap_submaps)) break;
-    const auto submap = store_.get_submap(k.robot_id, k.sequence);
-    if (!submap) continue;
-    const SampleSet s = sample_submap(*submap, training_.preprocess, training_.sampling);
-    samples.insert(samples.end(), s.begin(), s.end());
-    ++used;
-  }
-  if (samples.empty()) throw Error("bootstrap: the first submaps gave no samples (all points cropped?)");
+  const SampleSet& samples = bootstrap_.samples;
   std::vector<Vec3f> surface;
   for (const auto& s : samples)
     if (s.near_surface) surface.push_back(s.position());
@@ -216,11 +249,14 @@ void MappingServer::bootstrap_shared_model() {
     std::lock_guard lock(counters_mutex_);
     counters_.training_iterations += static_cast<uint64_t>(config_.bootstrap_iterations);
   }
-  char line[256];
+  char line[320];
   std::snprintf(line, sizeof(line),
-                "shared model v1 bootstrapped from %zu submaps (%zu samples, %d it, loss %.4f) in %.1f s",
-                used, samples.size(), config_.bootstrap_iterations, stats.loss, seconds_since(start));
+                "shared model v1 bootstrapped from %zu submaps (%zu skipped: no samples; %zu samples, %d it, loss "
+                "%.4f) in %.1f s",
+                bootstrap_.usable.size(), bootstrap_.unusable, samples.size(), config_.bootstrap_iterations, stats.loss,
+                seconds_since(start));
   log_line(line);
+  SampleSet().swap(bootstrap_.samples);
 }
 
 RegionTrainer& MappingServer::trainer_for(const RegionKey& region) {
@@ -238,26 +274,32 @@ void MappingServer::update_region(const RegionState& state, int iterations) {
   double sample_s = 0.0;  // of replay_s: sampling the submaps (or waiting for the prefetch worker)
   for (const auto& key : store_.submaps_in_region(state.region)) {
     if (regions_[state.region].replayed.count(key)) continue;
-    // Sample a submap once and feed every region it touches, so a scan spanning many regions is
-    // preprocessed and sampled once, not once per region; mostly the prefetch worker has done it.
-    const auto sample_start = Clock::now();
-    auto ready = prefetch_ ? prefetch_->take(key) : nullptr;
-    if (!ready) {
-      const auto submap = store_.get_submap(key.robot_id, key.sequence);
-      if (!submap) continue;
-      ready = std::make_shared<const SamplePrefetch::Sampled>(
-          SamplePrefetch::Sampled{sample_submap(*submap, training_.preprocess, training_.sampling), submap->stamp});
+    if (auto f = submap_failures_.find(key); f != submap_failures_.end() && f->second.second.quarantined) continue;
+    try {
+      // Sample a submap once and feed every region it touches, so a scan spanning many regions is
+      // preprocessed and sampled once, not once per region; mostly the prefetch worker has done it.
+      const auto sample_start = Clock::now();
+      auto ready = prefetch_ ? prefetch_->take(key) : nullptr;
+      if (!ready) {
+        const auto submap = store_.get_submap(key.robot_id, key.sequence);
+        if (!submap) continue;
+        ready = std::make_shared<const SamplePrefetch::Sampled>(
+            SamplePrefetch::Sampled{sample_submap(*submap, training_.preprocess, training_.sampling), submap->stamp});
+      }
+      const SampleSet& samples = ready->samples;
+      const double stamp = ready->stamp;
+      sample_s += seconds_since(sample_start);
+      for (const auto& region : store_.regions_of(key.robot_id, key.sequence)) {
+        auto& r = regions_[region];
+        if (r.replayed.count(key)) continue;
+        trainer_for(region).add_samples(samples);
+        r.replayed.insert(key);
+        r.unpublished.push_back({key, stamp});
+      }
+    } catch (const std::exception& e) {
+      throw SubmapFailure(key, e.what());
     }
-    const SampleSet& samples = ready->samples;
-    const double stamp = ready->stamp;
-    sample_s += seconds_since(sample_start);
-    for (const auto& region : store_.regions_of(key.robot_id, key.sequence)) {
-      auto& r = regions_[region];
-      if (r.replayed.count(key)) continue;
-      trainer_for(region).add_samples(samples);
-      r.replayed.insert(key);
-      r.unpublished.push_back({key, stamp});
-    }
+    submap_failures_.erase(key);
     ++added;
   }
   if (trainer.num_samples() == 0) {
@@ -321,8 +363,7 @@ std::pair<TileRecord, size_t> MappingServer::publish_tile(const RegionKey& key, 
   store_.put_tile(record, generation);  // durable before any client sees the version
   const bool is_delta = !delta.empty();
   const auto& payload = is_delta ? delta : snapshot;
-  (is_delta ? deltas_ : tiles_)
-      .write(msg::TileUpdate{key.x, key.y, version, model, msg::TileOp::update, payload});
+  write_tile(is_delta ? deltas_ : tiles_, msg::TileUpdate{key.x, key.y, version, model, msg::TileOp::update, payload});
   r.chain = is_delta ? r.chain + 1 : 0;
   r.published = std::make_shared<const BakedMap>(std::move(baked));
   r.published_version = version;
@@ -376,15 +417,24 @@ void MappingServer::publish_status(double iterations_per_s) {
   for (const auto& [robot, t] : ingest_.tallies())
     status.robots.push_back(
         {robot, t.accepted, t.duplicate, t.rejected, t.points, t.last_seq, t.last_position, t.last_orientation});
-  const auto dirty = store_.dirty_regions();  // most stale first
-  status.queue_depth = static_cast<uint32_t>(dirty.size());
-  status.training_rate = iterations_per_s;
-  status.model_version = model_version_.load();
   std::vector<msg::RegionWork> refining;
   {
     std::lock_guard lock(counters_mutex_);
     refining = refinement_left_;
+    status.quarantined = quarantine_;
   }
+  // A quarantined region is neither queued nor work: a client waiting for the server to be idle is told
+  // about it in `quarantined` instead of waiting for good.
+  std::set<RegionKey> left_alone;
+  for (const auto& q : status.quarantined)
+    if (q.robot_id.empty()) left_alone.insert({q.region_x, q.region_y});
+  std::vector<RegionState> dirty;
+  for (auto& r : store_.dirty_regions())  // most stale first
+    if (!left_alone.count(r.region)) dirty.push_back(std::move(r));
+  std::erase_if(refining, [&](const msg::RegionWork& w) { return left_alone.count({w.region_x, w.region_y}) > 0; });
+  status.queue_depth = static_cast<uint32_t>(dirty.size());
+  status.training_rate = iterations_per_s;
+  status.model_version = model_version_.load();
   // Dirty regions first (with their refinement left, if any), then the regions only left to refine.
   std::map<RegionKey, uint32_t> left;
   for (const auto& w : refining) left[{w.region_x, w.region_y}] = w.refine_iterations_left;
@@ -421,8 +471,14 @@ std::vector<std::pair<RegionState, uint64_t>> MappingServer::refinement_left() {
 void MappingServer::status_loop(const std::atomic<bool>& stop) {
   auto last = Clock::now();
   uint64_t last_steps = steps_run_;
+  std::map<std::string, uint64_t> throttled_logged;  // bounded like the tallies (quota.max_robots)
   while (!stop) {
     std::this_thread::sleep_for(20ms);
+    try {
+      watch_tiles();
+    } catch (const std::exception& e) {
+      log_line(std::string("tile watch: ") + e.what());
+    }
     if (seconds_since(last) < config_.status_period) continue;
     const auto c = counters();
     const uint64_t steps = steps_run_;  // counted as they run: a long refinement step shows its rate
@@ -450,6 +506,18 @@ void MappingServer::status_loop(const std::atomic<bool>& stop) {
           static_cast<unsigned long long>(c.tile_bytes_published / 1024), pct(0.5), pct(0.95), lat.size(),
           static_cast<unsigned long long>(pf.hits), static_cast<unsigned long long>(pf.hits + pf.misses));
       log_line(line);
+      // Robots over their quota since the previous status (their submaps were not answered).
+      for (const auto& [robot, t] : ingest_.tallies()) {
+        uint64_t& seen = throttled_logged[robot];
+        const bool other = robot == kInvalidRobot || robot == kOtherRobots;
+        const uint64_t now_count = other ? t.rejected : t.throttled;
+        if (now_count > seen)
+          log_line("quota: " + std::to_string(now_count - seen) + " submaps not answered: " +
+                   (robot == kInvalidRobot  ? std::string("invalid robot id")
+                    : robot == kOtherRobots ? "robot ids beyond quota.max_robots"
+                                            : robot + " over its quota (re-sent later)"));
+        seen = now_count;
+      }
     } catch (const std::exception& e) {
       log_line(std::string("status: ") + e.what());
     }
@@ -475,28 +543,183 @@ void MappingServer::run(const std::atomic<bool>& stop) {
   while (!stop) {
     bool worked = false;
     try {
+      reassert_regions();
       if (ensure_shared_model()) {
         const auto refining = refinement_left();  // also what the status reports
-        const auto dirty = store_.dirty_regions();  // most stale first
-        if (!dirty.empty()) {
-          update_region(dirty.front(), config_.update_iterations);
-          worked = true;
-        } else if (!refining.empty()) {
-          // Idle: refine the regions, in the store's order, until each has had its share of iterations;
-          // larger steps than on ingest: fewer tile versions to stream for the same training.
-          const auto& [r, left] = refining.front();
-          update_region(r, static_cast<int>(std::min<uint64_t>(left, static_cast<uint64_t>(config_.refine_chunk))));
+        if (const auto next = next_region(refining)) {
+          const RegionState& region = next->first;
+          try {
+            update_region(region, next->second);
+            if (auto it = region_failures_.find(region.region); it != region_failures_.end()) {
+              region_failures_.erase(it);
+              publish_quarantine();
+            }
+          } catch (const SubmapFailure& e) {
+            note_failure(region, &e.key, e.what());
+          } catch (const std::exception& e) {
+            note_failure(region, nullptr, e.what());
+          }
           worked = true;
         }
       }
     } catch (const std::exception& e) {
-      // Whatever the data did (e.g. every point of the first submaps cropped away), the server keeps
-      // ingesting and tries again after a pause; stored submaps are never lost.
+      // Whatever the data did, the server keeps ingesting and tries again after a pause; stored submaps are
+      // never lost.
       log_line(std::string("training: ") + e.what() + "; retrying in 1 s");
       std::this_thread::sleep_for(1s);
     }
     if (!worked) std::this_thread::sleep_for(20ms);
   }
+}
+
+void MappingServer::write_tile(transport::Writer<msg::TileUpdate>& topic, const msg::TileUpdate& update) {
+  note_written(update);  // before the write: the watch may see the sample at once
+  topic.write(update);
+}
+
+void MappingServer::note_written(const msg::TileUpdate& u) {
+  std::lock_guard lock(watch_mutex_);
+  auto& history = written_[{u.region_x, u.region_y}];
+  history.push_back({u.tile_version, crc32c(u.payload)});
+  while (history.size() > kWrittenHistory) history.pop_front();
+}
+
+// A sample on the tile topics that is not one of the last ones this server wrote for its region (same
+// version, same payload) is foreign: the region is queued for republication.
+void MappingServer::watch_tiles() {
+  for (auto* reader : {&watch_tiles_, &watch_deltas_})
+    while (auto u = reader->take()) {
+      const RegionKey key{u->region_x, u->region_y};
+      const uint32_t crc = crc32c(u->payload);
+      std::lock_guard lock(watch_mutex_);
+      const auto it = written_.find(key);
+      const bool own = it != written_.end() && std::any_of(it->second.begin(), it->second.end(), [&](const Written& w) {
+                         return w.version == u->tile_version && w.crc == crc;
+                       });
+      if (own) continue;
+      ++foreign_tiles_;
+      if (reassert_.size() < kMaxReassertPending || reassert_.count(key)) {
+        uint64_t& v = reassert_[key];
+        v = std::max(v, u->tile_version);
+      }
+    }
+}
+
+// Republishes the regions with a foreign tile (training thread): the stored snapshot again, under the
+// next version, or past the foreign one when that lies just ahead (so that it is not stale against it,
+// dnmap::tile_version_is_stale); a removal where this server has no tile.
+void MappingServer::reassert_regions() {
+  std::map<RegionKey, uint64_t> due;
+  const auto now = Clock::now();
+  {
+    std::lock_guard lock(watch_mutex_);
+    for (auto it = reassert_.begin(); it != reassert_.end();) {
+      auto last = reasserted_.find(it->first);
+      if (last != reasserted_.end() && now - last->second < kReassertPeriod) {
+        ++it;
+        continue;
+      }
+      due.insert(*it);
+      it = reassert_.erase(it);
+    }
+  }
+  for (const auto& [key, foreign] : due) {
+    reasserted_[key] = now;
+    const std::string where = "(" + std::to_string(key.x) + "," + std::to_string(key.y) + ")";
+    const auto stored = store_.tile(key);
+    if (!stored) {
+      write_tile(tiles_, msg::TileUpdate{key.x, key.y, std::max<uint64_t>(foreign, 1), 0, msg::TileOp::remove, {}});
+      log_line("tile watch: a tile of region " + where + " v" + std::to_string(foreign) +
+               " this server did not write (no map here): removed");
+      continue;
+    }
+    uint64_t version = stored->tile_version + 1;
+    if (foreign >= version && foreign - version < kTileStaleWindow && foreign < UINT64_MAX) version = foreign + 1;
+    DecodedTile tile = decode_tile(stored->payload);
+    TileHeader header = tile.header;
+    header.tile_version = version;
+    const TileRecord record{key, version, stored->model_version, encode_tile(header, tile.body)};
+    store_.replace_tile(record);
+    write_tile(tiles_, msg::TileUpdate{key.x, key.y, version, record.model_version, msg::TileOp::update, record.payload});
+    if (auto r = regions_.find(key); r != regions_.end()) {
+      r->second.published_version = version;
+      r->second.chain = 0;
+    }
+    log_line("tile watch: a tile of region " + where + " v" + std::to_string(foreign) +
+             " this server did not write: its map republished as v" + std::to_string(version));
+  }
+  while (reasserted_.size() > kMaxReassertPending) {  // bounded: the oldest republication goes
+    auto oldest = std::min_element(reasserted_.begin(), reasserted_.end(),
+                                   [](const auto& a, const auto& b) { return a.second < b.second; });
+    reasserted_.erase(oldest);
+  }
+}
+
+// Dirty regions first (most stale first), then idle refinement in the store's order (larger steps than on
+// ingest: fewer tile versions to stream for the same training).
+std::optional<std::pair<RegionState, int>> MappingServer::next_region(
+    const std::vector<std::pair<RegionState, uint64_t>>& refining) {
+  const auto now = Clock::now();
+  auto ready = [&](const RegionState& r) {
+    auto it = region_failures_.find(r.region);
+    if (it == region_failures_.end()) return true;
+    if (it->second.quarantined) {
+      if (r.generation <= it->second.generation) return false;
+      log_line("region (" + std::to_string(r.region.x) + "," + std::to_string(r.region.y) +
+               ") leaves quarantine: new submaps reached it");
+      region_failures_.erase(it);
+      publish_quarantine();
+      return true;
+    }
+    return now >= it->second.retry;
+  };
+  for (const auto& r : store_.dirty_regions())
+    if (ready(r)) return std::make_pair(r, config_.update_iterations);
+  for (const auto& [r, left] : refining)
+    if (ready(r))
+      return std::make_pair(r, static_cast<int>(std::min<uint64_t>(left, static_cast<uint64_t>(config_.refine_chunk))));
+  return std::nullopt;
+}
+
+void MappingServer::note_failure(const RegionState& state, const SubmapKey* submap, const std::string& why) {
+  const auto K = static_cast<uint32_t>(config_.max_failures);
+  const std::string where = "(" + std::to_string(state.region.x) + "," + std::to_string(state.region.y) + ")";
+  const auto now = Clock::now();
+  if (submap) {
+    auto& [region, f] = submap_failures_[*submap];
+    region = state.region;
+    ++f.count;
+    f.reason = clip(why, kMaxQuarantineReason);
+    f.quarantined = f.count >= K;
+    log_line("training " + where + ": submap " + submap->robot_id + "#" + std::to_string(submap->sequence) +
+             " failed (" + std::to_string(f.count) + " of " + std::to_string(K) + "): " + why +
+             (f.quarantined ? "; quarantined: the region trains without it" : ""));
+    region_failures_[state.region].retry = now + 1s;  // a short pause for the region, not counted against it
+  } else {
+    auto& f = region_failures_[state.region];
+    ++f.count;
+    f.reason = clip(why, kMaxQuarantineReason);
+    f.retry = now + std::chrono::seconds(1 << std::min<uint32_t>(f.count - 1, 6));  // 1 s, 2 s, ... 64 s
+    f.quarantined = f.count >= K;
+    f.generation = state.generation;
+    log_line("training " + where + ": update failed (" + std::to_string(f.count) + " of " + std::to_string(K) +
+             "): " + why + (f.quarantined ? "; quarantined until new submaps reach it, the other regions train on"
+                                          : "; the other regions go first"));
+  }
+  publish_quarantine();
+}
+
+void MappingServer::publish_quarantine() {
+  std::vector<msg::Quarantined> q;
+  for (const auto& [region, f] : region_failures_)
+    if (f.quarantined && q.size() < kMaxStatusQuarantined) q.push_back({region.x, region.y, "", 0, f.count, f.reason});
+  for (const auto& [key, entry] : submap_failures_) {
+    const auto& [region, f] = entry;
+    if (f.quarantined && q.size() < kMaxStatusQuarantined)
+      q.push_back({region.x, region.y, key.robot_id, key.sequence, f.count, f.reason});
+  }
+  std::lock_guard lock(counters_mutex_);
+  quarantine_ = std::move(q);
 }
 
 }  // namespace dnmap::server

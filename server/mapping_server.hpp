@@ -3,8 +3,10 @@
 // frozen shared model (decoder + component sets), publish tiles and the model. Thin over the store,
 // the engine and the transport; the daemon (main.cpp) only parses the configuration and runs it.
 #include <atomic>
+#include <chrono>
 #include <mutex>
 #include <cstdio>
+#include <deque>
 #include <map>
 #include <memory>
 #include <optional>
@@ -28,6 +30,18 @@ struct ServerCounters {
 
 // At most this many regions in ServerStatus::work (the most stale first; non-empty means not idle).
 inline constexpr size_t kMaxStatusWork = 1000;
+// At most this many entries in ServerStatus::quarantined, each reason at most kMaxQuarantineReason bytes.
+inline constexpr size_t kMaxStatusQuarantined = 100;
+inline constexpr size_t kMaxQuarantineReason = 200;
+// Submaps the joint bootstrap examines per training-loop pass while it looks for usable ones.
+inline constexpr size_t kBootstrapScanBatch = 64;
+// The tile watch (docs/security.md, "Hostile input"): the server reads its own tile topics and answers a
+// sample it did not write (a forger's, or another server's) by publishing its own current snapshot of that
+// region again under a version that replaces the foreign one (a removal for a region it has no tile of),
+// at most once per region per kReassertPeriod and for at most kMaxReassertPending regions at a time.
+inline constexpr std::chrono::milliseconds kReassertPeriod{1000};
+inline constexpr size_t kMaxReassertPending = 256;
+inline constexpr size_t kWrittenHistory = 8;  // samples per region remembered as this server's own
 
 class MappingServer {
  public:
@@ -46,6 +60,20 @@ class MappingServer {
   void install_model_file();
   std::string model_file() const;
   void bootstrap_shared_model();
+  // Samples the stored submaps the bootstrap has not examined yet (a batch per call), keeping the usable
+  // ones (with surface samples) until bootstrap.submaps are found.
+  void scan_bootstrap_submaps();
+  // The region the training loop updates next: the most stale dirty one, else the first with refinement
+  // left, skipping quarantined regions and those waiting out a back-off after a failure.
+  std::optional<std::pair<RegionState, int>> next_region(const std::vector<std::pair<RegionState, uint64_t>>& refining);
+  void note_failure(const RegionState& region, const SubmapKey* submap, const std::string& why);
+  void publish_quarantine();  // the status's copy of what is quarantined
+  // The tile watch: remembers what this server wrote; takes the samples on the tile topics (status thread)
+  // and queues the regions with a foreign one; republishes them (training thread).
+  void note_written(const msg::TileUpdate& update);
+  void watch_tiles();
+  void reassert_regions();
+  void write_tile(transport::Writer<msg::TileUpdate>& topic, const msg::TileUpdate& update);
   void publish_model(uint64_t version, const std::vector<uint8_t>& payload);
   // One tile update of `region`: replay its new submaps, train, bake, store, publish.
   void update_region(const RegionState& state, int iterations);
@@ -68,6 +96,17 @@ class MappingServer {
   transport::Writer<msg::TileUpdate> deltas_;
   transport::Writer<msg::GlobalModel> models_;
   transport::Writer<msg::ServerStatus> status_;
+  transport::Reader<msg::TileUpdate> watch_tiles_;
+  transport::Reader<msg::TileUpdate> watch_deltas_;
+  struct Written {
+    uint64_t version;
+    uint32_t crc;  // CRC-32C of the payload
+  };
+  std::mutex watch_mutex_;
+  std::map<RegionKey, std::deque<Written>> written_;  // guarded by watch_mutex_; the regions it published
+  std::map<RegionKey, uint64_t> reassert_;            // guarded by watch_mutex_: region -> foreign version
+  std::map<RegionKey, std::chrono::steady_clock::time_point> reasserted_;  // training thread; bounded below
+  uint64_t foreign_tiles_ = 0;                                             // guarded by watch_mutex_
 
   std::optional<SharedModel> shared_;
   std::atomic<uint64_t> model_version_{0};
@@ -87,7 +126,27 @@ class MappingServer {
   std::pair<TileRecord, size_t> publish_tile(const RegionKey& key, uint64_t version, uint64_t generation,
                                              BakedMap baked);
   std::map<RegionKey, Region> regions_;
-  std::atomic<double> first_submap_time_{0.0};
+  // Failures in a row (training thread). A region's entry ends with its next successful update; a region
+  // at update.max_failures is quarantined until a submap reaches it (its generation grows), a submap for
+  // the server's run. Failures while sampling one submap count against the submap, not its region.
+  struct Failures {
+    uint32_t count = 0;
+    std::string reason;
+    uint64_t generation = 0;                    // the region's generation when quarantined
+    std::chrono::steady_clock::time_point retry;  // back-off: not picked again before this
+    bool quarantined = false;
+  };
+  std::map<RegionKey, Failures> region_failures_;
+  std::map<SubmapKey, std::pair<RegionKey, Failures>> submap_failures_;
+  std::vector<msg::Quarantined> quarantine_;  // guarded by counters_mutex_: what the status reports
+  // The joint bootstrap's search for usable submaps (training thread).
+  struct BootstrapPick {
+    int64_t cursor = 0;  // the store's arrival number of the last submap examined
+    std::vector<SubmapKey> usable;
+    SampleSet samples;
+    size_t unusable = 0;
+    double first_usable = 0.0;  // unix seconds
+  } bootstrap_;
   std::unique_ptr<std::FILE, int (*)(std::FILE*)> latency_log_{nullptr, &std::fclose};
   mutable std::mutex counters_mutex_;
   ServerCounters counters_;

@@ -72,6 +72,18 @@ Key text(const std::string& name, std::string ServerConfig::*field, const std::s
 }
 
 template <class T>
+Key quota_real(const std::string& name, T ServerConfig::Quota::*field, double lo, double hi, const std::string& help) {
+  const std::string range = "(" + show(lo) + ", " + show(hi) + "]";
+  return {{name, range, help},
+          [=](ServerConfig& c, const std::string& t) {
+            const double v = parse_double(t, "config key " + name);
+            if (!(v > lo && v <= hi)) out_of_range(name, t, range);
+            c.quota.*field = static_cast<T>(v);
+          },
+          [=](const ServerConfig& c) { return show(static_cast<double>(c.quota.*field)); }};
+}
+
+template <class T>
 Key limit(const std::string& name, T SubmapLimits::*field, double lo, double hi, const std::string& help) {
   const std::string range = "(" + show(lo) + ", " + show(hi) + "]";
   return {{name, range, help},
@@ -123,6 +135,8 @@ const std::vector<Key>& table() {
        [](const ServerConfig& c) { return show(c.publish_tolerance); }},
       integer("update.prefetch_submaps", &ServerConfig::prefetch_submaps, 0, 1024,
               "accepted submaps sampled ahead on a worker thread, queued or ready (0: none)"),
+      integer("update.max_failures", &ServerConfig::max_failures, 1, 1000,
+              "failed updates in a row before a region or submap is quarantined (reported in the status)"),
       text("bootstrap.mode", &ServerConfig::bootstrap_mode,
            "pretrained: serve from the first submap with server.model_file (empty: the model shipped in "
            "deploy/models); joint: train the shared model on the first submaps",
@@ -138,6 +152,20 @@ const std::vector<Key>& table() {
       limit("limits.max_point_range", &SubmapLimits::max_point_range, 0.0, 1e5, "largest point range (m)"),
       limit("limits.max_distance_from_origin", &SubmapLimits::max_distance_from_origin, 0.0, 1e9,
             "largest sensor distance from the map origin (m)"),
+      limit("limits.max_frame_id_length", &SubmapLimits::max_frame_id_length, 0.0, 1024.0, "frame id length"),
+      quota_real("quota.submaps_per_s", &ServerConfig::Quota::submaps_per_s, 0.0, 1e6,
+                 "submaps a robot may send per second, sustained"),
+      quota_real("quota.points_per_s", &ServerConfig::Quota::points_per_s, 0.0, 1e10,
+                 "points a robot may send per second, sustained"),
+      quota_real("quota.burst_s", &ServerConfig::Quota::burst_s, 0.0, 3600.0,
+                 "seconds of both rates a robot may send at once"),
+      {{"quota.max_robots", "integer in [1, 100000]", "distinct robot ids served (others are rejected)"},
+       [](ServerConfig& c, const std::string& t) {
+         const long long v = parse_int(t, "config key quota.max_robots");
+         if (v < 1 || v > 100000) out_of_range("quota.max_robots", t, "integer in [1, 100000]");
+         c.quota.max_robots = static_cast<int>(v);
+       },
+       [](const ServerConfig& c) { return std::to_string(c.quota.max_robots); }},
   };
   return keys;
 }
@@ -158,6 +186,12 @@ void ServerConfig::validate() const {
   if (!(region_margin < region_size / 2))
     throw Error("config key regions.margin: " + show(region_margin) + " must be below regions.size / 2 (" +
                 show(region_size / 2) + ")");
+  if (quota.burst_s * quota.points_per_s < static_cast<double>(limits.max_points))
+    throw Error("config keys quota.burst_s/quota.points_per_s: a burst of " + show(quota.burst_s * quota.points_per_s) +
+                " points cannot hold one submap of limits.max_points = " + show(static_cast<double>(limits.max_points)));
+  if (quota.burst_s * quota.submaps_per_s < 1.0)
+    throw Error("config keys quota.burst_s/quota.submaps_per_s: a burst of " + show(quota.burst_s * quota.submaps_per_s) +
+                " submaps cannot hold one submap");
   mapping.validate();
 }
 

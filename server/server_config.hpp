@@ -37,6 +37,9 @@ struct ServerConfig {
   // Accepted submaps sampled ahead on a worker thread, at most this many queued or ready (0: the
   // training thread samples each submap itself when it first trains a region it touches).
   int prefetch_submaps = 16;
+  // A region or a submap whose update failed this many times in a row is quarantined: reported in the
+  // status and left alone (a region until new submaps reach it, a submap for the server's run).
+  int max_failures = 3;
   // bootstrap.*
   // "pretrained": serve from the first submap with server.model_file, or when that is empty the model
   // shipped in deploy/models; "joint": train the shared model on the first submaps (below).
@@ -46,6 +49,15 @@ struct ServerConfig {
   double bootstrap_wait = 10.0;  // s after the first submap: bootstrap with what there is
   // limits.*
   SubmapLimits limits;
+  // quota.*: each robot's submaps are metered by two token buckets (submaps and points), each holding
+  // burst_s seconds of its rate; a submap beyond them is not answered (the robot re-sends it later), so a
+  // robot that floods cannot starve the others. At most max_robots robot ids are served.
+  struct Quota {
+    double submaps_per_s = 20.0;
+    double points_per_s = 5e6;
+    double burst_s = 5.0;
+    int max_robots = 256;
+  } quota;
 
   PipelineConfig mapping;  // data.preprocess, sampling, model, train
 

@@ -10,6 +10,8 @@ namespace dnmap::server {
 namespace {
 
 constexpr int kSchemaVersion = 1;
+// Above limits.max_points' own range: a stored count beyond it is corrupt, and never allocated for.
+constexpr uint64_t kMaxStoredPoints = 100'000'000;
 
 double now_seconds() {
   return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
@@ -156,6 +158,8 @@ void Store::exec(const char* sql) const {
 }
 
 Store::PutResult Store::put_submap(const Submap& s, const std::vector<RegionKey>& regions) {
+  if (s.sequence > kMaxSubmapSequence || s.points.size() > kMaxStoredPoints)
+    throw Error("store: submap " + s.robot_id + "/" + std::to_string(s.sequence) + " is out of the store's range");
   std::lock_guard lock(mutex_);
   exec("BEGIN IMMEDIATE");
   try {
@@ -224,13 +228,16 @@ std::optional<Submap> Store::get_submap(const std::string& robot_id, uint64_t se
   m.frame_id = s.text(1);
   m.position = Vec3d(s.f64(2), s.f64(3), s.f64(4));
   m.orientation = Eigen::Quaterniond(s.f64(8), s.f64(5), s.f64(6), s.f64(7));
-  const auto n = static_cast<size_t>(s.i64(9));
   const std::string what = "submap " + robot_id + "/" + std::to_string(sequence);
+  const int64_t stored_points = s.i64(9);
+  if (stored_points < 0 || static_cast<uint64_t>(stored_points) > kMaxStoredPoints)
+    throw Error("store: " + what + " has an implausible point count " + std::to_string(stored_points));
+  const auto n = static_cast<size_t>(stored_points);
   const auto pts = decompress(s.blob(10), n * sizeof(Vec3f), what + " points");
   m.points.resize(n);
   std::memcpy(static_cast<void*>(m.points.data()), pts.data(), pts.size());
   const auto blob = s.blob(11);
-  const size_t ni = blob.empty() ? 0 : ZSTD_getFrameContentSize(blob.data(), blob.size());
+  const unsigned long long ni = blob.empty() ? 0 : ZSTD_getFrameContentSize(blob.data(), blob.size());
   if (ni != 0) {
     if (ni != n * sizeof(float)) throw Error("store: " + what + " intensity is corrupt");
     const auto in = decompress(blob, ni, what + " intensity");
@@ -258,6 +265,15 @@ std::vector<RegionKey> Store::regions_of(const std::string& robot_id, uint64_t s
   s.bind(1, robot_id).bind(2, static_cast<int64_t>(sequence));
   std::vector<RegionKey> out;
   while (s.step()) out.push_back({static_cast<int32_t>(s.i64(0)), static_cast<int32_t>(s.i64(1))});
+  return out;
+}
+
+std::vector<std::pair<int64_t, SubmapKey>> Store::submaps_after(int64_t after, size_t limit) const {
+  std::lock_guard lock(mutex_);
+  Statement s(db_, "SELECT rowid, robot_id, seq FROM submaps WHERE rowid > ?1 ORDER BY rowid LIMIT ?2", path_);
+  s.bind(1, after).bind(2, static_cast<int64_t>(limit));
+  std::vector<std::pair<int64_t, SubmapKey>> out;
+  while (s.step()) out.push_back({s.i64(0), SubmapKey{s.text(1), static_cast<uint64_t>(s.i64(2))}});
   return out;
 }
 
@@ -316,6 +332,14 @@ void Store::put_tile(const TileRecord& t, uint64_t trained_generation) {
     sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
     throw;
   }
+}
+
+void Store::replace_tile(const TileRecord& t) {
+  std::lock_guard lock(mutex_);
+  Statement s(db_, "INSERT OR REPLACE INTO tiles VALUES (?1, ?2, ?3, ?4, ?5)", path_);
+  s.bind(1, int64_t{t.region.x}).bind(2, int64_t{t.region.y}).bind(3, static_cast<int64_t>(t.tile_version));
+  s.bind(4, static_cast<int64_t>(t.model_version)).bind_blob(5, t.payload.data(), t.payload.size());
+  s.step();
 }
 
 void Store::mark_trained(const RegionKey& region, uint64_t trained_generation) {

@@ -62,6 +62,9 @@ class Store {
   // The regions a stored submap feeds (as ingest recorded them), sorted.
   std::vector<RegionKey> regions_of(const std::string& robot_id, uint64_t sequence) const;
   uint64_t submap_count() const;
+  // Up to `limit` stored submaps in arrival order after the one with arrival number `after` (0: from the
+  // first), each with its arrival number (for paging).
+  std::vector<std::pair<int64_t, SubmapKey>> submaps_after(int64_t after, size_t limit) const;
   std::vector<RobotCounts> robot_counts() const;
 
   void put_model(uint64_t version, const std::vector<uint8_t>& payload);
@@ -69,6 +72,8 @@ class Store {
 
   // Stores a region's new tile; the region stays dirty if submaps arrived after `trained_generation`.
   void put_tile(const TileRecord& tile, uint64_t trained_generation);
+  // Replaces a region's stored tile (the same map under a new version) without touching its training state.
+  void replace_tile(const TileRecord& tile);
   // Records that the region was trained on `trained_generation` without producing a tile (no samples
   // fell inside it: only its margin was touched).
   void mark_trained(const RegionKey& region, uint64_t trained_generation);

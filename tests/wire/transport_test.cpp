@@ -143,6 +143,7 @@ TEST_P(TransportPair, LateJoinerGetsLatestModelAndStatus) {
   status.training_rate = 37.5;
   status.model_version = 3;
   status.work = {{-2, 7, 4.25, 0}, {3, -1, 0.0, 1500}};
+  status.quarantined = {{5, -6, "", 0, 3, "tile body too large"}, {1, 2, "robot_c", 77, 4, "octree range"}};
   status_writer.write(status);
 
   auto& rp = reader_side(GetParam().reader);
@@ -178,6 +179,15 @@ TEST_P(TransportPair, LateJoinerGetsLatestModelAndStatus) {
   EXPECT_EQ(got->work[0].oldest_unpublished_age_s, 4.25);
   EXPECT_EQ(got->work[1].region_x, 3);
   EXPECT_EQ(got->work[1].refine_iterations_left, 1500u);
+  ASSERT_EQ(got->quarantined.size(), 2u);
+  EXPECT_EQ(got->quarantined[0].region_x, 5);
+  EXPECT_EQ(got->quarantined[0].region_y, -6);
+  EXPECT_EQ(got->quarantined[0].robot_id, "");
+  EXPECT_EQ(got->quarantined[0].failures, 3u);
+  EXPECT_EQ(got->quarantined[0].reason, "tile body too large");
+  EXPECT_EQ(got->quarantined[1].robot_id, "robot_c");
+  EXPECT_EQ(got->quarantined[1].seq, 77u);
+  EXPECT_EQ(got->quarantined[1].reason, "octree range");
 }
 
 TEST_P(TransportPair, AcksCarryStatusAndReason) {

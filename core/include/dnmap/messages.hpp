@@ -81,6 +81,15 @@ struct RegionWork {
   uint32_t refine_iterations_left = 0;
 };
 
+// A region or a submap the server stopped updating after repeated failures (ServerStatus::quarantined).
+struct Quarantined {
+  int32_t region_x = 0, region_y = 0;
+  std::string robot_id;  // empty: the whole region; else only the submap (robot_id, seq)
+  uint64_t seq = 0;
+  uint32_t failures = 0;
+  std::string reason;
+};
+
 struct ServerStatus {
   std::string server_id;
   Time stamp;
@@ -89,6 +98,7 @@ struct ServerStatus {
   double training_rate = 0.0;
   uint64_t model_version = 0;
   std::vector<RegionWork> work;  // empty: the server is idle (nothing to train, nothing to refine)
+  std::vector<Quarantined> quarantined;  // left alone, not in `work` or `queue_depth`
 };
 
 }  // namespace dnmap::msg

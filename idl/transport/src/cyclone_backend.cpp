@@ -166,6 +166,7 @@ struct CycloneType<msg::ServerStatus> {
     Wire wire{};
     std::vector<dnmap_msgs_RobotCounts> robots;
     std::vector<dnmap_msgs_RegionWork> work;
+    std::vector<dnmap_msgs_Quarantined> quarantined;
   };
   static void to(const msg::ServerStatus& in, Holder& h) {
     h.wire.server_id = borrow(in.server_id);
@@ -186,6 +187,10 @@ struct CycloneType<msg::ServerStatus> {
     for (const auto& w : in.work)
       h.work.push_back({w.region_x, w.region_y, w.oldest_unpublished_age_s, w.refine_iterations_left});
     h.wire.work = borrow_seq<dds_sequence_dnmap_msgs_RegionWork>(h.work);
+    h.quarantined.clear();
+    for (const auto& q : in.quarantined)
+      h.quarantined.push_back({q.region_x, q.region_y, borrow(q.robot_id), q.seq, q.failures, borrow(q.reason)});
+    h.wire.quarantined = borrow_seq<dds_sequence_dnmap_msgs_Quarantined>(h.quarantined);
   }
   static void from(const Wire& w, msg::ServerStatus& out) {
     out.server_id = copy_str(w.server_id);
@@ -206,6 +211,11 @@ struct CycloneType<msg::ServerStatus> {
     for (uint32_t i = 0; i < w.work._length; ++i) {
       const auto& c = w.work._buffer[i];
       out.work.push_back({c.region_x, c.region_y, c.oldest_unpublished_age_s, c.refine_iterations_left});
+    }
+    out.quarantined.clear();
+    for (uint32_t i = 0; i < w.quarantined._length; ++i) {
+      const auto& c = w.quarantined._buffer[i];
+      out.quarantined.push_back({c.region_x, c.region_y, copy_str(c.robot_id), c.seq, c.failures, copy_str(c.reason)});
     }
   }
 };

@@ -182,6 +182,17 @@ struct FastType<msg::ServerStatus> {
       c.refine_iterations_left(w.refine_iterations_left);
       out.work().push_back(c);
     }
+    out.quarantined().clear();
+    for (const auto& q : in.quarantined) {
+      dnmap_msgs::Quarantined c;
+      c.region_x(q.region_x);
+      c.region_y(q.region_y);
+      c.robot_id(q.robot_id);
+      c.seq(q.seq);
+      c.failures(q.failures);
+      c.reason(q.reason);
+      out.quarantined().push_back(std::move(c));
+    }
   }
   static void from(Wire& in, msg::ServerStatus& out) {
     out.server_id = std::move(in.server_id());
@@ -201,6 +212,10 @@ struct FastType<msg::ServerStatus> {
     out.work.clear();
     for (const auto& c : in.work())
       out.work.push_back({c.region_x(), c.region_y(), c.oldest_unpublished_age_s(), c.refine_iterations_left()});
+    out.quarantined.clear();
+    for (auto& c : in.quarantined())
+      out.quarantined.push_back(
+          {c.region_x(), c.region_y(), std::move(c.robot_id()), c.seq(), c.failures(), std::move(c.reason())});
   }
 };
 
