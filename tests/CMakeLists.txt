@@ -69,7 +69,9 @@ endif()
 if(TARGET dnmap-server AND TARGET dnmap_client_dds)
   dnmap_test_suite(dnmap_integration_tests integration integration)
   if(TARGET dnmap_integration_tests)
-    target_link_libraries(dnmap_integration_tests PRIVATE dnmap_client_dds dnmap_server dnmap_core)
+    # SQLite: a test poisons the server's store with a trigger.
+    target_link_libraries(dnmap_integration_tests PRIVATE dnmap_client_dds dnmap_server dnmap_core SQLite::SQLite3
+                                                          PkgConfig::ZSTD)
     add_dependencies(dnmap_integration_tests dnmap-server dnmap)
   endif()
   # The README's demo, shorter: 3 robots x 5 scans, a smaller training budget, 1M evaluation samples;

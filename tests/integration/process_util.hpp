@@ -1,0 +1,130 @@
+#pragma once
+// What the multi-process tests share: a small simulated city (made once per test binary), its robots'
+// submaps, a dnmap-server child process on a DDS domain of the test's own, participants on the loopback
+// profiles, fresh folders.
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <thread>
+
+#include "dnmap/dataset.hpp"
+#include "dnmap/transport/transport.hpp"
+
+namespace dnmap::itest {
+
+
+using namespace std::chrono_literals;
+namespace fs = std::filesystem;
+
+inline const fs::path kBin = DNMAP_BINARY_DIR;
+
+inline int domain_for(int salt) {
+  return 20 + static_cast<int>((getpid() * 7 + salt) % 180);
+}
+
+// One small simulated city, shared by the tests of this binary.
+inline const fs::path& city() {
+  static const fs::path dir = [] {
+    fs::path d = fs::temp_directory_path() / ("dnmap_itest_city_" + std::to_string(getpid()));
+    fs::remove_all(d);
+    const std::string cmd = (kBin / "core/dnmap").string() + " sim --out " + d.string() +
+                            " --robots 3 --scans 6 --beams 32 --columns 512 --blocks 2 --seed 3 > /dev/null";
+    if (std::system(cmd.c_str()) != 0) throw std::runtime_error("dnmap sim failed: " + cmd);
+    return d;
+  }();
+  return dir;
+}
+
+inline std::vector<Submap> robot_submaps(int robot) {
+  const Dataset data = Dataset::open(city() / ("robot_" + std::to_string(robot)));
+  std::vector<Submap> out;
+  for (size_t i = 0; i < data.size(); ++i) {
+    const Scan scan = data.load(i);
+    Submap s;
+    s.robot_id = "robot_" + std::to_string(robot);
+    s.sequence = static_cast<uint64_t>(data.frame_index(i));
+    s.stamp = 100.0 + static_cast<double>(i);
+    s.frame_id = "lidar";
+    s.position = scan.pose.translation();
+    s.orientation = Eigen::Quaterniond(scan.pose.linear());
+    s.points = scan.points;
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
+class ServerProcess {
+ public:
+  ServerProcess(const fs::path& store, const std::string& vendor, int domain,
+                std::vector<std::string> extra = {}) {
+    pid_ = ::fork();
+    if (pid_ == 0) {
+      const std::string exe = (kBin / "server/dnmap-server").string();
+      const std::string log = (store.parent_path() / "server.log").string();
+      if (!std::freopen(log.c_str(), "a", stderr)) ::_exit(126);
+      const std::string d = std::to_string(domain);
+      std::vector<std::string> a = {exe,
+                                    "--store",
+                                    store.string(),
+                                    "--vendor",
+                                    vendor,
+                                    "--domain",
+                                    d,
+                                    "--set",
+                                    "bootstrap.mode=joint",  // these tests cover the joint bootstrap
+                                    "--set",
+                                    "bootstrap.submaps=3",
+                                    "--set",
+                                    "bootstrap.iterations=150",
+                                    "--set",
+                                    "update.iterations=20",
+                                    "--set",
+                                    "update.refine_iterations=0",
+                                    "--set",
+                                    "regions.size=40",
+                                    "--set",
+                                    "server.status_period=0.5",
+                                    "--set",
+                                    "train.batch=2048"};
+      a.insert(a.end(), extra.begin(), extra.end());
+      std::vector<char*> argv;
+      for (auto& s : a) argv.push_back(s.data());
+      argv.push_back(nullptr);
+      ::execv(exe.c_str(), argv.data());
+      ::_exit(127);
+    }
+  }
+  ~ServerProcess() { stop(SIGTERM); }
+  void stop(int sig) {
+    if (pid_ <= 0) return;
+    ::kill(pid_, sig);
+    int status = 0;
+    for (int i = 0; i < 200 && ::waitpid(pid_, &status, WNOHANG) == 0; ++i) std::this_thread::sleep_for(50ms);
+    if (::waitpid(pid_, &status, WNOHANG) == 0) {
+      ::kill(pid_, SIGKILL);
+      ::waitpid(pid_, &status, 0);
+    }
+    pid_ = -1;
+  }
+  bool alive() const { return pid_ > 0 && ::kill(pid_, 0) == 0; }
+
+ private:
+  pid_t pid_ = -1;
+};
+
+inline std::unique_ptr<transport::Participant> participant(const std::string& vendor, int domain) {
+  return transport::Participant::create(
+      transport::loopback_config(transport::parse_vendor(vendor), domain, DNMAP_DDS_PROFILE_DIR));
+}
+
+inline fs::path fresh_dir(const std::string& name) {
+  fs::path d = fs::temp_directory_path() / ("dnmap_itest_" + name + "_" + std::to_string(getpid()));
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+}  // namespace dnmap::itest
