@@ -27,7 +27,7 @@ endfunction()
 # its JSON with yaml-cpp (JSON is a subset of YAML's flow style).
 dnmap_test_suite(dnmap_core_tests core unit ${PROJECT_SOURCE_DIR}/core/bench/quality_bench.cpp)
 if(TARGET dnmap_core_tests)
-  target_link_libraries(dnmap_core_tests PRIVATE dnmap_core yaml-cpp nlohmann_json::nlohmann_json)
+  target_link_libraries(dnmap_core_tests PRIVATE dnmap_core yaml-cpp nlohmann_json::nlohmann_json PkgConfig::ZSTD)  # hostile inputs are made with zstd
   target_include_directories(dnmap_core_tests PRIVATE ${PROJECT_SOURCE_DIR}/core/bench ${PROJECT_SOURCE_DIR}/core/cli)
 endif()
 
@@ -85,7 +85,9 @@ endif()
 if(TARGET dnmap-server AND TARGET dnmap-client)
   dnmap_test_suite(dnmap_integration_tests integration integration)
   if(TARGET dnmap_integration_tests)
-    target_link_libraries(dnmap_integration_tests PRIVATE dnmap_client dnmap_server dnmap_core)
+    # SQLite: a test poisons the server's store with a trigger.
+    target_link_libraries(dnmap_integration_tests PRIVATE dnmap_client dnmap_server dnmap_core SQLite::SQLite3
+                                                          PkgConfig::ZSTD)
     add_dependencies(dnmap_integration_tests dnmap-server dnmap)
   endif()
   # The README's demo, shorter: 3 robots x 5 scans, a smaller training budget, 1M evaluation samples;
