@@ -24,13 +24,13 @@ namespace {
 
 using testing_support::PeakAllocation;
 
-// .dnm layout (core/src/map_file.cpp): 20-byte header, then the body: config (24 bytes), leaf count,
+// .dnm layout (core/src/map_file.cpp): 20-byte header, then the body: config (25 bytes), leaf count,
 // octree length, octree block, rows.
-constexpr size_t kDnmHeader = 20, kDnmCount = 24, kDnmOctree = 40;
-// Map delta layout (core/src/tile_delta.cpp): 16-byte fixed header, config (24), then the leaf list.
-constexpr size_t kDeltaCount = 40;
+constexpr size_t kDnmHeader = 20, kDnmCount = 25, kDnmOctree = 41;
+// Map delta layout (core/src/tile_delta.cpp): 16-byte fixed header, config (25), then the leaf list.
+constexpr size_t kDeltaCount = 41;
 
-std::vector<uint8_t> rewrap_dnm(std::span<const uint8_t> body, uint32_t version = 2) {
+std::vector<uint8_t> rewrap_dnm(std::span<const uint8_t> body, uint32_t version = 3) {
   std::vector<uint8_t> out = {'D', 'N', 'M', 'P'};
   auto put = [&](auto v) {
     const auto* p = reinterpret_cast<const uint8_t*>(&v);
