@@ -122,6 +122,8 @@ rules() {  # $1: role, $2: name
     server)
       echo "<publish><topics>$topics_map<topic>dnmap/submap_acks</topic></topics></publish>"
       echo "<subscribe><topics><topic>dnmap/submaps</topic></topics><partitions><partition>robot/*</partition></partitions></subscribe>"
+      # The server's tile watch reads its own tile topics (a tile it did not write is answered).
+      echo "<subscribe><topics><topic>dnmap/tiles</topic><topic>dnmap/tile_deltas</topic></topics></subscribe>"
       ;;
     robot)
       echo "<publish><topics><topic>dnmap/submaps</topic></topics><partitions><partition>robot/$2</partition></partitions></publish>"
