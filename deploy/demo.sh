@@ -20,13 +20,14 @@ server_config=${DEMO_SERVER_CONFIG:-$root/deploy/config/demo-server.yaml}
 query_points=${DEMO_QUERY_POINTS:-4000000}
 eval_samples=${DEMO_EVAL_SAMPLES:-10000000}  # points sampled on each mesh for the metrics (SHINE's 10M)
 domain=${DEMO_DOMAIN:-$((30 + $$ % 150))}  # a domain of this run's own
-# Thresholds from measured runs (docs/benchmarks.md, "End-to-end demo", runs 7 and 8 on 2026-12-16: F-score
-# 85.8 %, Chamfer-L1 8.7 cm, precision 91.5 %, recall 80.8 % against the surface within 15 cm of a return)
+# Thresholds from measured runs (docs/benchmarks.md, "End-to-end demo", run 12 on 2026-12-16, trilinear
+# weights and every mesh piece kept: F-score 89.5 %, Chamfer-L1 4.4 cm, precision 91.2 %, recall 88.0 %
+# against the surface within 15 cm of a return)
 # with room for the run-to-run spread that the timing of updates brings (which submaps each region's first
 # updates see); the client meshes once the server reports no work left, refinement included.
-min_fscore=${DEMO_MIN_FSCORE:-0.80}
-max_chamfer=${DEMO_MAX_CHAMFER_M:-0.12}
-min_precision=${DEMO_MIN_PRECISION:-0.85}
+min_fscore=${DEMO_MIN_FSCORE:-0.85}
+max_chamfer=${DEMO_MAX_CHAMFER_M:-0.08}
+min_precision=${DEMO_MIN_PRECISION:-0.87}
 export FASTRTPS_DEFAULT_PROFILES_FILE="$root/deploy/dds/fastdds-loopback.xml"
 export CYCLONEDDS_URI="file://$root/deploy/dds/cyclonedds-loopback.xml"
 dnmap="$bin/core/dnmap"
