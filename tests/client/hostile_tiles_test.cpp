@@ -11,6 +11,7 @@
 #include "../core/growing_map.hpp"
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
+#include "assembler_fixture.hpp"
 #include "tile_assembler.hpp"
 #include "tile_set.hpp"
 
@@ -30,10 +31,7 @@ const Stream& stream() {
 }
 
 TileAssembler with_model() {
-  TileAssembler a;
-  std::vector<std::string> errors;
-  a.add_model(1, stream().shared, errors);
-  return a;
+  return testing_support::assembler_with_model(stream());
 }
 
 // `u`'s body in a fresh envelope naming another region, version or model (a forger's copy).

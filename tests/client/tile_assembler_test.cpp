@@ -6,6 +6,7 @@
 #include "../core/growing_map.hpp"
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
+#include "assembler_fixture.hpp"
 #include "tile_assembler.hpp"
 
 namespace dnmap::client {
@@ -19,10 +20,7 @@ const Stream& stream() {
 }
 
 TileAssembler with_model() {
-  TileAssembler a;
-  std::vector<std::string> errors;
-  a.add_model(1, stream().shared, errors);
-  return a;
+  return testing_support::assembler_with_model(stream());
 }
 
 std::vector<uint8_t> held_bytes(const TileAssembler& a) {

@@ -5,6 +5,7 @@
 
 #include "../core/growing_map.hpp"
 #include "dnmap/tile_codec.hpp"
+#include "assembler_fixture.hpp"
 #include "tile_assembler.hpp"
 
 namespace dnmap::client {
@@ -18,10 +19,7 @@ const Stream& stream() {
 }
 
 TileAssembler with_model() {
-  TileAssembler a;
-  std::vector<std::string> errors;
-  a.add_model(1, stream().shared, errors);
-  return a;
+  return testing_support::assembler_with_model(stream());
 }
 
 msg::TileUpdate forged(const msg::TileUpdate& u, uint64_t version, int32_t x, int32_t y) {

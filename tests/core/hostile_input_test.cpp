@@ -11,6 +11,7 @@
 
 #include "../../core/bench/synthetic_scene.hpp"
 #include "../alloc_counter.hpp"
+#include "../error_of.hpp"
 #include "dnmap/baked_map.hpp"
 #include "dnmap/crc32c.hpp"
 #include "dnmap/morton.hpp"
@@ -91,14 +92,7 @@ std::vector<uint8_t> dnm_bomb(uint64_t count, uint64_t gap, size_t rows) {
   return rewrap_dnm(body);
 }
 
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "no error";
-}
+using testing_support::error_of;
 
 // 4 million leaves in 64 KiB (the size the old 64-leaves-per-byte bound let through): refused before
 // the leaves, the octree or the rows are allocated.

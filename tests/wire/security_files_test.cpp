@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "../error_of.hpp"
 #include "dnmap/transport/submap_link.hpp"
 
 namespace dnmap::transport {
@@ -13,14 +14,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "no error";
-}
+using testing_support::error_of;
 
 TEST(SecurityFiles, LayoutOfThePkiFolderAndMissingFilesNamed) {
   const fs::path dir = fs::temp_directory_path() / ("dnmap_secfiles_" + std::to_string(getpid()));
