@@ -149,8 +149,9 @@ struct MessageTraits<ros2::TFMessage> {
 inline std::string ros_topic(const std::string& name) {
   return "rt/" + (name.starts_with("/") ? name.substr(1) : name);
 }
-// ROS 2's QoS for sensor data (best effort would lose clouds on a busy link: reliable, keep last 5) and
-// for /tf and /tf_static (static: transient local, every transform kept).
+// ROS 2's QoS for sensor data (best effort, keep last 5: a best-effort reader matches both best-effort
+// and reliable publishers, as ROS 2's drivers use either) and for /tf and /tf_static (static: transient
+// local, every transform kept).
 TopicQos ros_cloud_qos();
 TopicQos ros_tf_qos();
 TopicQos ros_tf_static_qos();
