@@ -104,7 +104,7 @@ MappingServer::MappingServer(const ServerConfig& config, std::unique_ptr<transpo
   training_.sampling = config_.mapping.sampling_config();
   training_.max_samples = config_.replay_samples;
   prefetch_ = std::make_unique<SamplePrefetch>(
-      [this](const Submap& s) { return sample_submap(s, training_.preprocess, training_.sampling); },
+      [this](const SubmapKey& key, const Submap& s) { return sample_regions(key, s); },
       static_cast<size_t>(config_.prefetch_submaps));
   if (!config_.latency_log.empty()) {
     latency_log_.reset(std::fopen(config_.latency_log.c_str(), "a"));
@@ -328,6 +328,11 @@ void MappingServer::bootstrap_shared_model() {
   SampleSet().swap(bootstrap_.samples);
 }
 
+RegionSamples MappingServer::sample_regions(const SubmapKey& key, const Submap& submap) const {
+  return split_by_region(sample_submap(submap, training_.preprocess, training_.sampling),
+                         store_.regions_of(key.robot_id, key.sequence), grid_);
+}
+
 RegionTrainer& MappingServer::trainer_for(const RegionKey& region) {
   auto& r = regions_[region];
   if (!r.trainer)
@@ -336,7 +341,7 @@ RegionTrainer& MappingServer::trainer_for(const RegionKey& region) {
   return *r.trainer;
 }
 
-void MappingServer::update_region(const RegionState& state, int iterations) {
+void MappingServer::update_region(const RegionState& state, int iterations, bool refinement) {
   const auto start = Clock::now();
   RegionTrainer& trainer = trainer_for(state.region);
   size_t added = 0;
@@ -353,12 +358,11 @@ void MappingServer::update_region(const RegionState& state, int iterations) {
         const auto submap = store_.get_submap(key.robot_id, key.sequence);
         if (!submap) continue;
         ready = std::make_shared<const SamplePrefetch::Sampled>(
-            SamplePrefetch::Sampled{sample_submap(*submap, training_.preprocess, training_.sampling), submap->stamp});
+            SamplePrefetch::Sampled{sample_regions(key, *submap), submap->stamp});
       }
-      const SampleSet& samples = ready->samples;
       const double stamp = ready->stamp;
       sample_s += seconds_since(sample_start);
-      for (const auto& region : store_.regions_of(key.robot_id, key.sequence)) {
+      for (const auto& [region, samples] : ready->regions) {
         auto& r = regions_[region];
         if (r.replayed.count(key)) continue;
         trainer_for(region).add_samples(samples);
@@ -378,8 +382,22 @@ void MappingServer::update_region(const RegionState& state, int iterations) {
   }
   const double replay_s = seconds_since(start);
   auto mark = Clock::now();
-  const double loss = trainer.train(iterations, [this] { ++steps_run_; });
+  const auto run = trainer.train(iterations, [this] { ++steps_run_; },
+                                 refinement ? std::function<bool()>([this] { return (stopping_ && *stopping_) || dirty_region_waiting(); })
+                                            : std::function<bool()>());
+  const double loss = run.loss;
   const double train_s = seconds_since(mark);
+  {
+    std::lock_guard lock(counters_mutex_);
+    counters_.training_iterations += static_cast<uint64_t>(run.steps);
+  }
+  if (run.steps < iterations) {
+    char line[160];
+    std::snprintf(line, sizeof(line), "refinement of (%d,%d) paused after %d of %d steps (%.2f s): new submaps first (or stopping)",
+                  state.region.x, state.region.y, run.steps, iterations, train_s);
+    log_line(line);
+    return;
+  }
   mark = Clock::now();
   BakedMap baked = trainer.bake();
   const double bake_s = seconds_since(mark);
@@ -387,10 +405,6 @@ void MappingServer::update_region(const RegionState& state, int iterations) {
   const auto [record, sent] = publish_tile(state.region, state.tile_version + 1, state.generation, std::move(baked));
   const double publish_s = seconds_since(mark);
   log_latency(state.region, record.tile_version);
-  {
-    std::lock_guard lock(counters_mutex_);
-    counters_.training_iterations += static_cast<uint64_t>(iterations);
-  }
   const Region& published = regions_[state.region];
   char line[384];
   std::snprintf(
@@ -591,6 +605,7 @@ void MappingServer::status_loop(const std::atomic<bool>& stop) {
 }
 
 void MappingServer::run(const std::atomic<bool>& stop) {
+  stopping_ = &stop;
   republish_stored();
   std::atomic<bool> ingest_stop{false};
   std::thread ingest([&] { ingest_loop(ingest_stop); });
@@ -613,9 +628,9 @@ void MappingServer::run(const std::atomic<bool>& stop) {
       if (ensure_shared_model()) {
         const auto refining = refinement_left();  // also what the status reports
         if (const auto next = next_region(refining)) {
-          const RegionState& region = next->first;
+          const RegionState& region = next->state;
           try {
-            update_region(region, next->second);
+            update_region(region, next->iterations, next->refinement);
             if (auto it = region_failures_.find(region.region); it != region_failures_.end()) {
               region_failures_.erase(it);
               publish_quarantine();
@@ -723,27 +738,37 @@ void MappingServer::reassert_regions() {
 
 // Dirty regions first (most stale first), then idle refinement in the store's order (larger steps than on
 // ingest: fewer tile versions to stream for the same training).
-std::optional<std::pair<RegionState, int>> MappingServer::next_region(
+bool MappingServer::region_ready(const RegionState& r, Clock::time_point now, bool take) {
+  auto it = region_failures_.find(r.region);
+  if (it == region_failures_.end()) return true;
+  if (it->second.quarantined) {
+    if (r.generation <= it->second.generation) return false;
+    if (!take) return true;
+    log_line("region (" + std::to_string(r.region.x) + "," + std::to_string(r.region.y) +
+             ") leaves quarantine: new submaps reached it");
+    region_failures_.erase(it);
+    publish_quarantine();
+    return true;
+  }
+  return now >= it->second.retry;
+}
+
+bool MappingServer::dirty_region_waiting() {
+  const auto now = Clock::now();
+  for (const auto& r : store_.dirty_regions())
+    if (region_ready(r, now, false)) return true;
+  return false;
+}
+
+std::optional<MappingServer::Pick> MappingServer::next_region(
     const std::vector<std::pair<RegionState, uint64_t>>& refining) {
   const auto now = Clock::now();
-  auto ready = [&](const RegionState& r) {
-    auto it = region_failures_.find(r.region);
-    if (it == region_failures_.end()) return true;
-    if (it->second.quarantined) {
-      if (r.generation <= it->second.generation) return false;
-      log_line("region (" + std::to_string(r.region.x) + "," + std::to_string(r.region.y) +
-               ") leaves quarantine: new submaps reached it");
-      region_failures_.erase(it);
-      publish_quarantine();
-      return true;
-    }
-    return now >= it->second.retry;
-  };
+  auto ready = [&](const RegionState& r) { return region_ready(r, now, true); };
   for (const auto& r : store_.dirty_regions())
-    if (ready(r)) return std::make_pair(r, config_.update_iterations);
+    if (ready(r)) return Pick{r, config_.update_iterations, false};
   for (const auto& [r, left] : refining)
     if (ready(r))
-      return std::make_pair(r, static_cast<int>(std::min<uint64_t>(left, static_cast<uint64_t>(config_.refine_chunk))));
+      return Pick{r, static_cast<int>(std::min<uint64_t>(left, static_cast<uint64_t>(config_.refine_chunk))), true};
   return std::nullopt;
 }
 

@@ -67,7 +67,17 @@ class MappingServer {
   void scan_bootstrap_submaps();
   // The region the training loop updates next: the most stale dirty one, else the first with refinement
   // left, skipping quarantined regions and those waiting out a back-off after a failure.
-  std::optional<std::pair<RegionState, int>> next_region(const std::vector<std::pair<RegionState, uint64_t>>& refining);
+  struct Pick {
+    RegionState state;
+    int iterations = 0;
+    bool refinement = false;  // idle refinement: yields to new submaps, publishes when its chunk is done
+  };
+  std::optional<Pick> next_region(const std::vector<std::pair<RegionState, uint64_t>>& refining);
+  // Whether a dirty region is waiting that the training loop could take now (refinement yields to it).
+  bool dirty_region_waiting();
+  // Whether the loop may take `r` now: not quarantined (a quarantined region with new submaps leaves
+  // quarantine when `take`), not waiting out a back-off.
+  bool region_ready(const RegionState& r, std::chrono::steady_clock::time_point now, bool take);
   void note_failure(const RegionState& region, const SubmapKey* submap, const std::string& why);
   void publish_quarantine();  // the status's copy of what is quarantined
   // The tile watch: remembers what this server wrote; takes the samples on the tile topics (status thread)
@@ -77,9 +87,14 @@ class MappingServer {
   void reassert_regions();
   void write_tile(transport::Writer<msg::TileUpdate>& topic, const msg::TileUpdate& update);
   void publish_model(uint64_t version, const std::vector<uint8_t>& payload);
-  // One tile update of `region`: replay its new submaps, train, bake, store, publish.
-  void update_region(const RegionState& state, int iterations);
+  // One tile update of `region`: replay its new submaps, train, bake, store, publish. A refinement
+  // update that yields to a dirty region before its steps are done publishes nothing: the steps it ran
+  // stay in the trainer and go out with the region's next tile.
+  void update_region(const RegionState& state, int iterations, bool refinement);
   RegionTrainer& trainer_for(const RegionKey& region);
+  // A submap's samples split by the regions it touches (the prefetch worker's job, or the training
+  // thread's when the worker did not have it).
+  RegionSamples sample_regions(const SubmapKey& key, const Submap& submap) const;
   void publish_status(double iterations_per_s);
   // The regions that still have idle refinement to run, with the steps left, in the store's order;
   // also recorded for the status (training thread).
@@ -162,6 +177,7 @@ class MappingServer {
   ServerCounters counters_;
   std::vector<msg::RegionWork> refinement_left_;  // guarded by counters_mutex_: regions still to refine
   std::atomic<uint64_t> steps_run_{0};            // every optimisation step, counted as it runs
+  const std::atomic<bool>* stopping_ = nullptr;   // run()'s stop flag: a refinement chunk yields to it
   // Last member: its worker (which reads training_) stops first.
   std::unique_ptr<SamplePrefetch> prefetch_;
   std::vector<double> recent_latencies_;  // submap stamp to first tile, the last kLatencyWindow (guarded

@@ -1,5 +1,7 @@
 #include "region_trainer.hpp"
 
+#include <algorithm>
+
 namespace dnmap::server {
 
 SampleSet sample_submap(const Submap& submap, const PreprocessConfig& preprocess,
@@ -10,6 +12,28 @@ SampleSet sample_submap(const Submap& submap, const PreprocessConfig& preprocess
   scan.points = submap.points;
   SampleSet out;
   RaySampler(sampling).sample(dnmap::preprocess(scan, preprocess), out);
+  return out;
+}
+
+namespace {
+
+bool in_box(const RaySample& s, const Aabb& box) {
+  return s.x >= box.min.x() && s.x < box.max.x() && s.y >= box.min.y() && s.y < box.max.y();
+}
+
+}  // namespace
+
+RegionSamples split_by_region(const SampleSet& samples, const std::vector<RegionKey>& regions,
+                              const RegionGrid& grid) {
+  RegionSamples out;
+  out.reserve(regions.size());
+  for (const auto& region : regions) {
+    const Aabb box = grid.bounds_with_margin(region);
+    SampleSet kept;
+    for (const auto& s : samples)
+      if (in_box(s, box)) kept.push_back(s);
+    out.emplace_back(region, std::move(kept));
+  }
   return out;
 }
 
@@ -34,7 +58,7 @@ size_t RegionTrainer::add_samples(const SampleSet& samples) {
   std::vector<Vec3f> surface;
   size_t kept = 0;
   for (const auto& s : samples) {
-    if (s.x < box_.min.x() || s.x >= box_.max.x() || s.y < box_.min.y() || s.y >= box_.max.y()) continue;
+    if (!in_box(s, box_)) continue;
     ++kept;
     if (s.near_surface) surface.push_back(s.position());
     ++seen_;
@@ -51,16 +75,25 @@ size_t RegionTrainer::add_samples(const SampleSet& samples) {
   return kept;
 }
 
-double RegionTrainer::train(int iterations, const std::function<void()>& on_step) {
+RegionTrainer::Run RegionTrainer::train(int iterations, const std::function<void()>& on_step,
+                                        const std::function<bool()>& yield) {
   if (samples_.empty()) throw Error("region has no samples to train on");
   if (samples_changed_) {
     trainer_->set_samples(samples_);
     samples_changed_ = false;
   }
-  TrainStats stats = on_step ? trainer_->train(iterations, [&](const TrainStats&) { on_step(); })
-                             : trainer_->train(iterations);
-  iterations_ += static_cast<uint64_t>(iterations);
-  return stats.loss;
+  Run run;
+  while (run.steps < iterations) {
+    // Without `yield`, one call: the trainer's closing catch-up pass over every row runs once.
+    const int slice = yield ? std::min(kYieldSlice, iterations - run.steps) : iterations - run.steps;
+    const TrainStats stats = on_step ? trainer_->train(slice, [&](const TrainStats&) { on_step(); })
+                                     : trainer_->train(slice);
+    run.loss = stats.loss;
+    run.steps += slice;
+    iterations_ += static_cast<uint64_t>(slice);
+    if (yield && run.steps < iterations && yield()) break;
+  }
+  return run;
 }
 
 }  // namespace dnmap::server

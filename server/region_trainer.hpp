@@ -27,6 +27,12 @@ struct RegionTrainingConfig {
 SampleSet sample_submap(const Submap& submap, const PreprocessConfig& preprocess,
                         const SamplingConfig& sampling);
 
+// A submap's samples split by region: for each region, the samples inside its box with margin (the ones
+// RegionTrainer::add_samples keeps), in the submap's order.
+using RegionSamples = std::vector<std::pair<RegionKey, SampleSet>>;
+RegionSamples split_by_region(const SampleSet& samples, const std::vector<RegionKey>& regions,
+                              const RegionGrid& grid);
+
 class RegionTrainer {
  public:
   // `shared` (decoder + component sets) is applied and frozen; null trains everything (bootstrap).
@@ -36,9 +42,15 @@ class RegionTrainer {
   // Keeps the samples inside the region's box (x-y, with margin) and allocates their voxels.
   // Returns how many samples were kept.
   size_t add_samples(const SampleSet& samples);
-  // Trains `iterations` steps; returns the mean loss of the last step. `on_step` (optional) runs after
-  // every step (the server counts its training rate with it).
-  double train(int iterations, const std::function<void()>& on_step = {});
+  struct Run {
+    double loss = 0.0;  // the mean loss of the last step
+    int steps = 0;      // steps run: `iterations` unless it yielded
+  };
+  // Trains `iterations` steps. `on_step` (optional) runs after every step (the server counts its training
+  // rate with it). `yield` (optional) is asked every kYieldSlice steps: when it returns true the run stops
+  // there, so a long refinement gives way to new submaps within a fraction of a second.
+  Run train(int iterations, const std::function<void()>& on_step = {}, const std::function<bool()>& yield = {});
+  static constexpr int kYieldSlice = 50;
   BakedMap bake() const { return dnmap::bake(*map_); }
 
   const RegionKey& region() const { return region_; }

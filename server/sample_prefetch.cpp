@@ -79,7 +79,7 @@ void SamplePrefetch::work() {
     lock.unlock();
     std::shared_ptr<const Sampled> samples;
     try {
-      samples = std::make_shared<const Sampled>(Sampled{sampler_(*submap), submap->stamp});
+      samples = std::make_shared<const Sampled>(Sampled{sampler_(key, *submap), submap->stamp});
     } catch (const std::exception&) {
       // The training thread samples it again and reports the error there.
     }

@@ -1,8 +1,9 @@
 #pragma once
-// Ray samples of accepted submaps, computed on a worker thread as the submaps arrive. Sampling a 64-beam
-// scan (preprocess, then a surface and free-space samples per ray) costs about as much as a first tile
-// update trains, and it used to run on the training thread before every update: here it runs on the
-// other core while the trainer trains, and the training thread finds the samples ready.
+// Ray samples of accepted submaps, computed on a worker thread as the submaps arrive and already split by
+// the regions each submap touches. Sampling a 64-beam scan (preprocess, then a surface and free-space
+// samples per ray) and splitting it cost about as much as a first tile update trains, and they used to run
+// on the training thread before every update: here they run on the other core while the trainer trains,
+// and the training thread finds each region's samples ready.
 //
 // Bounded: at most `capacity` submaps are queued or held ready; beyond that the oldest is dropped and the
 // training thread samples that submap itself (sampling is deterministic per submap, so the result is the
@@ -18,6 +19,7 @@
 #include <thread>
 
 #include "dnmap/ray_sampler.hpp"
+#include "region_trainer.hpp"
 #include "dnmap/submap.hpp"
 #include "store.hpp"
 
@@ -25,10 +27,10 @@ namespace dnmap::server {
 
 class SamplePrefetch {
  public:
-  using Sampler = std::function<SampleSet(const Submap&)>;
+  using Sampler = std::function<RegionSamples(const SubmapKey&, const Submap&)>;
   struct Sampled {
-    SampleSet samples;
-    double stamp = 0.0;  // the submap's
+    RegionSamples regions;  // the samples of each region the submap touches
+    double stamp = 0.0;     // the submap's
   };
   struct Stats {
     uint64_t offered = 0, sampled = 0, hits = 0, misses = 0, dropped = 0;

@@ -31,10 +31,15 @@ struct ServerConfig {
   double region_size = 50.0;
   double region_margin = 3.0;
   // update.*
-  int update_iterations = 100;        // training steps per tile update
+  // Training steps of the update that first publishes new submaps: small, so a scan reaches the clients
+  // within a second (docs/benchmarks.md, "Submap-to-tile latency"); refinement makes up the rest.
+  int update_iterations = 10;
   size_t replay_samples = 1'500'000;  // replay buffer per region
   int refine_iterations = 3000;       // a region keeps training while idle until it has had this many
-  int refine_chunk = 500;             // steps per refinement update (one tile published per chunk)
+  // Steps per refinement update (one tile published per chunk). A chunk gives way to new submaps every
+  // RegionTrainer::kYieldSlice steps and goes on later, so a long one costs no latency; one chunk for
+  // the whole refinement streams each region's refined map once.
+  int refine_chunk = 3000;
   // A continuous row (shine: feature row) clients hold is re-sent once it moved by more than this in
   // some component (settle_onto); 0 sends every change, exactly.
   double publish_tolerance = 0.0;

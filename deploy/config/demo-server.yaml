@@ -6,9 +6,9 @@ regions:
   size: 50
   margin: 3
 update:
-  iterations: 100
+  iterations: 10
   refine_iterations: 4000
-  refine_chunk: 2000
+  refine_chunk: 4000
 bootstrap:
   submaps: 6
   iterations: 1000

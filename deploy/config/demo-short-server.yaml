@@ -7,7 +7,7 @@ regions:
   size: 50
   margin: 3
 update:
-  iterations: 100
+  iterations: 10
   refine_iterations: 300
   refine_chunk: 300
 bootstrap:

@@ -10,6 +10,7 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <set>
 #include <thread>
@@ -251,6 +252,51 @@ TEST(ServerModelVersion, ANewModelRetrainsAndRepublishesEveryTile) {
   }
   EXPECT_GT(compared, 1000u);
   server.stop(SIGTERM);
+  fs::remove_all(dir);
+}
+
+// A long idle refinement gives way to new submaps: robot 0's regions are published, then refine in one
+// chunk of a million steps (an hour here). Robot 1's submaps, sent then, must still be trained and
+// published within seconds, and the server must still stop at once on SIGTERM; a chunk that ran to its end
+// before looking (as it did) would hold both for the hour.
+TEST(ServerRefinement, ALongRefinementYieldsToNewSubmapsAndToStop) {
+  const auto dir = fresh_dir("refine");
+  const int domain = domain_for(15);
+  auto p = participant("fastdds", domain);
+  ServerProcess server(dir / "map.db", "fastdds", domain,
+                       {"--set", "update.refine_iterations=1000000", "--set", "update.refine_chunk=1000000"});
+  Store store(dir / "map.db");
+  auto send = [&](int robot) {
+    client::SubmapPublisher pub(*p, "robot_" + std::to_string(robot));
+    for (auto& s : robot_submaps(robot)) pub.publish(s);
+    return pub.wait_all_answered(90s);
+  };
+  auto wait_all_published = [&](std::chrono::seconds limit) {
+    const auto until = std::chrono::steady_clock::now() + limit;
+    while (std::chrono::steady_clock::now() < until) {
+      if (store.dirty_regions().empty() && !store.tiles().empty()) return true;
+      std::this_thread::sleep_for(50ms);
+    }
+    return false;
+  };
+  ASSERT_TRUE(send(0));
+  ASSERT_TRUE(wait_all_published(120s)) << "server log: " << (dir / "server.log");
+  std::this_thread::sleep_for(1s);  // refinement of robot 0's regions is under way
+  const size_t before = store.regions().size();
+  ASSERT_TRUE(send(1));
+  const auto sent = std::chrono::steady_clock::now();
+  ASSERT_TRUE(wait_all_published(30s)) << "robot 1's submaps waited behind the refinement; server log: "
+                                       << (dir / "server.log");
+  const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - sent).count();
+  EXPECT_GT(store.regions().size(), before) << "robot 1 reached regions of its own";
+  std::ifstream log(dir / "server.log");
+  const std::string text((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
+  EXPECT_NE(text.find("paused after"), std::string::npos);
+  const auto t0 = std::chrono::steady_clock::now();
+  server.stop(SIGTERM);  // SIGKILL after 10 s
+  const double stopping = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_LT(stopping, 5.0) << "a refinement chunk held the stop";
+  std::printf("robot 1 published %.2f s after its submaps were answered; stopped in %.2f s\n", waited, stopping);
   fs::remove_all(dir);
 }
 
