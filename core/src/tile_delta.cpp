@@ -5,6 +5,7 @@
 // | row groups: one per level (codes, or shine features), then the continuous rows (dnmap)
 // row group: u64 rows | u64 compressed length | zstd(varint gaps of the sorted row indices)
 //            | u8 element kind | u8 row width | values of the listed rows in list order
+//            (a delta's codes and binary16 rows: u64 length | zstd(residuals against the base))
 #include "dnmap/tile_delta.hpp"
 
 #include <zstd.h>
@@ -35,6 +36,18 @@ constexpr int kZstdLevel = 9;  // on the update path: most of the ratio of 19 at
 constexpr uint8_t kPackedCodes = 0;  // width bits per row, LSB first, rows packed back to back
 constexpr uint8_t kFloat32 = 1;      // width little-endian IEEE floats per row
 constexpr uint8_t kFloat16 = 2;      // width little-endian IEEE binary16 values per row (half_continuous)
+// A delta's rows as residuals against the base's (a new corner's base is all zero bits), in one zstd frame:
+// a few hundred training steps flip a few bits of a code and move a value by some units in its last place,
+// so the residuals are mostly zero bits and small numbers, where the values themselves are not.
+constexpr uint8_t kCodesXor = 3;   // kind 0's packing of code XOR base code
+constexpr uint8_t kFloat16Diff = 4;  // zigzag(ordinal(value) - ordinal(base)) per binary16: low bytes, then high
+constexpr uint16_t kFirstResidualVersion = 3;
+
+// A small signed difference (mod 2^16) as a small unsigned number: 0, -1, 1, -2, ... -> 0, 1, 2, 3, ...
+inline uint16_t zigzag16(uint16_t r) {
+  return static_cast<uint16_t>((r << 1) ^ static_cast<uint16_t>(-static_cast<int>(r >> 15)));
+}
+inline uint16_t unzigzag16(uint16_t z) { return static_cast<uint16_t>((z >> 1) ^ static_cast<uint16_t>(-(z & 1))); }
 
 class Out {
  public:
@@ -112,6 +125,40 @@ void put_sorted(Out& w, const std::vector<uint64_t>& values) {
   w.append(z.data(), zn);
 }
 
+// A residual block: u64 frame length, then one zstd frame holding `raw` (its content size recorded); an
+// empty block is length 0 and no frame.
+void put_frame(Out& w, const std::vector<uint8_t>& raw) {
+  if (raw.empty()) {
+    w.put(uint64_t{0});
+    return;
+  }
+  std::vector<uint8_t> z(ZSTD_compressBound(raw.size()));
+  const size_t zn = ZSTD_compress(z.data(), z.size(), raw.data(), raw.size(), kZstdLevel);
+  if (ZSTD_isError(zn)) throw Error(std::string("map delta: zstd: ") + ZSTD_getErrorName(zn));
+  w.put(static_cast<uint64_t>(zn));
+  w.append(z.data(), zn);
+}
+
+// The inverse: exactly `size` bytes (the listed rows' residuals, so bounded by the rows the level holds),
+// or a refusal; zstd's window is capped as for the lists.
+std::vector<uint8_t> get_frame(In& r, uint64_t size, const char* what) {
+  const auto zn = r.get<uint64_t>(what);
+  const auto z = r.take(zn, what);
+  if (size == 0) {
+    if (zn != 0) In::fail(std::string("an empty ") + what + " block with data");
+    return {};
+  }
+  const unsigned long long raw_size = ZSTD_getFrameContentSize(z.data(), z.size());
+  if (raw_size != size) In::fail(std::string("corrupt ") + what + " block (not the " + std::to_string(size) + " bytes its rows need)");
+  std::vector<uint8_t> raw(static_cast<size_t>(size));
+  std::unique_ptr<ZSTD_DCtx, size_t (*)(ZSTD_DCtx*)> ctx(ZSTD_createDCtx(), &ZSTD_freeDCtx);
+  if (!ctx || ZSTD_isError(ZSTD_DCtx_setParameter(ctx.get(), ZSTD_d_windowLogMax, bounded::VarintFrame::kMaxWindowLog)))
+    In::fail("zstd: cannot make a decompression context");
+  const size_t n = ZSTD_decompressDCtx(ctx.get(), raw.data(), raw.size(), z.data(), z.size());
+  if (ZSTD_isError(n) || n != size) In::fail(std::string("corrupt ") + what + " block");
+  return raw;
+}
+
 // The inverse, refusing a count above `max_count`, repeated or unsorted values and values >= `limit`.
 // Allocation is bounded by max_count (which the caller bounds by what the input can hold).
 std::vector<uint64_t> get_sorted(In& r, uint64_t max_count, uint64_t limit, const char* what) {
@@ -163,22 +210,34 @@ uint64_t scan_list(In& r, const char* what) {
   return count;
 }
 
-DeltaShape scan_delta(In r, const ModelConfig& c) {
+// The element kinds of a body: a delta of format 3 or later codes its codes and binary16 rows as residuals.
+struct Kinds {
+  uint8_t codes = kPackedCodes, half = kFloat16;
+};
+Kinds kinds_for(uint16_t version, bool delta) {
+  if (delta && version >= kFirstResidualVersion) return {kCodesXor, kFloat16Diff};
+  return {};
+}
+
+DeltaShape scan_delta(In r, const ModelConfig& c, const Kinds& kinds) {
   DeltaShape shape;
   shape.new_leaves = scan_list(r, "leaf key");
   auto group = [&](uint8_t kind, int width, uint64_t bits_per_row, const char* what) {
     const uint64_t rows = scan_list(r, what);
     if (r.get<uint8_t>("element kind") != kind || r.get<uint8_t>("row width") != width)
       In::fail("a row group of another element kind or width than the map stores");
-    r.take(bounded::add(bounded::mul(rows, bits_per_row), 7) / 8, what);
+    if (kind == kCodesXor || kind == kFloat16Diff)
+      r.take(r.get<uint64_t>(what), what);  // one frame; its content size is checked when it is read
+    else
+      r.take(bounded::add(bounded::mul(rows, bits_per_row), 7) / 8, what);
     return rows;
   };
   const uint64_t D = static_cast<uint64_t>(c.feature_dim);
   for (int l = 0; l < c.feature_levels; ++l)
-    shape.rows.push_back(c.has_codes() ? group(kPackedCodes, c.bits, static_cast<uint64_t>(c.bits), "row index")
+    shape.rows.push_back(c.has_codes() ? group(kinds.codes, c.bits, static_cast<uint64_t>(c.bits), "row index")
                                        : group(kFloat32, c.feature_dim, D * 32, "row index"));
   if (c.has_continuous())
-    group(c.half_continuous ? kFloat16 : kFloat32, c.feature_dim, D * (c.half_continuous ? 16 : 32),
+    group(c.half_continuous ? kinds.half : kFloat32, c.feature_dim, D * (c.half_continuous ? 16 : 32),
           "continuous row index");
   if (r.remaining() != 0) In::fail(std::to_string(r.remaining()) + " trailing bytes");
   return shape;
@@ -257,6 +316,7 @@ std::vector<uint8_t> encode_map_delta(const BakedMap* base, uint64_t base_versio
   if ((base == nullptr) != (base_version == 0))
     throw Error("encode_map_delta: a base map needs a base version and a snapshot none");
   if (base && !same_config(base->config(), c)) throw Error("encode_map_delta: the base has another configuration");
+  const Kinds kinds = kinds_for(kMapDeltaVersion, base != nullptr);
   Out w;
   w.put(kMapDeltaMagic);
   w.put(kMapDeltaVersion);
@@ -283,11 +343,18 @@ std::vector<uint8_t> encode_map_delta(const BakedMap* base, uint64_t base_versio
     }
     put_sorted(w, rows);
     if (c.has_codes()) {
-      w.put(kPackedCodes);
+      w.put(kinds.codes);
       w.put(static_cast<uint8_t>(B));
       std::vector<uint8_t> packed((rows.size() * B + 7) / 8, 0);
-      for (size_t i = 0; i < rows.size(); ++i) set_bits(packed, i * B, B, next.code(l, rows[i]));
-      w.append(packed.data(), packed.size());
+      for (size_t i = 0; i < rows.size(); ++i) {
+        uint32_t code = next.code(l, rows[i]);
+        if (kinds.codes == kCodesXor && from[rows[i]] != FlatHashMap::kMissing) code ^= base->code(l, from[rows[i]]);
+        set_bits(packed, i * B, B, code);
+      }
+      if (kinds.codes == kCodesXor)
+        put_frame(w, packed);
+      else
+        w.append(packed.data(), packed.size());
     } else {
       w.put(kFloat32);
       w.put(static_cast<uint8_t>(D));
@@ -301,34 +368,65 @@ std::vector<uint8_t> encode_map_delta(const BakedMap* base, uint64_t base_versio
       if (level0[r] == FlatHashMap::kMissing || !same_floats(base->continuous(), level0[r], next.continuous(), r, D))
         rows.push_back(r);
     put_sorted(w, rows);
-    w.put(c.half_continuous ? kFloat16 : kFloat32);
+    w.put(c.half_continuous ? kinds.half : kFloat32);
     w.put(static_cast<uint8_t>(D));
-    for (uint64_t r : rows) {
-      const float* row = next.continuous().data() + r * D;
-      if (!c.half_continuous) {
-        w.append(row, sizeof(float) * D);
-        continue;
+    if (c.half_continuous && kinds.half == kFloat16Diff) {
+      // Residual ordinals, the low bytes of every value first, then the high bytes (mostly zero).
+      const size_t n = rows.size() * static_cast<size_t>(D);
+      std::vector<uint8_t> planes(2 * n);
+      for (size_t i = 0; i < rows.size(); ++i) {
+        const uint32_t b = level0[rows[i]];
+        for (int d = 0; d < D; ++d) {
+          const uint16_t h = float_to_half(next.continuous()[rows[i] * D + d]);  // exact: the baked values are halves
+          const uint16_t h0 = b == FlatHashMap::kMissing ? 0 : float_to_half(base->continuous()[size_t{b} * D + d]);
+          const uint16_t z = zigzag16(static_cast<uint16_t>(half_ordinal(h) - half_ordinal(h0)));
+          const size_t k = i * static_cast<size_t>(D) + static_cast<size_t>(d);
+          planes[k] = static_cast<uint8_t>(z & 0xff);
+          planes[n + k] = static_cast<uint8_t>(z >> 8);
+        }
       }
-      for (int d = 0; d < D; ++d) w.put(float_to_half(row[d]));  // exact: the baked values are halves
+      put_frame(w, planes);
+    } else {
+      for (uint64_t r : rows) {
+        const float* row = next.continuous().data() + r * D;
+        if (!c.half_continuous) {
+          w.append(row, sizeof(float) * D);
+          continue;
+        }
+        for (int d = 0; d < D; ++d) w.put(float_to_half(row[d]));  // exact: the baked values are halves
+      }
     }
   }
   return std::move(w.bytes);
 }
 
-uint64_t map_delta_base(std::span<const uint8_t> body) {
+namespace {
+
+struct FixedHeader {
+  uint16_t version;
+  uint64_t base_version;
+};
+
+FixedHeader read_fixed_header(std::span<const uint8_t> body) {
   In r(body);
   if (r.get<uint32_t>("magic") != kMapDeltaMagic) In::fail("bad magic (not a DNMD body)");
   const auto version = r.get<uint16_t>("format version");
-  if (version != kMapDeltaVersion)
-    In::fail("unsupported format version " + std::to_string(version) + " (this build reads " +
+  if (version < 2 || version > kMapDeltaVersion)
+    In::fail("unsupported format version " + std::to_string(version) + " (this build reads 2 to " +
              std::to_string(kMapDeltaVersion) + ")");
   if (r.get<uint16_t>("flags") != 0) In::fail("unknown flags");
-  return r.get<uint64_t>("base version");
+  return {version, r.get<uint64_t>("base version")};
 }
+
+}  // namespace
+
+uint64_t map_delta_base(std::span<const uint8_t> body) { return read_fixed_header(body).base_version; }
 
 BakedMap apply_map_delta(const BakedMap* base, std::span<const uint8_t> body, const SharedModel& shared,
                          MapDeltaSummary* summary, const MapLimits& limits) {
-  const uint64_t base_version = map_delta_base(body);
+  const FixedHeader fixed = read_fixed_header(body);
+  const uint64_t base_version = fixed.base_version;
+  const Kinds kinds = kinds_for(fixed.version, base_version != 0);
   In r(body.subspan(std::min(body.size(), kFixedHeader)));
   if (base_version == 0 && base) In::fail("a snapshot applied to a base");
   if (base_version != 0 && !base) In::fail("a delta against v" + std::to_string(base_version) + " without its base");
@@ -350,7 +448,7 @@ BakedMap apply_map_delta(const BakedMap* base, std::span<const uint8_t> body, co
   // Bounded before anything is allocated: the structure first (every group's values present), then the new
   // leaves by the cap and by the base's finest corners plus the finest rows listed (distinct leaves have
   // distinct corners leaf + (0, 0, 0), each a base corner or a new one, which must be listed).
-  const DeltaShape shape = scan_delta(r, c);
+  const DeltaShape shape = scan_delta(r, c, kinds);
   const uint64_t base_leaves = base ? base->octree().num_voxels(L - 1) : 0;
   if (bounded::add(shape.new_leaves, base_leaves) > limits.max_leaves)
     In::fail(std::to_string(shape.new_leaves) + " new leaves on " + std::to_string(base_leaves) +
@@ -412,12 +510,20 @@ BakedMap apply_map_delta(const BakedMap* base, std::span<const uint8_t> body, co
     check_new_rows_listed(from, rows);
     changed += rows.size();
     if (c.has_codes()) {
-      group_header(kPackedCodes, B);
-      const auto packed = r.take((rows.size() * B + 7) / 8, "codes");
+      group_header(kinds.codes, B);
+      const uint64_t packed_size = (rows.size() * B + 7) / 8;
+      std::vector<uint8_t> residuals;
+      const std::span<const uint8_t> packed = kinds.codes == kCodesXor
+                                                  ? std::span<const uint8_t>(residuals = get_frame(r, packed_size, "codes"))
+                                                  : r.take(packed_size, "codes");
       std::span<uint8_t> dst = out.codes_[l];
       for (size_t row = 0; row < from.size(); ++row)
         if (from[row] != FlatHashMap::kMissing) set_bits(dst, row * B, B, base->code(l, from[row]));
-      for (size_t i = 0; i < rows.size(); ++i) set_bits(dst, rows[i] * B, B, get_bits(packed, i * B, B));
+      for (size_t i = 0; i < rows.size(); ++i) {
+        uint32_t code = get_bits(packed, i * B, B);
+        if (kinds.codes == kCodesXor && from[rows[i]] != FlatHashMap::kMissing) code ^= base->code(l, from[rows[i]]);
+        set_bits(dst, rows[i] * B, B, code);
+      }
     } else {
       group_header(kFloat32, D);
       const auto values = r.take(rows.size() * D * sizeof(float), "features");
@@ -435,13 +541,28 @@ BakedMap apply_map_delta(const BakedMap* base, std::span<const uint8_t> body, co
     check_new_rows_listed(level0, rows);
     changed += rows.size();
     const size_t element = c.half_continuous ? sizeof(uint16_t) : sizeof(float);
-    group_header(c.half_continuous ? kFloat16 : kFloat32, D);
-    const auto values = r.take(rows.size() * D * element, "continuous rows");
+    const uint8_t kind = c.half_continuous ? kinds.half : kFloat32;
+    group_header(kind, D);
+    std::vector<uint8_t> residuals;
+    const auto values = kind == kFloat16Diff ? std::span<const uint8_t>(residuals = get_frame(r, rows.size() * D * element, "continuous rows"))
+                                             : r.take(rows.size() * D * element, "continuous rows");
     float* dst = out.continuous_.data();
     for (size_t row = 0; row < level0.size(); ++row)
       if (level0[row] != FlatHashMap::kMissing)
         std::memcpy(dst + row * D, base->continuous().data() + level0[row] * D, sizeof(float) * D);
+    const size_t n = rows.size() * static_cast<size_t>(D);
     for (size_t i = 0; i < rows.size(); ++i) {
+      if (kind == kFloat16Diff) {
+        const uint32_t b = level0[rows[i]];
+        for (int d = 0; d < D; ++d) {
+          const size_t k = i * static_cast<size_t>(D) + static_cast<size_t>(d);
+          const uint16_t z = static_cast<uint16_t>(values[k] | values[n + k] << 8);
+          const uint16_t h0 = b == FlatHashMap::kMissing ? 0 : float_to_half(base->continuous()[size_t{b} * D + d]);
+          const uint16_t h = half_from_ordinal(static_cast<uint16_t>(half_ordinal(h0) + unzigzag16(z)));
+          dst[rows[i] * D + d] = half_to_float(h);
+        }
+        continue;
+      }
       if (!c.half_continuous) {
         std::memcpy(dst + rows[i] * D, values.data() + i * D * sizeof(float), sizeof(float) * D);
         continue;

@@ -2,11 +2,13 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <limits>
 #include <random>
+#include <vector>
 
 namespace dnmap {
 namespace {
@@ -65,6 +67,28 @@ TEST(Half, FloatsRoundToTheNearestHalfTiesToEven) {
   EXPECT_EQ(float_to_half(6.0e-8f), 0x0001);  // the smallest subnormal, 2^-24
   EXPECT_EQ(round_to_half(1.0f + 1.0f / 2048), 1.0f);              // a tie: to the even neighbour
   EXPECT_EQ(round_to_half(1.0f + 3.0f / 2048), 1.0f + 1.0f / 512);  // a tie the other way
+}
+
+// The ordinal the map delta codes binary16 rows by: a bijection on all 65536 patterns, and increasing with
+// the value (oracle: the exact value of each pattern) over every non-NaN half, -0 just below +0.
+TEST(Half, OrdinalIsABijectionInTheOrderOfTheValues) {
+  std::vector<int> seen(65536, 0);
+  for (uint32_t h = 0; h < 65536; ++h) {
+    const uint16_t o = half_ordinal(static_cast<uint16_t>(h));
+    ++seen[o];
+    ASSERT_EQ(half_from_ordinal(o), h);
+  }
+  EXPECT_TRUE(std::all_of(seen.begin(), seen.end(), [](int n) { return n == 1; }));
+  std::vector<std::pair<double, uint16_t>> values;  // (value, ordinal), -0 as a tiny negative
+  for (uint32_t h = 0; h < 65536; ++h) {
+    const double v = half_value(static_cast<uint16_t>(h));
+    if (std::isnan(v)) continue;
+    values.push_back({v == 0.0 && (h & 0x8000u) ? -1e-300 : v, half_ordinal(static_cast<uint16_t>(h))});
+  }
+  std::sort(values.begin(), values.end());
+  for (size_t i = 1; i < values.size(); ++i) ASSERT_LT(values[i - 1].second, values[i].second) << values[i].first;
+  EXPECT_EQ(half_ordinal(float_to_half(1.0f)) + 1, half_ordinal(float_to_half(1.0f + 1.0f / 1024)));
+  EXPECT_EQ(half_ordinal(0x0000) - 1, half_ordinal(0x8000));  // +0 right above -0
 }
 
 }  // namespace

@@ -66,6 +66,29 @@ TEST(MapDelta, UnchangedMapIsTinyAndSnapshotCarriesNoSharedModel) {
   EXPECT_LT(snapshot.size() + shared_bytes / 2, encode_map(v1).size());
 }
 
+// Format 3 codes a delta's codes and binary16 rows as residuals against the base; a snapshot's rows are
+// raw, as in format 2. So a stored format 2 snapshot still decodes to the same map, while a format 3 delta
+// relabelled as format 2 is refused (its groups are of another kind than format 2 holds), never misread.
+TEST(MapDelta, Format2SnapshotsStillReadAndResidualGroupsNeedFormat3) {
+  GrowingMap g(FeatureMode::kDnmap);
+  const BakedMap v1 = g.step(0, 5);
+  const BakedMap v2 = g.step(1, 5);
+  auto snapshot = encode_map_delta(nullptr, 0, v2);
+  auto delta = encode_map_delta(&v1, 1, v2);
+  uint16_t version;
+  std::memcpy(&version, snapshot.data() + 4, 2);
+  EXPECT_EQ(version, 3);
+  const uint16_t two = 2;
+  std::memcpy(snapshot.data() + 4, &two, 2);
+  expect_identical(apply_map_delta(nullptr, snapshot, g.shared()), v2);
+  std::memcpy(delta.data() + 4, &two, 2);
+  EXPECT_THROW(apply_map_delta(&v1, delta, g.shared()), Error);
+  for (const uint16_t bad : {uint16_t{1}, uint16_t{4}}) {
+    std::memcpy(snapshot.data() + 4, &bad, 2);
+    EXPECT_THROW(apply_map_delta(nullptr, snapshot, g.shared()), Error) << bad;
+  }
+}
+
 // The publisher's dead band: each float row of a corner both versions hold is either the published row
 // (and then it moved by at most the tolerance) or the new one (and then it moved by more); codes and new
 // corners are the new map's; a delta against the published map rebuilds the settled map bit for bit and

@@ -52,4 +52,14 @@ inline float round_to_half(float value) {
   return half_to_float(float_to_half(value));
 }
 
+// A half's bit pattern as a 16-bit integer in the order of the values (-NaN < -inf < ... < -0 < +0 < ... <
+// +inf < +NaN), so that nearby values have nearby ordinals (the map delta codes rows by their difference);
+// and back. A bijection on all 65536 patterns.
+inline uint16_t half_ordinal(uint16_t h) {
+  return (h & 0x8000u) ? static_cast<uint16_t>(~h) : static_cast<uint16_t>(h | 0x8000u);
+}
+inline uint16_t half_from_ordinal(uint16_t o) {
+  return (o & 0x8000u) ? static_cast<uint16_t>(o & 0x7fffu) : static_cast<uint16_t>(~o);
+}
+
 }  // namespace dnmap

@@ -14,7 +14,9 @@
 namespace dnmap {
 
 inline constexpr uint32_t kMapDeltaMagic = 0x444D4E44;  // "DNMD" in file order
-inline constexpr uint16_t kMapDeltaVersion = 2;         // 2: the config holds the interpolation
+// 2: the config holds the interpolation; 3: a delta (not a snapshot) codes its codes and binary16 rows as
+// residuals against the base, zstd-compressed. Version 2 bodies (stored snapshots) are still read.
+inline constexpr uint16_t kMapDeltaVersion = 3;
 
 struct MapDeltaSummary {
   uint64_t base_version = 0;  // 0: a full snapshot
