@@ -26,14 +26,28 @@ bool in_box(const RaySample& s, const Aabb& box) {
 RegionSamples split_by_region(const SampleSet& samples, const std::vector<RegionKey>& regions,
                               const RegionGrid& grid) {
   RegionSamples out;
+  std::vector<Aabb> boxes;
   out.reserve(regions.size());
   for (const auto& region : regions) {
-    const Aabb box = grid.bounds_with_margin(region);
-    SampleSet kept;
-    for (const auto& s : samples)
-      if (in_box(s, box)) kept.push_back(s);
-    out.emplace_back(region, std::move(kept));
+    out.emplace_back(region, SampleSet{});
+    boxes.push_back(grid.bounds_with_margin(region));
   }
+  // One pass: a sample can only lie in the boxes of the regions whose keys span its position +- the
+  // margin (a little more, so that rounding never leaves one out); the box test decides.
+  const double reach = grid.margin() + 0.1;
+  auto each = [&](auto&& take) {
+    for (const auto& s : samples) {
+      const RegionKey lo = grid.key_of(s.x - reach, s.y - reach), hi = grid.key_of(s.x + reach, s.y + reach);
+      for (size_t k = 0; k < regions.size(); ++k) {
+        const RegionKey& r = regions[k];
+        if (r.x >= lo.x && r.x <= hi.x && r.y >= lo.y && r.y <= hi.y && in_box(s, boxes[k])) take(k, s);
+      }
+    }
+  };
+  std::vector<size_t> counts(regions.size(), 0);
+  each([&](size_t k, const RaySample&) { ++counts[k]; });  // sized first: no regrowing of large sets
+  for (size_t k = 0; k < regions.size(); ++k) out[k].second.reserve(counts[k]);
+  each([&](size_t k, const RaySample& s) { out[k].second.push_back(s); });
   return out;
 }
 
@@ -56,6 +70,7 @@ RegionTrainer::RegionTrainer(const RegionKey& region, const Aabb& box, const Reg
 
 size_t RegionTrainer::add_samples(const SampleSet& samples) {
   std::vector<Vec3f> surface;
+  surface.reserve(samples.size());
   size_t kept = 0;
   for (const auto& s : samples) {
     if (!in_box(s, box_)) continue;

@@ -61,6 +61,7 @@ BakedMap bake(const NeuralMap& map) {
   std::vector<Vec3i> leaves(keys.size());
   std::transform(keys.begin(), keys.end(), leaves.begin(), morton_decode);
   out.tree_ = FeatureOctree(mc.leaf_size, L, mc.interpolation);
+  out.tree_.reserve_like(map.octree());
   out.tree_.allocate_leaves(leaves);
   out.resize_for_tree();
 
@@ -71,23 +72,30 @@ BakedMap bake(const NeuralMap& map) {
   for (int l = 0; l < L; ++l) {
     const std::span<const float> table = map.table(l);
     const auto& corner_keys = out.tree_.corner_keys(l);
-    for (size_t r = 0; r < corner_keys.size(); ++r) {
-      const uint32_t src = map.octree().find_corner(l, morton_decode(corner_keys[r]));
-      const float* v = table.data() + static_cast<size_t>(src) * W;
-      if (mc.mode == FeatureMode::kShine) {
-        std::copy(v, v + D, out.features_[l].begin() + r * D);
-      } else if (mc.mode == FeatureMode::kVq) {
-        put_code(out.codes_[l], r, B, static_cast<uint32_t>(std::max_element(v, v + W) - v));  // hard index
-      } else {
-        uint32_t c = 0;
-        for (int j = 0; j < B; ++j) c |= (v[j] > 0.0f ? 1u : 0u) << j;  // b = 1(v > 0)
-        put_code(out.codes_[l], r, B, c);
-      }
-      if (l == 0 && mc.has_continuous())
-        for (int d = 0; d < D; ++d) {
-          const float v = map.continuous()[static_cast<size_t>(src) * D + d];
-          out.continuous_[r * D + d] = mc.half_continuous ? round_to_half(v) : v;  // what the file holds
+    // Rows in blocks of a multiple of 8, so that no two threads write one byte of packed codes.
+    constexpr size_t kBlock = 4096;
+    const auto blocks = static_cast<long long>((corner_keys.size() + kBlock - 1) / kBlock);
+#pragma omp parallel for schedule(static)
+    for (long long b = 0; b < blocks; ++b) {
+      const size_t end = std::min(corner_keys.size(), static_cast<size_t>(b + 1) * kBlock);
+      for (size_t r = static_cast<size_t>(b) * kBlock; r < end; ++r) {
+        const uint32_t src = map.octree().find_corner(l, morton_decode(corner_keys[r]));
+        const float* v = table.data() + static_cast<size_t>(src) * W;
+        if (mc.mode == FeatureMode::kShine) {
+          std::copy(v, v + D, out.features_[l].begin() + r * D);
+        } else if (mc.mode == FeatureMode::kVq) {
+          put_code(out.codes_[l], r, B, static_cast<uint32_t>(std::max_element(v, v + W) - v));  // hard index
+        } else {
+          uint32_t c = 0;
+          for (int j = 0; j < B; ++j) c |= (v[j] > 0.0f ? 1u : 0u) << j;  // b = 1(v > 0)
+          put_code(out.codes_[l], r, B, c);
         }
+        if (l == 0 && mc.has_continuous())
+          for (int d = 0; d < D; ++d) {
+            const float v = map.continuous()[static_cast<size_t>(src) * D + d];
+            out.continuous_[r * D + d] = mc.half_continuous ? round_to_half(v) : v;  // what the file holds
+          }
+      }
     }
     if (mc.mode == FeatureMode::kVq) {
       std::copy(map.components(l).begin(), map.components(l).end(), out.offsets_[l].begin());

@@ -118,6 +118,19 @@ void FeatureOctree::allocate_leaves(std::span<const Vec3i> leaves) {
   }
 }
 
+void FeatureOctree::reserve_like(const FeatureOctree& other) {
+  if (other.levels() != levels()) throw Error("octree reserve: another number of levels");
+  for (int l = 0; l < levels(); ++l) {
+    Level& level = levels_[l];
+    const size_t voxels = other.num_voxels(l), corners = other.num_corners(l);
+    level.voxels.reserve(voxels);
+    level.voxel_keys.reserve(voxels);
+    level.voxel_corners.reserve(voxels);
+    level.corners.reserve(corners);
+    level.corner_keys.reserve(corners);
+  }
+}
+
 uint32_t FeatureOctree::find_voxel(int level, const Vec3i& v) const {
   if (!morton_in_range(v)) return FlatHashMap::kMissing;
   return levels_[level].voxels.find(morton_encode(v));

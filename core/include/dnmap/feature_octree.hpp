@@ -75,6 +75,9 @@ class FeatureOctree {
   void allocate(std::span<const Vec3f> points);
   // Allocates finest-level voxels by integer coordinate (and their parents at coarser levels).
   void allocate_leaves(std::span<const Vec3i> leaves);
+  // Room for `other`'s voxels and corners at every level (the same number of levels), so that allocating
+  // the same leaves again (bake, the decoders) never rehashes or regrows.
+  void reserve_like(const FeatureOctree& other);
 
   size_t num_voxels(int level) const { return levels_[level].voxel_keys.size(); }
   size_t num_corners(int level) const { return levels_[level].corner_keys.size(); }
