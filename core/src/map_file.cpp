@@ -7,10 +7,13 @@
 //       | u64 leaf count | u64 compressed length | zstd(varint deltas of the sorted finest-level Morton keys)
 //       | decoder floats | per level: offsets floats, bias floats, packed codes (or shine features)
 //       | continuous: binary16 values when half_continuous, else floats (version 1: always floats)
+#include <fcntl.h>
+#include <unistd.h>
 #include <zstd.h>
 
 #include <algorithm>
 #include <bit>
+#include <cerrno>
 #include <cstring>
 #include <fstream>
 #include <sstream>
@@ -258,15 +261,44 @@ BakedMap decode_map(std::span<const uint8_t> bytes, const MapLimits& limits) {
 }
 
 namespace {
+// Write, fsync, rename, fsync the folder: after a power cut the path holds the old file or the whole
+// new one (a rename without the first fsync can leave a named but empty or partial file behind).
 void write_file(const std::filesystem::path& path, const std::vector<uint8_t>& bytes) {
   const std::filesystem::path tmp = path.string() + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-    if (!f) throw Error("cannot write " + path.string());
-    f.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
-    if (!f) throw Error("write failed: " + path.string());
+  const auto fail = [&](const std::string& what) {
+    const std::string why = std::strerror(errno);
+    throw Error(what + " " + path.string() + ": " + why);
+  };
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) fail("cannot write");
+  size_t done = 0;
+  while (done < bytes.size()) {
+    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      const int e = errno;
+      ::close(fd);
+      errno = e;
+      fail("write failed:");
+    }
+    done += static_cast<size_t>(n);
   }
-  std::filesystem::rename(tmp, path);  // readers never see a half-written file
+  if (::fsync(fd) != 0) {
+    const int e = errno;
+    ::close(fd);
+    errno = e;
+    fail("fsync failed:");
+  }
+  if (::close(fd) != 0) fail("close failed:");
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);  // readers never see a half-written file
+  if (ec) throw Error("cannot rename " + tmp.string() + " to " + path.string() + ": " + ec.message());
+  const std::filesystem::path parent = path.has_parent_path() ? path.parent_path() : std::filesystem::path(".");
+  const int dir = ::open(parent.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dir < 0) fail("cannot open the folder of");
+  const int rc = ::fsync(dir);  // the rename itself is durable
+  ::close(dir);
+  if (rc != 0) fail("fsync of the folder failed for");
 }
 
 std::vector<uint8_t> read_file(const std::filesystem::path& path) {
