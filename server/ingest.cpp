@@ -20,6 +20,17 @@ Ingest::Ingest(Store& store, const RegionGrid& grid, const SubmapLimits& limits,
     clock_ = [] {
       return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
     };
+  // After a restart the robots' tallies start from what the store holds: the status keeps reporting each
+  // robot's last_seq (a restarting robot continues after it) and its latest pose. The robots with the most
+  // recent submaps, at most max_robots of them (the tallies stay bounded).
+  for (const auto& c : store_.robot_counts(quota_.max_robots)) {
+    auto& t = tallies_[c.robot_id];
+    t.accepted = c.accepted;
+    t.points = c.points;
+    t.last_seq = c.max_sequence;
+    t.last_position = c.last_position;
+    t.last_orientation = c.last_orientation;
+  }
 }
 
 bool Ingest::take_quota(const std::string& robot, size_t points) {
@@ -85,11 +96,26 @@ std::optional<msg::SubmapAck> Ingest::handle(const Submap& s) {
       }
       t.last_seq = std::max(t.last_seq, s.sequence);
     }
+  } catch (const StoreFull& e) {
+    // Once per episode, not once per copy: every robot re-sends while the disk stays full.
+    if (full_unanswered_++ == 0)
+      std::fprintf(stderr,
+                   "[dnmap-server] store full: %s/%llu and every later submap are not acknowledged until space "
+                   "returns (robots keep them and re-send): %s\n",
+                   s.robot_id.c_str(), static_cast<unsigned long long>(s.sequence), e.what());
+    return std::nullopt;
   } catch (const std::exception& e) {
     std::fprintf(stderr,
                  "[dnmap-server] could not store %s/%llu, not acknowledged (the robot re-sends): %s\n",
                  s.robot_id.c_str(), static_cast<unsigned long long>(s.sequence), e.what());
     return std::nullopt;
+  }
+  if (full_unanswered_ > 0) {
+    std::fprintf(stderr,
+                 "[dnmap-server] store has space again: acknowledging submaps (%llu copies went unanswered while "
+                 "it was full)\n",
+                 static_cast<unsigned long long>(full_unanswered_));
+    full_unanswered_ = 0;
   }
   return ack;
 }

@@ -14,6 +14,7 @@
 
 namespace dnmap::server {
 
+// Since the server started, but for accepted, points, last_seq and the pose: those start from the store.
 struct RobotTally {
   uint64_t accepted = 0, duplicate = 0, rejected = 0, points = 0, last_seq = 0;
   uint64_t throttled = 0;  // submaps not answered: over the robot's quota (re-sent later by the robot)
@@ -67,6 +68,7 @@ class Ingest {
   mutable std::mutex mutex_;
   std::map<std::string, RobotTally> tallies_;  // at most max_robots robots, plus the two keys above
   std::map<std::string, Bucket> buckets_;      // the same robots
+  uint64_t full_unanswered_ = 0;               // copies not answered since the store became full
 };
 
 }  // namespace dnmap::server

@@ -81,7 +81,7 @@ std::unique_ptr<transport::Participant> make_participant(const ServerConfig& con
 
 MappingServer::MappingServer(const ServerConfig& config, std::unique_ptr<transport::Participant> participant)
     : config_(config),
-      store_(config.store),
+      store_(config.store, StoreOptions{config.store_check_s}),
       grid_(config.region_size, config.region_margin),
       ingest_(store_, grid_, config.limits,
               IngestQuota{config.quota.submaps_per_s, config.quota.points_per_s, config.quota.burst_s,
@@ -243,11 +243,10 @@ void MappingServer::install_model_file() {
   const auto stored = store_.latest_model();
   if (stored && stored->second == payload) return;
   const uint64_t version = stored ? stored->first + 1 : 1;
-  store_.put_model(version, payload);
+  store_.install_model(version, payload);  // the model and every region dirty: one transaction
   shared_ = shared;
   model_version_ = version;
   regions_.clear();  // trainers were built on the previous shared model
-  store_.mark_all_dirty();
   publish_model(version, payload);
   log_line("shared model v" + std::to_string(version) + " loaded from " + file +
            (stored ? ": every tile is re-trained against it" : ""));
@@ -620,6 +619,8 @@ void MappingServer::run(const std::atomic<bool>& stop) {
               region_failures_.erase(it);
               publish_quarantine();
             }
+          } catch (const StoreFull&) {
+            throw;  // not the region's fault: the pause below, no quarantine
           } catch (const SubmapFailure& e) {
             note_failure(region, &e.key, e.what());
           } catch (const std::exception& e) {
@@ -628,11 +629,20 @@ void MappingServer::run(const std::atomic<bool>& stop) {
           worked = true;
         }
       }
+    } catch (const StoreFull& e) {
+      if (!store_full_logged_) log_line(std::string("training paused, the store is full: ") + e.what());
+      store_full_logged_ = true;
+      std::this_thread::sleep_for(1s);
+      continue;
     } catch (const std::exception& e) {
       // Whatever the data did, the server keeps ingesting and tries again after a pause; stored submaps are
       // never lost.
       log_line(std::string("training: ") + e.what() + "; retrying in 1 s");
       std::this_thread::sleep_for(1s);
+    }
+    if (worked && store_full_logged_) {
+      log_line("training resumed: the store has space again");
+      store_full_logged_ = false;
     }
     if (!worked) std::this_thread::sleep_for(20ms);
   }

@@ -162,6 +162,7 @@ class MappingServer {
   ServerCounters counters_;
   std::vector<msg::RegionWork> refinement_left_;  // guarded by counters_mutex_: regions still to refine
   std::atomic<uint64_t> steps_run_{0};            // every optimisation step, counted as it runs
+  bool store_full_logged_ = false;                // training thread: paused on a full store, said once
   // Last member: its worker (which reads training_) stops first.
   std::unique_ptr<SamplePrefetch> prefetch_;
   std::vector<double> recent_latencies_;  // submap stamp to first tile, the last kLatencyWindow (guarded

@@ -99,6 +99,8 @@ const std::vector<Key>& table() {
   static const std::vector<Key> keys = {
       text("server.id", &ServerConfig::id, "name in the status topic"),
       text("server.store", &ServerConfig::store, "SQLite database (WAL) holding submaps, models and tiles"),
+      real("server.store_check_s", &ServerConfig::store_check_s, 0.0, 3600.0,
+           "seconds the integrity check of the store at open may take (0: none; unfinished: not a failure)"),
       real("server.status_period", &ServerConfig::status_period, 0.0, 3600.0,
            "seconds between status samples"),
       text("server.model_file", &ServerConfig::model_file,

@@ -15,6 +15,7 @@ struct ServerConfig {
   // server.*
   std::string id = "dnmap-server";
   std::string store = "dnmap-server.db";
+  double store_check_s = 10.0;  // time budget of the store's integrity check at open; 0: none
   double status_period = 1.0;  // s
   std::string model_file;   // a shared model trained elsewhere (dnmap map --shared-out); empty: bootstrap
   std::string latency_log;  // JSON lines: publication-to-tile latency of every submap (benchmarks)

@@ -3,7 +3,9 @@
 #include <sqlite3.h>
 #include <zstd.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cstdint>
 #include <cstring>
 
 namespace dnmap::server {
@@ -12,6 +14,14 @@ namespace {
 constexpr int kSchemaVersion = 1;
 // Above limits.max_points' own range: a stored count beyond it is corrupt, and never allocated for.
 constexpr uint64_t kMaxStoredPoints = 100'000'000;
+
+// Throws the error of the connection's last call: StoreFull for a full disk (or page limit), else Error.
+[[noreturn]] void throw_sqlite(sqlite3* db, const std::string& path, const std::string& what, const char* msg) {
+  const std::string text = "store '" + path + "': " + what + (what.empty() ? "" : ": ") + msg;
+  if ((sqlite3_extended_errcode(db) & 0xff) == SQLITE_FULL)
+    throw StoreFull(text + " (the disk is full: nothing was written; free space and the server resumes)");
+  throw Error(text);
+}
 
 double now_seconds() {
   return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
@@ -70,7 +80,7 @@ class Statement {
     if (rc != SQLITE_OK) fail(what);
   }
   [[noreturn]] void fail(const char* what) {
-    throw Error("store '" + path_ + "': sqlite " + what + " failed: " + sqlite3_errmsg(db_));
+    throw_sqlite(db_, path_, std::string("sqlite ") + what + " failed", sqlite3_errmsg(db_));
   }
   sqlite3* db_;
   sqlite3_stmt* stmt_ = nullptr;
@@ -95,7 +105,7 @@ std::vector<uint8_t> decompress(const std::vector<uint8_t>& in, size_t expected,
 
 }  // namespace
 
-Store::Store(const std::filesystem::path& path) : path_(path.string()) {
+Store::Store(const std::filesystem::path& path, const StoreOptions& options) : path_(path.string()) {
   if (path.has_parent_path()) std::filesystem::create_directories(path.parent_path());
   if (sqlite3_open_v2(path_.c_str(), &db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX,
                       nullptr) != SQLITE_OK) {
@@ -105,9 +115,11 @@ Store::Store(const std::filesystem::path& path) : path_(path.string()) {
   }
   sqlite3_busy_timeout(db_, 5000);
   try {
+    // WAL: readers never block the writer, and a commit appends to the log (one fsync with FULL).
     exec("PRAGMA journal_mode=WAL");
     exec("PRAGMA synchronous=FULL");  // a commit is on disk before the server acknowledges
     exec("PRAGMA foreign_keys=ON");
+    if (options.integrity_check_s > 0.0) check_integrity(options.integrity_check_s);
     exec("CREATE TABLE IF NOT EXISTS meta (name TEXT PRIMARY KEY, value INTEGER NOT NULL)");
     {
       Statement s(db_, "SELECT value FROM meta WHERE name='schema'", path_);
@@ -138,6 +150,7 @@ Store::Store(const std::filesystem::path& path) : path_(path.string()) {
         "NULL,"
         " model_version INTEGER NOT NULL, payload BLOB NOT NULL, PRIMARY KEY (rx, ry))");
     exec(("INSERT OR IGNORE INTO meta VALUES ('schema', " + std::to_string(kSchemaVersion) + ")").c_str());
+    dirty_tiles_of_older_models();
   } catch (...) {
     sqlite3_close(db_);
     throw;
@@ -153,7 +166,42 @@ void Store::exec(const char* sql) const {
   if (sqlite3_exec(db_, sql, nullptr, nullptr, &err) != SQLITE_OK) {
     const std::string msg = err ? err : "unknown error";
     sqlite3_free(err);
-    throw Error("store '" + path_ + "': " + msg);
+    throw_sqlite(db_, path_, "", msg.c_str());
+  }
+}
+
+void Store::fail(const std::string& what) const {
+  throw_sqlite(db_, path_, what, sqlite3_errmsg(db_));
+}
+
+// PRAGMA quick_check reads every page (O(size)): a progress handler abandons it after `seconds`, so a
+// store of many GB still opens in bounded time (the check then covered only part of it).
+void Store::check_integrity(double seconds) {
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+  sqlite3_progress_handler(
+      db_, 10000, [](void* d) { return std::chrono::steady_clock::now() > *static_cast<decltype(deadline)*>(d) ? 1 : 0; },
+      const_cast<void*>(static_cast<const void*>(&deadline)));
+  std::vector<std::string> problems;
+  sqlite3_stmt* stmt = nullptr;
+  int rc = sqlite3_prepare_v2(db_, "PRAGMA quick_check(5)", -1, &stmt, nullptr);
+  if (rc == SQLITE_OK) {
+    while ((rc = sqlite3_step(stmt)) == SQLITE_ROW) {
+      const auto* t = sqlite3_column_text(stmt, 0);
+      const std::string line = t ? reinterpret_cast<const char*>(t) : "";
+      if (line != "ok") problems.push_back(line);
+    }
+  }
+  const bool interrupted = rc == SQLITE_INTERRUPT;
+  const std::string msg = sqlite3_errmsg(db_);
+  const int code = sqlite3_errcode(db_);
+  sqlite3_finalize(stmt);
+  sqlite3_progress_handler(db_, 0, nullptr, nullptr);
+  if (interrupted) return;  // out of time: what was read so far was sound
+  if (rc != SQLITE_DONE || !problems.empty()) {
+    std::string detail = problems.empty() ? msg + " (sqlite error " + std::to_string(code) + ")" : std::string();
+    for (size_t i = 0; i < problems.size(); ++i) detail += (i ? "; " : "") + problems[i];
+    throw Error("store '" + path_ + "' is corrupt (SQLite quick_check: " + detail +
+                "); the server will not run on it. Recovery: docs/operations.md, \"A corrupt store\"");
   }
 }
 
@@ -284,13 +332,26 @@ uint64_t Store::submap_count() const {
   return static_cast<uint64_t>(s.i64(0));
 }
 
-std::vector<RobotCounts> Store::robot_counts() const {
+std::vector<RobotCounts> Store::robot_counts(size_t limit) const {
   std::lock_guard lock(mutex_);
-  Statement s(db_, "SELECT robot_id, COUNT(*), MAX(seq) FROM submaps GROUP BY robot_id ORDER BY robot_id",
+  // With one max() aggregate SQLite takes the bare columns (the pose) from the row holding the maximum.
+  Statement s(db_,
+              "SELECT robot_id, MAX(seq), COUNT(*), SUM(num_points), px, py, pz, qx, qy, qz, qw FROM submaps"
+              " GROUP BY robot_id ORDER BY (SELECT MAX(rowid) FROM submaps s2 WHERE s2.robot_id = submaps.robot_id)"
+              " DESC, robot_id LIMIT ?1",
               path_);
+  s.bind(1, static_cast<int64_t>(std::min<size_t>(limit, INT64_MAX)));
   std::vector<RobotCounts> out;
-  while (s.step())
-    out.push_back({s.text(0), static_cast<uint64_t>(s.i64(1)), static_cast<uint64_t>(s.i64(2))});
+  while (s.step()) {
+    RobotCounts c;
+    c.robot_id = s.text(0);
+    c.max_sequence = static_cast<uint64_t>(s.i64(1));
+    c.accepted = static_cast<uint64_t>(s.i64(2));
+    c.points = static_cast<uint64_t>(s.i64(3));
+    c.last_position = Vec3d(s.f64(4), s.f64(5), s.f64(6));
+    c.last_orientation = Eigen::Quaterniond(s.f64(10), s.f64(7), s.f64(8), s.f64(9));
+    out.push_back(std::move(c));
+  }
   return out;
 }
 
@@ -301,6 +362,30 @@ void Store::put_model(uint64_t version, const std::vector<uint8_t>& payload) {
       .bind_blob(2, payload.data(), payload.size())
       .bind(3, now_seconds());
   s.step();
+}
+
+void Store::install_model(uint64_t version, const std::vector<uint8_t>& payload) {
+  std::lock_guard lock(mutex_);
+  exec("BEGIN IMMEDIATE");
+  try {
+    put_model(version, payload);
+    mark_all_dirty();
+    exec("COMMIT");
+  } catch (...) {
+    sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
+    throw;
+  }
+}
+
+size_t Store::dirty_tiles_of_older_models() {
+  std::lock_guard lock(mutex_);
+  Statement r(db_,
+              "UPDATE regions SET trained_generation = 0, dirty_since = ?1 WHERE generation > 0 AND"
+              " generation <= trained_generation AND EXISTS (SELECT 1 FROM tiles t WHERE t.rx = regions.rx AND"
+              " t.ry = regions.ry AND t.model_version < (SELECT MAX(version) FROM models))",
+              path_);
+  r.bind(1, now_seconds()).step();
+  return static_cast<size_t>(sqlite3_changes(db_));
 }
 
 std::optional<std::pair<uint64_t, std::vector<uint8_t>>> Store::latest_model() const {

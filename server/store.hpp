@@ -1,7 +1,10 @@
 #pragma once
 // The server's durable state in one SQLite database (WAL mode, synchronous=FULL): every accepted submap,
 // the regions each one touches, the shared model versions, and the latest tile of each region.
-// A submap is committed before put_submap() returns, so the server acknowledges only what is on disk.
+// A submap is committed before put_submap() returns, so the server acknowledges only what is on disk:
+// with synchronous=FULL every commit fsyncs the write-ahead log, so a power cut loses no committed
+// transaction (NORMAL would lose the commits since the last checkpoint). docs/operations.md says more.
+// At open a bounded integrity check (PRAGMA quick_check) refuses a corrupt file, naming it.
 // Thread-safe: one connection, and every method holds the store's lock (transactions never interleave).
 #include <cstdint>
 #include <filesystem>
@@ -43,11 +46,27 @@ struct RobotCounts {
   std::string robot_id;
   uint64_t accepted = 0;
   uint64_t max_sequence = 0;
+  uint64_t points = 0;
+  Vec3d last_position = Vec3d::Zero();  // the pose of the submap with the highest sequence number
+  Eigen::Quaterniond last_orientation = Eigen::Quaterniond::Identity();
+};
+
+struct StoreOptions {
+  // Time budget of the integrity check at open (PRAGMA quick_check); 0 skips it. A check that does not
+  // finish in time is abandoned (a large store), never counted as a failure.
+  double integrity_check_s = 10.0;
+};
+
+// The disk (or SQLite's page limit) is full: nothing was written, and writing again later may succeed.
+class StoreFull : public Error {
+ public:
+  using Error::Error;
 };
 
 class Store {
  public:
-  explicit Store(const std::filesystem::path& path);
+  // Throws dnmap::Error naming the file when it is not a store, has another schema or fails the check.
+  explicit Store(const std::filesystem::path& path, const StoreOptions& options = {});
   ~Store();
   Store(const Store&) = delete;
   Store& operator=(const Store&) = delete;
@@ -65,9 +84,14 @@ class Store {
   // Up to `limit` stored submaps in arrival order after the one with arrival number `after` (0: from the
   // first), each with its arrival number (for paging).
   std::vector<std::pair<int64_t, SubmapKey>> submaps_after(int64_t after, size_t limit) const;
-  std::vector<RobotCounts> robot_counts() const;
+  // Per robot: how many submaps are stored, the highest sequence number, points and the latest pose;
+  // the robots with the most recent arrivals first, at most `limit`.
+  std::vector<RobotCounts> robot_counts(size_t limit = SIZE_MAX) const;
 
   void put_model(uint64_t version, const std::vector<uint8_t>& payload);
+  // A new shared model and every region dirty again, in one transaction: a crash leaves either the old
+  // model with its tiles or the new one with every region to re-train, never tiles stuck on the old one.
+  void install_model(uint64_t version, const std::vector<uint8_t>& payload);
   std::optional<std::pair<uint64_t, std::vector<uint8_t>>> latest_model() const;
 
   // Stores a region's new tile; the region stays dirty if submaps arrived after `trained_generation`.
@@ -79,6 +103,9 @@ class Store {
   void mark_trained(const RegionKey& region, uint64_t trained_generation);
   // Every region becomes dirty (a new shared model: every tile is re-trained against it).
   void mark_all_dirty();
+  // Regions whose tile names an older model than the latest stored one become dirty (a store written by a
+  // server that committed a model swap in two steps and crashed between them); returns how many.
+  size_t dirty_tiles_of_older_models();
   std::optional<TileRecord> tile(const RegionKey& region) const;
   std::vector<TileRecord> tiles() const;
   std::vector<RegionState> regions() const;
@@ -86,6 +113,8 @@ class Store {
 
  private:
   void exec(const char* sql) const;
+  void check_integrity(double seconds);
+  [[noreturn]] void fail(const std::string& what) const;
   sqlite3* db_ = nullptr;
   mutable std::recursive_mutex mutex_;
   std::string path_;

@@ -33,6 +33,41 @@ TEST(RegionGrid, KeysAndMarginsAgainstBruteForce) {
   EXPECT_THROW(RegionGrid(10.0, 5.0), Error);
 }
 
+// A restarted server starts each robot's tally from the store: the status tells a restarting robot where
+// to continue (docs/protocol.md), a re-sent submap is a duplicate and the robot's next one is accepted.
+TEST(Ingest, ARestartedServerKnowsEachRobotsLastSequence) {
+  const auto dir = std::filesystem::temp_directory_path() / ("dnmap_ingest_restart_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  Submap s;
+  s.robot_id = "r1";
+  s.points = {{0, 0, 0}, {1, 0, 0}, {2, 1, 0}};
+  {
+    Store store(dir / "map.db");
+    Ingest ingest(store, RegionGrid(50.0, 5.0), SubmapLimits{});
+    for (uint64_t seq : {0u, 1u, 2u, 6u, 3u}) {
+      s.sequence = seq;
+      s.position = Vec3d(static_cast<double>(seq), 1.0, 0.0);
+      ASSERT_EQ(ingest.handle(s)->status, msg::AckStatus::accepted);
+    }
+  }
+  Store store(dir / "map.db");
+  Ingest ingest(store, RegionGrid(50.0, 5.0), SubmapLimits{});
+  const auto before = ingest.tallies();
+  ASSERT_TRUE(before.count("r1"));
+  EXPECT_EQ(before.at("r1").last_seq, 6u);
+  EXPECT_EQ(before.at("r1").accepted, 5u);
+  EXPECT_EQ(before.at("r1").points, 15u);
+  EXPECT_EQ(before.at("r1").last_position, Vec3d(6.0, 1.0, 0.0));
+  s.sequence = 6;
+  s.position = Vec3d(6.0, 1.0, 0.0);
+  EXPECT_EQ(ingest.handle(s)->status, msg::AckStatus::duplicate);
+  s.sequence = before.at("r1").last_seq + 1;
+  EXPECT_EQ(ingest.handle(s)->status, msg::AckStatus::accepted);
+  EXPECT_EQ(ingest.tallies().at("r1").last_seq, 7u);
+  EXPECT_EQ(ingest.tallies().at("r1").accepted, 6u);
+  std::filesystem::remove_all(dir);
+}
+
 TEST(Ingest, AcceptsOnceAnswersDuplicatesAndRejectsWithReasons) {
   const auto dir = std::filesystem::temp_directory_path() / ("dnmap_ingest_" + std::to_string(::getpid()));
   std::filesystem::remove_all(dir);

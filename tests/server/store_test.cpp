@@ -121,6 +121,94 @@ TEST(Store, RejectsAFileThatIsNotADatabase) {
   std::filesystem::remove_all(dir);
 }
 
+// A store whose pages were damaged (a disk error, a copy cut short) is refused at open, naming the file and
+// the recovery, instead of serving from it.
+TEST(Store, RefusesACorruptStoreNamingTheFileAndTheRecovery) {
+  const auto dir = fresh_dir("corrupt");
+  const auto db = dir / "map.db";
+  {
+    Store store(db);
+    for (uint64_t seq = 0; seq < 300; ++seq) store.put_submap(make_submap("r", seq, 100), {{0, 0}});
+  }  // closing checkpoints the log into the database file
+  ASSERT_FALSE(std::filesystem::exists(dir / "map.db-wal"));
+  const auto size = std::filesystem::file_size(db);
+  ASSERT_GT(size, 60u * 4096);
+  {
+    std::FILE* f = std::fopen(db.c_str(), "r+b");
+    ASSERT_NE(f, nullptr);
+    const std::vector<unsigned char> junk(4096, 0x5a);
+    for (size_t page = 10; page * 4096 + 4096 <= size; page += 9) {  // pages of the submaps' tables
+      std::fseek(f, static_cast<long>(page * 4096), SEEK_SET);
+      std::fwrite(junk.data(), 1, junk.size(), f);
+    }
+    std::fclose(f);
+  }
+  try {
+    Store store(db);
+    FAIL() << "a corrupt store was opened";
+  } catch (const Error& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find(db.string()), std::string::npos) << what;
+    EXPECT_NE(what.find("corrupt"), std::string::npos) << what;
+    EXPECT_NE(what.find("docs/operations.md"), std::string::npos) << what;
+  }
+  std::filesystem::remove_all(dir);
+}
+
+// A model swap dirties every region with it; a store where a server stored the new model and crashed
+// before dirtying the regions (two commits, as servers before this one did) is repaired at open.
+TEST(Store, AModelSwapDirtiesEveryRegionAndAHalfDoneOneIsRepairedAtOpen) {
+  const auto dir = fresh_dir("swap");
+  const auto train_all = [](Store& store, uint64_t model) {
+    for (const auto& r : store.dirty_regions())
+      store.put_tile({r.region, r.tile_version + 1, model, {1, 2, 3}}, r.generation);
+    EXPECT_TRUE(store.dirty_regions().empty());
+  };
+  {
+    Store store(dir / "a.db");
+    store.put_submap(make_submap("r", 1), {{0, 0}, {1, 0}});
+    store.put_submap(make_submap("r", 2), {{1, 0}, {2, 2}});
+    store.install_model(1, {1});
+    train_all(store, 1);
+    store.install_model(2, {2});
+    EXPECT_EQ(store.latest_model()->first, 2u);
+    EXPECT_EQ(store.dirty_regions().size(), 3u);
+    train_all(store, 2);
+  }
+  {
+    Store store(dir / "b.db");
+    store.put_submap(make_submap("r", 1), {{0, 0}, {1, 0}});
+    store.put_model(1, {1});
+    train_all(store, 1);
+    store.put_model(2, {2});  // and the power went before mark_all_dirty()
+    EXPECT_TRUE(store.dirty_regions().empty());
+  }
+  Store store(dir / "b.db");
+  EXPECT_EQ(store.dirty_regions().size(), 2u) << "tiles of model v1 under model v2 were left clean";
+  train_all(store, 2);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Store, RobotCountsHoldTheLastSequenceAndItsPose) {
+  const auto dir = fresh_dir("robots");
+  Store store(dir / "map.db");
+  for (uint64_t seq : {5u, 2u, 9u, 7u}) store.put_submap(make_submap("a", seq, 10 + seq), {{0, 0}});
+  store.put_submap(make_submap("b", 3, 4), {{0, 0}});
+  const auto counts = store.robot_counts();
+  ASSERT_EQ(counts.size(), 2u);
+  EXPECT_EQ(counts[0].robot_id, "b");  // the most recent arrival first
+  const auto& a = counts[1];
+  EXPECT_EQ(a.robot_id, "a");
+  EXPECT_EQ(a.accepted, 4u);
+  EXPECT_EQ(a.max_sequence, 9u);
+  EXPECT_EQ(a.points, 15u + 12u + 19u + 17u);
+  const Submap nine = make_submap("a", 9, 19);
+  EXPECT_EQ(a.last_position, nine.position);
+  EXPECT_EQ(a.last_orientation.coeffs(), nine.orientation.coeffs());
+  EXPECT_EQ(store.robot_counts(1).size(), 1u);
+  std::filesystem::remove_all(dir);
+}
+
 // The server writes submaps (ingest thread), tiles (training thread) and reads status concurrently.
 TEST(Store, ConcurrentWritersDoNotInterleaveTransactions) {
   const auto dir = fresh_dir("threads");
