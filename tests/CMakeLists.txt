@@ -61,7 +61,8 @@ endif()
 
 dnmap_test_suite(dnmap_server_tests server unit)
 if(TARGET dnmap_server_tests)
-  target_link_libraries(dnmap_server_tests PRIVATE dnmap_server dnmap_core)
+  # SQLite: the power-cut test runs the store on a VFS of its own (server/power_cut_vfs.hpp).
+  target_link_libraries(dnmap_server_tests PRIVATE dnmap_server dnmap_core SQLite::SQLite3)
 endif()
 
 dnmap_test_suite(dnmap_client_tests client unit)
