@@ -56,15 +56,17 @@ const std::string kDdsHelp = std::string(transport::kDdsOptionsHelp) +
 
 int cmd_robot(int argc, char** argv) {
   const Args args(argc, argv,
-                  with_dds({"data", "robot-id", "rate", "first", "last", "step", "resend-after", "timeout"}),
+                  with_dds({"data", "robot-id", "rate", "first", "last", "step", "resend-after", "resend-max", "timeout"}),
                   {"help"});
   if (args.flag("help")) {
     std::cout
         << "usage: dnmap-client robot --data DIR --robot-id ID [--rate HZ] [--first N --last N --step N]\n"
            "Replays a KITTI-layout sequence (velodyne/*.bin, poses.txt, calib.txt) as a robot: one submap "
            "per scan\n"
-           "(sequence number = frame index), re-sent until acknowledged. --rate 0 sends as fast as acks "
-           "allow.\n"
+           "(sequence number = frame index), re-sent until acknowledged: after --resend-after ms (1500), "
+           "then\n"
+           "twice as long each time up to --resend-max ms (15000), with jitter. --rate 0 sends as fast as "
+           "acks allow.\n"
            "Exit 0 when every submap was accepted (or already stored), 1 when any was rejected or "
            "unanswered.\n"
         << kDdsHelp;
@@ -79,6 +81,7 @@ int cmd_robot(int argc, char** argv) {
   auto p = participant(args);
   client::PublisherOptions po;
   po.resend_after = std::chrono::milliseconds(args.get_int("resend-after", 1500));
+  po.resend_max = std::chrono::milliseconds(args.get_int("resend-max", 15000));
   client::SubmapPublisher robot(*p, args.require("robot-id"), po);
   robot.on_ack([](const msg::SubmapAck& a) {
     if (a.status == msg::AckStatus::rejected)

@@ -7,7 +7,8 @@ using namespace std::chrono_literals;
 SubmapPublisher::SubmapPublisher(transport::Participant& participant, std::string robot_id,
                                  PublisherOptions options)
     : sender_(participant, std::move(robot_id),
-              transport::SubmapSenderConfig{options.resend_after, options.max_in_flight}),
+              transport::SubmapSenderConfig{options.resend_after, options.max_in_flight, options.resend_max,
+                                            options.jitter}),
       options_(options) {
   if (sender_.robot_id().empty()) throw Error("a robot needs a non-empty robot id");
   thread_ = std::thread([this] { loop(); });

@@ -1,6 +1,6 @@
 #pragma once
 // A robot's submap publisher for applications: the transport's SubmapSender (keep every submap until
-// the server answers, re-send when the answer is late) driven by a thread of its own, with blocking
+// the server answers, re-send when the answer is late, backing off) driven by a thread of its own, with blocking
 // back-pressure, statistics, and the server's rejections and their reasons handed to the caller.
 #include <atomic>
 #include <condition_variable>
@@ -15,6 +15,10 @@ namespace dnmap::client {
 struct PublisherOptions {
   std::chrono::milliseconds resend_after{1500};  // re-send a submap not answered by then
   size_t max_in_flight = 32;                     // publish() blocks while this many await an answer
+  // Later re-sends back off: twice the delay each time up to resend_max, stretched by a random factor in
+  // [1, 1 + jitter) (transport::SubmapSenderConfig).
+  std::chrono::milliseconds resend_max{15000};
+  double jitter = 0.5;
 };
 
 struct PublisherStats {

@@ -6,6 +6,7 @@
 #include <limits>
 #include <map>
 #include <set>
+#include <thread>
 
 #include "dnmap/transport/submap_link.hpp"
 #include "wire_test_util.hpp"
@@ -105,6 +106,67 @@ TEST_P(SubmapLink, LostDeliveriesAreResent) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Pairs, SubmapLink, testing::ValuesIn(all_pairs()), pair_name);
+
+TEST(SubmapBackoff, DelaysDoubleUpToTheCapStretchedByTheJitter) {
+  const SubmapSenderConfig c{100ms, 64, 1000ms, 0.5};
+  EXPECT_EQ(resend_delay(c, 0, 0.0), 100ms);
+  EXPECT_EQ(resend_delay(c, 1, 0.0), 200ms);
+  EXPECT_EQ(resend_delay(c, 3, 0.0), 800ms);
+  EXPECT_EQ(resend_delay(c, 4, 0.0), 1000ms);  // capped
+  EXPECT_EQ(resend_delay(c, 1000, 0.0), 1000ms);
+  EXPECT_EQ(resend_delay(c, 0, 0.5), 125ms);
+  EXPECT_EQ(resend_delay(c, 2, 0.999), 599ms);
+  EXPECT_EQ(resend_delay(c, 9, 0.5), 1250ms);
+  EXPECT_EQ(resend_delay({100ms, 64, 1000ms, 0.0}, 2, 0.9), 400ms);
+  auto& p = wiretest::writer_side(available_vendors().front());
+  EXPECT_THROW(SubmapSender(p, "r", {100ms, 64, 50ms, 0.5}), Error);
+  EXPECT_THROW(SubmapSender(p, "r", {0ms, 64, 50ms, 0.5}), Error);
+  EXPECT_THROW(SubmapSender(p, "r", {100ms, 64, 1000ms, 1.5}), Error);
+}
+
+// A server that never answers (down, or its disk full): the copies of one submap come further and further
+// apart, and submaps sent together are re-sent at scattered times, not all at once.
+TEST(SubmapBackoff, ASenderWithoutAnswersBacksOffWithJitter) {
+  const Vendor v = available_vendors().front();
+  auto submaps = wiretest::reader_side(v).create_reader<Submap>(kSubmapTopic, submap_qos());
+  const std::string one = "backoff_one_" + std::to_string(getpid()), many = "backoff_many_" + std::to_string(getpid());
+  SubmapSender a(wiretest::writer_side(v), one, {40ms, 64, 640ms, 0.5});
+  SubmapSender b(wiretest::writer_side(v), many, {200ms, 64, 10000ms, 1.0});
+  std::this_thread::sleep_for(300ms);  // matched before the first write
+  const auto start = std::chrono::steady_clock::now();
+  a.submit(make_submap(one, 0, 100));
+  constexpr int kMany = 20;
+  for (int i = 0; i < kMany; ++i) b.submit(make_submap(many, 0, 100));
+  std::vector<double> copies_of_one;                   // arrival times, s after the first send
+  std::map<uint64_t, std::vector<double>> copies_of_many;
+  const auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(); };
+  while (elapsed() < 2.5) {
+    a.poll();
+    b.poll();
+    while (auto s = submaps.take(5ms)) {
+      if (s->robot_id == one) copies_of_one.push_back(elapsed());
+      if (s->robot_id == many) copies_of_many[s->sequence].push_back(elapsed());
+    }
+  }
+  // Delays 40, 80, 160, 320, 640, 640 ms, each times [1, 1.5): 4 to 6 re-sends in 2.5 s (a fixed 40 ms
+  // period would make about 60).
+  EXPECT_GE(a.resends(), 4u);
+  EXPECT_LE(a.resends(), 6u);
+  ASSERT_GE(copies_of_one.size(), 5u);
+  const double first_gap = copies_of_one[1] - copies_of_one[0];
+  const double fourth_gap = copies_of_one[4] - copies_of_one[3];
+  EXPECT_GT(fourth_gap, 4.0 * first_gap) << first_gap << " s then " << fourth_gap << " s";
+  // The 20 submaps sent within a few ms are first re-sent over [200, 400) ms.
+  ASSERT_EQ(copies_of_many.size(), static_cast<size_t>(kMany));
+  double lo = 1e9, hi = 0;
+  for (const auto& [seq, times] : copies_of_many) {
+    ASSERT_GE(times.size(), 2u) << seq;
+    lo = std::min(lo, times[1]);
+    hi = std::max(hi, times[1]);
+  }
+  EXPECT_GE(lo, 0.19);
+  EXPECT_GT(hi - lo, 0.05) << "the first re-sends of submaps sent together were not scattered";
+}
 
 }  // namespace
 }  // namespace dnmap::transport

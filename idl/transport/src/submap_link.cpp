@@ -1,5 +1,8 @@
 #include "dnmap/transport/submap_link.hpp"
 
+#include <algorithm>
+#include <cmath>
+
 namespace dnmap::transport {
 namespace {
 
@@ -37,12 +40,38 @@ std::optional<std::string> robot_of_origin(const SampleOrigin& origin) {
   return robot;
 }
 
+std::chrono::milliseconds resend_delay(const SubmapSenderConfig& c, uint32_t attempt, double u) {
+  const double base = static_cast<double>(c.resend_after.count());
+  const double cap = static_cast<double>(c.resend_max.count());
+  const double d = std::min(cap, base * std::ldexp(1.0, static_cast<int>(std::min<uint32_t>(attempt, 60))));
+  return std::chrono::milliseconds(static_cast<int64_t>(d * (1.0 + c.jitter * std::clamp(u, 0.0, 1.0))));
+}
+
+namespace {
+const SubmapSenderConfig& checked(const SubmapSenderConfig& c) {
+  if (c.resend_after.count() <= 0 || c.resend_max < c.resend_after || c.resend_max > std::chrono::hours(24))
+    throw Error("SubmapSender: resend_after must be positive and at most resend_max (at most a day), got " +
+                std::to_string(c.resend_after.count()) + " ms and " + std::to_string(c.resend_max.count()) + " ms");
+  if (!(c.jitter >= 0.0 && c.jitter <= 1.0))
+    throw Error("SubmapSender: jitter must lie in [0, 1], got " + std::to_string(c.jitter));
+  return c;
+}
+}  // namespace
+
 SubmapSender::SubmapSender(Participant& participant, std::string robot_id, SubmapSenderConfig config)
     : robot_id_(std::move(robot_id)),
-      config_(config),
+      config_(checked(config)),
       writer_(participant.create_writer<Submap>(kSubmapTopic, sender_qos(participant, robot_id_))),
-      acks_(participant.create_reader<msg::SubmapAck>(kSubmapAckTopic, ack_qos())) {
+      acks_(participant.create_reader<msg::SubmapAck>(kSubmapAckTopic, ack_qos())),
+      jitter_rng_(static_cast<std::minstd_rand::result_type>(std::random_device{}() ^
+                                                               std::hash<std::string>{}(robot_id_))) {
   if (robot_id_.empty()) throw Error("SubmapSender: robot_id must not be empty");
+}
+
+std::chrono::steady_clock::time_point SubmapSender::next_due(std::chrono::steady_clock::time_point now,
+                                                             uint32_t attempts) {
+  const double u = std::uniform_real_distribution<double>(0.0, 1.0)(jitter_rng_);
+  return now + resend_delay(config_, attempts, u);
 }
 
 uint64_t SubmapSender::submit(Submap submap) {
@@ -55,7 +84,7 @@ uint64_t SubmapSender::submit(Submap submap) {
   writer_.write(submap);
   ++next_seq_;
   const uint64_t seq = submap.sequence;
-  pending_.emplace(seq, Pending{std::move(submap), std::chrono::steady_clock::now()});
+  pending_.emplace(seq, Pending{std::move(submap), next_due(std::chrono::steady_clock::now(), 0), 0});
   return seq;
 }
 
@@ -68,9 +97,9 @@ std::vector<msg::SubmapAck> SubmapSender::poll() {
   }
   const auto now = std::chrono::steady_clock::now();
   for (auto& [seq, p] : pending_) {
-    if (now - p.sent < config_.resend_after) continue;
+    if (now < p.due) continue;
     writer_.write(p.submap);
-    p.sent = now;
+    p.due = next_due(now, ++p.attempts);
     ++resends_;
   }
   return taken;

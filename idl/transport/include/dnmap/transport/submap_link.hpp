@@ -6,6 +6,7 @@
 #include <functional>
 #include <map>
 #include <optional>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -15,10 +16,19 @@
 
 namespace dnmap::transport {
 
+// Re-sends back off: a submap not acknowledged resend_after after its send is sent again, then after
+// twice that, four times, ... up to resend_max, each delay stretched by a random factor in [1, 1 + jitter)
+// so robots that lost the server together do not re-send together (a full disk, a restart).
 struct SubmapSenderConfig {
   std::chrono::milliseconds resend_after{1000};  // no ack this long after a send: send again
   size_t max_pending = 64;                       // submit() refuses more unacknowledged submaps
+  std::chrono::milliseconds resend_max{15000};   // the delays double up to this
+  double jitter = 0.5;                           // each delay times 1 + jitter * U[0, 1)
 };
+
+// The delay before re-send number `attempt` + 1 of a submap (attempt 0: after the first send) for a
+// uniform draw `u` in [0, 1): min(resend_max, resend_after * 2^attempt) * (1 + jitter * u).
+std::chrono::milliseconds resend_delay(const SubmapSenderConfig& config, uint32_t attempt, double u);
 
 // Robot side.
 class SubmapSender {
@@ -46,8 +56,10 @@ class SubmapSender {
  private:
   struct Pending {
     Submap submap;
-    std::chrono::steady_clock::time_point sent;
+    std::chrono::steady_clock::time_point due;  // of the next re-send
+    uint32_t attempts = 0;                      // re-sends so far
   };
+  std::chrono::steady_clock::time_point next_due(std::chrono::steady_clock::time_point now, uint32_t attempts);
   std::string robot_id_;
   SubmapSenderConfig config_;
   Writer<Submap> writer_;
@@ -55,6 +67,7 @@ class SubmapSender {
   std::map<uint64_t, Pending> pending_;
   uint64_t next_seq_ = 0;
   uint64_t resends_ = 0;
+  std::minstd_rand jitter_rng_;
 };
 
 // The robot id a secured writer may write as: ROBOT_ID of its only partition robot/ROBOT_ID; nullopt when
