@@ -58,12 +58,13 @@ inline std::vector<Submap> robot_submaps(int robot) {
 
 class ServerProcess {
  public:
+  // The server's stderr goes to `log`, by default server.log beside the store.
   ServerProcess(const fs::path& store, const std::string& vendor, int domain,
-                std::vector<std::string> extra = {}) {
+                std::vector<std::string> extra = {}, const fs::path& log_file = {}) {
     pid_ = ::fork();
     if (pid_ == 0) {
       const std::string exe = (kBin / "server/dnmap-server").string();
-      const std::string log = (store.parent_path() / "server.log").string();
+      const std::string log = (log_file.empty() ? store.parent_path() / "server.log" : log_file).string();
       if (!std::freopen(log.c_str(), "a", stderr)) ::_exit(126);
       const std::string d = std::to_string(domain);
       std::vector<std::string> a = {exe,

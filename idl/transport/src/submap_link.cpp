@@ -92,7 +92,8 @@ std::vector<msg::SubmapAck> SubmapSender::poll() {
   std::vector<msg::SubmapAck> taken;
   while (auto ack = acks_.take()) {
     if (ack->robot_id != robot_id_) continue;  // every robot reads every ack
-    pending_.erase(ack->seq);
+    // A second answer (to a re-send that crossed the first ack) ends nothing: not counted twice.
+    if (pending_.erase(ack->seq) == 0) continue;
     taken.push_back(std::move(*ack));
   }
   const auto now = std::chrono::steady_clock::now();

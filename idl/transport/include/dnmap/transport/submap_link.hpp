@@ -41,8 +41,9 @@ class SubmapSender {
   // Stamps robot_id and the next sequence number (0, 1, ...), sends, and returns the sequence
   // number. Throws dnmap::Error when max_pending submaps are unacknowledged.
   uint64_t submit(Submap submap);
-  // Takes this robot's acks and re-sends overdue submaps. Returns the acks taken: accepted,
-  // duplicate and rejected all end a submap's wait (a rejected one is never re-sent).
+  // Takes this robot's acks and re-sends overdue submaps. Returns the acks that ended a wait: accepted,
+  // duplicate and rejected all do (a rejected one is never re-sent); an answer for a submap no longer
+  // pending (a re-send's, after the first ack) is dropped.
   std::vector<msg::SubmapAck> poll();
   // Polls until nothing is pending or `timeout` passes; true when nothing is pending.
   bool flush(std::chrono::milliseconds timeout);
