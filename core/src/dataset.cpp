@@ -1,15 +1,13 @@
 #include "dnmap/dataset.hpp"
 
-#include <pcl/io/pcd_io.h>
-#include <pcl/io/ply_io.h>
-#include <pcl/point_types.h>
-
 #include <algorithm>
 #include <cctype>
 #include <cmath>
 #include <cstring>
 #include <fstream>
 #include <sstream>
+
+#include "dnmap/mesh.hpp"
 
 namespace dnmap {
 namespace fs = std::filesystem;
@@ -53,6 +51,7 @@ void check_rotation(const Pose& p, const std::string& where) {
   const Mat3d r = p.linear();
   if ((r.transpose() * r - Mat3d::Identity()).cwiseAbs().maxCoeff() > 1e-2)
     throw Error(where + ": rotation part is not orthonormal");
+  if (r.determinant() < 0.0) throw Error(where + ": rotation part is a reflection (determinant -1)");
 }
 
 std::vector<Vec3f> keep_finite(std::vector<Vec3f> pts, std::size_t* dropped) {
@@ -130,30 +129,9 @@ std::vector<Vec3f> read_point_cloud(const fs::path& path, std::size_t* dropped) 
   const std::string e = lower_ext(path);
   if (e == ".bin") return read_kitti_bin(path, dropped);
   if (!fs::is_regular_file(path)) throw Error("cannot open scan '" + path.string() + "'");
-  pcl::PointCloud<pcl::PointXYZ> cloud;
-  int rc = -1;
-  try {
-    if (e == ".pcd") {
-      pcl::PCDReader reader;
-      rc = reader.read(path.string(), cloud);
-    } else if (e == ".ply") {
-      pcl::PLYReader reader;
-      rc = reader.read(path.string(), cloud);
-    } else {
-      throw Error(path.string() + ": unsupported scan format (use .bin, .pcd or .ply)");
-    }
-  } catch (const Error&) {
-    throw;
-  } catch (const std::exception& ex) {
-    throw Error(path.string() + ": malformed point cloud: " + ex.what());
-  }
-  if (rc < 0)
-    throw Error(path.string() + ": malformed point cloud (PCL reader failed with code " + std::to_string(rc) +
-                ")");
-  std::vector<Vec3f> pts;
-  pts.reserve(cloud.size());
-  for (const auto& p : cloud.points) pts.emplace_back(p.x, p.y, p.z);
-  return keep_finite(std::move(pts), dropped);
+  if (e == ".pcd") return read_pcd(path, dropped);
+  if (e == ".ply") return keep_finite(read_ply_vertices(path), dropped);
+  throw Error(path.string() + ": unsupported scan format (use .bin, .pcd or .ply)");
 }
 
 std::vector<Pose> read_poses(const fs::path& path) {
@@ -187,7 +165,8 @@ std::vector<Pose> read_poses(const fs::path& path) {
       check_rotation(p, where);
     } else {
       Eigen::Quaterniond q(v[6], v[3], v[4], v[5]);
-      if (q.norm() < 1e-6) throw Error(where + ": quaternion has zero norm");
+      if (!(q.norm() >= 1e-6 && std::isfinite(q.norm())))  // 1e200 squared overflows: no rotation either
+        throw Error(where + ": quaternion has zero or overflowing norm");
       p.linear() = q.normalized().toRotationMatrix();
       p.translation() = Vec3d(v[0], v[1], v[2]);
     }

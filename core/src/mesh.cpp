@@ -5,6 +5,7 @@
 #include <bit>
 #include <cstring>
 #include <fstream>
+#include <limits>
 #include <sstream>
 #include <string>
 
@@ -206,11 +207,17 @@ TriangleMesh read_ply(const std::filesystem::path& path) {
           continue;
         }
         const double n_raw = reader.read(p.count_type);
-        if (n_raw < 0 || n_raw > 1024)
+        if (!(n_raw >= 0 && n_raw <= 1024))  // NaN too
           throw Error(file + ": face " + std::to_string(r) + " has a bad vertex count");
         const int n = static_cast<int>(n_raw);
         std::vector<int> idx(static_cast<size_t>(n));
-        for (int k = 0; k < n; ++k) idx[static_cast<size_t>(k)] = static_cast<int>(reader.read(p.type));
+        for (int k = 0; k < n; ++k) {
+          // Checked before the conversion: a float or an unsigned index beyond int is out of any mesh.
+          const double value = reader.read(p.type);
+          if (!(value >= std::numeric_limits<int>::min() && value <= std::numeric_limits<int>::max()))
+            throw Error(file + ": face " + std::to_string(r) + " has an index out of range");
+          idx[static_cast<size_t>(k)] = static_cast<int>(value);
+        }
         if (is_face && (p.name == "vertex_indices" || p.name == "vertex_index")) {
           for (int k = 1; k + 1 < n; ++k)
             mesh.triangles.emplace_back(idx[0], idx[static_cast<size_t>(k)], idx[static_cast<size_t>(k) + 1]);
@@ -260,6 +267,10 @@ TriangleMesh read_obj(const std::filesystem::path& path) {
 }
 
 }  // namespace
+
+std::vector<Vec3f> read_ply_vertices(const std::filesystem::path& path) {
+  return read_ply(path).vertices;
+}
 
 TriangleMesh read_mesh(const std::filesystem::path& path) {
   std::string ext = path.extension().string();

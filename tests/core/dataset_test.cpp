@@ -221,6 +221,89 @@ TEST(Dataset, MalformedScansAreErrorsNotCrashes) {
   }
 }
 
+// Found by fuzzing (dnmap_fuzz_point_cloud): PCL's PCDReader crashed on an empty .pcd; the reader is now our
+// own. Every header lie is refused naming the file, and all three body encodings give the same points.
+TEST(Dataset, PcdHeadersAreCheckedAndEveryEncodingIsRead) {
+  TempDir tmp("pcd_enc");
+  const auto write = [&](const std::string& bytes) {
+    std::ofstream(tmp.path / "s.pcd", std::ios::binary | std::ios::trunc) << bytes;
+    return tmp.path / "s.pcd";
+  };
+  const std::string fields =
+      "VERSION 0.7\nFIELDS x y z normal i\nSIZE 4 4 8 4 2\nTYPE F F F F U\nCOUNT 1 1 1 3 1\n";
+  // Three points: (1, 2, 3), (-4.5, 0.25, 1e3), (nan, 0, 0) dropped; normal and i are read past.
+  const float xs[3] = {1.0f, -4.5f, std::nanf("")}, ys[3] = {2.0f, 0.25f, 0.0f};
+  const double zs[3] = {3.0, 1e3, 0.0};
+  std::string aos;  // binary: point after point
+  for (int i = 0; i < 3; ++i) {
+    aos.append(reinterpret_cast<const char*>(&xs[i]), 4).append(reinterpret_cast<const char*>(&ys[i]), 4);
+    aos.append(reinterpret_cast<const char*>(&zs[i]), 8).append(12, '\x7f').append("\x01\x02", 2);
+  }
+  std::string soa;  // binary_compressed: field after field
+  for (int i = 0; i < 3; ++i) soa.append(reinterpret_cast<const char*>(&xs[i]), 4);
+  for (int i = 0; i < 3; ++i) soa.append(reinterpret_cast<const char*>(&ys[i]), 4);
+  for (int i = 0; i < 3; ++i) soa.append(reinterpret_cast<const char*>(&zs[i]), 8);
+  soa.append(36, '\x7f').append(6, '\x03');
+  std::string lzf;  // LZF literal runs: a control byte n - 1 (n <= 32), then n bytes
+  for (size_t at = 0; at < soa.size(); at += 32) {
+    const size_t n = std::min<size_t>(32, soa.size() - at);
+    lzf += static_cast<char>(n - 1);
+    lzf += soa.substr(at, n);
+  }
+  const auto sizes = [](uint32_t packed, uint32_t unpacked) {
+    return std::string(reinterpret_cast<const char*>(&packed), 4) + std::string(reinterpret_cast<const char*>(&unpacked), 4);
+  };
+  const std::string head = fields + "WIDTH 3\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 3\n";
+  const std::vector<std::string> bodies = {
+      head + "DATA ascii\n1 2 3 0 0 1 7\n-4.5 0.25 1000 0 0 1 7\n\nnan 0 0 0 0 1 7\n",
+      head + "DATA binary\n" + aos,
+      head + "DATA binary_compressed\n" + sizes(static_cast<uint32_t>(lzf.size()), static_cast<uint32_t>(soa.size())) + lzf};
+  for (const auto& body : bodies) {
+    size_t dropped = 0;
+    const auto pts = read_point_cloud(write(body), &dropped);
+    ASSERT_EQ(pts.size(), 2u) << body.substr(0, 140);
+    EXPECT_EQ(dropped, 1u);
+    EXPECT_EQ(pts[0], Vec3f(1, 2, 3));
+    EXPECT_EQ(pts[1], Vec3f(-4.5f, 0.25f, 1000.0f));
+  }
+  const std::vector<std::pair<std::string, std::string>> lies = {
+      {"", "without a DATA line"},
+      {head, "without a DATA line"},
+      {fields + "WIDTH 3\nHEIGHT 1\nPOINTS 4\nDATA ascii\n", "POINTS is not WIDTH x HEIGHT"},
+      {fields + "WIDTH 100000000\nHEIGHT 100000000\nDATA binary\n", "WIDTH x HEIGHT"},
+      {head + "DATA binary\n" + aos.substr(0, 40), "shorter"},
+      {head + "DATA ascii\n1 2 3\n", "claims more points than the file holds"},
+      {"FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nDATA ascii\n1 2\n", "has 2 values, not 3"},
+      {head + "DATA binary_compressed\n" + sizes(10, 999999) + lzf, "uncompressed size"},
+      {head + "DATA binary_compressed\n" + sizes(static_cast<uint32_t>(lzf.size()) + 100, static_cast<uint32_t>(soa.size())) + lzf, "shorter"},
+      {"FIELDS x y\nSIZE 4 4\nTYPE F F\nWIDTH 1\nDATA ascii\n1 2\n", "no x, y and z"},
+      {"FIELDS x y z\nSIZE 4 4 3\nTYPE F F F\nWIDTH 1\nDATA ascii\n1 2 3\n", "SIZE 3"},
+      {"FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 99999999\nWIDTH 1\nDATA ascii\n1 2 3\n", "above"},
+      {"FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nDATA lzma\n", "DATA must be"}};
+  for (const auto& [body, why] : lies) {
+    const std::string msg = error_of([&] { read_point_cloud(write(body)); });
+    EXPECT_NE(msg.find("s.pcd"), std::string::npos) << msg;
+    EXPECT_NE(msg.find(why), std::string::npos) << "body " << body.substr(0, 80) << " -> " << msg;
+  }
+}
+
+// Found by fuzzing (dnmap_fuzz_kitti): a pose or calibration whose rotation part is a reflection was taken
+// (mirrored maps), and a quaternion whose norm overflows gave NaN rotations.
+TEST(Dataset, ReflectionsAndOverflowingQuaternionsAreRefused) {
+  TempDir tmp("mirror");
+  std::ofstream(tmp.path / "poses.txt") << "1 0 0 0 0 1 0 0 0 0 -1 0\n";
+  std::string msg = error_of([&] { read_poses(tmp.path / "poses.txt"); });
+  EXPECT_NE(msg.find("poses.txt:1: rotation part is a reflection"), std::string::npos) << msg;
+  std::ofstream(tmp.path / "poses.csv") << "0 0 0 0 0 0 1\n1 2 3 1e200 0 0 1e200\n";
+  msg = error_of([&] { read_poses(tmp.path / "poses.csv"); });
+  EXPECT_NE(msg.find("poses.csv:2: quaternion has zero or overflowing norm"), std::string::npos) << msg;
+  std::ofstream(tmp.path / "calib.txt") << "Tr: 0 1 0 0 1 0 0 0 0 0 1 0\n";
+  msg = error_of([&] { read_kitti_calib(tmp.path / "calib.txt"); });
+  EXPECT_NE(msg.find("calib.txt:1: rotation part is a reflection"), std::string::npos) << msg;
+  std::ofstream(tmp.path / "ok.txt") << "0 -1 0 5 1 0 0 6 0 0 1 7\n";  // a proper rotation still passes
+  EXPECT_EQ(read_poses(tmp.path / "ok.txt").size(), 1u);
+}
+
 TEST(Dataset, RealKittiFrames) {
   const fs::path dir = kitti_dir();
   if (!fs::exists(dir / "poses.txt"))

@@ -75,5 +75,32 @@ TEST(Mesh, RejectsTruncatedAndOutOfRange) {
   std::filesystem::remove(path);
 }
 
+// Found by fuzzing (dnmap_fuzz_mesh): a PLY face index beyond int (4e9 as uint, 1e30 as float) was
+// converted to int, which is undefined; now it is refused, naming the file, before the conversion.
+TEST(Mesh, PlyIndicesAndCountsOutOfIntAreRefused) {
+  const auto path = temp_file("range.ply");
+  const std::string head =
+      "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n";
+  for (const std::string& face :
+       {std::string("element face 1\nproperty list uchar uint vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n"
+                    "3 0 1 4026531840\n"),
+        std::string("element face 1\nproperty list uchar float vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n"
+                    "3 0 1 1e30\n")}) {
+    std::ofstream(path, std::ios::trunc) << head << face;
+    try {
+      read_mesh(path);
+      ADD_FAILURE() << "accepted: " << face;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(path.filename().string()), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("has an index out of range"), std::string::npos) << e.what();
+    }
+  }
+  std::ofstream(path, std::ios::trunc) << head
+                                       << "element face 1\nproperty list uchar uint vertex_indices\nend_header\n"
+                                          "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n";
+  EXPECT_EQ(read_mesh(path).triangles.size(), 1u);
+  std::filesystem::remove(path);
+}
+
 }  // namespace
 }  // namespace dnmap

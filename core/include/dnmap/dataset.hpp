@@ -56,6 +56,8 @@ class Dataset {
 // Individual readers, exposed for tests and tools. Non-finite points are dropped and counted.
 std::vector<Vec3f> read_kitti_bin(const std::filesystem::path& path, std::size_t* dropped = nullptr);
 std::vector<Vec3f> read_point_cloud(const std::filesystem::path& path, std::size_t* dropped = nullptr);
+// PCD versions 0.6 and 0.7, ascii, binary or binary_compressed; any fields, x, y and z taken (pcd_reader.cpp).
+std::vector<Vec3f> read_pcd(const std::filesystem::path& path, std::size_t* dropped = nullptr);
 // 12 or 7 numbers a line, see Dataset. Errors name the file and line.
 std::vector<Pose> read_poses(const std::filesystem::path& path);
 // The "Tr:" line of a KITTI calib.txt (LiDAR to camera).

@@ -25,5 +25,7 @@ void write_ply(const std::filesystem::path& path, const TriangleMesh& mesh);
 // polygons fan-triangulated) or Wavefront OBJ (chosen by extension). Throws dnmap::Error naming the
 // file and what is wrong; never trusts counts in the header beyond the bytes present.
 TriangleMesh read_mesh(const std::filesystem::path& path);
+// x, y, z of a PLY file's vertex element (a scan; faces are read past), non-finite ones included.
+std::vector<Vec3f> read_ply_vertices(const std::filesystem::path& path);
 
 }  // namespace dnmap
