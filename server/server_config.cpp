@@ -237,15 +237,9 @@ void set_server_value(ServerConfig& config, const std::string& key, const std::s
   set_config_value(config.mapping, key, value);  // the pipeline's keys, or its error naming the key
 }
 
-void apply_server_yaml(ServerConfig& config, const std::string& yaml_text, const std::string& source) {
-  YAML::Node root;
-  try {
-    root = YAML::Load(yaml_text);
-  } catch (const YAML::Exception& e) {
-    throw Error(source + ":" + std::to_string(e.mark.line + 1) + ": " + e.msg);
-  }
-  if (!root || root.IsNull()) return;
-  if (!root.IsMap()) throw Error(source + ": expected sections of key: value");
+namespace {
+// The sections of a parsed config; yaml-cpp throws for keys that are no scalar.
+void apply_sections(ServerConfig& config, const YAML::Node& root, const std::string& source) {
   for (const auto& section : root) {
     const std::string name = section.first.as<std::string>();
     if (!section.second.IsMap())
@@ -262,6 +256,23 @@ void apply_server_yaml(ServerConfig& config, const std::string& yaml_text, const
         throw Error(source + ":" + std::to_string(kv.first.Mark().line + 1) + ": " + e.what());
       }
     }
+  }
+}
+}  // namespace
+
+void apply_server_yaml(ServerConfig& config, const std::string& yaml_text, const std::string& source) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(yaml_text);
+  } catch (const YAML::Exception& e) {
+    throw Error(source + ":" + std::to_string(e.mark.line + 1) + ": " + e.msg);
+  }
+  if (!root || root.IsNull()) return;
+  if (!root.IsMap()) throw Error(source + ": expected sections of key: value");
+  try {
+    apply_sections(config, root, source);
+  } catch (const YAML::Exception& e) {  // a key that is no scalar ("? [a, b]: 1"), an alias of one, ...
+    throw Error(source + ":" + std::to_string(e.mark.line + 1) + ": malformed config: " + e.msg);
   }
 }
 

@@ -329,15 +329,9 @@ void apply_override(PipelineConfig& config, const std::string& assignment) {
   set_config_value(config, assignment.substr(0, eq), assignment.substr(eq + 1));
 }
 
-void apply_yaml(PipelineConfig& config, const std::string& yaml_text, const std::string& source) {
-  YAML::Node root;
-  try {
-    root = YAML::Load(yaml_text);
-  } catch (const YAML::Exception& e) {
-    throw Error(source + ":" + std::to_string(e.mark.line + 1) + ": malformed YAML: " + e.msg);
-  }
-  if (root.IsNull()) return;
-  if (!root.IsMap()) throw Error(source + ": the top level must be a map of sections");
+namespace {
+// The sections of a parsed config; yaml-cpp throws for keys that are no scalar.
+void apply_sections(PipelineConfig& config, const YAML::Node& root, const std::string& source) {
   for (const auto& section : root) {
     const std::string sname = section.first.as<std::string>();
     const std::string where = source + ":" + std::to_string(section.first.Mark().line + 1);
@@ -352,6 +346,23 @@ void apply_yaml(PipelineConfig& config, const std::string& yaml_text, const std:
         throw Error(at + ": " + e.what());
       }
     }
+  }
+}
+}  // namespace
+
+void apply_yaml(PipelineConfig& config, const std::string& yaml_text, const std::string& source) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(yaml_text);
+  } catch (const YAML::Exception& e) {
+    throw Error(source + ":" + std::to_string(e.mark.line + 1) + ": malformed YAML: " + e.msg);
+  }
+  if (root.IsNull()) return;
+  if (!root.IsMap()) throw Error(source + ": the top level must be a map of sections");
+  try {
+    apply_sections(config, root, source);
+  } catch (const YAML::Exception& e) {  // a key that is no scalar ("? [a, b]: 1"), an alias of one, ...
+    throw Error(source + ":" + std::to_string(e.mark.line + 1) + ": malformed config: " + e.msg);
   }
 }
 

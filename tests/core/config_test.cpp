@@ -157,5 +157,20 @@ TEST(Config, ErrorsNameTheKeyAndRange) {
   EXPECT_NE(msg.find("data.holdout"), std::string::npos) << msg;
 }
 
+// A key that is no scalar made yaml-cpp throw its own exception past apply_yaml (dnmap reported an
+// "internal error"); it is a malformed config naming the file and line.
+TEST(Config, KeysThatAreNoScalarsAreMalformedConfigs) {
+  for (const std::string text : {"? [a, b]\n: {x: 1}\n", "data:\n  ? [first, frame]\n  : 3\n"}) {
+    PipelineConfig c;
+    try {
+      apply_yaml(c, text, "bad.yaml");
+      ADD_FAILURE() << "accepted: " << text;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("bad.yaml:"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("malformed config"), std::string::npos) << e.what();
+    }
+  }
+}
+
 }  // namespace
 }  // namespace dnmap

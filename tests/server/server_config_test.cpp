@@ -84,5 +84,20 @@ TEST(ServerConfig, SecurityKeys) {
   }
 }
 
+// A key that is no scalar made yaml-cpp throw its own exception past apply_server_yaml (dnmap-server then
+// reported an "internal error"); it is a malformed config naming the file and line.
+TEST(ServerConfig, KeysThatAreNoScalarsAreMalformedConfigs) {
+  for (const std::string text : {"? [server]\n: {id: x}\n", "server:\n  ? {id: 1}\n  : x\n"}) {
+    ServerConfig c;
+    try {
+      apply_server_yaml(c, text, "bad.yaml");
+      ADD_FAILURE() << "accepted: " << text;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("bad.yaml:"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("malformed config"), std::string::npos) << e.what();
+    }
+  }
+}
+
 }  // namespace
 }  // namespace dnmap::server
