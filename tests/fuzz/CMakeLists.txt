@@ -1,23 +1,28 @@
-# libFuzzer harnesses (clang only), with ASan and UBSan: the tile envelope decoder, submap validation,
-# the map decoders (.dnm and map delta), the shared model decoder and the client's tile assembly. They
-# compile the core sources they need directly (one instrumented object library), so nothing else is
-# instrumented. Each map fuzzer writes its seed corpus of real encodings when DNMAP_FUZZ_SEEDS names a
-# folder (deploy/fuzz.sh does that first).
+# libFuzzer harnesses (clang only), with ASan and UBSan, one per decoder of untrusted bytes: the tile
+# envelope, submap validation, the map decoders (.dnm and map delta), the shared model decoder, the
+# client's tile assembly, the YAML configs (pipeline and server), the KITTI readers (scans, poses,
+# calibration), the mesh readers (PLY, OBJ) and the scan readers (PCD, PLY through PCL).
+# The core and the server sources they need come from one instrumented static library (the linker takes
+# only the objects a harness reaches), so nothing else is instrumented. Seed corpora of real encodings:
+# tests/fuzz/corpus/<harness>/ (committed), and for the map harnesses the encodings a harness writes when
+# DNMAP_FUZZ_SEEDS names a folder.
 if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   message(FATAL_ERROR "DNMAP_BUILD_FUZZERS needs clang: configure with CC=clang CXX=clang++")
 endif()
 set(fuzz_flags -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
 set(core_src ${PROJECT_SOURCE_DIR}/core/src)
+# Seconds per harness under ctest -L fuzz (deploy/fuzz.sh sets it: it is what CI runs).
+set(DNMAP_FUZZ_SECONDS 30 CACHE STRING "seconds each fuzz ctest entry fuzzes")
 
-# The map decoders and what they reach (the baked map, its query engine, the octree, the shared model).
-add_library(dnmap_fuzz_core OBJECT
-  ${core_src}/map_file.cpp ${core_src}/tile_delta.cpp ${core_src}/tile_codec.cpp ${core_src}/baked_map.cpp
-  ${core_src}/baked_query.cpp ${core_src}/engine.cpp ${core_src}/feature_octree.cpp ${core_src}/neural_map.cpp
-  ${core_src}/model_config.cpp ${core_src}/crc32c.cpp)
+file(GLOB fuzz_core_sources CONFIGURE_DEPENDS ${core_src}/*.cpp)
+add_library(dnmap_fuzz_core STATIC ${fuzz_core_sources} ${PROJECT_SOURCE_DIR}/server/server_config.cpp)
 target_include_directories(dnmap_fuzz_core PRIVATE ${PROJECT_SOURCE_DIR}/core/include ${core_src})
+target_include_directories(dnmap_fuzz_core SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
+target_compile_definitions(dnmap_fuzz_core PRIVATE ${PCL_DEFINITIONS})
 target_compile_options(dnmap_fuzz_core PRIVATE -fsanitize=fuzzer-no-link,address,undefined
                        -fno-sanitize-recover=undefined -fno-omit-frame-pointer -Wno-unknown-pragmas)
-target_link_libraries(dnmap_fuzz_core PRIVATE Eigen3::Eigen PkgConfig::ZSTD)
+target_link_libraries(dnmap_fuzz_core PUBLIC Eigen3::Eigen PkgConfig::ZSTD yaml-cpp ${PCL_LIBRARIES} OpenMP::OpenMP_CXX
+                      Threads::Threads)
 target_compile_features(dnmap_fuzz_core PRIVATE cxx_std_20)
 
 function(dnmap_fuzzer name max_len)
@@ -25,25 +30,32 @@ function(dnmap_fuzzer name max_len)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/core/include)
   target_compile_options(${name} PRIVATE ${fuzz_flags})
   target_link_options(${name} PRIVATE ${fuzz_flags})
-  target_link_libraries(${name} PRIVATE dnmap_warnings Eigen3::Eigen)
+  target_link_libraries(${name} PRIVATE dnmap_warnings dnmap_fuzz_core)
   target_compile_features(${name} PRIVATE cxx_std_20)
-  set_target_properties(${name} PROPERTIES DNMAP_FUZZ_MAX_LEN ${max_len})
   if(DNMAP_BUILD_TESTS)
-    # Bounded run (30 s) under ctest -L fuzz; deploy/fuzz.sh is what CI runs.
+    # A bounded run from the committed seeds (copied: libFuzzer adds what it finds to its corpus folder);
+    # harnesses that write seeds of their own do that first. deploy/fuzz.sh runs these under CI.
+    set(seeds ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${name})
+    set(work ${CMAKE_CURRENT_BINARY_DIR}/corpus/${name})
     add_test(NAME ${name}
-      COMMAND ${CMAKE_COMMAND} -E env ASAN_OPTIONS=detect_leaks=1
-              $<TARGET_FILE:${name}> -max_total_time=30 -rss_limit_mb=2048 -malloc_limit_mb=512 -max_len=${max_len})
-    set_tests_properties(${name} PROPERTIES LABELS fuzz TIMEOUT 120)
+      COMMAND sh -c "mkdir -p '${work}' && { [ ! -d '${seeds}' ] || cp -n '${seeds}'/* '${work}'/; } && \
+DNMAP_FUZZ_SEEDS='${work}' '$<TARGET_FILE:${name}>' -runs=0 >/dev/null 2>&1; \
+exec '$<TARGET_FILE:${name}>' '${work}' -max_total_time=${DNMAP_FUZZ_SECONDS} -max_len=${max_len} \
+-rss_limit_mb=2048 -malloc_limit_mb=512 -print_final_stats=1")
+    set_tests_properties(${name} PROPERTIES LABELS fuzz TIMEOUT 600
+      ENVIRONMENT "ASAN_OPTIONS=detect_leaks=1:abort_on_error=1;UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1")
   endif()
 endfunction()
 
-dnmap_fuzzer(dnmap_fuzz_tile_decode 4096 tile_decode_fuzz.cpp ${core_src}/tile_codec.cpp ${core_src}/crc32c.cpp)
-dnmap_fuzzer(dnmap_fuzz_submap_validate 4096 submap_validate_fuzz.cpp ${core_src}/submap.cpp)
+dnmap_fuzzer(dnmap_fuzz_tile_decode 4096 tile_decode_fuzz.cpp)
+dnmap_fuzzer(dnmap_fuzz_submap_validate 4096 submap_validate_fuzz.cpp)
 foreach(f map_decode map_delta shared_model)
-  dnmap_fuzzer(dnmap_fuzz_${f} 32768 ${f}_fuzz.cpp $<TARGET_OBJECTS:dnmap_fuzz_core>)
-  target_link_libraries(dnmap_fuzz_${f} PRIVATE PkgConfig::ZSTD)
+  dnmap_fuzzer(dnmap_fuzz_${f} 32768 ${f}_fuzz.cpp)
 endforeach()
-dnmap_fuzzer(dnmap_fuzz_tile_assembler 4096 tile_assembler_fuzz.cpp ${PROJECT_SOURCE_DIR}/client/tile_assembler.cpp
-             $<TARGET_OBJECTS:dnmap_fuzz_core>)
+dnmap_fuzzer(dnmap_fuzz_tile_assembler 4096 tile_assembler_fuzz.cpp ${PROJECT_SOURCE_DIR}/client/tile_assembler.cpp)
 target_include_directories(dnmap_fuzz_tile_assembler PRIVATE ${PROJECT_SOURCE_DIR}/client)
-target_link_libraries(dnmap_fuzz_tile_assembler PRIVATE PkgConfig::ZSTD)
+dnmap_fuzzer(dnmap_fuzz_config 12288 config_fuzz.cpp)
+target_include_directories(dnmap_fuzz_config PRIVATE ${PROJECT_SOURCE_DIR}/server)
+dnmap_fuzzer(dnmap_fuzz_kitti 4096 kitti_fuzz.cpp)
+dnmap_fuzzer(dnmap_fuzz_mesh 4096 mesh_fuzz.cpp)
+dnmap_fuzzer(dnmap_fuzz_point_cloud 4096 point_cloud_fuzz.cpp)

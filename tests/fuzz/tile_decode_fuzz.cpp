@@ -8,6 +8,7 @@
 
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/types.hpp"
+#include "fuzz_seeds.hpp"
 
 namespace {
 
@@ -21,6 +22,26 @@ void decode_and_check(const std::vector<uint8_t>& bytes) {
 }
 
 }  // namespace
+
+// Seeds: the envelopes of real tiles (a snapshot of each feature mode), behind the mode byte 0.
+extern "C" int LLVMFuzzerInitialize(int*, char***) {
+  if (!std::getenv("DNMAP_FUZZ_SEEDS")) return 0;
+  std::vector<std::vector<uint8_t>> seeds;
+  for (const auto& v : dnmap::fuzz::all_versions()) {
+    dnmap::TileHeader h;
+    h.region_x = -3;
+    h.region_y = 7;
+    h.tile_version = 5;
+    h.model_version = 1;
+    h.body_format = 2;  // a map delta body, as the server publishes (server/mapping_server.cpp)
+    std::vector<uint8_t> seed = {0};
+    const auto tile = dnmap::encode_tile(h, dnmap::encode_map_delta(nullptr, 0, v.v1));
+    seed.insert(seed.end(), tile.begin(), tile.end());
+    seeds.push_back(std::move(seed));
+  }
+  dnmap::fuzz::write_seeds_if_asked(seeds, "tile");
+  return 0;
+}
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (size == 0) return 0;
