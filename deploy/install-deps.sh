@@ -10,7 +10,7 @@ PACKAGES=(
   libfastcdr-dev libfastrtps-dev fastddsgen
   cyclonedds-dev cyclonedds-tools
   clang libclang-rt-14-dev clang-format
-  iproute2 procps python3 openssl
+  iproute2 procps python3 openssl strace
   libboost-dev chromium libjs-three python3-websocket python3-pil
 )
 

@@ -151,3 +151,11 @@ if(TARGET dnmap-server AND TARGET dnmap-client)
   set_tests_properties(dds_lan_netns PROPERTIES LABELS integration TIMEOUT 120 SKIP_RETURN_CODE 77 ENVIRONMENT
     "BUILD_DIR=${PROJECT_BINARY_DIR}")
 endif()
+
+# Durable writes: every rename of a temporary file follows an fsync of its data and precedes an fsync of
+# its folder (strace on the .dnm and shared model writes of the core tests; skipped without strace).
+if(TARGET dnmap_core_tests)
+  add_test(NAME fsync_rename COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/durability/fsync_rename_test.py)
+  set_tests_properties(fsync_rename PROPERTIES LABELS unit TIMEOUT 60 SKIP_RETURN_CODE 77 ENVIRONMENT
+    "BUILD_DIR=${PROJECT_BINARY_DIR}")
+endif()
