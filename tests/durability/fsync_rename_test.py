@@ -21,9 +21,11 @@ if not strace:
 
 with tempfile.TemporaryDirectory() as tmp:
     log = os.path.join(tmp, "trace")
+    # LeakSanitizer cannot run under ptrace (the sanitizer build of CI): leaks are its own run's business.
+    env = dict(os.environ, ASAN_OPTIONS=(os.environ.get("ASAN_OPTIONS", "") + ":detect_leaks=0").lstrip(":"))
     run = subprocess.run([strace, "-f", "-qq", "-e", "trace=openat,open,fsync,fdatasync,rename,renameat,renameat2",
                           "-o", log, tests, "--gtest_filter=MapFile.RoundTripIsIdentical:SharedModel.RoundTripAndMismatch"],
-                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     if run.returncode != 0:
         print(run.stdout)
         print("FAILED: the traced tests failed")
