@@ -178,6 +178,7 @@ class MappingServer {
   std::vector<msg::RegionWork> refinement_left_;  // guarded by counters_mutex_: regions still to refine
   std::atomic<uint64_t> steps_run_{0};            // every optimisation step, counted as it runs
   const std::atomic<bool>* stopping_ = nullptr;   // run()'s stop flag: a refinement chunk yields to it
+  bool store_full_logged_ = false;                // training thread: paused on a full store, said once
   // Last member: its worker (which reads training_) stops first.
   std::unique_ptr<SamplePrefetch> prefetch_;
   std::vector<double> recent_latencies_;  // submap stamp to first tile, the last kLatencyWindow (guarded

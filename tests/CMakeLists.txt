@@ -61,7 +61,8 @@ endif()
 
 dnmap_test_suite(dnmap_server_tests server unit)
 if(TARGET dnmap_server_tests)
-  target_link_libraries(dnmap_server_tests PRIVATE dnmap_server dnmap_core)
+  # SQLite: the power-cut test runs the store on a VFS of its own (server/power_cut_vfs.hpp).
+  target_link_libraries(dnmap_server_tests PRIVATE dnmap_server dnmap_core SQLite::SQLite3)
 endif()
 
 dnmap_test_suite(dnmap_client_tests client unit)
@@ -148,5 +149,13 @@ endif()
 if(TARGET dnmap-server AND TARGET dnmap-client)
   add_test(NAME dds_lan_netns COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/dds/lan_netns_test.sh)
   set_tests_properties(dds_lan_netns PROPERTIES LABELS integration TIMEOUT 120 SKIP_RETURN_CODE 77 ENVIRONMENT
+    "BUILD_DIR=${PROJECT_BINARY_DIR}")
+endif()
+
+# Durable writes: every rename of a temporary file follows an fsync of its data and precedes an fsync of
+# its folder (strace on the .dnm and shared model writes of the core tests; skipped without strace).
+if(TARGET dnmap_core_tests)
+  add_test(NAME fsync_rename COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/durability/fsync_rename_test.py)
+  set_tests_properties(fsync_rename PROPERTIES LABELS unit TIMEOUT 60 SKIP_RETURN_CODE 77 ENVIRONMENT
     "BUILD_DIR=${PROJECT_BINARY_DIR}")
 endif()
