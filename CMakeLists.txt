@@ -45,6 +45,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
 find_package(SQLite3 REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)
+find_package(CLI11 2.1 REQUIRED)  # command lines of the programs (header-only, private)
 
 if(NOT DNMAP_WITH_FASTDDS AND NOT DNMAP_WITH_CYCLONEDDS)
   message(STATUS "dnmap: no DDS vendor enabled: only core/ and its tools are built")

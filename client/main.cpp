@@ -5,17 +5,20 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <memory>
 #include <sstream>
 #include <thread>
 
 #include <nlohmann/json.hpp>
 
-#include "dnmap/args.hpp"
+#include "cli_app.hpp"
+#include "dds_cli.hpp"
 #include "dnmap/dataset.hpp"
 #include "dnmap/mesher.hpp"
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
 #include "dnmap/transport/dds_config.hpp"
+#include "progress.hpp"
 #include "submap_publisher.hpp"
 #include "tile_follower.hpp"
 
@@ -30,56 +33,60 @@ void print_json(const nlohmann::ordered_json& value) {
   std::cout << value.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) << "\n" << std::flush;
 }
 
-std::set<std::string> with_dds(std::set<std::string> options) {
-  options.insert(transport::dds_option_names().begin(), transport::dds_option_names().end());
-  return options;
+// What every subcommand has: the DDS set-up and the server's region geometry.
+struct CommonOptions {
+  transport::DdsOptions dds;
+  double region_size = 50.0, margin = 3.0;
+};
+
+void add_common_options(CLI::App& sub, CommonOptions& o, bool regions = true) {
+  transport::add_dds_options(sub, o.dds);
+  if (!regions) return;
+  // The server's regions.size and regions.margin: tiles are keyed by the first, and the second bounds how
+  // far beyond its region a tile may answer when neighbouring tiles are blended at a border.
+  sub.add_option("--region-size", o.region_size, "the server's regions.size (tiles are keyed by it)")
+      ->type_name("M")
+      ->check(CLI::Range(1e-3, 1e6))
+      ->group("Map");
+  sub.add_option("--margin", o.margin,
+                 "the server's regions.margin: tiles are blended across borders over +-margin/2")
+      ->type_name("M")
+      ->check(CLI::Range(0.0, 1e6))
+      ->group("Map");
 }
 
-std::unique_ptr<transport::Participant> participant(const Args& args) {
-  transport::DdsOptions options = transport::dds_options(args);
+std::unique_ptr<transport::Participant> participant(transport::DdsOptions options,
+                                                    const std::string& robot_id = "") {
   // A robot's identity is its robot id unless named; a reader names its own (e.g. client_0).
-  if (!options.security_dir.empty() && options.identity.empty()) options.identity = args.get_or("robot-id", "");
+  if (!options.security_dir.empty() && options.identity.empty()) options.identity = robot_id;
   const auto dds = transport::resolve_dds(options, transport::DdsEnvironment::current());
   std::fprintf(stderr, "[dnmap-client] %s\n", dds.describe().c_str());
   return transport::Participant::create(dds.config);
 }
 
-// The server's regions.size and regions.margin: tiles are keyed by the first, and the second bounds how far
-// beyond its region a tile may answer when neighbouring tiles are blended at a border.
-RegionGrid grid(const Args& args) {
-  return RegionGrid(args.get_double("region-size", 50.0), args.get_double("margin", 3.0));
+RegionGrid grid(const CommonOptions& o) {
+  return RegionGrid(o.region_size, o.margin);
 }
 
-const std::string kDdsHelp = std::string(transport::kDdsOptionsHelp) +
-    "  --region-size M, --margin M   the server's regions.size and regions.margin (default 50, 3);\n"
-    "                                tiles are blended across borders over +-margin/2\n";
+struct RobotOptions {
+  CommonOptions common;
+  std::string data, robot_id;
+  double rate = 2.0, timeout = 120;
+  int first = 0, last = -1, step = 1;
+  long long resend_after = 1500;
+};
 
-int cmd_robot(int argc, char** argv) {
-  const Args args(argc, argv,
-                  with_dds({"data", "robot-id", "rate", "first", "last", "step", "resend-after", "timeout"}),
-                  {"help"});
-  if (args.flag("help")) {
-    std::cout
-        << "usage: dnmap-client robot --data DIR --robot-id ID [--rate HZ] [--first N --last N --step N]\n"
-           "Replays a KITTI-layout sequence (velodyne/*.bin, poses.txt, calib.txt) as a robot: one submap "
-           "per scan\n"
-           "(sequence number = frame index), re-sent until acknowledged. --rate 0 sends as fast as acks "
-           "allow.\n"
-           "Exit 0 when every submap was accepted (or already stored), 1 when any was rejected or "
-           "unanswered.\n"
-        << kDdsHelp;
-    return 0;
-  }
+int run_robot(const RobotOptions& o) {
   DatasetOptions opts;
-  opts.first_frame = static_cast<int>(args.get_int("first", 0));
-  opts.last_frame = static_cast<int>(args.get_int("last", -1));
-  opts.step = static_cast<int>(args.get_int("step", 1));
-  const Dataset data = Dataset::open(args.require("data"), opts);
-  const double rate = args.get_double("rate", 2.0);
-  auto p = participant(args);
+  opts.first_frame = o.first;
+  opts.last_frame = o.last;
+  opts.step = o.step;
+  const Dataset data = Dataset::open(o.data, opts);
+  const double rate = o.rate;
+  auto p = participant(o.common.dds, o.robot_id);
   client::PublisherOptions po;
-  po.resend_after = std::chrono::milliseconds(args.get_int("resend-after", 1500));
-  client::SubmapPublisher robot(*p, args.require("robot-id"), po);
+  po.resend_after = std::chrono::milliseconds(o.resend_after);
+  client::SubmapPublisher robot(*p, o.robot_id, po);
   robot.on_ack([](const msg::SubmapAck& a) {
     if (a.status == msg::AckStatus::rejected)
       std::fprintf(stderr, "[robot %s] seq %llu rejected: %s\n", a.robot_id.c_str(),
@@ -101,12 +108,17 @@ int cmd_robot(int argc, char** argv) {
     if (rate > 0) std::this_thread::sleep_until(start + std::chrono::duration<double>((i + 1) / rate));
   }
   const bool answered =
-      robot.wait_all_answered(std::chrono::milliseconds(args.get_int("timeout", 120) * 1000));
+      robot.wait_all_answered(std::chrono::milliseconds(static_cast<long long>(o.timeout * 1000)));
   const auto st = robot.stats();
   const nlohmann::ordered_json summary = {
-      {"robot", args.require("robot-id")}, {"published", st.published}, {"accepted", st.accepted},
-      {"duplicate", st.duplicate},         {"rejected", st.rejected},   {"resent", st.resent},
-      {"unanswered", st.in_flight},        {"point_bytes", bytes},
+      {"robot", o.robot_id},
+      {"published", st.published},
+      {"accepted", st.accepted},
+      {"duplicate", st.duplicate},
+      {"rejected", st.rejected},
+      {"resent", st.resent},
+      {"unanswered", st.in_flight},
+      {"point_bytes", bytes},
       {"seconds", std::round(std::chrono::duration<double>(Clock::now() - start).count() * 100) / 100}};
   print_json(summary);
   return answered && st.rejected == 0 ? 0 : 1;
@@ -116,8 +128,10 @@ int cmd_robot(int argc, char** argv) {
 // seconds; with `status`, also until the server reports itself idle (no dirty region, no refinement left)
 // in every status sample of that window. Gives up after `timeout` seconds.
 void wait_for_map(const client::TileFollower& f, double settle, double timeout, size_t min_tiles,
-                  transport::Reader<msg::ServerStatus>* status = nullptr) {
+                  transport::Reader<msg::ServerStatus>* status, bool quiet) {
   const auto start = Clock::now();
+  cli::StatusLine progress("[dnmap-client] waiting for the map: ", !quiet);
+  size_t work = 0;
   uint64_t last = ~0ull;
   auto last_change = Clock::now();
   bool idle = status == nullptr;
@@ -128,57 +142,60 @@ void wait_for_map(const client::TileFollower& f, double settle, double timeout, 
       while (auto s = status->take()) {
         // `work` lists refinement still to come; between two refinement updates nothing else shows it.
         const bool now_idle = s->queue_depth == 0 && s->work.empty() && s->model_version > 0;
+        work = s->work.size();
         if (!now_idle) last_change = Clock::now();
         idle = now_idle;
       }
+    const std::string state =
+        std::to_string(f.tiles().size()) + " tiles, " + std::to_string(st.tiles_installed) + " updates" +
+        (status ? (idle ? ", server idle" : ", server busy (" + std::to_string(work) + " regions refining)")
+                : "");
     if (idle && f.tiles().size() >= min_tiles &&
-        std::chrono::duration<double>(Clock::now() - last_change).count() >= settle)
+        std::chrono::duration<double>(Clock::now() - last_change).count() >= settle) {
+      progress.finish(state + ": settled");
       return;
+    }
+    progress.update(state);
     std::this_thread::sleep_for(50ms);
   }
   std::fprintf(stderr, "dnmap-client: the map did not settle within %.0f s; using what has arrived\n",
                timeout);
 }
 
-int cmd_follow(int argc, char** argv) {
-  const Args args(argc, argv, with_dds({"region-size", "margin", "duration", "x", "y", "radius"}), {"help"});
-  if (args.flag("help")) {
-    std::cout << "usage: dnmap-client follow [--duration S] [--x X --y Y --radius R]\n"
-                 "Prints one JSON line per tile update received (installed or rejected).\n"
-              << kDdsHelp;
-    return 0;
-  }
-  auto p = participant(args);
-  client::TileFollower f(*p, grid(args));
-  f.set_area({args.get_double("x", 0), args.get_double("y", 0), args.get_double("radius", 0)});
+struct FollowOptions {
+  CommonOptions common;
+  double duration = 10.0, x = 0, y = 0, radius = 0;
+};
+
+int run_follow(const FollowOptions& o) {
+  auto p = participant(o.common.dds);
+  client::TileFollower f(*p, grid(o.common));
+  f.set_area({o.x, o.y, o.radius});
   f.on_tile([](const RegionKey& k, uint64_t v, const std::string& error) {
-    nlohmann::ordered_json line = {{"region", {k.x, k.y}},
-                                   {"tile_version", v},
-                                   {"status", error.empty() ? "installed" : "rejected"}};
+    nlohmann::ordered_json line = {
+        {"region", {k.x, k.y}}, {"tile_version", v}, {"status", error.empty() ? "installed" : "rejected"}};
     if (!error.empty()) line["error"] = error;
     print_json(line);
     std::fflush(stdout);
   });
-  std::this_thread::sleep_for(std::chrono::duration<double>(args.get_double("duration", 10.0)));
+  std::this_thread::sleep_for(std::chrono::duration<double>(o.duration));
   return 0;
 }
 
-int cmd_query(int argc, char** argv) {
-  const Args args(argc, argv, with_dds({"region-size", "margin", "points", "settle", "timeout"}),
-                  {"help", "normals"});
-  if (args.flag("help")) {
-    std::cout << "usage: dnmap-client query [--points FILE] [--settle S] [--timeout S] [--normals]\n"
-                 "Reads 'x y z' lines (from FILE or stdin), waits for the map, prints 'x y z sdf gx gy gz "
-                 "observed'\n(--normals: the unit normal nx ny nz instead of the gradient).\n"
-              << kDdsHelp;
-    return 0;
-  }
+struct QueryOptions {
+  CommonOptions common;
+  std::string points;
+  double settle = 1.0, timeout = 30.0;
+  bool normals = false, quiet = false;
+};
+
+int run_query(const QueryOptions& opt) {
   std::vector<Vec3f> pts;
   std::ifstream file;
   std::istream* in = &std::cin;
-  if (auto path = args.get("points")) {
-    file.open(*path);
-    if (!file) throw Error("cannot read points file '" + *path + "'");
+  if (!opt.points.empty()) {
+    file.open(opt.points);
+    if (!file) throw Error("cannot read points file '" + opt.points + "'");
     in = &file;
   }
   std::string line;
@@ -190,13 +207,13 @@ int cmd_query(int argc, char** argv) {
       throw Error("points line " + std::to_string(n) + ": expected 'x y z'");
     pts.push_back(v);
   }
-  auto p = participant(args);
-  client::TileFollower f(*p, grid(args));
-  wait_for_map(f, args.get_double("settle", 1.0), args.get_double("timeout", 30.0), 1);
+  auto p = participant(opt.common.dds);
+  client::TileFollower f(*p, grid(opt.common));
+  wait_for_map(f, opt.settle, opt.timeout, 1, nullptr, opt.quiet);
   std::vector<float> d(pts.size());
   std::vector<Vec3f> g(pts.size());
   std::vector<uint8_t> o(pts.size());
-  if (args.flag("normals"))
+  if (opt.normals)
     f.tiles().query_normals(pts, d, g, o);
   else
     f.tiles().query_gradient(pts, d, g, o);
@@ -206,39 +223,39 @@ int cmd_query(int argc, char** argv) {
   return 0;
 }
 
-int cmd_mesh(int argc, char** argv) {
-  const Args args(argc, argv,
-                  with_dds({"region-size", "margin", "out", "resolution", "box", "settle", "timeout",
-                            "min-tiles", "query-bench"}),
-                  {"help", "wait-idle"});
-  if (args.flag("help")) {
-    std::cout
-        << "usage: dnmap-client mesh --out FILE.ply [--resolution M] [--box x0,y0,z0,x1,y1,z1] [--settle S]\n"
-           "Follows the map until no tile arrived for --settle seconds, then meshes it (or a box) to PLY.\n"
-           "--query-bench N then times N SDF queries (and N with gradient) at points near the mesh.\n"
-           "--wait-idle also waits for the server's status to report no dirty region and no refinement left.\n"
-        << kDdsHelp;
-    return 0;
-  }
-  auto p = participant(args);
-  client::TileFollower f(*p, grid(args));
+struct MeshOptions {
+  CommonOptions common;
+  std::string out, box;
+  double resolution = 0.1, settle = 3.0, timeout = 60.0;
+  int min_tiles = 1;
+  long long query_bench = 0;
+  bool wait_idle = false, quiet = false;
+};
+
+int run_mesh(const MeshOptions& o) {
+  auto p = participant(o.common.dds);
+  client::TileFollower f(*p, grid(o.common));
   auto status = p->create_reader<msg::ServerStatus>(transport::kStatusTopic, transport::status_qos());
-  wait_for_map(f, args.get_double("settle", 3.0), args.get_double("timeout", 60.0),
-               static_cast<size_t>(args.get_int("min-tiles", 1)), args.flag("wait-idle") ? &status : nullptr);
+  wait_for_map(f, o.settle, o.timeout, static_cast<size_t>(o.min_tiles), o.wait_idle ? &status : nullptr,
+               o.quiet);
   if (f.tiles().size() == 0) throw Error("no tile arrived: is a server publishing on this domain?");
   MesherConfig mc;
-  mc.resolution = static_cast<float>(args.get_double("resolution", 0.1));
-  if (auto box = args.get("box")) {
+  mc.resolution = static_cast<float>(o.resolution);
+  if (!o.box.empty()) {
     float v[6];
-    if (std::sscanf(box->c_str(), "%f,%f,%f,%f,%f,%f", v, v + 1, v + 2, v + 3, v + 4, v + 5) != 6)
+    if (std::sscanf(o.box.c_str(), "%f,%f,%f,%f,%f,%f", v, v + 1, v + 2, v + 3, v + 4, v + 5) != 6)
       throw Error("--box takes x0,y0,z0,x1,y1,z1");
     Aabb b;
     b.min = Vec3f(v[0], v[1], v[2]);
     b.max = Vec3f(v[3], v[4], v[5]);
     mc.box = b;
   }
+  cli::StatusLine progress("[dnmap-client] ", !o.quiet);
+  progress.finish("meshing " + std::to_string(f.tiles().size()) + " tiles at " +
+                  std::to_string(mc.resolution).substr(0, 5) + " m");
   const TriangleMesh mesh = extract_mesh(f.tiles(), mc);
-  write_ply(args.require("out"), mesh);
+  write_ply(o.out, mesh);
+  progress.finish("meshed: " + std::to_string(mesh.triangles.size()) + " triangles -> " + o.out);
   const auto st = f.stats();
   // What the client holds now: the current version of every tile as a full snapshot would carry it.
   // Beside it, the paper's count of the same tiles (Rep. + 8 bytes per octree voxel, margins included).
@@ -250,7 +267,7 @@ int cmd_mesh(int argc, char** argv) {
     }
   }
   double qps = 0, gqps = 0;
-  if (const auto n = static_cast<size_t>(args.get_int("query-bench", 0)); n > 0 && !mesh.vertices.empty()) {
+  if (const auto n = static_cast<size_t>(o.query_bench); n > 0 && !mesh.vertices.empty()) {
     // Points within 10 cm of the surface, batches of 64k as a planner would send them.
     std::vector<Vec3f> pts(n);
     uint64_t x = 12345;
@@ -262,19 +279,20 @@ int cmd_mesh(int argc, char** argv) {
       pts[i] = mesh.vertices[i % mesh.vertices.size()] + Vec3f(next(), next(), next());
     std::vector<float> d(n);
     std::vector<Vec3f> g(n);
-    std::vector<uint8_t> o(n);
+    std::vector<uint8_t> seen(n);
     const size_t batch = 65536;
     auto t0 = Clock::now();
     for (size_t i = 0; i < n; i += batch) {
       const size_t m = std::min(batch, n - i);
-      f.tiles().query(std::span(pts).subspan(i, m), std::span(d).subspan(i, m), std::span(o).subspan(i, m));
+      f.tiles().query(std::span(pts).subspan(i, m), std::span(d).subspan(i, m),
+                      std::span(seen).subspan(i, m));
     }
     qps = static_cast<double>(n) / std::chrono::duration<double>(Clock::now() - t0).count();
     t0 = Clock::now();
     for (size_t i = 0; i < n; i += batch) {
       const size_t m = std::min(batch, n - i);
       f.tiles().query_gradient(std::span(pts).subspan(i, m), std::span(d).subspan(i, m),
-                               std::span(g).subspan(i, m), std::span(o).subspan(i, m));
+                               std::span(g).subspan(i, m), std::span(seen).subspan(i, m));
     }
     gqps = static_cast<double>(n) / std::chrono::duration<double>(Clock::now() - t0).count();
   }
@@ -292,36 +310,122 @@ int cmd_mesh(int argc, char** argv) {
                                           {"triangles", mesh.triangles.size()},
                                           {"queries_per_s", std::round(qps)},
                                           {"grad_queries_per_s", std::round(gqps)},
-                                          {"out", args.require("out")}};
+                                          {"out", o.out}};
   print_json(summary);
   return 0;
 }
 
-void usage() {
-  std::cout << "usage: dnmap-client <robot|follow|query|mesh> [options]   (--help on each)\n";
+// The subcommands' options and help.
+void add_robot(CLI::App& app, cli::Action& action) {
+  auto o = std::make_shared<RobotOptions>();
+  auto* sub = app.add_subcommand("robot", "replay a KITTI-layout sequence as a robot: one submap per scan");
+  sub->footer(
+      "Replays a KITTI-layout sequence (velodyne/*.bin, poses.txt, calib.txt) as a robot: one submap per "
+      "scan\n"
+      "(sequence number = frame index), re-sent until acknowledged. --rate 0 sends as fast as acks allow.\n"
+      "Prints one JSON summary on stdout. Exit 0 when every submap was accepted (or already stored), 1 when\n"
+      "any was rejected or unanswered.");
+  sub->add_option("-d,--data", o->data, "the sequence")->type_name("DIR")->required();
+  sub->add_option("-r,--robot-id", o->robot_id, "this robot's id")->type_name("ID")->required();
+  sub->add_option("--rate", o->rate, "scans per second (0: as fast as acks allow)")
+      ->type_name("HZ")
+      ->check(CLI::Range(0.0, 1e6));
+  sub->add_option("--first", o->first, "first frame")->check(CLI::NonNegativeNumber);
+  sub->add_option("--last", o->last, "last frame, inclusive (-1: the last)")->check(CLI::Range(-1, 1 << 30));
+  sub->add_option("--step", o->step, "every N-th frame")->check(CLI::Range(1, 1 << 30));
+  sub->add_option("--resend-after", o->resend_after, "re-send an unanswered submap after MS milliseconds")
+      ->type_name("MS")
+      ->check(CLI::Range(1LL, 3600000LL));
+  sub->add_option("--timeout", o->timeout, "seconds to wait for the last answers")
+      ->type_name("S")
+      ->check(CLI::Range(0.0, 1e6));
+  add_common_options(*sub, o->common, false);
+  cli::on_selected(*sub, action, [o] { return run_robot(*o); });
+}
+
+void add_follow(CLI::App& app, cli::Action& action) {
+  auto o = std::make_shared<FollowOptions>();
+  auto* sub =
+      app.add_subcommand("follow", "print one JSON line per tile update received (installed or rejected)");
+  sub->add_option("--duration", o->duration, "seconds to follow")
+      ->type_name("S")
+      ->check(CLI::Range(0.0, 1e7));
+  sub->add_option("-x,--x", o->x, "centre of the followed area (with --radius)");
+  sub->add_option("-y,--y", o->y, "centre of the followed area (with --radius)");
+  sub->add_option("--radius", o->radius, "follow only the regions within R of (x, y) (0: all)")
+      ->type_name("R")
+      ->check(CLI::NonNegativeNumber);
+  add_common_options(*sub, o->common);
+  cli::on_selected(*sub, action, [o] { return run_follow(*o); });
+}
+
+void add_query(CLI::App& app, cli::Action& action) {
+  auto o = std::make_shared<QueryOptions>();
+  auto* sub = app.add_subcommand("query", "SDF and gradient at the points read, from the followed tiles");
+  sub->footer(
+      "Reads 'x y z' lines (from FILE or stdin), waits for the map, prints 'x y z sdf gx gy gz observed'\n"
+      "(--normals: the unit normal nx ny nz instead of the gradient).");
+  sub->add_option("-p,--points", o->points, "points file (default: stdin)")
+      ->type_name("FILE")
+      ->check(CLI::ExistingFile);
+  sub->add_option("--settle", o->settle, "seconds without a new tile before answering")
+      ->type_name("S")
+      ->check(CLI::Range(0.0, 1e6));
+  sub->add_option("--timeout", o->timeout, "seconds to wait for the map at most")
+      ->type_name("S")
+      ->check(CLI::Range(0.0, 1e7));
+  sub->add_flag("--normals", o->normals, "the unit normal instead of the gradient");
+  sub->add_flag("-q,--quiet", o->quiet, "no progress on stderr");
+  add_common_options(*sub, o->common);
+  cli::on_selected(*sub, action, [o] { return run_query(*o); });
+}
+
+void add_mesh(CLI::App& app, cli::Action& action) {
+  auto o = std::make_shared<MeshOptions>();
+  auto* sub = app.add_subcommand("mesh", "follow the map until it settles, then mesh it (or a box) to PLY");
+  sub->footer(
+      "Follows the map until no tile arrived for --settle seconds, then meshes it (or a box) to PLY and "
+      "prints\n"
+      "one JSON summary on stdout (progress on stderr). --query-bench N then times N SDF queries (and N "
+      "with\n"
+      "gradient) at points near the mesh. --wait-idle also waits for the server's status to report no dirty\n"
+      "region and no refinement left.");
+  sub->add_option("-o,--out", o->out, "output PLY")->type_name("FILE.ply")->required();
+  sub->add_option("-r,--resolution", o->resolution, "grid spacing in metres")
+      ->type_name("M")
+      ->check(CLI::Range(1e-4, 100.0));
+  sub->add_option("--box", o->box, "mesh only inside this box")->type_name("x0,y0,z0,x1,y1,z1");
+  sub->add_option("--settle", o->settle, "seconds without a new tile before meshing")
+      ->type_name("S")
+      ->check(CLI::Range(0.0, 1e6));
+  sub->add_option("--timeout", o->timeout, "seconds to wait for the map at most")
+      ->type_name("S")
+      ->check(CLI::Range(0.0, 1e7));
+  sub->add_option("--min-tiles", o->min_tiles, "wait for at least N tiles")
+      ->type_name("N")
+      ->check(CLI::Range(0, 1 << 30));
+  sub->add_option("--query-bench", o->query_bench, "then time N SDF queries near the mesh")
+      ->type_name("N")
+      ->check(CLI::Range(0LL, 1LL << 32));
+  sub->add_flag("--wait-idle", o->wait_idle, "also wait for the server to report no work left");
+  sub->add_flag("-q,--quiet", o->quiet, "no progress on stderr");
+  add_common_options(*sub, o->common);
+  cli::on_selected(*sub, action, [o] { return run_mesh(*o); });
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc < 2 || std::string(argv[1]) == "--help") {
-    usage();
-    return argc < 2 ? 2 : 0;
-  }
-  const std::string cmd = argv[1];
-  try {
-    if (cmd == "robot") return cmd_robot(argc - 2, argv + 2);
-    if (cmd == "follow") return cmd_follow(argc - 2, argv + 2);
-    if (cmd == "query") return cmd_query(argc - 2, argv + 2);
-    if (cmd == "mesh") return cmd_mesh(argc - 2, argv + 2);
-    std::cerr << "dnmap-client: unknown command '" << cmd << "'\n";
-    usage();
-    return 2;
-  } catch (const Error& e) {
-    std::cerr << "dnmap-client " << cmd << ": error: " << e.what() << "\n";
-    return 2;
-  } catch (const std::exception& e) {
-    std::cerr << "dnmap-client " << cmd << ": internal error: " << e.what() << "\n";
-    return 1;
-  }
+  CLI::App app{
+      "dnmap-client: a robot (replay a sequence as submaps), a follower (print tile updates), local SDF "
+      "queries\n"
+      "and meshing of the map a server publishes. DDS over the loopback profiles unless told otherwise."};
+  cli::setup_app(app, "dnmap-client");
+  cli::Action action;
+  add_robot(app, action);
+  add_follow(app, action);
+  add_query(app, action);
+  add_mesh(app, action);
+  app.require_subcommand(1);
+  return cli::run_app(app, argc, argv, [&] { return action(); });
 }

@@ -48,8 +48,13 @@ if(DNMAP_WITH_CYCLONEDDS)
   target_compile_definitions(dnmap_wire PRIVATE DNMAP_WITH_CYCLONEDDS)
 endif()
 
+# The programs' DDS options (CLI11; private to the programs, not installed).
+add_library(dnmap_dds_cli STATIC transport/cli/dds_cli.cpp)
+target_include_directories(dnmap_dds_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/transport/cli)
+target_link_libraries(dnmap_dds_cli PUBLIC dnmap_wire CLI11::CLI11 PRIVATE dnmap_warnings)
+
 # Throughput benchmark between two participants over the loopback profiles.
 if(DNMAP_BUILD_BENCHMARKS)
   add_executable(dnmap_wire_bench tools/wire_bench.cpp)
-  target_link_libraries(dnmap_wire_bench PRIVATE dnmap_wire dnmap_warnings)
+  target_link_libraries(dnmap_wire_bench PRIVATE dnmap_wire dnmap_dds_cli dnmap_cli_support dnmap_warnings)
 endif()

@@ -9,9 +9,9 @@ target_link_libraries(dnmap_server PUBLIC dnmap_core PRIVATE dnmap_warnings SQLi
 # The daemon needs the transport (at least one DDS vendor).
 if(TARGET dnmap_wire)
   add_library(dnmap_server_daemon STATIC mapping_server.cpp)
-  target_link_libraries(dnmap_server_daemon PUBLIC dnmap_server dnmap_wire PRIVATE dnmap_warnings)
+  target_link_libraries(dnmap_server_daemon PUBLIC dnmap_server dnmap_wire PRIVATE dnmap_cli_support dnmap_warnings)
   target_compile_definitions(dnmap_server_daemon PRIVATE DNMAP_MODEL_DIR="${PROJECT_SOURCE_DIR}/deploy/models")
   add_executable(dnmap-server main.cpp)
-  target_link_libraries(dnmap-server PRIVATE dnmap_server_daemon dnmap_warnings)
+  target_link_libraries(dnmap-server PRIVATE dnmap_server_daemon dnmap_cli_support dnmap_warnings)
   install(TARGETS dnmap-server)
 endif()

@@ -1,9 +1,11 @@
 // dnmap-server: the mapping daemon. Configuration from one YAML file plus overrides; see --help.
+#include <atomic>
+#include <chrono>
 #include <csignal>
 #include <cstdio>
 #include <iostream>
 
-#include "dnmap/args.hpp"
+#include "cli_app.hpp"
 #include "mapping_server.hpp"
 
 namespace {
@@ -13,72 +15,69 @@ void on_signal(int) {
   g_stop = true;
 }
 
-void usage() {
-  std::cout
-      << "usage: dnmap-server [--config FILE] [--set section.key=value ...] [--store DB] [--vendor "
-         "fastdds|cyclonedds]\n"
-         "                    [--domain N] [--dds-profile loopback|lan|FILE] [--print-config]\n\n"
-         "Ingests submaps from robots over DDS (loopback profiles of dds.profile_dir), stores them in an "
-         "SQLite\n"
-         "database before acknowledging, trains one DNMap tile per region against one shared model, and\n"
-         "publishes tiles and the model (transient-local: late joiners get the whole map). SIGINT/SIGTERM "
-         "stop it;\n"
-         "after a crash, a restart republishes the stored tiles and resumes the dirty regions.\n\n"
-         "Keys (also every data/sampling/model/train key of `dnmap map --print-config`):\n";
+std::string key_list() {
+  std::string out = "Keys (also every data/sampling/model/train key of `dnmap map --print-config`):\n";
   for (const auto& k : dnmap::server::server_keys())
-    std::cout << "  " << k.name << "  " << k.range << "  " << k.help << "\n";
+    out += "  " + k.name + "  " + k.range + "  " + k.help + "\n";
+  return out;
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
-  try {
-    const dnmap::Args args(argc - 1, argv + 1, {"config", "set", "store", "vendor", "domain", "dds-profile"},
-                           {"help", "print-config"});
-    if (args.flag("help")) {
-      usage();
-      return 0;
-    }
-    if (!args.positional().empty()) throw dnmap::Error("unexpected argument '" + args.positional()[0] + "'");
-    dnmap::server::ServerConfig config;
-    if (auto file = args.get("config")) config = dnmap::server::load_server_config(*file);
-    for (const auto& [key, value] : args.pairs()) {
-      if (key == "set") {
-        const auto eq = value.find('=');
-        if (eq == std::string::npos) throw dnmap::Error("--set takes section.key=value, got '" + value + "'");
-        dnmap::server::set_server_value(config, value.substr(0, eq), value.substr(eq + 1));
-      } else if (key == "store") {
-        dnmap::server::set_server_value(config, "server.store", value);
-      } else if (key == "vendor") {
-        dnmap::server::set_server_value(config, "dds.vendor", value);
-      } else if (key == "domain") {
-        dnmap::server::set_server_value(config, "dds.domain", value);
-      } else if (key == "dds-profile") {
-        dnmap::server::set_server_value(config, "dds.profile", value);
-      }
-    }
+  using namespace dnmap;
+  CLI::App app{
+      "dnmap-server: ingests submaps from robots over DDS, stores them in an SQLite database before\n"
+      "acknowledging, trains one DNMap tile per region against one shared model, and publishes tiles and "
+      "the\n"
+      "model (transient-local: late joiners get the whole map). SIGINT/SIGTERM stop it; after a crash, a\n"
+      "restart republishes the stored tiles and resumes the dirty regions. Progress and logs on stderr."};
+  cli::setup_app(app, "dnmap-server");
+  app.footer(key_list());
+  std::string config_file;
+  cli::KeyValues keys;  // --set and the options that stand for a key, in the order given
+  cli::PrintConfig print;
+  app.add_option("-c,--config", config_file, "YAML file with the sections below")
+      ->type_name("FILE")
+      ->check(CLI::ExistingFile);
+  cli::add_key_option(app, "--set", keys, "", "override one key (repeatable; later ones win)")
+      ->type_name("SECTION.KEY=V");
+  cli::add_key_option(app, "-s,--store", keys, "server.store", "as --set server.store=DB")->type_name("DB");
+  cli::add_key_option(app, "--vendor", keys, "dds.vendor", "as --set dds.vendor=V")
+      ->type_name("fastdds|cyclonedds")
+      ->check(CLI::IsMember({"fastdds", "cyclonedds"}));
+  cli::add_key_option(app, "--domain", keys, "dds.domain",
+                      "as --set dds.domain=N (-1: ROS_DOMAIN_ID, else 0)")
+      ->type_name("N")
+      ->check(CLI::Range(-1, 232));
+  cli::add_key_option(app, "--dds-profile", keys, "dds.profile",
+                      "as --set dds.profile=P (loopback, lan or a file)")
+      ->type_name("NAME|FILE");
+  cli::add_print_config(app, print);
+  return cli::run_app(app, argc, argv, [&] {
+    server::ServerConfig config;
+    if (!config_file.empty()) config = server::load_server_config(config_file);
+    for (const auto& [key, value] : keys) server::set_server_value(config, key, value);
     config.validate();
-    if (args.flag("print-config")) {
-      std::cout << dnmap::server::to_yaml(config);
-      return 0;
+    if (print.print) {
+      std::cout << (print.format == "markdown" ? server::to_markdown(config) : server::to_yaml(config));
+      return cli::kExitOk;
     }
     std::signal(SIGINT, on_signal);
     std::signal(SIGTERM, on_signal);
-    auto participant = dnmap::server::make_participant(config);
+    auto participant = server::make_participant(config);
     const int domain = participant->domain_id();
-    dnmap::server::MappingServer server(config, std::move(participant));
-    std::fprintf(stderr, "[dnmap-server] serving: store %s, %s domain %d%s, regions %.0f m (+%.1f m margin)\n",
-                 config.store.c_str(), config.vendor.c_str(), domain,
-                 config.security ? (", secured as " + config.security_identity).c_str() : "", config.region_size,
-                 config.region_margin);
+    const auto t0 = std::chrono::steady_clock::now();
+    std::fprintf(stderr, "[dnmap-server] opening store %s\n", config.store.c_str());
+    server::MappingServer server(config, std::move(participant));
+    std::fprintf(
+        stderr,
+        "[dnmap-server] store open (%.1f s); serving: %s domain %d%s, regions %.0f m (+%.1f m margin)\n",
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), config.vendor.c_str(),
+        domain, config.security ? (", secured as " + config.security_identity).c_str() : "",
+        config.region_size, config.region_margin);
     server.run(g_stop);
     std::fprintf(stderr, "[dnmap-server] stopped\n");
-    return 0;
-  } catch (const dnmap::Error& e) {
-    std::cerr << "dnmap-server: error: " << e.what() << "\n";
-    return 2;
-  } catch (const std::exception& e) {
-    std::cerr << "dnmap-server: internal error: " << e.what() << "\n";
-    return 1;
-  }
+    return cli::kExitOk;
+  });
 }

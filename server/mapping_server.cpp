@@ -1,5 +1,7 @@
 #include "mapping_server.hpp"
 
+#include "progress.hpp"
+
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -206,12 +208,16 @@ void MappingServer::republish_stored() {
     publish_model(model->first, model->second);
   }
   size_t n = 0, bytes = 0;
-  for (const auto& t : store_.tiles()) {
+  const auto stored = store_.tiles();
+  cli::ProgressBar progress("[dnmap-server] republish tiles", static_cast<long>(stored.size()), !stored.empty());
+  for (const auto& t : stored) {
     write_tile(tiles_, msg::TileUpdate{t.region.x, t.region.y, t.tile_version, t.model_version, msg::TileOp::update,
                                        t.payload});
     ++n;
     bytes += t.payload.size();
+    progress.update(static_cast<long>(n));
   }
+  progress.finish();
   if (model_version_ || n)
     log_line("republished model v" + std::to_string(model_version_) + " and " + std::to_string(n) +
              " tiles (" + std::to_string(bytes / 1024) + " kB) from " + config_.store);
@@ -229,7 +235,12 @@ std::string MappingServer::model_file() const {
 // naming it; until then the published tiles keep naming the version they were trained with.
 void MappingServer::install_model_file() {
   const std::string file = model_file();
+  const auto t0 = std::chrono::steady_clock::now();
+  log_line("loading shared model " + file);
   const auto shared = load_shared_model(file);
+  log_line("shared model read in " +
+           std::to_string(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()).substr(0, 4) +
+           " s");
   try {
     NeuralMap(training_.model).set_shared_model(shared);  // refuses a model of another mode, D, B or width
   } catch (const Error& e) {

@@ -7,7 +7,7 @@
 #include <functional>
 #include <sstream>
 
-#include "dnmap/args.hpp"
+#include "dnmap/parse.hpp"
 
 namespace dnmap::server {
 namespace {
@@ -287,6 +287,29 @@ std::string to_yaml(const ServerConfig& config) {
   out << "\n# mapping sections (data, sampling, model, train) as in `dnmap map --print-config`:\n"
       << to_yaml(config.mapping);
   return out.str();
+}
+
+std::string to_markdown(const ServerConfig& config) {
+  std::vector<MarkdownKey> keys;
+  for (const auto& k : table()) keys.push_back({k.info.name, k.get(config), k.info.range, k.info.help});
+  std::string out = markdown_key_table(keys);
+  // The mapping sections are the pipeline's keys; only the defaults the server changes are listed.
+  const PipelineConfig pipeline;
+  std::vector<MarkdownKey> changed;
+  for (const auto& k : config_keys()) {
+    const std::string mine = get_config_value(config.mapping, k.name);
+    if (mine != get_config_value(pipeline, k.name))
+      changed.push_back({k.name, mine, k.range,
+                         k.help + " (the pipeline's default: " + get_config_value(pipeline, k.name) + ")"});
+  }
+  out +=
+      "\n#### mapping sections (data, sampling, model, train)\n\nEvery key of `dnmap map --print-config`; "
+      "the server's "
+      "defaults differ from the pipeline's in these:\n\n| key | default | allowed | meaning "
+      "|\n|---|---|---|---|\n";
+  for (const auto& k : changed)
+    out += "| `" + k.name + "` | `" + k.value + "` | " + k.range + " | " + k.help + " |\n";
+  return out;
 }
 
 }  // namespace dnmap::server

@@ -86,5 +86,7 @@ void set_server_value(ServerConfig& config, const std::string& key, const std::s
 void apply_server_yaml(ServerConfig& config, const std::string& yaml_text, const std::string& source);
 ServerConfig load_server_config(const std::filesystem::path& path);
 std::string to_yaml(const ServerConfig& config);
+// The server sections as Markdown tables (docs/configuration.md), then the mapping defaults it changes.
+std::string to_markdown(const ServerConfig& config);
 
 }  // namespace dnmap::server

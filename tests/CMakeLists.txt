@@ -34,10 +34,10 @@ endif()
 if(TARGET dnmap_wire)
   # The reader process of the cross-process wire tests.
   add_executable(dnmap_wire_peer wire/peer/wire_peer.cpp)
-  target_link_libraries(dnmap_wire_peer PRIVATE dnmap_wire dnmap_core dnmap_warnings)
+  target_link_libraries(dnmap_wire_peer PRIVATE dnmap_wire dnmap_core dnmap_warnings CLI11::CLI11)
   dnmap_test_suite(dnmap_wire_tests wire dds)
   if(TARGET dnmap_wire_tests)
-    target_link_libraries(dnmap_wire_tests PRIVATE dnmap_wire dnmap_core)
+    target_link_libraries(dnmap_wire_tests PRIVATE dnmap_wire dnmap_dds_cli dnmap_core)
     target_compile_definitions(dnmap_wire_tests PRIVATE DNMAP_WIRE_PEER="$<TARGET_FILE:dnmap_wire_peer>")
     add_dependencies(dnmap_wire_tests dnmap_wire_peer)
   endif()
@@ -46,7 +46,7 @@ endif()
 # The participants of the security tests (tests/security), each run as its own process.
 if(TARGET dnmap_wire)
   add_executable(dnmap_secure_peer security/peer/secure_peer.cpp)
-  target_link_libraries(dnmap_secure_peer PRIVATE dnmap_wire dnmap_core dnmap_warnings)
+  target_link_libraries(dnmap_secure_peer PRIVATE dnmap_wire dnmap_core dnmap_warnings CLI11::CLI11)
   target_compile_definitions(dnmap_secure_peer PRIVATE DNMAP_DDS_PROFILE_DIR="${DNMAP_DDS_PROFILE_DIR}")
   # DDS-Security with real processes (label security): a PKI made by deploy/security/dnmap-pki.sh at test time,
   # a secured dnmap-server, peers playing the fleet and its attackers. About 15 s per vendor pairing.
@@ -149,4 +149,12 @@ if(TARGET dnmap-server AND TARGET dnmap-client)
   add_test(NAME dds_lan_netns COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/dds/lan_netns_test.sh)
   set_tests_properties(dds_lan_netns PROPERTIES LABELS integration TIMEOUT 120 SKIP_RETURN_CODE 77 ENVIRONMENT
     "BUILD_DIR=${PROJECT_BINARY_DIR}")
+endif()
+
+# The command lines (CLI11): help at every level, --version from project(), exit 2 with the option named on
+# bad input, repeated --set in order, progress on stderr with stdout clean. No DDS participant; about 5 s.
+if(TARGET dnmap-server AND TARGET dnmap-client AND TARGET dnmap-viewer)
+  add_test(NAME cli COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/cli/cli_test.py)
+  set_tests_properties(cli PROPERTIES LABELS unit TIMEOUT 120 ENVIRONMENT
+    "BUILD_DIR=${PROJECT_BINARY_DIR};SOURCE_DIR=${PROJECT_SOURCE_DIR};OMP_NUM_THREADS=2")
 endif()

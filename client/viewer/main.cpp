@@ -6,7 +6,8 @@
 #include <memory>
 #include <thread>
 
-#include "dnmap/args.hpp"
+#include "cli_app.hpp"
+#include "dds_cli.hpp"
 #include "dnmap/install_dirs.hpp"
 #include "dnmap/transport/dds_config.hpp"
 #include "tile_follower.hpp"
@@ -18,53 +19,26 @@ using namespace dnmap;
 using namespace std::chrono_literals;
 
 std::atomic<bool> g_stop{false};
-extern "C" void on_signal(int) { g_stop = true; }
+extern "C" void on_signal(int) {
+  g_stop = true;
+}
 
-constexpr const char* kHelp =
-    "usage: dnmap-viewer [options]\n"
-    "Follows the model and tiles on a DDS domain and serves a live 3D view of the map to browsers.\n"
-    "  --bind ADDR                   address to listen on (default 127.0.0.1: this machine only)\n"
-    "  --port N                      HTTP/WebSocket port (default 8090; 0 picks a free one)\n"
-    "  --resolution M                mesh grid spacing for the browser (default 0.2)\n"
-    "  --min-component N             drop mesh pieces with fewer triangles (default 50)\n"
-    "  --x X --y Y --radius R        follow only the regions within R of (x, y) (default: all)\n"
-    "  --max-connections N           browsers and HTTP connections at once (default 64)\n"
-    "  --stall-seconds S             disconnect a browser that has not read for S seconds (default 10)\n"
-    "  --web-dir DIR, --three-dir DIR  the page and three.js (defaults: the project's, Debian's)\n"
-    "  --duration S                  stop after S seconds (default: on SIGINT/SIGTERM)\n"
-    "  --region-size M, --margin M   the server's regions.size and regions.margin (default 50, 3)\n"
-    "Prints the page's URL on its first line of output.\n";
-
-int run(int argc, char** argv) {
-  const Args args(argc, argv,
-                  {"vendor", "domain", "profile-dir", "dds-profile", "region-size", "margin", "bind", "port", "resolution",
-                   "min-component", "x", "y", "radius", "max-connections", "stall-seconds", "web-dir",
-                   "three-dir", "duration", "security", "identity"},
-                  {"help"});
-  if (args.flag("help")) {
-    std::cout << kHelp << transport::kDdsOptionsHelp;
-    return 0;
-  }
+struct ViewerOptions {
+  transport::DdsOptions dds;
   viewer::ViewerConfig vc;
-  vc.web.bind = args.get_or("bind", "127.0.0.1");
-  const long long port = args.get_int("port", 8090);
-  if (port < 0 || port > 65535) throw Error("--port must be in [0, 65535]");
-  vc.web.port = static_cast<uint16_t>(port);
-  vc.web.web_dir = args.get_or("web-dir", data_dir("viewer", DNMAP_VIEWER_WEB_DIR));
-  vc.web.three_dir = args.get_or("three-dir", vc.web.three_dir);
-  const long long max_connections = args.get_int("max-connections", 64);
-  if (max_connections < 1) throw Error("--max-connections must be at least 1");
-  vc.web.max_connections = static_cast<size_t>(max_connections);
-  vc.web.stall_seconds = args.get_double("stall-seconds", 10.0);
-  vc.mesher.resolution = static_cast<float>(args.get_double("resolution", 0.2));
-  vc.mesher.min_component_triangles = static_cast<int>(args.get_int("min-component", 50));
+  double region_size = 50.0, margin = 3.0, x = 0, y = 0, radius = 0, duration = 0;
+};
+
+int run(const ViewerOptions& o) {
+  viewer::ViewerConfig vc = o.vc;
+  if (vc.web.web_dir.empty()) vc.web.web_dir = data_dir("viewer", DNMAP_VIEWER_WEB_DIR);
   vc.mesher.validate();
   vc.web.validate();
 
-  const auto dds = transport::resolve_dds(transport::dds_options(args), transport::DdsEnvironment::current());
+  const auto dds = transport::resolve_dds(o.dds, transport::DdsEnvironment::current());
   std::fprintf(stderr, "[dnmap-viewer] %s\n", dds.describe().c_str());
   auto participant = transport::Participant::create(dds.config);
-  const RegionGrid grid(args.get_double("region-size", 50.0), args.get_double("margin", 3.0));
+  const RegionGrid grid(o.region_size, o.margin);
 
   client::TileFollower follower(*participant, grid);
   // Shared with the follower's callback, which may still run on the follower's thread while run() returns.
@@ -75,17 +49,18 @@ int run(int argc, char** argv) {
     // A rejected tile leaves the region as it was.
     if (const auto v = weak.lock(); v && error.empty()) v->tile_changed(key, version);
   });
-  follower.set_area({args.get_double("x", 0), args.get_double("y", 0), args.get_double("radius", 0)});
+  follower.set_area({o.x, o.y, o.radius});
   // Tiles installed before the callback was set (transient-local history arriving at once).
   for (const auto& [key, entry] : *follower.tiles().snapshot()) view.tile_changed(key, entry.tile_version);
-  auto status = participant->create_reader<msg::ServerStatus>(transport::kStatusTopic, transport::status_qos());
+  auto status =
+      participant->create_reader<msg::ServerStatus>(transport::kStatusTopic, transport::status_qos());
 
   std::printf("dnmap-viewer: serving %s (domain %d, %s%s)\n", view.url().c_str(), participant->domain_id(),
-              args.get_or("vendor", "fastdds").c_str(), participant->secure() ? ", secured" : "");
+              transport::vendor_name(o.dds.vendor), participant->secure() ? ", secured" : "");
   std::fflush(stdout);
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
-  const double duration = args.get_double("duration", 0);
+  const double duration = o.duration;
   const auto start = std::chrono::steady_clock::now();
   auto last_state = start - 1s;
   while (!g_stop) {
@@ -105,13 +80,47 @@ int run(int argc, char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  try {
-    return run(argc - 1, argv + 1);
-  } catch (const Error& e) {
-    std::cerr << "dnmap-viewer: error: " << e.what() << "\n";
-    return 2;
-  } catch (const std::exception& e) {
-    std::cerr << "dnmap-viewer: internal error: " << e.what() << "\n";
-    return 1;
-  }
+  CLI::App app{
+      "dnmap-viewer: follows the model and tiles on a DDS domain and serves a live 3D view of the map to\n"
+      "browsers. Prints the page's URL on its first line of output."};
+  cli::setup_app(app, "dnmap-viewer");
+  ViewerOptions o;
+  o.vc.mesher.resolution = 0.2f;
+  o.vc.mesher.min_component_triangles = 50;
+  app.add_option("--bind", o.vc.web.bind, "address to listen on (127.0.0.1: this machine only)")
+      ->type_name("ADDR");
+  app.add_option("-p,--port", o.vc.web.port, "HTTP/WebSocket port (0 picks a free one)")
+      ->check(CLI::Range(0, 65535));
+  app.add_option("-r,--resolution", o.vc.mesher.resolution, "mesh grid spacing for the browser")
+      ->type_name("M")
+      ->check(CLI::Range(1e-3, 100.0));
+  app.add_option("--min-component", o.vc.mesher.min_component_triangles,
+                 "drop mesh pieces with fewer triangles")
+      ->type_name("N")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("-x,--x", o.x, "centre of the followed area (with --radius)");
+  app.add_option("-y,--y", o.y, "centre of the followed area (with --radius)");
+  app.add_option("--radius", o.radius, "follow only the regions within R of (x, y) (0: all)")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--max-connections", o.vc.web.max_connections, "browsers and HTTP connections at once")
+      ->check(CLI::Range(1, 1000000));
+  app.add_option("--stall-seconds", o.vc.web.stall_seconds,
+                 "disconnect a browser that has not read for S seconds")
+      ->type_name("S")
+      ->check(CLI::PositiveNumber);
+  app.add_option("--web-dir", o.vc.web.web_dir, "the page (default: the installed one)")
+      ->check(CLI::ExistingDirectory);
+  app.add_option("--three-dir", o.vc.web.three_dir, "three.js (default: Debian's libjs-three)")
+      ->check(CLI::ExistingDirectory);
+  app.add_option("--duration", o.duration, "stop after S seconds (0: on SIGINT/SIGTERM)")
+      ->type_name("S")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--region-size", o.region_size, "the server's regions.size")
+      ->type_name("M")
+      ->check(CLI::Range(1e-3, 1e6));
+  app.add_option("--margin", o.margin, "the server's regions.margin")
+      ->type_name("M")
+      ->check(CLI::Range(0.0, 1e6));
+  transport::add_dds_options(app, o.dds);
+  return cli::run_app(app, argc, argv, [&] { return run(o); });
 }

@@ -10,7 +10,6 @@
 #include <sstream>
 #include <nlohmann/json.hpp>
 
-#include "commands.hpp"
 #include "dnmap/bvh.hpp"
 #include "dnmap/config.hpp"
 #include "dnmap/kitti_writer.hpp"
@@ -133,6 +132,7 @@ AblationRow run_ablation(const QualityMethod& m, const PipelineConfig& base, con
     const auto t0 = Clock::now();
     trainer.train(n);
     train_s += seconds_since(t0);
+    if (o.progress) o.progress("ablation " + m.label(), trainer.iteration(), o.ablation_iterations);
     const Metrics mt = evaluate_mesh(extract_mesh(map, config.mesh), gt, config.eval);
     row.checkpoints.push_back(trainer.iteration());
     row.metrics.push_back(mt);
@@ -237,7 +237,13 @@ QualityReport run_quality_bench(const QualityOptions& o) {
   report.ablation_every = o.ablation_every;
   for (const QualityMethod& m : table1) {
     const PipelineConfig config = method_config(base, m);
-    const MappingResult r = run_mapping(dataset, config);
+    MappingCallbacks cb;
+    if (o.progress) {
+      const std::string name = "table1 " + m.label();
+      const long total = config.train.iterations;
+      cb.step = [&o, name, total](const TrainStats& s) { o.progress(name, s.iteration, total); };
+    }
+    const MappingResult r = run_mapping(dataset, config, cb);
     QualityRow row;
     row.method = m;
     row.storage = storage(r.map);
@@ -382,60 +388,6 @@ std::string to_json(const QualityReport& r) {
   }
   js << "]}}\n";
   return js.str();
-}
-
-const char* const kQualityHelp =
-    "usage: dnmap bench quality --out DIR [options]\n"
-    "\n"
-    "Maps one KITTI-layout sequence with every method and bit width of the paper's Table 1 (vq 4/6/8,\n"
-    "dnmap-discrete 4/6/8, shine, dnmap 4/6/8), evaluates each mesh against the ground-truth mesh, and runs\n"
-    "the Table 3 ablation (F-score every K iterations; it/s of the basic and the efficient Eq. 14 path) for\n"
-    "shine, dnmap 8 and vq / decomposition-naive / dnmap-discrete at 4/6/8 bits. Writes DIR/quality.md,\n"
-    "DIR/quality.json and DIR/quality.svg (F-score against representation storage, log x).\n"
-    "\n"
-    "  --data SEQ               KITTI-layout sequence (default: simulate one into DIR/sim/robot_0)\n"
-    "  --gt MESH                ground-truth mesh (default SEQ/../gt_observed.ply)\n"
-    "  --out DIR                output folder (created)\n"
-    "  --iterations N           Table 1 training steps (default 20000, the paper's)\n"
-    "  --ablation-iterations N  Table 3 training steps (default 5000; paper 50000; 0 skips Table 3)\n"
-    "  --ablation-every K       evaluate every K steps (default 1000; paper 10000)\n"
-    "  --speed-iterations N     timed steps for the it/s of each path (default 100)\n"
-    "  --methods LIST           comma list of labels (vq-4, shine, dnmap-8, decomposition-naive-6, ...)\n"
-    "                           or mode names (vq = vq-4,vq-6,vq-8); default all\n"
-    "  --ablation-methods LIST  the same for Table 3 (default: --methods)\n"
-    "  --set SECTION.KEY=V      pipeline config override (repeatable; see dnmap map --print-config)\n"
-    "  --scans N, --seed N      the simulated sequence: scans of robot 0 (default 15), city seed (default "
-    "1)\n";
-
-int bench_quality(const Args& args) {
-  if (args.positional().size() != 1)
-    throw Error("unexpected argument '" + args.positional().back() + "' (see dnmap bench quality --help)");
-  QualityOptions o;
-  if (const auto d = args.get("data")) o.data = *d;
-  if (const auto g = args.get("gt")) o.gt = *g;
-  o.out = args.require("out");
-  auto int_arg = [&](const char* key, int fallback) {
-    const long long v = args.get_int(key, fallback);
-    if (v < 0 || v > 100000000) throw Error(std::string("--") + key + " must be in [0, 100000000]");
-    return static_cast<int>(v);
-  };
-  o.iterations = int_arg("iterations", o.iterations);
-  o.ablation_iterations = int_arg("ablation-iterations", o.ablation_iterations);
-  o.ablation_every = int_arg("ablation-every", o.ablation_every);
-  o.speed_iterations = int_arg("speed-iterations", o.speed_iterations);
-  o.methods = args.get_or("methods", "");
-  o.ablation_methods = args.get_or("ablation-methods", "");
-  for (const auto& [key, value] : args.pairs())
-    if (key == "set") o.overrides.push_back(value);
-  o.route.scans = int_arg("scans", 15);
-  o.city.seed = o.route.seed = o.lidar.seed = static_cast<uint64_t>(int_arg("seed", 1));
-  if (!o.data.empty() && (args.has("scans") || args.has("seed")))
-    throw Error("--scans and --seed describe the simulated sequence: not with --data");
-  o.log = [](const std::string& line) { std::cerr << "bench quality: " << line << std::endl; };
-  const QualityReport report = run_quality_bench(o);
-  std::cout << to_markdown(report) << "\n" << to_json(report);
-  std::cerr << "bench quality: wrote " << (o.out / "quality.md").string() << ", quality.json, quality.svg\n";
-  return cli::kExitOk;
 }
 
 }  // namespace dnmap::bench

@@ -7,7 +7,6 @@
 #include <string>
 #include <vector>
 
-#include "dnmap/args.hpp"
 #include "dnmap/baked_map.hpp"
 #include "dnmap/city.hpp"
 #include "dnmap/lidar_sim.hpp"
@@ -48,7 +47,10 @@ struct QualityOptions {
   CityConfig city;
   TrajectoryConfig route;  // robot 0 is mapped
   LidarConfig lidar;
-  std::function<void(const std::string&)> log;  // progress lines (optional)
+  std::function<void(const std::string&)> log;  // a line per finished method or checkpoint (optional)
+  // Training progress of the run under way: its name ("table1 dnmap-8", "ablation shine"), steps done, of
+  // total (optional; called after every step, so it must be cheap: see cli::ProgressBar).
+  std::function<void(const std::string&, long, long)> progress;
 };
 
 struct QualityRow {
@@ -80,9 +82,5 @@ QualityReport run_quality_bench(const QualityOptions& options);
 
 std::string to_markdown(const QualityReport& report);
 std::string to_json(const QualityReport& report);
-
-// The command: parses `args` (positional[0] is "quality"), runs, prints the tables and the JSON.
-int bench_quality(const Args& args);
-extern const char* const kQualityHelp;
 
 }  // namespace dnmap::bench

@@ -2,18 +2,15 @@
 
 namespace dnmap::cli {
 
-std::set<std::string> with_config_options(std::set<std::string> options) {
-  options.insert("config");
-  options.insert("set");
-  return options;
-}
-
-PipelineConfig config_from_args(const Args& args) {
-  PipelineConfig config = args.has("config") ? load_config(args.require("config")) : PipelineConfig{};
-  for (const auto& [key, value] : args.pairs())
-    if (key == "set") apply_override(config, value);
+PipelineConfig config_from_options(const ConfigOptions& options) {
+  PipelineConfig config = options.file.empty() ? PipelineConfig{} : load_config(options.file);
+  for (const auto& [key, value] : options.sets) set_config_value(config, key, value);
   config.validate();
   return config;
+}
+
+std::string print_config(const PipelineConfig& config, const PrintConfig& options) {
+  return options.format == "markdown" ? to_markdown(config) : to_yaml(config);
 }
 
 }  // namespace dnmap::cli

@@ -1,19 +1,13 @@
 #pragma once
-// Options every pipeline command shares: --config FILE and repeated --set section.key=value.
-#include <set>
-#include <string>
-
-#include "dnmap/args.hpp"
+// The pipeline configuration a command runs with: defaults, then the YAML file, then every --set in order.
+#include "cli_app.hpp"
 #include "dnmap/config.hpp"
 
 namespace dnmap::cli {
 
-// The option names above, merged into a command's own.
-std::set<std::string> with_config_options(std::set<std::string> options);
-// Defaults, then the YAML file, then every --set in order; validated.
-PipelineConfig config_from_args(const Args& args);
-constexpr const char* kConfigHelp =
-    "  --config FILE          YAML file with sections data, sampling, model, train, mesh, eval\n"
-    "  --set SECTION.KEY=V    override one key (repeatable); `dnmap map --print-config` lists them all\n";
+// Validated.
+PipelineConfig config_from_options(const ConfigOptions& options);
+// --print-config's output in the chosen format.
+std::string print_config(const PipelineConfig& config, const PrintConfig& options);
 
 }  // namespace dnmap::cli

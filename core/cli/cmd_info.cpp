@@ -1,12 +1,12 @@
 // dnmap info: what a model file holds and what it costs.
 #include <cstdio>
 #include <iostream>
+#include <memory>
 #include <string>
 
 #include <nlohmann/json.hpp>
 
 #include "commands.hpp"
-#include "dnmap/args.hpp"
 #include "dnmap/baked_map.hpp"
 #include "storage_report.hpp"
 
@@ -14,32 +14,12 @@ namespace dnmap::cli {
 
 namespace {
 
-constexpr const char* kInfoHelp =
-    "usage: dnmap info MODEL.dnm [--json]\n"
-    "\n"
-    "Prints the map's configuration, its octree (voxels and corner rows per level) and its storage: the\n"
-    "paper's Rep. (codes at B bits per corner, component sets, continuous floats) and Total (plus 8-byte\n"
-    "Morton codes per voxel), beside the bytes of the file itself.\n"
-    "\n"
-    "  --json                 one JSON object (rep_kb, total_kb, own_kb, ...)\n";
-
-}  // namespace
-
-int cmd_info(int argc, const char* const* argv) {
-  const Args args(argc, argv, {}, {"json", "help"});
-  if (args.flag("help")) {
-    std::cout << kInfoHelp;
-    return kExitOk;
-  }
-  if (args.positional().size() != 1) {
-    std::cerr << kInfoHelp;
-    return kExitUsage;
-  }
-  const BakedMap map = load_map(args.positional()[0]);
+int run_info(const std::string& file, bool json) {
+  const BakedMap map = load_map(file);
   const ModelConfig& c = map.config();
   const FeatureOctree& tree = map.octree();
   const StorageBreakdown st = storage(map);
-  if (args.flag("json")) {
+  if (json) {
     // One flat object: the storage fields, then the model's.
     nlohmann::ordered_json j = storage_json(st);
     j["mode"] = feature_mode_name(c.mode);
@@ -51,8 +31,9 @@ int cmd_info(int argc, const char* const* argv) {
     j["sigma"] = c.sigma;
     j["levels"] = nlohmann::ordered_json::array();
     for (int l = 0; l < tree.levels(); ++l)
-      j["levels"].push_back(
-          {{"voxel_size", tree.voxel_size(l)}, {"voxels", tree.num_voxels(l)}, {"corners", tree.num_corners(l)}});
+      j["levels"].push_back({{"voxel_size", tree.voxel_size(l)},
+                             {"voxels", tree.num_voxels(l)},
+                             {"corners", tree.num_corners(l)}});
     std::cout << j.dump() << "\n";
     return kExitOk;
   }
@@ -64,6 +45,25 @@ int cmd_info(int argc, const char* const* argv) {
                 tree.num_voxels(l), tree.num_corners(l));
   std::cout << storage_table(st);
   return kExitOk;
+}
+
+}  // namespace
+
+void add_info_command(CLI::App& app, Action& action) {
+  struct Options {
+    std::string file;
+    bool json = false;
+  };
+  auto o = std::make_shared<Options>();
+  auto* sub =
+      app.add_subcommand("info", "what a model file holds and its storage (paper's Rep./Total, own bytes)");
+  sub->footer(
+      "Prints the map's configuration, its octree (voxels and corner rows per level) and its storage: the\n"
+      "paper's Rep. (codes at B bits per corner, component sets, continuous floats) and Total (plus 8-byte\n"
+      "Morton codes per voxel), beside the bytes of the file itself.");
+  sub->add_option("model", o->file, "the model file")->required()->type_name("MODEL.dnm");
+  sub->add_flag("--json", o->json, "one JSON object (rep_kb, total_kb, own_kb, ...)");
+  on_selected(*sub, action, [o] { return run_info(o->file, o->json); });
 }
 
 }  // namespace dnmap::cli

@@ -4,10 +4,11 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <memory>
 #include <optional>
 
-#include "cli_config.hpp"
 #include <nlohmann/json.hpp>
+#include "cli_config.hpp"
 
 #include "commands.hpp"
 #include "dnmap/mapping.hpp"
@@ -18,48 +19,31 @@ namespace dnmap::cli {
 
 namespace {
 
-constexpr const char* kMapHelp =
-    "usage: dnmap map --data DIR --out OUT [options]\n"
-    "\n"
-    "Maps the posed scans in DIR (KITTI odometry layout, or PCD/PLY scans with poses.txt / poses.csv) and\n"
-    "writes OUT/map.dnm (the baked map) and OUT/mesh.ply. With --holdout K, frames i % K == K - 1 are left\n"
-    "out of training and the mesh is evaluated against them (OUT/eval.json).\n"
-    "\n"
-    "  --data DIR             posed scans\n"
-    "  --out OUT              output folder (created)\n"
-    "  --holdout K            hold out every K-th frame for evaluation (same as --set data.holdout=K)\n"
-    "  --shared-in FILE       start from this shared model (decoder + component sets; frozen with\n"
-    "                         --set train.freeze_shared=true)\n"
-    "  --shared-out FILE      also write the trained shared model (for dnmap-server's server.model_file)\n"
-    "  --print-config         print the effective configuration as YAML and exit\n"
-    "  --quiet                no progress output\n"
-    "  --json                 print a JSON summary on stdout\n";
+struct MapOptions {
+  std::string data, out, shared_in, shared_out;
+  int holdout = -1;  // -1: data.holdout from the configuration
+  bool quiet = false, json = false;
+  ConfigOptions config;
+  PrintConfig print;
+};
 
-}  // namespace
-
-int cmd_map(int argc, const char* const* argv) {
-  const Args args(argc, argv, with_config_options({"data", "out", "holdout", "shared-in", "shared-out"}),
-                  {"print-config", "quiet", "json", "help"});
-  if (args.flag("help")) {
-    std::cout << kMapHelp << kConfigHelp;
-    return kExitOk;
-  }
-  PipelineConfig config = config_from_args(args);
-  if (args.has("holdout")) {
-    set_config_value(config, "data.holdout", args.require("holdout"));
+int run_map(const MapOptions& o) {
+  PipelineConfig config = config_from_options(o.config);
+  if (o.holdout >= 0) {
+    set_config_value(config, "data.holdout", std::to_string(o.holdout));
     config.validate();
   }
-  if (args.flag("print-config")) {
-    std::cout << to_yaml(config);
+  if (o.print.print) {
+    std::cout << print_config(config, o.print);
     return kExitOk;
   }
-  if (!args.positional().empty())
-    throw Error("unexpected argument '" + args.positional()[0] + "' (see --help)");
-  const std::filesystem::path out = args.require("out");
-  const Dataset dataset = Dataset::open(args.require("data"), config.dataset_options());
+  if (o.data.empty()) throw Error("missing required option --data (see --help)");
+  if (o.out.empty()) throw Error("missing required option --out (see --help)");
+  const std::filesystem::path out = o.out;
+  const Dataset dataset = Dataset::open(o.data, config.dataset_options());
   std::filesystem::create_directories(out);
 
-  const bool quiet = args.flag("quiet");
+  const bool quiet = o.quiet;
   ProgressBar frames("prepare", static_cast<long>(dataset.size()), !quiet);
   ProgressBar steps("train", config.train.iterations, !quiet);
   MappingCallbacks cb;
@@ -76,31 +60,33 @@ int cmd_map(int argc, const char* const* argv) {
     if (s.iteration == config.train.iterations) steps.finish(status);
   };
   std::optional<SharedModel> shared_in;
-  if (args.has("shared-in")) shared_in = load_shared_model(args.require("shared-in"));
+  if (!o.shared_in.empty()) shared_in = load_shared_model(o.shared_in);
   const MappingResult r = run_mapping(dataset, config, cb, shared_in ? &*shared_in : nullptr);
 
   save_map(out / "map.dnm", r.map);
   write_ply(out / "mesh.ply", r.mesh);
-  if (args.has("shared-out")) save_shared_model(args.require("shared-out"), r.shared);
+  if (!o.shared_out.empty()) save_shared_model(o.shared_out, r.shared);
   const StorageBreakdown st = storage(r.map);
 
   // With --json, stdout carries the JSON object alone; the human summary goes to stderr.
-  const bool json = args.flag("json");
+  const bool json = o.json;
   std::ostream& human = json ? std::cerr : std::cout;
   FILE* const human_file = json ? stderr : stdout;
-  human << "frames      " << r.data.training_frames << " trained, " << r.data.holdout_frames
-            << " held out (" << r.data.dropped_nonfinite << " non-finite points dropped)\n"
-            << "samples     "
-            << r.data.rays *
-                   static_cast<std::size_t>(config.sampling.surface_samples + config.sampling.free_samples)
-            << " from " << r.data.rays << " rays\n";
+  human << "frames      " << r.data.training_frames << " trained, " << r.data.holdout_frames << " held out ("
+        << r.data.dropped_nonfinite << " non-finite points dropped)\n"
+        << "samples     "
+        << r.data.rays *
+               static_cast<std::size_t>(config.sampling.surface_samples + config.sampling.free_samples)
+        << " from " << r.data.rays << " rays\n";
   human.flush();
-  std::fprintf(human_file, "time        prepare %.1f s, train %.1f s (%.1f it/s), bake %.1f s, mesh %.1f s, eval %.1f s\n",
-              r.prepare_seconds, r.train_seconds,
-              r.train_seconds > 0 ? config.train.iterations / r.train_seconds : 0.0, r.bake_seconds,
-              r.mesh_seconds, r.eval_seconds);
+  std::fprintf(
+      human_file,
+      "time        prepare %.1f s, train %.1f s (%.1f it/s), bake %.1f s, mesh %.1f s, eval %.1f s\n",
+      r.prepare_seconds, r.train_seconds,
+      r.train_seconds > 0 ? config.train.iterations / r.train_seconds : 0.0, r.bake_seconds, r.mesh_seconds,
+      r.eval_seconds);
   std::fprintf(human_file, "final loss  %.5f\nmesh        %zu vertices, %zu triangles -> %s\n", r.last.loss,
-              r.mesh.vertices.size(), r.mesh.triangles.size(), (out / "mesh.ply").c_str());
+               r.mesh.vertices.size(), r.mesh.triangles.size(), (out / "mesh.ply").c_str());
   human << storage_table(st) << "map         " << (out / "map.dnm").string() << "\n";
   if (r.holdout) {
     human << "held-out frames:\n" << to_table(*r.holdout);
@@ -120,10 +106,45 @@ int cmd_map(int argc, const char* const* argv) {
         {"eval_s", r.eval_seconds},
         {"triangles", r.mesh.triangles.size()},
         {"storage", storage_json(st)},
-        {"holdout", r.holdout ? nlohmann::ordered_json::parse(to_json(*r.holdout)) : nlohmann::ordered_json()}};
+        {"holdout",
+         r.holdout ? nlohmann::ordered_json::parse(to_json(*r.holdout)) : nlohmann::ordered_json()}};
     std::cout << out_json.dump() << "\n";
   }
   return kExitOk;
+}
+
+}  // namespace
+
+void add_map_command(CLI::App& app, Action& action) {
+  auto o = std::make_shared<MapOptions>();
+  auto* sub = app.add_subcommand(
+      "map",
+      "map posed scans: train, bake, save OUT/map.dnm and OUT/mesh.ply (and evaluate held-out frames)");
+  sub->footer(
+      "Maps the posed scans in DIR (KITTI odometry layout, or PCD/PLY scans with poses.txt / poses.csv) and\n"
+      "writes OUT/map.dnm (the baked map) and OUT/mesh.ply. With --holdout K, frames i % K == K - 1 are "
+      "left\n"
+      "out of training and the mesh is evaluated against them (OUT/eval.json).");
+  sub->add_option("-d,--data", o->data, "posed scans (required)")->type_name("DIR");
+  sub->add_option("-o,--out", o->out, "output folder, created (required)")->type_name("OUT");
+  sub->add_option("--holdout", o->holdout,
+                  "hold out every K-th frame for evaluation (as --set data.holdout=K)")
+      ->type_name("K")
+      ->check(CLI::Range(0, 1000000))
+      ->default_str("");  // the sentinel is not a value to show
+  sub->add_option("--shared-in", o->shared_in,
+                  "start from this shared model (decoder + component sets; frozen with "
+                  "--set train.freeze_shared=true)")
+      ->type_name("FILE")
+      ->check(CLI::ExistingFile);
+  sub->add_option("--shared-out", o->shared_out,
+                  "also write the trained shared model (for dnmap-server's server.model_file)")
+      ->type_name("FILE");
+  sub->add_flag("-q,--quiet", o->quiet, "no progress output");
+  sub->add_flag("--json", o->json, "print a JSON summary on stdout (the human summary goes to stderr)");
+  add_config_options(*sub, o->config);
+  add_print_config(*sub, o->print);
+  on_selected(*sub, action, [o] { return run_map(*o); });
 }
 
 }  // namespace dnmap::cli

@@ -1,26 +1,16 @@
 #pragma once
-// The dnmap tool's subcommands. Each takes the arguments after its name and returns an exit code:
-// 0 success, 1 the job ran and failed (e.g. a quality threshold), 2 bad usage or bad input.
-#include <string>
-#include <vector>
+// The dnmap tool's subcommands. Each adds itself (its options and help) to the tool's CLI11 app and, when
+// it is the one given, sets the action main() runs. Exit codes: 0 success, 1 the job ran and failed
+// (e.g. a quality threshold), 2 bad usage or bad input (cli_app.hpp).
+#include "cli_app.hpp"
 
 namespace dnmap::cli {
 
-using CommandFn = int (*)(int argc, const char* const* argv);
-
-struct Command {
-  const char* name;
-  const char* summary;
-  CommandFn run;
-};
-
-int cmd_bench(int argc, const char* const* argv);  // core/bench/bench_engine.cpp
-
-// The table lives in main.cpp; one line per subcommand.
-const std::vector<Command>& commands();
-
-constexpr int kExitOk = 0;
-constexpr int kExitFailed = 1;
-constexpr int kExitUsage = 2;
+void add_map_command(CLI::App& app, Action& action);
+void add_eval_command(CLI::App& app, Action& action);
+void add_mesh_command(CLI::App& app, Action& action);
+void add_info_command(CLI::App& app, Action& action);
+void add_sim_command(CLI::App& app, Action& action);
+void add_bench_command(CLI::App& app, Action& action);  // core/bench/bench_engine.cpp
 
 }  // namespace dnmap::cli

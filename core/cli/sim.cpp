@@ -6,17 +6,18 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <memory>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <sstream>
-#include <nlohmann/json.hpp>
 
 #include "commands.hpp"
-#include "dnmap/args.hpp"
 #include "dnmap/city.hpp"
 #include "dnmap/kitti_writer.hpp"
 #include "dnmap/lidar_sim.hpp"
 #include "dnmap/observed_surface.hpp"
 #include "dnmap/trajectory.hpp"
+#include "progress.hpp"
 
 namespace dnmap::cli {
 namespace {
@@ -28,46 +29,16 @@ double seconds_since(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
-constexpr const char* kUsage = R"(usage: dnmap sim --out DIR [options]
-Simulates robots driving through a procedural city (or around a given mesh) with a spinning LiDAR and
-writes DIR/gt_mesh.ply (the whole scene), DIR/gt_observed.ply (the triangles any beam hit),
-DIR/sim.json (what was simulated) and one KITTI sequence per robot in DIR/robot_<k>/
-(velodyne/NNNNNN.bin, poses.txt, calib.txt, times.txt). Read back with inv(Tr) * P * Tr, the LiDAR
-poses are in the frame of gt_mesh.ply.
-
-scene:
-  --seed N            city layout, routes and noise (default 1)
-  --blocks N          city blocks per side (default 3: about 150 x 150 m)
-  --mesh FILE         scan this PLY/OBJ mesh instead; robots circle its bounding box
-  --mesh-scale S      multiply the mesh's coordinates by S (e.g. 0.001 for millimetres)
-  --y-up              the mesh has y up (as assimp exports): turn it to z up
-robots:
-  --robots K          number of robots (default 1); routes share the central streets
-  --scans N           scans per robot (default 100)
-  --spacing M         metres between scans (default 1.0)
-  --speed V           m/s (default 10)
-LiDAR:
-  --beams B           default 64 (HDL-64E-like elevations, +2 to -24.9 deg)
-  --columns C         firings per revolution (default 1024)
-  --rate HZ           revolutions per second (default 10)
-  --max-range M       default 120
-  --noise SIGMA       Gaussian range noise in metres (default 0)
-  --dropout P         probability of losing a return (default 0)
-  --motion-distortion each column fires from the pose at its time in the sweep
-  --observed-range M  gt_observed.ply counts returns up to M metres (default: the max range); match it
-                      to the mapper's data.max_range for a fair recall
-other:
-  --bench             print one JSON line with the simulation throughput (--out optional then)
-  --help
-)";
-
-int int_option(const Args& args, const std::string& key, int fallback, int lo, int hi) {
-  const long long v = args.get_int(key, fallback);
-  if (v < lo || v > hi)
-    throw Error("--" + key + " must be in [" + std::to_string(lo) + ", " + std::to_string(hi) + "] (got " +
-                std::to_string(v) + ")");
-  return static_cast<int>(v);
-}
+struct SimOptions {
+  std::optional<std::string> out, mesh;
+  long long seed = 1;
+  std::optional<int> blocks;
+  std::optional<double> mesh_scale, observed_range;
+  bool y_up = false, motion_distortion = false, bench = false, quiet = false;
+  int robots = 1, scans = 100;
+  LidarConfig lidar;
+  TrajectoryConfig route;
+};
 
 std::string json_vec(const Vec3f& v) {
   std::ostringstream s;
@@ -84,45 +55,22 @@ struct RobotStats {
   size_t scans = 0, points = 0;
 };
 
-}  // namespace
-
-int cmd_sim(int argc, const char* const* argv) {
-  const Args args(argc, argv,
-                  {"out", "seed", "blocks", "mesh", "robots", "scans", "spacing", "speed", "beams", "columns",
-                   "rate", "max-range", "noise", "dropout", "mesh-scale", "observed-range"},
-                  {"motion-distortion", "bench", "help", "y-up"});
-  if (args.flag("help")) {
-    std::cout << kUsage;
-    return kExitOk;
-  }
-  if (!args.positional().empty()) throw Error("unexpected argument '" + args.positional().front() + "'");
-  const bool bench = args.flag("bench");
-  const std::optional<fs::path> out =
-      args.get("out") ? std::optional<fs::path>(*args.get("out")) : std::nullopt;
+int run_sim(const SimOptions& o) {
+  const bool bench = o.bench;
+  const std::optional<fs::path> out = o.out ? std::optional<fs::path>(*o.out) : std::nullopt;
   if (!out && !bench) throw Error("missing required option --out (see --help)");
-  const long long seed_value = args.get_int("seed", 1);
-  if (seed_value < 0) throw Error("--seed must be >= 0");
-  const uint64_t seed = static_cast<uint64_t>(seed_value);
+  const uint64_t seed = static_cast<uint64_t>(o.seed);
 
-  LidarConfig lidar;
-  lidar.beams = int_option(args, "beams", lidar.beams, 1, 1024);
-  lidar.columns = int_option(args, "columns", lidar.columns, 1, 65535);
-  lidar.rate_hz = args.get_double("rate", lidar.rate_hz);
-  lidar.max_range = args.get_double("max-range", lidar.max_range);
-  lidar.range_noise_sigma = args.get_double("noise", 0.0);
-  lidar.dropout = args.get_double("dropout", 0.0);
-  lidar.motion_distortion = args.flag("motion-distortion");
+  LidarConfig lidar = o.lidar;
+  lidar.motion_distortion = o.motion_distortion;
   lidar.seed = seed;
   lidar.validate();
-  const double observed_range = args.get_double("observed-range", lidar.max_range);
-  if (!(observed_range > 0.0)) throw Error("--observed-range must be > 0");
+  const double observed_range = o.observed_range.value_or(lidar.max_range);
   const float observed_sq = static_cast<float>(observed_range * observed_range);
 
-  TrajectoryConfig route;
-  route.robots = int_option(args, "robots", 1, 1, 64);
-  route.scans = int_option(args, "scans", 100, 1, 1000000);
-  route.spacing = args.get_double("spacing", route.spacing);
-  route.speed = args.get_double("speed", route.speed);
+  TrajectoryConfig route = o.route;
+  route.robots = o.robots;
+  route.scans = o.scans;
   route.seed = seed;
   route.validate();
 
@@ -131,23 +79,20 @@ int cmd_sim(int argc, const char* const* argv) {
   TriangleMesh mesh;
   std::optional<StreetGrid> streets;
   std::string source;
-  if (const auto file = args.get("mesh")) {
-    if (args.has("blocks")) throw Error("--blocks and --mesh exclude each other");
+  if (const auto& file = o.mesh) {
     mesh = read_mesh(*file);
     if (mesh.empty()) throw Error(*file + ": the mesh has no triangles");
-    const double scale = args.get_double("mesh-scale", 1.0);
-    if (!(scale > 0.0) || !std::isfinite(scale)) throw Error("--mesh-scale must be > 0");
-    const bool y_up = args.flag("y-up");
+    const double scale = o.mesh_scale.value_or(1.0);
+    const bool y_up = o.y_up;
     for (Vec3f& v : mesh.vertices) {
       if (y_up) v = Vec3f(v.x(), -v.z(), v.y());  // +90 deg about x: keeps the winding
       v *= static_cast<float>(scale);
     }
     source = "mesh:" + *file;
   } else {
-    if (args.has("mesh-scale") || args.flag("y-up")) throw Error("--mesh-scale and --y-up need --mesh");
     CityConfig city_cfg;
     city_cfg.seed = seed;
-    city_cfg.blocks_x = city_cfg.blocks_y = int_option(args, "blocks", city_cfg.blocks_x, 1, 50);
+    city_cfg.blocks_x = city_cfg.blocks_y = o.blocks.value_or(city_cfg.blocks_x);
     City city = generate_city(city_cfg);
     mesh = std::move(city.mesh);
     streets = city.streets;
@@ -172,6 +117,10 @@ int cmd_sim(int argc, const char* const* argv) {
   ObservedSurface observed(mesh);
   std::vector<RobotStats> stats(drives.size());
   double sim_s = 0.0;
+  size_t total_planned = 0;
+  for (const auto& d : drives) total_planned += d.poses().size();
+  ProgressBar progress("sim", static_cast<long>(total_planned), !o.quiet);
+  long scans_done = 0;
   for (size_t k = 0; k < drives.size(); ++k) {
     std::optional<KittiWriter> writer;
     if (out) writer.emplace(*out / ("robot_" + std::to_string(k)));
@@ -192,10 +141,12 @@ int cmd_sim(int argc, const char* const* argv) {
       stats[k].points += scan.points.size();
       ++stats[k].scans;
       if (writer) writer->add(scan.points, drive.poses()[i], t);
+      progress.update(++scans_done, "robot_" + std::to_string(k));
     }
     if (writer) writer->close();
   }
 
+  progress.finish();
   const Aabb box = mesh.bounds();
   const size_t observed_count = observed.observed_triangles();
   size_t total_scans = 0, total_points = 0;
@@ -248,6 +199,89 @@ int cmd_sim(int argc, const char* const* argv) {
         sim_s > 0.0 ? total_scans * double(lidar.beams) * lidar.columns / sim_s / 1e6 : 0.0);
   }
   return kExitOk;
+}
+
+}  // namespace
+
+void add_sim_command(CLI::App& app, Action& action) {
+  auto o = std::make_shared<SimOptions>();
+  auto* sub = app.add_subcommand(
+      "sim", "simulate LiDAR robots in a procedural city or a mesh; write KITTI sequences and ground truth");
+  sub->footer(
+      "Simulates robots driving through a procedural city (or around a given mesh) with a spinning LiDAR "
+      "and\n"
+      "writes DIR/gt_mesh.ply (the whole scene), DIR/gt_observed.ply (the triangles any beam hit),\n"
+      "DIR/sim.json (what was simulated) and one KITTI sequence per robot in DIR/robot_<k>/\n"
+      "(velodyne/NNNNNN.bin, poses.txt, calib.txt, times.txt). Read back with inv(Tr) * P * Tr, the LiDAR\n"
+      "poses are in the frame of gt_mesh.ply. Progress goes to stderr (--quiet: none).");
+  sub->add_option("-o,--out", o->out, "output folder (required unless --bench)")->type_name("DIR");
+  // scene
+  const char* scene = "Scene";
+  sub->add_option("--seed", o->seed, "city layout, routes and noise")
+      ->check(CLI::NonNegativeNumber)
+      ->group(scene);
+  auto* blocks = sub->add_option("--blocks", o->blocks, "city blocks per side (default 3: about 150 x 150 m)")
+                     ->check(CLI::Range(1, 50))
+                     ->group(scene);
+  auto* mesh =
+      sub->add_option("--mesh", o->mesh, "scan this PLY/OBJ mesh instead; robots circle its bounding box")
+          ->type_name("FILE")
+          ->check(CLI::ExistingFile)
+          ->excludes(blocks)
+          ->group(scene);
+  sub->add_option("--mesh-scale", o->mesh_scale,
+                  "multiply the mesh's coordinates by S (e.g. 0.001 for millimetres)")
+      ->type_name("S")
+      ->check(CLI::Range(1e-9, 1e9))
+      ->needs(mesh)
+      ->group(scene);
+  sub->add_flag("--y-up", o->y_up, "the mesh has y up (as assimp exports): turn it to z up")
+      ->needs(mesh)
+      ->group(scene);
+  // robots
+  const char* robots = "Robots";
+  sub->add_option("-k,--robots", o->robots, "number of robots; routes share the central streets")
+      ->check(CLI::Range(1, 64))
+      ->group(robots);
+  sub->add_option("-n,--scans", o->scans, "scans per robot")->check(CLI::Range(1, 1000000))->group(robots);
+  sub->add_option("--spacing", o->route.spacing, "metres between scans")
+      ->check(CLI::PositiveNumber)
+      ->group(robots);
+  sub->add_option("--speed", o->route.speed, "m/s")->check(CLI::PositiveNumber)->group(robots);
+  // LiDAR
+  const char* lidar = "LiDAR";
+  sub->add_option("--beams", o->lidar.beams, "beams (HDL-64E-like elevations, +2 to -24.9 deg)")
+      ->check(CLI::Range(1, 1024))
+      ->group(lidar);
+  sub->add_option("--columns", o->lidar.columns, "firings per revolution")
+      ->check(CLI::Range(1, 65535))
+      ->group(lidar);
+  sub->add_option("--rate", o->lidar.rate_hz, "revolutions per second")
+      ->type_name("HZ")
+      ->check(CLI::PositiveNumber)
+      ->group(lidar);
+  sub->add_option("--max-range", o->lidar.max_range, "metres")->check(CLI::PositiveNumber)->group(lidar);
+  sub->add_option("--noise", o->lidar.range_noise_sigma, "Gaussian range noise in metres")
+      ->type_name("SIGMA")
+      ->check(CLI::NonNegativeNumber)
+      ->group(lidar);
+  sub->add_option("--dropout", o->lidar.dropout, "probability of losing a return")
+      ->type_name("P")
+      ->check(CLI::Range(0.0, 1.0))
+      ->group(lidar);
+  sub->add_flag("--motion-distortion", o->motion_distortion,
+                "each column fires from the pose at its time in the sweep")
+      ->group(lidar);
+  sub->add_option("--observed-range", o->observed_range,
+                  "gt_observed.ply counts returns up to M metres (default: the max range); match it to the "
+                  "mapper's data.max_range for a fair recall")
+      ->type_name("M")
+      ->check(CLI::PositiveNumber)
+      ->group(lidar);
+  sub->add_flag("--bench", o->bench,
+                "print one JSON line with the simulation throughput (--out optional then)");
+  sub->add_flag("-q,--quiet", o->quiet, "no progress output");
+  on_selected(*sub, action, [o] { return run_sim(*o); });
 }
 
 }  // namespace dnmap::cli

@@ -10,7 +10,7 @@
 #include <limits>
 #include <sstream>
 
-#include "dnmap/args.hpp"
+#include "dnmap/parse.hpp"
 
 namespace dnmap {
 
@@ -379,6 +379,35 @@ std::string to_yaml(const PipelineConfig& config) {
     out += line + "  # " + k.key.help + "; " + k.key.range + "\n";
   }
   return out;
+}
+
+std::string markdown_key_table(const std::vector<MarkdownKey>& keys) {
+  // A cell holds no '|' (the table's separator) and no line break.
+  auto cell = [](std::string text) {
+    std::string out;
+    for (const char ch : text)
+      out += ch == '|' ? std::string("\\|") : ch == '\n' ? std::string(" ") : std::string(1, ch);
+    return out;
+  };
+  std::string out, section;
+  for (const auto& k : keys) {
+    const std::string s = k.name.substr(0, k.name.find('.'));
+    if (s != section) {
+      out += (section.empty() ? "" : "\n") + std::string("#### `") + s +
+             "`\n\n| key | default | allowed | meaning |\n|---|---|---|---|\n";
+      section = s;
+    }
+    out += "| `" + cell(k.name) + "` | " +
+           (k.value.empty() ? std::string("(empty)") : "`" + cell(k.value) + "`") + " | " + cell(k.range) +
+           " | " + cell(k.help) + " |\n";
+  }
+  return out;
+}
+
+std::string to_markdown(const PipelineConfig& config) {
+  std::vector<MarkdownKey> keys;
+  for (const auto& k : table()) keys.push_back({k.key.name, k.get(config), k.key.range, k.key.help});
+  return markdown_key_table(keys);
 }
 
 void PipelineConfig::validate() const {

@@ -12,7 +12,8 @@
 #include <optional>
 #include <thread>
 
-#include "dnmap/args.hpp"
+#include "cli_app.hpp"
+#include "dnmap/parse.hpp"
 #include "dnmap/transport/transport.hpp"
 
 using namespace dnmap;
@@ -142,15 +143,22 @@ transport::ParticipantConfig participant_config(const Setup& s, transport::Vendo
   return pc;
 }
 
+struct BenchOptions {
+  std::string pair = "fast-cyclone", size = "4MB", message = "tile";
+  long long count = 50, window = 0;  // window 0: the default below
+  std::optional<int> domain;
+  std::string profile_dir;
+  std::optional<std::string> secure;
+  bool same_process = false;
+};
+
 template <class T>
-int bench(const Args& args, const Setup& setup, const std::string& pair) {
-  const size_t size = parse_size(args.get_or("size", "4MB"));
-  const int64_t count = args.get_int("count", 50);
+int bench(const BenchOptions& args, const Setup& setup, const std::string& pair) {
+  const size_t size = parse_size(args.size);
+  const int64_t count = args.count;
   // About 64 MB in flight by default, at most 64 samples: bounded memory for any sample size.
   const auto default_window = static_cast<long long>(std::clamp<size_t>((64u << 20) / size, 2, 64));
-  const int64_t window = args.get_int("window", default_window);
-  if (count <= 0 || window <= 0 || window > 4096)
-    throw Error("--count must be positive, --window in 1..4096");
+  const int64_t window = args.window > 0 ? args.window : default_window;
   const auto wv = setup.wv, rv = setup.rv;
   const std::string& topic = setup.topic;
   auto qos = stream_qos(static_cast<int32_t>(window));
@@ -158,7 +166,7 @@ int bench(const Args& args, const Setup& setup, const std::string& pair) {
   // The reader holds more than the writer: its history never refuses a sample.
   auto reader_qos = stream_qos(static_cast<int32_t>(8 * window));
   reader_qos.partitions = setup.reader_partitions;
-  const bool same_process = args.flag("same-process");
+  const bool same_process = args.same_process;
   const auto make_reader_participant = [&] {
     return transport::Participant::create(participant_config(setup, rv, setup.reader_identity));
   };
@@ -240,43 +248,46 @@ int bench(const Args& args, const Setup& setup, const std::string& pair) {
       "\"received\": %lld, \"corrupt\": %lld, \"warmup_acked\": %s, \"seconds\": %.4f, \"samples_per_s\": "
       "%.1f, "
       "\"MB_per_s\": %.1f}\n",
-      pair.c_str(), args.get_or("message", "tile").c_str(), setup.pki ? "true" : "false",
-      same_process ? 1 : 2, size, static_cast<long long>(count), static_cast<long long>(window),
-      static_cast<long long>(result.received), static_cast<long long>(result.corrupt),
-      warm_acked ? "true" : "false", seconds, rate, rate * static_cast<double>(size) / (1 << 20));
+      pair.c_str(), args.message.c_str(), setup.pki ? "true" : "false", same_process ? 1 : 2, size,
+      static_cast<long long>(count), static_cast<long long>(window), static_cast<long long>(result.received),
+      static_cast<long long>(result.corrupt), warm_acked ? "true" : "false", seconds, rate,
+      rate * static_cast<double>(size) / (1 << 20));
   return result.received == count && result.corrupt == 0 ? 0 : 1;
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
-  try {
-    const Args args(argc - 1, argv + 1,
-                    {"pair", "size", "count", "domain", "profile-dir", "window", "message", "secure"},
-                    {"help", "same-process"});
-    if (args.flag("help")) {
-      std::puts(
-          "dnmap_wire_bench --pair fast-cyclone|fast-fast|cyclone-fast|cyclone-cyclone --size 4MB --count "
-          "50\n"
-          "  [--message tile|submap] [--secure PKI_DIR] [--window clamp(64MB / size, 2, 64)] "
-          "[--same-process]\n"
-          "  [--domain D] [--profile-dir deploy/dds]\n"
-          "--secure: DDS-Security with a folder of deploy/security/dnmap-pki.sh (identities server, robot_0, "
-          "client_0)");
-      return 0;
-    }
-    const std::string pair = args.get_or("pair", "fast-cyclone");
+  CLI::App app{"Throughput of one writer and one reader over the loopback profiles (one JSON line)."};
+  dnmap::cli::setup_app(app, "dnmap_wire_bench");
+  BenchOptions o;
+  app.add_option("--pair", o.pair, "writer-reader vendors")
+      ->check(CLI::IsMember({"fast-cyclone", "fast-fast", "cyclone-fast", "cyclone-cyclone"}));
+  app.add_option("--size", o.size, "sample size (e.g. 4MB, 64KB)");
+  app.add_option("--count", o.count, "samples")->check(CLI::Range(1LL, 100000000LL));
+  app.add_option("--window", o.window, "samples in flight (default clamp(64MB / size, 2, 64))")
+      ->check(CLI::Range(1LL, 4096LL));
+  app.add_option("--message", o.message, "sample type")->check(CLI::IsMember({"tile", "submap"}));
+  app.add_option(
+         "--secure", o.secure,
+         "DDS-Security with a folder of deploy/security/dnmap-pki.sh (identities server, robot_0, client_0)")
+      ->type_name("PKI_DIR")
+      ->check(CLI::ExistingDirectory);
+  app.add_flag("--same-process", o.same_process, "writer and reader in one process");
+  app.add_option("--domain", o.domain, "DDS domain (default 10 + pid % 200)")->check(CLI::Range(0, 232));
+  app.add_option("--profile-dir", o.profile_dir,
+                 "folder of the loopback profiles (default: the installed ones)")
+      ->check(CLI::ExistingDirectory);
+  return dnmap::cli::run_app(app, argc, argv, [&] {
+    const std::string& pair = o.pair;
     const auto dash = pair.find('-');
-    if (dash == std::string::npos) throw Error("--pair must look like fast-cyclone");
     Setup setup;
     setup.wv = side(pair.substr(0, dash));
     setup.rv = side(pair.substr(dash + 1));
-    setup.domain = static_cast<int>(args.get_int("domain", 10 + getpid() % 200));
-    setup.profiles = args.get_or("profile-dir", transport::default_profile_dir());
-    setup.pki = args.get("secure");
-    const std::string message = args.get_or("message", "tile");
-    if (message != "tile" && message != "submap") throw Error("--message takes tile or submap");
-    const bool submaps = message == "submap";
+    setup.domain = o.domain.value_or(10 + getpid() % 200);
+    setup.profiles = o.profile_dir.empty() ? transport::default_profile_dir() : o.profile_dir;
+    setup.pki = o.secure;
+    const bool submaps = o.message == "submap";
     if (setup.pki) {
       // The protocol's own topics: the only ones the permissions grant.
       setup.topic = submaps ? transport::kSubmapTopic : transport::kTileTopic;
@@ -289,9 +300,6 @@ int main(int argc, char** argv) {
     } else {
       setup.topic = std::string(submaps ? "dnmap/bench_submaps_" : "dnmap/bench_") + std::to_string(getpid());
     }
-    return submaps ? bench<Submap>(args, setup, pair) : bench<msg::TileUpdate>(args, setup, pair);
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "dnmap_wire_bench: %s\n", e.what());
-    return 2;
-  }
+    return submaps ? bench<Submap>(o, setup, pair) : bench<msg::TileUpdate>(o, setup, pair);
+  });
 }

@@ -3,6 +3,10 @@
 #include "dnmap/transport/dds_config.hpp"
 
 #include <gtest/gtest.h>
+
+#include <algorithm>
+
+#include "dds_cli.hpp"
 #include <unistd.h>
 
 #include <filesystem>
@@ -143,16 +147,23 @@ TEST_F(DdsConfig, DomainOptionBeatsRosDomainIdWhichBeatsZero) {
 }
 
 TEST_F(DdsConfig, CommandLineSpelling) {
-  const char* argv[] = {"--vendor", "cyclonedds", "--domain", "9", "--dds-profile", "lan"};
-  const Args args(6, argv, dds_option_names(), {});
-  const DdsOptions o = dds_options(args);
+  // The options as the programs spell them (dds_cli.hpp), parsed by CLI11.
+  auto parse = [](std::vector<std::string> args) {
+    CLI::App app;
+    DdsOptions o;
+    add_dds_options(app, o);
+    std::reverse(args.begin(), args.end());  // CLI11 takes a vector in reverse order
+    app.parse(args);
+    return o;
+  };
+  const DdsOptions o = parse({"--vendor", "cyclonedds", "--domain", "9", "--dds-profile", "lan"});
   EXPECT_EQ(o.vendor, Vendor::cyclonedds);
   EXPECT_EQ(o.domain, 9);
   EXPECT_EQ(o.profile, "lan");
-  const char* none[] = {"--vendor", "fastdds"};
-  EXPECT_FALSE(dds_options(Args(2, none, dds_option_names(), {})).domain.has_value());
-  const char* bad[] = {"--domain", "x"};
-  EXPECT_THROW(dds_options(Args(2, bad, dds_option_names(), {})), Error);
+  EXPECT_FALSE(parse({"--vendor", "fastdds"}).domain.has_value());
+  EXPECT_THROW(parse({"--domain", "x"}), CLI::ParseError);
+  EXPECT_THROW(parse({"--domain", "233"}), CLI::ParseError);
+  EXPECT_THROW(parse({"--vendor", "opensplice"}), CLI::ParseError);
 }
 
 }  // namespace

@@ -69,5 +69,13 @@ void apply_yaml(PipelineConfig& config, const std::string& yaml_text, const std:
 PipelineConfig load_config(const std::filesystem::path& path);
 // Every key with its effective value, by section, with the allowed range as a comment.
 std::string to_yaml(const PipelineConfig& config);
+// The same as Markdown tables, one per section (key, effective value, allowed range, meaning): the
+// generator of docs/configuration.md.
+std::string to_markdown(const PipelineConfig& config);
+struct MarkdownKey {
+  std::string name, value, range, help;
+};
+// Keys named "section.key", in order, as one table per section.
+std::string markdown_key_table(const std::vector<MarkdownKey>& keys);
 
 }  // namespace dnmap

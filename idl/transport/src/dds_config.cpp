@@ -41,32 +41,6 @@ void use_file(ParticipantConfig& c, const std::string& file) {
 
 }  // namespace
 
-const std::set<std::string>& dds_option_names() {
-  static const std::set<std::string> names = {"vendor", "domain", "dds-profile", "profile-dir", "security",
-                                              "identity"};
-  return names;
-}
-
-DdsOptions dds_options(const Args& args) {
-  DdsOptions o;
-  o.vendor = parse_vendor(args.get_or("vendor", "fastdds"));
-  if (args.has("domain")) o.domain = parse_domain(args.require("domain"), "--domain");
-  o.profile = args.get_or("dds-profile", "");
-  o.profile_dir = args.get_or("profile-dir", "");
-  o.security_dir = args.get_or("security", "");
-  o.identity = args.get_or("identity", "");
-  return o;
-}
-
-const char* const kDdsOptionsHelp =
-    "  --vendor fastdds|cyclonedds   DDS implementation (default fastdds)\n"
-    "  --domain N                    DDS domain (default: ROS_DOMAIN_ID, else 0)\n"
-    "  --dds-profile NAME|FILE       loopback, lan, or a vendor XML file (default: FASTRTPS_DEFAULT_PROFILES_FILE\n"
-    "                                or CYCLONEDDS_URI when set, else loopback; docs/deploy.md)\n"
-    "  --profile-dir DIR             folder of the named profiles (default: the installed share/dnmap/dds)\n"
-    "  --security DIR                DDS-Security with the PKI folder of deploy/security/dnmap-pki.sh\n"
-    "  --identity NAME               the identity in it (a robot's default: its --robot-id)\n";
-
 DdsEnvironment DdsEnvironment::current() {
   return {getenv_nonempty("FASTRTPS_DEFAULT_PROFILES_FILE"), getenv_nonempty("CYCLONEDDS_URI"),
           getenv_nonempty("ROS_DOMAIN_ID")};

@@ -18,7 +18,8 @@
 #include <set>
 #include <thread>
 
-#include "dnmap/args.hpp"
+#include <CLI/CLI.hpp>
+#include <optional>
 #include "dnmap/transport/submap_link.hpp"
 #include "dnmap/transport/transport.hpp"
 
@@ -53,18 +54,26 @@ Submap street_submap(uint64_t seq) {
   return s;
 }
 
-int run(const std::string& mode, const Args& args) {
-  transport::ParticipantConfig pc = transport::loopback_config(
-      transport::parse_vendor(args.require("vendor")), static_cast<int>(args.get_int("domain", 0)),
-      args.get_or("profile-dir", DNMAP_DDS_PROFILE_DIR));
-  if (auto pki = args.get("pki")) {
-    auto files = transport::security_files(*pki, args.require("identity"));
-    if (args.flag("no-access-control")) files.access_control = false;
-    if (args.flag("no-crl")) files.crl.clear();  // a revoked participant does not load the list naming it
-    if (auto p = args.get("permissions")) files.permissions = *p;  // e.g. another identity's signed grant
+struct PeerOptions {
+  std::string vendor, profile_dir = DNMAP_DDS_PROFILE_DIR, identity, robot_id, what, ack_robot = "robot_0";
+  std::optional<std::string> pki, permissions, claim;
+  int domain = 0, count = 1;
+  long long first = 0;
+  double seconds = 5.0;
+  bool no_access_control = false, no_acks = false, no_crl = false;
+};
+
+int run(const std::string& mode, const PeerOptions& args) {
+  transport::ParticipantConfig pc =
+      transport::loopback_config(transport::parse_vendor(args.vendor), args.domain, args.profile_dir);
+  if (const auto& pki = args.pki) {
+    auto files = transport::security_files(*pki, args.identity);
+    if (args.no_access_control) files.access_control = false;
+    if (args.no_crl) files.crl.clear();  // a revoked participant does not load the list naming it
+    if (const auto& p = args.permissions) files.permissions = *p;  // e.g. another identity's signed grant
     pc.security = files;
   }
-  const double seconds = args.get_double("seconds", 5.0);
+  const double seconds = args.seconds;
   std::unique_ptr<transport::Participant> p;
   try {
     p = transport::Participant::create(pc);
@@ -74,10 +83,10 @@ int run(const std::string& mode, const Args& args) {
   }
 
   if (mode == "submit") {
-    const std::string robot = args.require("robot-id");
-    const std::string claim = args.get_or("claim", robot);
-    const uint64_t first = static_cast<uint64_t>(args.get_int("first", 0));
-    const int count = static_cast<int>(args.get_int("count", 1));
+    const std::string robot = args.robot_id;
+    const std::string claim = args.claim.value_or(robot);
+    const uint64_t first = static_cast<uint64_t>(args.first);
+    const int count = args.count;
     std::set<uint64_t> seqs;
     for (int i = 0; i < count; ++i) seqs.insert(first + static_cast<uint64_t>(i));
     int accepted = 0, duplicate = 0, rejected = 0, matched = 0;
@@ -144,7 +153,7 @@ int run(const std::string& mode, const Args& args) {
       auto d = p->create_reader<msg::TileUpdate>(transport::kTileDeltaTopic, transport::delta_qos());
       auto s = p->create_reader<msg::ServerStatus>(transport::kStatusTopic, transport::status_qos());
       std::optional<transport::Reader<msg::SubmapAck>> a;
-      if (!args.flag("no-acks"))
+      if (!args.no_acks)
         a.emplace(p->create_reader<msg::SubmapAck>(transport::kSubmapAckTopic, transport::ack_qos()));
       const auto start = Clock::now();
       while (Clock::now() - start < std::chrono::duration<double>(seconds)) {
@@ -175,7 +184,7 @@ int run(const std::string& mode, const Args& args) {
   }
 
   if (mode == "forge") {
-    const std::string what = args.require("what");
+    const std::string what = args.what;
     int written = 0, matched = 0;
     std::string error;
     try {
@@ -189,7 +198,7 @@ int run(const std::string& mode, const Args& args) {
         }
       } else if (what == "ack") {
         auto w = p->create_writer<msg::SubmapAck>(transport::kSubmapAckTopic, transport::ack_qos());
-        const std::string robot = args.get_or("ack-robot", "robot_0");
+        const std::string robot = args.ack_robot;
         const uint64_t seq = 4242;
         for (; until(); ++written, std::this_thread::sleep_for(100ms)) {
           w.write(msg::SubmapAck{robot, seq, msg::AckStatus::accepted, ""});
@@ -217,17 +226,33 @@ int run(const std::string& mode, const Args& args) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc < 2) {
-    std::cerr
-        << "usage: dnmap_secure_peer submit|read|forge --vendor V --domain D [--pki DIR --identity NAME]\n";
-    return 2;
+  CLI::App app{"A participant of the security tests: submit submaps, read a topic, or forge samples."};
+  PeerOptions o;
+  std::string mode;
+  app.add_option("mode", mode, "what to do")->required()->check(CLI::IsMember({"submit", "read", "forge"}));
+  app.add_option("--vendor", o.vendor)->required();
+  app.add_option("--domain", o.domain)->check(CLI::Range(0, 232));
+  app.add_option("--profile-dir", o.profile_dir);
+  app.add_option("--pki", o.pki);
+  app.add_option("--identity", o.identity);
+  app.add_option("--permissions", o.permissions);
+  app.add_option("--robot-id", o.robot_id);
+  app.add_option("--claim", o.claim);
+  app.add_option("--first", o.first);
+  app.add_option("--count", o.count);
+  app.add_option("--seconds", o.seconds);
+  app.add_option("--what", o.what);
+  app.add_option("--ack-robot", o.ack_robot);
+  app.add_flag("--no-access-control", o.no_access_control);
+  app.add_flag("--no-acks", o.no_acks);
+  app.add_flag("--no-crl", o.no_crl);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : 2;
   }
   try {
-    const Args args(argc - 2, argv + 2,
-                    {"vendor", "domain", "profile-dir", "pki", "identity", "permissions", "robot-id", "claim",
-                     "first", "count", "seconds", "what", "ack-robot"},
-                    {"no-access-control", "no-acks", "no-crl"});
-    return run(argv[1], args);
+    return run(mode, o);
   } catch (const std::exception& e) {
     std::cerr << "dnmap_secure_peer: " << e.what() << "\n";
     return 2;

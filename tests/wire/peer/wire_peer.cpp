@@ -7,7 +7,8 @@
 #include <map>
 #include <utility>
 
-#include "dnmap/args.hpp"
+#include <CLI/CLI.hpp>
+
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/transport/transport.hpp"
 
@@ -15,17 +16,29 @@ using namespace dnmap;
 using namespace std::chrono_literals;
 
 int main(int argc, char** argv) {
+  CLI::App app{"Reads tiles from a topic in its own process (wire tests)."};
+  std::string vendor_name, profile_dir, topic, out;
+  int domain = 0;
+  size_t count = 1;
+  long long timeout_ms = 30000;
+  app.add_option("--vendor", vendor_name)->required();
+  app.add_option("--domain", domain)->check(CLI::Range(0, 232));
+  app.add_option("--profile-dir", profile_dir)->required();
+  app.add_option("--topic", topic)->required();
+  app.add_option("--count", count);
+  app.add_option("--out", out)->required();
+  app.add_option("--timeout-ms", timeout_ms);
   try {
-    const Args args(argc - 1, argv + 1,
-                    {"vendor", "domain", "profile-dir", "topic", "count", "out", "timeout-ms"}, {});
-    const auto vendor = transport::parse_vendor(args.require("vendor"));
-    const int domain = static_cast<int>(args.get_int("domain", 0));
-    const auto count = static_cast<size_t>(args.get_int("count", 1));
-    const std::string out = args.require("out");
-    const auto timeout = std::chrono::milliseconds(args.get_int("timeout-ms", 30000));
-    auto participant = transport::Participant::create(
-        transport::loopback_config(vendor, domain, args.require("profile-dir")));
-    auto reader = participant->create_reader<msg::TileUpdate>(args.require("topic"), transport::map_qos());
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : 2;
+  }
+  try {
+    const auto vendor = transport::parse_vendor(vendor_name);
+    const auto timeout = std::chrono::milliseconds(timeout_ms);
+    auto participant =
+        transport::Participant::create(transport::loopback_config(vendor, domain, profile_dir));
+    auto reader = participant->create_reader<msg::TileUpdate>(topic, transport::map_qos());
     std::map<std::pair<int32_t, int32_t>, msg::TileUpdate> latest;
     const auto deadline = std::chrono::steady_clock::now() + timeout;
     while (latest.size() < count && std::chrono::steady_clock::now() < deadline) {

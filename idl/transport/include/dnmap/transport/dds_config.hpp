@@ -8,11 +8,8 @@
 // A NAME ("loopback", "lan", ...) is <profile dir>/<vendor>-<NAME>.xml; anything with a '/' or ending in
 // ".xml" is a file.
 #include <optional>
-#include <set>
 #include <string>
 #include <vector>
-
-#include "dnmap/args.hpp"
 
 #include "dnmap/transport/transport.hpp"
 
@@ -47,13 +44,6 @@ struct ResolvedDds {
 // `option_name` is how the program spells its profile option in messages ("--dds-profile", "dds.profile").
 ResolvedDds resolve_dds(const DdsOptions& options, const DdsEnvironment& env,
                         const std::string& option_name = "--dds-profile");
-
-// The command-line spelling shared by the tools: --vendor, --domain, --dds-profile, --profile-dir,
-// --security, --identity.
-const std::set<std::string>& dds_option_names();
-DdsOptions dds_options(const Args& args);
-// Their help lines.
-extern const char* const kDdsOptionsHelp;
 
 // The names of the profiles shipped for `vendor` in `profile_dir` (from <vendor>-<name>.xml).
 std::vector<std::string> profile_names(Vendor vendor, const std::string& profile_dir);

@@ -70,4 +70,38 @@ void ProgressBar::draw(long done, const std::string& status, bool final) {
   std::fflush(stderr);
 }
 
+StatusLine::StatusLine(std::string label, bool enabled, double period)
+    : label_(std::move(label)),
+      enabled_(enabled),
+      tty_(::isatty(STDERR_FILENO) == 1),
+      period_(std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+          std::chrono::duration<double>(period))),
+      start_(std::chrono::steady_clock::now()),
+      last_draw_(start_ - std::chrono::hours(1)) {}
+
+void StatusLine::update(const std::string& status) {
+  if (!enabled_) return;
+  const auto now = std::chrono::steady_clock::now();
+  if (now - last_draw_ < (tty_ ? std::chrono::milliseconds(200) : period_)) return;
+  last_draw_ = now;
+  const double elapsed = std::chrono::duration<double>(now - start_).count();
+  if (tty_) {
+    std::fprintf(stderr, "\r\033[K%s%s (%s)", label_.c_str(), status.c_str(),
+                 format_duration(elapsed).c_str());
+    open_ = true;
+  } else {
+    std::fprintf(stderr, "%s%s (%s)\n", label_.c_str(), status.c_str(), format_duration(elapsed).c_str());
+  }
+  std::fflush(stderr);
+}
+
+void StatusLine::finish(const std::string& status) {
+  if (!enabled_) return;
+  const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  std::fprintf(stderr, "%s%s%s (%s)\n", open_ ? "\r\033[K" : "", label_.c_str(), status.c_str(),
+               format_duration(elapsed).c_str());
+  std::fflush(stderr);
+  open_ = false;
+}
+
 }  // namespace dnmap::cli

@@ -25,6 +25,23 @@ class ProgressBar {
   long drawn_done_ = -1;  // what the last line showed, so finish() does not repeat it
 };
 
+// A status without a known total (waiting for tiles, starting a server): redrawn in place at most 5
+// times a second on a terminal, otherwise a plain line at most every `period` seconds, on stderr. An
+// empty `label` prefix is allowed.
+class StatusLine {
+ public:
+  explicit StatusLine(std::string label, bool enabled = true, double period = 5.0);
+  void update(const std::string& status);
+  // Prints `status` (always, once) and ends the line.
+  void finish(const std::string& status);
+
+ private:
+  std::string label_;
+  bool enabled_, tty_, open_ = false;
+  std::chrono::steady_clock::duration period_;
+  std::chrono::steady_clock::time_point start_, last_draw_;
+};
+
 std::string format_duration(double seconds);
 
 }  // namespace dnmap::cli
