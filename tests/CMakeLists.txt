@@ -158,3 +158,10 @@ if(TARGET dnmap-server AND TARGET dnmap-client AND TARGET dnmap-viewer)
   set_tests_properties(cli PROPERTIES LABELS unit TIMEOUT 120 ENVIRONMENT
     "BUILD_DIR=${PROJECT_BINARY_DIR};SOURCE_DIR=${PROJECT_SOURCE_DIR};OMP_NUM_THREADS=2")
 endif()
+
+# docs/configuration.md is what the programs print (deploy/gen-configuration.sh); under a second.
+if(TARGET dnmap-server AND TARGET dnmap-client AND TARGET dnmap-viewer)
+  add_test(NAME configuration_doc COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/docs/configuration_doc_test.sh
+                                          ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
+  set_tests_properties(configuration_doc PROPERTIES LABELS unit TIMEOUT 60)
+endif()
