@@ -4,7 +4,8 @@
   its summary parses and names the id exactly (or, if ids like these are refused, stdout stays empty);
 - the same with FASTRTPS_DEFAULT_PROFILES_FILE naming a profile that defines our transport id again (as in
   ROS 2 set-ups): Fast DDS's XML errors must not reach stdout;
-- `dnmap map --json` and `dnmap info --json`: stdout is one JSON object (the human summary on stderr).
+- `dnmap map --json` and `dnmap info --json`: stdout is one JSON object (the human summary on stderr);
+- `dnmap-client mesh` with progress on and no server: progress and error on stderr, stdout empty.
 Env: BUILD_DIR, SOURCE_DIR, DOMAIN."""
 import json
 import os
@@ -85,6 +86,14 @@ with tempfile.TemporaryDirectory(prefix="dnmap_json_test_") as tmp:
     if j is not None:
         check(isinstance(j.get("levels"), list) and len(j["levels"]) > 0 and "rep_kb" in j and "mode" in j,
               "dnmap info --json: one flat object with the storage and model fields")
+
+    # dnmap-client mesh with its progress on and no server: the wait is reported on stderr, stdout stays
+    # empty (its JSON summary is printed only for a mesh; deploy/demo.sh parses that one whole).
+    p = subprocess.run([client, "mesh", "--out", f"{tmp}/none.ply", "--domain", domain, "--timeout", "2",
+                        "--settle", "0.5"], capture_output=True, text=True)
+    check(p.returncode == 2 and p.stdout == "", f"client mesh without a server: exit 2, stdout empty (exit {p.returncode}, {p.stdout[:200]!r})")
+    check("waiting for the map: 0 tiles" in p.stderr and "no tile arrived" in p.stderr,
+          f"client mesh: its progress and its error on stderr ({p.stderr[-300:]!r})")
 
 print(f"{len(failures)} failed" if failures else "stdout_json_test: PASS")
 sys.exit(1 if failures else 0)
