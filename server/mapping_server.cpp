@@ -118,15 +118,20 @@ MappingServer::MappingServer(const ServerConfig& config, std::unique_ptr<transpo
     rc.robot_id = config_.ros_robot_id;
     rc.map_frame = config_.ros_map_frame;
     rc.max_points = config_.limits.max_points;
-    ros_.reset(new Ros{
-        RosIngest(rc),
-        participant_->create_reader<ros2::PointCloud2>(transport::ros_topic(config_.ros_cloud_topic),
-                                                       transport::ros_cloud_qos()),
-        participant_->create_reader<ros2::TFMessage>(transport::ros_topic(config_.ros_tf_topic), transport::ros_tf_qos()),
-        participant_->create_reader<ros2::TFMessage>(transport::ros_topic(config_.ros_tf_static_topic),
-                                                     transport::ros_tf_static_qos())});
+    ros_.reset(new Ros{RosIngest(rc),
+                       participant_->create_reader<ros2::PointCloud2>(transport::ros_topic(config_.ros_cloud_topic),
+                                                                      transport::ros_cloud_qos()),
+                       participant_->create_reader<ros2::TFMessage>(transport::ros_topic(config_.ros_tf_static_topic),
+                                                                    transport::ros_tf_static_qos()),
+                       std::nullopt, std::nullopt});
+    const bool odometry = config_.ros_pose_source == "odometry";
+    const std::string pose_topic = transport::ros_topic(odometry ? config_.ros_odom_topic : config_.ros_tf_topic);
+    if (odometry)
+      ros_->odom.emplace(participant_->create_reader<ros2::Odometry>(pose_topic, transport::ros_odometry_qos()));
+    else
+      ros_->tf.emplace(participant_->create_reader<ros2::TFMessage>(pose_topic, transport::ros_tf_qos()));
     log_line("ros: clouds from " + transport::ros_topic(config_.ros_cloud_topic) + " posed in " +
-             config_.ros_map_frame + " by " + transport::ros_topic(config_.ros_tf_topic) + " and " +
+             config_.ros_map_frame + " by " + pose_topic + (odometry ? " (odometry)" : "") + " and " +
              transport::ros_topic(config_.ros_tf_static_topic) + ", stored as robot " + config_.ros_robot_id);
   }
 }
@@ -168,7 +173,16 @@ void MappingServer::refused(const std::string& writer, const std::string& claime
 
 void MappingServer::poll_ros() {
   while (auto m = ros_->tf_static.take()) ros_->ingest.add_tf(*m, true);
-  while (auto m = ros_->tf.take()) ros_->ingest.add_tf(*m, false);
+  if (ros_->tf)
+    while (auto m = ros_->tf->take()) ros_->ingest.add_tf(*m, false);
+  if (ros_->odom)
+    while (auto m = ros_->odom->take()) {
+      try {
+        ros_->ingest.add_odometry(*m);
+      } catch (const Error& e) {
+        log_line(std::string("ros: ") + e.what());
+      }
+    }
   while (auto m = ros_->clouds.take()) ros_->ingest.add_cloud(std::move(*m), unix_now());
   std::vector<std::string> dropped;
   for (const Submap& s : ros_->ingest.ready(unix_now(), dropped)) answer(s);  // no ack: ROS 2 has none

@@ -102,7 +102,9 @@ class MappingServer {
   struct Ros {
     RosIngest ingest;
     transport::Reader<ros2::PointCloud2> clouds;
-    transport::Reader<ros2::TFMessage> tf, tf_static;
+    transport::Reader<ros2::TFMessage> tf_static;
+    std::optional<transport::Reader<ros2::TFMessage>> tf;    // ros.pose_source tf
+    std::optional<transport::Reader<ros2::Odometry>> odom;   // ros.pose_source odometry
   };
   std::unique_ptr<Ros> ros_;
   void poll_ros();

@@ -169,6 +169,21 @@ void RosIngest::add_tf(const ros2::TFMessage& message, bool is_static) {
   for (const auto& t : message.transforms) tf_.add(t, is_static);
 }
 
+void RosIngest::add_odometry(const ros2::Odometry& odometry) {
+  const auto& o = odometry;
+  if (o.header.frame_id.empty() || o.child_frame_id.empty() || o.header.frame_id == o.child_frame_id)
+    throw Error("odometry: header.frame_id and child_frame_id must name two frames (got '" + o.header.frame_id +
+                "' and '" + o.child_frame_id + "')");
+  if (!o.position.allFinite() || !o.orientation.coeffs().allFinite() || o.orientation.norm() < 1e-6)
+    throw Error("odometry: the pose of " + o.child_frame_id + " is not finite or its rotation is zero");
+  ros2::TransformStamped t;
+  t.header = o.header;
+  t.child_frame_id = o.child_frame_id;
+  t.translation = o.position;
+  t.rotation = o.orientation.normalized();
+  tf_.add(t, false);
+}
+
 void RosIngest::add_cloud(ros2::PointCloud2 cloud, double now) {
   waiting_.push_back({std::move(cloud), now});
 }

@@ -1,7 +1,8 @@
 #pragma once
 // ROS 2 robots feed the server with no bridge (docs/ros2.md): sensor_msgs/msg/PointCloud2 clouds become
 // submaps, posed by the tf2_msgs/msg/TFMessage transforms from the map frame to the cloud's frame at the
-// cloud's stamp (chains of frames composed, dynamic transforms interpolated, static ones at any time). No
+// cloud's stamp (chains of frames composed, dynamic transforms interpolated, static ones at any time), or
+// by nav_msgs/msg/Odometry poses taken as the same dynamic transforms. No
 // DDS here: the daemon reads the topics and hands the messages over.
 #include <deque>
 #include <map>
@@ -65,6 +66,10 @@ class RosIngest {
  public:
   explicit RosIngest(RosIngestConfig config) : config_(std::move(config)) {}
   void add_tf(const ros2::TFMessage& message, bool is_static);
+  // An odometry sample is the dynamic transform header.frame_id -> child_frame_id at its stamp, matched to
+  // clouds exactly as /tf is (interpolated between samples, never extrapolated). Throws dnmap::Error on a
+  // message no transform can come from (empty frames, a frame its own parent, non-finite or zero rotation).
+  void add_odometry(const ros2::Odometry& odometry);
   // `now`: the receiver's clock (seconds), for max_wait_s.
   void add_cloud(ros2::PointCloud2 cloud, double now);
   // The submaps of the clouds whose pose is known by now (sequence: the stamp in microseconds, so a cloud

@@ -127,6 +127,11 @@ const std::vector<Key>& table() {
            "ROS 2 topic of sensor_msgs/msg/PointCloud2 clouds to ingest, e.g. points (empty: off)"),
       text("ros.tf_topic", &ServerConfig::ros_tf_topic, "ROS 2 topic of tf2_msgs/msg/TFMessage transforms"),
       text("ros.tf_static_topic", &ServerConfig::ros_tf_static_topic, "ROS 2 topic of the static transforms"),
+      text("ros.pose_source", &ServerConfig::ros_pose_source,
+           "what poses the clouds: tf (ros.tf_topic), or odometry (nav_msgs/msg/Odometry on ros.odom_topic, "
+           "its header.frame_id being ros.map_frame); ros.tf_static_topic is read with either",
+           {"tf", "odometry"}),
+      text("ros.odom_topic", &ServerConfig::ros_odom_topic, "ROS 2 topic of nav_msgs/msg/Odometry (ros.pose_source odometry)"),
       text("ros.map_frame", &ServerConfig::ros_map_frame, "the frame the clouds are posed in"),
       text("ros.robot_id", &ServerConfig::ros_robot_id, "the robot id the ROS 2 clouds are stored under"),
       real("regions.size", &ServerConfig::region_size, 1.0, 10000.0, "edge of a square region (m)"),

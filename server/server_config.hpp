@@ -53,11 +53,15 @@ struct ServerConfig {
   double bootstrap_wait = 10.0;  // s after the first submap: bootstrap with what there is
   // limits.*
   SubmapLimits limits;
-  // ros.* (docs/ros2.md): sensor_msgs/msg/PointCloud2 on rt/<cloud_topic>, posed by rt/<tf_topic> and
-  // rt/<tf_static_topic>; an empty cloud_topic turns it off.
+  // ros.* (docs/ros2.md): sensor_msgs/msg/PointCloud2 on rt/<cloud_topic>, posed by rt/<tf_topic> (or
+  // rt/<odom_topic>) and rt/<tf_static_topic>; an empty cloud_topic turns it off.
   std::string ros_cloud_topic;
   std::string ros_tf_topic = "tf";
   std::string ros_tf_static_topic = "tf_static";
+  // "tf": dynamic poses from ros_tf_topic; "odometry": from nav_msgs/msg/Odometry on ros_odom_topic
+  // (header.frame_id -> child_frame_id, i.e. map_frame -> the robot's base), static mounts from tf_static.
+  std::string ros_pose_source = "tf";
+  std::string ros_odom_topic = "odom";
   std::string ros_map_frame = "map";
   std::string ros_robot_id = "ros2";
   // quota.*: each robot's submaps are metered by two token buckets (submaps and points), each holding

@@ -1,7 +1,9 @@
 // A ROS 2-typed robot feeds a real dnmap-server with no bridge: sensor_msgs/msg/PointCloud2 on rt/points
 // (x, y, z float32 in a padded driver-like layout, intensity, per-point time) posed by tf2_msgs/msg/TFMessage
-// on rt/tf (map -> base_link, moving) and rt/tf_static (base_link -> lidar), published from Fast DDS and from
-// Cyclone DDS with the ROS 2 type names. The map it builds is checked against the ground plane the clouds
+// on rt/tf (map -> base_link, moving and turning) or by nav_msgs/msg/Odometry on rt/odom (ros.pose_source
+// odometry, the same poses), and rt/tf_static (base_link -> lidar), published from Fast DDS and from Cyclone
+// DDS with the ROS 2 type names. The stored submaps' poses are checked against the analytic trajectory at
+// each cloud's stamp (between pose samples: interpolated), and the map against the ground plane the clouds
 // sample: the tile arrives and its SDF is the height above the plane.
 #include <gtest/gtest.h>
 #include <signal.h>
@@ -14,10 +16,13 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <optional>
 #include <thread>
+#include <tuple>
 
 #include "dnmap/ros2_messages.hpp"
 #include "dnmap/transport/transport.hpp"
+#include "store.hpp"
 #include "tile_follower.hpp"
 
 namespace dnmap {
@@ -27,9 +32,12 @@ using namespace std::chrono_literals;
 namespace fs = std::filesystem;
 
 constexpr double kT0 = 1000.0;  // ROS time of the first transform
-// The robot drives along x: base_link at (19 + 2 t, 25, 0) for t seconds after kT0.
+// The robot drives along x: base_link at (19 + 2 t, 25, 0) for t seconds after kT0, turning at 0.2 rad/s.
 double base_x(double t) {
   return 19.0 + 2.0 * (t - kT0);
+}
+double base_yaw(double t) {
+  return 0.2 * (t - kT0);
 }
 
 ros2::Time ros_time(double t) {
@@ -72,7 +80,7 @@ ros2::PointCloud2 ground_cloud(double stamp) {
 
 class Server {
  public:
-  Server(const fs::path& dir, int domain) : log_(dir / "server.log") {
+  Server(const fs::path& dir, int domain, bool odometry) : log_(dir / "server.log") {
     pid_ = ::fork();
     if (pid_ == 0) {
       const std::string exe = std::string(DNMAP_BINARY_DIR) + "/server/dnmap-server";
@@ -81,6 +89,7 @@ class Server {
                                     std::to_string(domain), "--dds-profile", "loopback", "--set",
                                     "ros.cloud_topic=points", "--set", "ros.robot_id=ros_robot", "--set",
                                     "update.iterations=300", "--set", "update.refine_iterations=0"};
+      if (odometry) a.insert(a.end(), {"--set", "ros.pose_source=odometry"});
       std::vector<char*> argv;
       for (auto& s : a) argv.push_back(s.data());
       argv.push_back(nullptr);
@@ -109,22 +118,33 @@ class Server {
   pid_t pid_ = -1;
 };
 
-class Ros2Ingest : public testing::TestWithParam<transport::Vendor> {};
+// (vendor, pose source): true for nav_msgs/msg/Odometry, false for /tf.
+class Ros2Ingest : public testing::TestWithParam<std::tuple<transport::Vendor, bool>> {};
 
-TEST_P(Ros2Ingest, PointCloud2AndTfFromARos2TypedPublisherBuildTheMap) {
-  const int domain = 218 + static_cast<int>(GetParam());  // 218, 219: no other test uses these
+TEST_P(Ros2Ingest, PointCloud2AndPosesFromARos2TypedPublisherBuildTheMap) {
+  const auto [vendor, odometry] = GetParam();
+  // 218, 219 (tf) and 220, 221 (odometry): no other test uses these.
+  const int domain = 218 + static_cast<int>(vendor) + (odometry ? 2 : 0);
   const fs::path dir = fs::temp_directory_path() / ("dnmap_ros2_" + std::to_string(getpid()) + "_" +
-                                                    transport::vendor_name(GetParam()));
+                                                    transport::vendor_name(vendor) + (odometry ? "_odom" : "_tf"));
   fs::remove_all(dir);
   fs::create_directories(dir);
-  Server server(dir, domain);
+  Server server(dir, domain, odometry);
 
-  auto robot = transport::Participant::create(transport::loopback_config(GetParam(), domain, DNMAP_DDS_PROFILE_DIR));
+  auto robot = transport::Participant::create(transport::loopback_config(vendor, domain, DNMAP_DDS_PROFILE_DIR));
   auto clouds = robot->create_writer<ros2::PointCloud2>(transport::ros_topic("/points"), transport::ros_cloud_qos());
-  auto tf = robot->create_writer<ros2::TFMessage>(transport::ros_topic("tf"), transport::ros_tf_qos());
   auto tf_static = robot->create_writer<ros2::TFMessage>(transport::ros_topic("tf_static"), transport::ros_tf_static_qos());
+  // Reliable as ROS 2's default publisher QoS; keep last 100 rather than 10, as the 31 poses go out at once
+  // here (a real robot publishes them over 3 s).
+  const transport::TopicQos odom_qos = transport::ros_odometry_qos();
+  std::optional<transport::Writer<ros2::TFMessage>> tf;
+  std::optional<transport::Writer<ros2::Odometry>> odom;
+  if (odometry)
+    odom.emplace(robot->create_writer<ros2::Odometry>(transport::ros_topic("odom"), odom_qos));
+  else
+    tf.emplace(robot->create_writer<ros2::TFMessage>(transport::ros_topic("tf"), transport::ros_tf_qos()));
   ASSERT_TRUE(clouds.wait_matched(1, 30s)) << server.log();
-  ASSERT_TRUE(tf.wait_matched(1, 30s));
+  ASSERT_TRUE(odometry ? odom->wait_matched(1, 30s) : tf->wait_matched(1, 30s)) << server.log();
   ASSERT_TRUE(tf_static.wait_matched(1, 30s));
 
   ros2::TransformStamped mount;
@@ -132,15 +152,29 @@ TEST_P(Ros2Ingest, PointCloud2AndTfFromARos2TypedPublisherBuildTheMap) {
   mount.child_frame_id = "lidar";
   mount.translation = {0, 0, 1.8};
   tf_static.write({{mount}});
-  for (int k = 0; k <= 30; ++k) {  // 10 Hz odometry over 3 s
+  for (int k = 0; k <= 30; ++k) {  // 10 Hz poses over 3 s
     const double t = kT0 + 0.1 * k;
-    ros2::TransformStamped odom;
-    odom.header = {ros_time(t), "map"};
-    odom.child_frame_id = "base_link";
-    odom.translation = {base_x(t), 25.0, 0.0};
-    tf.write({{odom}});
+    const Eigen::Quaterniond yaw(Eigen::AngleAxisd(base_yaw(t), Vec3d::UnitZ()));
+    if (odometry) {
+      ros2::Odometry o;
+      o.header = {ros_time(t), "map"};
+      o.child_frame_id = "base_link";
+      o.position = {base_x(t), 25.0, 0.0};
+      o.orientation = yaw;
+      o.pose_covariance[0] = o.pose_covariance[7] = 0.01;
+      o.linear = {2.0, 0.0, 0.0};
+      o.angular = {0.0, 0.0, 0.2};
+      odom->write(o);
+    } else {
+      ros2::TransformStamped pose;
+      pose.header = {ros_time(t), "map"};
+      pose.child_frame_id = "base_link";
+      pose.translation = {base_x(t), 25.0, 0.0};
+      pose.rotation = yaw;
+      tf->write({{pose}});
+    }
   }
-  ASSERT_TRUE(tf.wait_for_acknowledgments(10s));
+  ASSERT_TRUE(odometry ? odom->wait_for_acknowledgments(10s) : tf->wait_for_acknowledgments(10s));
   ASSERT_TRUE(tf_static.wait_for_acknowledgments(10s));
   for (const double s : {0.55, 1.55, 2.55}) {  // between odometry samples: interpolated
     clouds.write(ground_cloud(kT0 + s));
@@ -159,6 +193,22 @@ TEST_P(Ros2Ingest, PointCloud2AndTfFromARos2TypedPublisherBuildTheMap) {
   EXPECT_NE(log.find("ros: clouds from rt/points"), std::string::npos) << log;
   EXPECT_NE(log.find("ros_robot seq 1000550000 accepted"), std::string::npos) << log;  // stamp in microseconds
   EXPECT_EQ(log.find("ros: dropped"), std::string::npos) << log;
+  EXPECT_NE(log.find(odometry ? "by rt/odom (odometry)" : "by rt/tf and"), std::string::npos) << log;
+
+  // Each cloud stored with the lidar's pose at its stamp: base_link's (interpolated between the samples
+  // around it) composed with the 1.8 m mount.
+  {
+    const server::Store store(dir / "s.db");
+    for (const double s : {0.55, 1.55, 2.55}) {
+      const double t = kT0 + s;
+      const uint64_t seq = static_cast<uint64_t>(std::llround(t * 1e6));
+      const auto submap = store.get_submap("ros_robot", seq);
+      ASSERT_TRUE(submap.has_value()) << "seq " << seq << "\n" << log;
+      EXPECT_NEAR((submap->position - Vec3d(base_x(t), 25.0, 1.8)).norm(), 0.0, 1e-3) << submap->position.transpose();
+      const Eigen::Quaterniond expected(Eigen::AngleAxisd(base_yaw(t), Vec3d::UnitZ()));
+      EXPECT_NEAR(submap->orientation.angularDistance(expected), 0.0, 1e-3) << "seq " << seq;
+    }
+  }
 
   // The SDF against the plane, inside the ring the three clouds observe.
   std::vector<Vec3f> points;
@@ -179,9 +229,11 @@ TEST_P(Ros2Ingest, PointCloud2AndTfFromARos2TypedPublisherBuildTheMap) {
   fs::remove_all(dir);
 }
 
-INSTANTIATE_TEST_SUITE_P(Vendors, Ros2Ingest, testing::ValuesIn(transport::available_vendors()),
-                         [](const testing::TestParamInfo<transport::Vendor>& v) {
-                           return std::string(transport::vendor_name(v.param));
+INSTANTIATE_TEST_SUITE_P(VendorsAndPoseSources, Ros2Ingest,
+                         testing::Combine(testing::ValuesIn(transport::available_vendors()), testing::Bool()),
+                         [](const testing::TestParamInfo<std::tuple<transport::Vendor, bool>>& v) {
+                           return std::string(transport::vendor_name(std::get<0>(v.param))) +
+                                  (std::get<1>(v.param) ? "_odometry" : "_tf");
                          });
 
 }  // namespace

@@ -158,5 +158,41 @@ TEST(RosIngest, CloudsWaitForTheirTransformAndBecomeSubmaps) {
   EXPECT_EQ(in.waiting(), 0u);
 }
 
+// nav_msgs/msg/Odometry as the pose source: map -> base_link from odometry, base_link -> lidar static; the
+// cloud at 100.5 s between samples at 100 s and 101 s (yaw 0 and 90 degrees about z).
+TEST(RosIngest, OdometryPosesCloudsAsTransformsDo) {
+  RosIngest in(RosIngestConfig{});
+  in.add_tf({{tf("base_link", "lidar", 0, {0, 0, 2})}}, true);
+  auto odom = [](double t, Vec3d p, double yaw) {
+    ros2::Odometry o;
+    o.header = {{static_cast<int32_t>(t), 0}, "map"};
+    o.child_frame_id = "base_link";
+    o.position = p;
+    o.orientation = Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Vec3d::UnitZ()));
+    return o;
+  };
+  in.add_odometry(odom(100, {10, 0, 0}, 0.0));
+  std::vector<std::string> dropped;
+  in.add_cloud(cloud(kPoints), 0.0);  // stamp 100.5
+  EXPECT_TRUE(in.ready(0.1, dropped).empty());  // no sample after its stamp yet
+  in.add_odometry(odom(101, {12, 0, 0}, M_PI / 2));
+  const auto subs = in.ready(0.2, dropped);
+  ASSERT_EQ(subs.size(), 1u);
+  EXPECT_TRUE(dropped.empty());
+  // Halfway: base_link at (11, 0, 0) turned 45 degrees; the lidar 2 m above it (the mount is vertical).
+  EXPECT_LT((subs[0].position - Vec3d(11, 0, 2)).norm(), 1e-9) << subs[0].position.transpose();
+  const Eigen::Quaterniond half(Eigen::AngleAxisd(M_PI / 4, Vec3d::UnitZ()));
+  EXPECT_LT(subs[0].orientation.angularDistance(half), 1e-9);
+
+  ros2::Odometry bad = odom(102, {1, 1, 1}, 0.0);
+  bad.child_frame_id = "map";  // its own parent
+  EXPECT_THROW(in.add_odometry(bad), Error);
+  bad = odom(102, {1, 1, 1}, 0.0);
+  bad.orientation.coeffs().setZero();
+  EXPECT_THROW(in.add_odometry(bad), Error);
+  bad = odom(102, {NAN, 1, 1}, 0.0);
+  EXPECT_THROW(in.add_odometry(bad), Error);
+}
+
 }  // namespace
 }  // namespace dnmap::server

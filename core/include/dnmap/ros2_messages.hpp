@@ -1,6 +1,8 @@
 #pragma once
 // The ROS 2 messages the server ingests (idl/ros2.idl), as plain structs: sensor_msgs/msg/PointCloud2 and
-// tf2_msgs/msg/TFMessage with what they contain, field for field as the public message definitions say.
+// tf2_msgs/msg/TFMessage with what they contain, and nav_msgs/msg/Odometry, field for field as the public
+// message definitions say.
+#include <array>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -49,6 +51,18 @@ struct TransformStamped {  // geometry_msgs/msg/TransformStamped: child_frame_id
 
 struct TFMessage {  // tf2_msgs/msg/TFMessage
   std::vector<TransformStamped> transforms;
+};
+
+// nav_msgs/msg/Odometry: the pose of child_frame_id in header.frame_id (geometry_msgs PoseWithCovariance)
+// and its velocity in child_frame_id (TwistWithCovariance); covariances row-major 6 x 6.
+struct Odometry {
+  Header header;
+  std::string child_frame_id;
+  Vec3d position = Vec3d::Zero();
+  Eigen::Quaterniond orientation = Eigen::Quaterniond::Identity();
+  std::array<double, 36> pose_covariance{};
+  Vec3d linear = Vec3d::Zero(), angular = Vec3d::Zero();
+  std::array<double, 36> twist_covariance{};
 };
 
 }  // namespace dnmap::ros2

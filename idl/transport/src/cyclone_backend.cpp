@@ -239,6 +239,38 @@ struct CycloneType<ros2::TFMessage> {
 };
 
 template <>
+struct CycloneType<ros2::Odometry> {
+  using Wire = nav_msgs_msg_dds__Odometry_;
+  static const dds_topic_descriptor_t* desc() { return &nav_msgs_msg_dds__Odometry__desc; }
+  struct Holder {
+    Wire wire{};
+  };
+  static void to(const ros2::Odometry& in, Holder& h) {
+    Wire& w = h.wire;
+    w.header_ = borrow_header(in.header);
+    w.child_frame_id_ = borrow(in.child_frame_id);
+    w.pose_.pose_.position_ = {in.position.x(), in.position.y(), in.position.z()};
+    w.pose_.pose_.orientation_ = {in.orientation.x(), in.orientation.y(), in.orientation.z(), in.orientation.w()};
+    std::copy(in.pose_covariance.begin(), in.pose_covariance.end(), w.pose_.covariance_);
+    w.twist_.twist_.linear_ = {in.linear.x(), in.linear.y(), in.linear.z()};
+    w.twist_.twist_.angular_ = {in.angular.x(), in.angular.y(), in.angular.z()};
+    std::copy(in.twist_covariance.begin(), in.twist_covariance.end(), w.twist_.covariance_);
+  }
+  static void from(const Wire& w, ros2::Odometry& out) {
+    out.header = copy_header(w.header_);
+    out.child_frame_id = copy_str(w.child_frame_id_);
+    const auto& p = w.pose_.pose_;
+    out.position = {p.position_.x_, p.position_.y_, p.position_.z_};
+    out.orientation = Eigen::Quaterniond(p.orientation_.w_, p.orientation_.x_, p.orientation_.y_, p.orientation_.z_);
+    std::copy(std::begin(w.pose_.covariance_), std::end(w.pose_.covariance_), out.pose_covariance.begin());
+    const auto& t = w.twist_.twist_;
+    out.linear = {t.linear_.x_, t.linear_.y_, t.linear_.z_};
+    out.angular = {t.angular_.x_, t.angular_.y_, t.angular_.z_};
+    std::copy(std::begin(w.twist_.covariance_), std::end(w.twist_.covariance_), out.twist_covariance.begin());
+  }
+};
+
+template <>
 struct CycloneType<msg::ServerStatus> {
   using Wire = dnmap_msgs_ServerStatus;
   static const dds_topic_descriptor_t* desc() { return &dnmap_msgs_ServerStatus_desc; }
@@ -597,6 +629,8 @@ class CycloneParticipant final : public Participant {
         return std::make_unique<CycloneWriter<ros2::PointCloud2>>(core_, topic, qos);
       case MessageType::ros_tf:
         return std::make_unique<CycloneWriter<ros2::TFMessage>>(core_, topic, qos);
+      case MessageType::ros_odometry:
+        return std::make_unique<CycloneWriter<ros2::Odometry>>(core_, topic, qos);
     }
     throw Error("cyclonedds: unknown message type");
   }
@@ -617,6 +651,8 @@ class CycloneParticipant final : public Participant {
         return std::make_unique<CycloneReader<ros2::PointCloud2>>(core_, topic, qos);
       case MessageType::ros_tf:
         return std::make_unique<CycloneReader<ros2::TFMessage>>(core_, topic, qos);
+      case MessageType::ros_odometry:
+        return std::make_unique<CycloneReader<ros2::Odometry>>(core_, topic, qos);
     }
     throw Error("cyclonedds: unknown message type");
   }

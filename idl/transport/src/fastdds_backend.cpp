@@ -241,6 +241,46 @@ struct FastType<ros2::TFMessage> {
 };
 
 template <>
+struct FastType<ros2::Odometry> {
+  using Wire = nav_msgs::msg::dds_::Odometry_;
+  using PubSub = nav_msgs::msg::dds_::Odometry_PubSubType;
+  static void to(const ros2::Odometry& in, Wire& out) {
+    rosw::to(in.header, out.header_());
+    out.child_frame_id_(in.child_frame_id);
+    auto& pose = out.pose_().pose_();
+    pose.position_().x_(in.position.x());
+    pose.position_().y_(in.position.y());
+    pose.position_().z_(in.position.z());
+    pose.orientation_().x_(in.orientation.x());
+    pose.orientation_().y_(in.orientation.y());
+    pose.orientation_().z_(in.orientation.z());
+    pose.orientation_().w_(in.orientation.w());
+    out.pose_().covariance_(in.pose_covariance);
+    auto& twist = out.twist_().twist_();
+    twist.linear_().x_(in.linear.x());
+    twist.linear_().y_(in.linear.y());
+    twist.linear_().z_(in.linear.z());
+    twist.angular_().x_(in.angular.x());
+    twist.angular_().y_(in.angular.y());
+    twist.angular_().z_(in.angular.z());
+    out.twist_().covariance_(in.twist_covariance);
+  }
+  static void from(Wire& in, ros2::Odometry& out) {
+    out.header = rosw::from(in.header_());
+    out.child_frame_id = std::move(in.child_frame_id_());
+    const auto& pose = in.pose_().pose_();
+    out.position = {pose.position_().x_(), pose.position_().y_(), pose.position_().z_()};
+    out.orientation = Eigen::Quaterniond(pose.orientation_().w_(), pose.orientation_().x_(),
+                                         pose.orientation_().y_(), pose.orientation_().z_());
+    out.pose_covariance = in.pose_().covariance_();
+    const auto& twist = in.twist_().twist_();
+    out.linear = {twist.linear_().x_(), twist.linear_().y_(), twist.linear_().z_()};
+    out.angular = {twist.angular_().x_(), twist.angular_().y_(), twist.angular_().z_()};
+    out.twist_covariance = in.twist_().covariance_();
+  }
+};
+
+template <>
 struct FastType<msg::ServerStatus> {
   using Wire = dnmap_msgs::ServerStatus;
   using PubSub = dnmap_msgs::ServerStatusPubSubType;
@@ -603,6 +643,8 @@ class FastParticipant final : public Participant {
         return std::make_unique<FastWriter<ros2::PointCloud2>>(core_, topic, qos);
       case MessageType::ros_tf:
         return std::make_unique<FastWriter<ros2::TFMessage>>(core_, topic, qos);
+      case MessageType::ros_odometry:
+        return std::make_unique<FastWriter<ros2::Odometry>>(core_, topic, qos);
     }
     throw Error("fastdds: unknown message type");
   }
@@ -623,6 +665,8 @@ class FastParticipant final : public Participant {
         return std::make_unique<FastReader<ros2::PointCloud2>>(core_, topic, qos);
       case MessageType::ros_tf:
         return std::make_unique<FastReader<ros2::TFMessage>>(core_, topic, qos);
+      case MessageType::ros_odometry:
+        return std::make_unique<FastReader<ros2::Odometry>>(core_, topic, qos);
     }
     throw Error("fastdds: unknown message type");
   }

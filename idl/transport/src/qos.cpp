@@ -71,6 +71,16 @@ TopicQos ros_tf_qos() {
   return q;
 }
 
+TopicQos ros_odometry_qos() {
+  TopicQos q;
+  // Reliable, as ROS 2's default publisher QoS (diff-drive controllers, robot_localization): no pose sample
+  // lost, so every cloud finds the two around its stamp. A best-effort odometry publisher does not match.
+  q.durability = Durability::volatile_;
+  q.depth = 100;  // 10 ms polls of a 100 Hz odometry never overflow it
+  q.max_instances = 1;
+  return q;
+}
+
 TopicQos ros_tf_static_qos() {
   TopicQos q;
   q.durability = Durability::transient_local;

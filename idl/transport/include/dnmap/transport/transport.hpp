@@ -128,7 +128,8 @@ struct SampleOrigin {
   bool known = false;  // false: the writer's discovery data was not at hand
 };
 
-enum class MessageType { submap, submap_ack, global_model, tile_update, server_status, ros_point_cloud, ros_tf };
+enum class MessageType { submap, submap_ack, global_model, tile_update, server_status, ros_point_cloud, ros_tf,
+                         ros_odometry };
 
 template <class T>
 struct MessageTraits;
@@ -146,6 +147,10 @@ template <>
 struct MessageTraits<ros2::TFMessage> {
   static constexpr MessageType type = MessageType::ros_tf;
 };
+template <>  // nav_msgs::msg::dds_::Odometry_
+struct MessageTraits<ros2::Odometry> {
+  static constexpr MessageType type = MessageType::ros_odometry;
+};
 inline std::string ros_topic(const std::string& name) {
   return "rt/" + (name.starts_with("/") ? name.substr(1) : name);
 }
@@ -155,6 +160,8 @@ inline std::string ros_topic(const std::string& name) {
 TopicQos ros_cloud_qos();
 TopicQos ros_tf_qos();
 TopicQos ros_tf_static_qos();
+// Odometry: reliable (ROS 2's default publisher QoS; a best-effort publisher does not match), keep last 100.
+TopicQos ros_odometry_qos();
 
 template <>
 struct MessageTraits<msg::SubmapAck> {
