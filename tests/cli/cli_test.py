@@ -5,7 +5,8 @@
 - an unknown option, an out-of-range value and a malformed value exit 2, stdout empty, and the message on
   stderr names the option;
 - repeated --set keeps working, in the order given (also against the server's --store);
-- with progress on, `dnmap map --json` and `dnmap sim` keep stdout clean (JSON alone; progress on stderr).
+- with progress on, `dnmap map --json`, `dnmap sim` and `dnmap bench quality` keep stdout clean (results
+  alone; progress on stderr).
 No DDS participant is created. Env: BUILD_DIR, SOURCE_DIR."""
 import json
 import os
@@ -160,6 +161,20 @@ with tempfile.TemporaryDirectory(prefix="dnmap_cli_test_") as tmp:
         check(j.get("iterations") == 20, "dnmap map --json: stdout is one JSON object with progress on")
     except ValueError as e:
         check(False, f"dnmap map --json: stdout does not parse ({e}): {p.stdout[:300]!r}")
+
+    # dnmap bench quality: a bar per training run on stderr; stdout is the tables and the JSON only.
+    p = run("dnmap", "bench", "quality", "--out", f"{tmp}/quality", "--scans", "2", "--iterations", "30",
+            "--ablation-iterations", "0", "--methods", "dnmap-8", "--speed-iterations", "5",
+            "--set", "eval.sample_count=20000")
+    check(p.returncode == 0, f"dnmap bench quality exit {p.returncode}: {p.stderr[-300:]}")
+    check(re.search(r"^bench quality: table1 dnmap-8 .*30/30", p.stderr, re.M) is not None,
+          f"dnmap bench quality: training progress up to 30/30 on stderr ({p.stderr[-300:]!r})")
+    check("bench quality:" not in p.stdout, "dnmap bench quality: no progress on stdout")
+    try:
+        j = json.loads(p.stdout[p.stdout.index("{\"bench\""):])
+        check(j.get("iterations") == 30, "dnmap bench quality: stdout ends with its JSON report")
+    except ValueError as e:
+        check(False, f"dnmap bench quality: the JSON on stdout does not parse ({e})")
 
 print(f"{len(failures)} failure(s)")
 sys.exit(1 if failures else 0)
