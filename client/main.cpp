@@ -1,11 +1,15 @@
 // dnmap-client: a robot (replay a KITTI-layout sequence as submaps), a follower (print tile updates),
 // local SDF queries and meshing of the map a server publishes. DDS over the loopback profiles.
+#include <atomic>
 #include <chrono>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
 #include <memory>
+#include <mutex>
+#include <set>
 #include <sstream>
 #include <thread>
 
@@ -15,6 +19,7 @@
 #include "dds_cli.hpp"
 #include "dnmap/dataset.hpp"
 #include "dnmap/mesher.hpp"
+#include "dnmap/ros2_messages.hpp"
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
 #include "dnmap/transport/dds_config.hpp"
@@ -315,6 +320,120 @@ int run_mesh(const MeshOptions& o) {
   return 0;
 }
 
+struct RvizOptions {
+  CommonOptions common;
+  std::string topic = "dnmap_map", frame = "map", ns = "dnmap";
+  double resolution = 0.2, period = 1.0, duration = 0;
+  int min_component = 50;
+};
+
+std::atomic<bool> g_stop{false};
+extern "C" void on_stop_signal(int) {
+  g_stop = true;
+}
+
+// A region's id among the markers: stable across updates, distinct for |x|, |y| < 32768.
+int32_t marker_id(const RegionKey& k) {
+  return static_cast<int32_t>((static_cast<uint32_t>(k.x & 0xffff) << 16) |
+                              static_cast<uint32_t>(k.y & 0xffff));
+}
+
+// Follows the tiles and publishes each region's mesh as a visualization_msgs/msg/Marker TRIANGLE_LIST on
+// rt/<topic> (transient-local, so RViz started later gets the whole map), re-meshed at most once per
+// --period after its tile changed; a region whose mesh is empty is deleted. One JSON line per marker.
+int run_rviz(const RvizOptions& o) {
+  auto p = participant(o.common.dds);
+  const RegionGrid regions = grid(o.common);
+  client::TileFollower f(*p, regions);
+  auto markers = p->create_writer<ros2::Marker>(transport::ros_topic(o.topic), transport::ros_marker_qos());
+  std::mutex mutex;
+  std::set<RegionKey> changed;
+  f.on_tile([&](const RegionKey& k, uint64_t, const std::string& error) {
+    if (!error.empty()) return;
+    std::lock_guard lock(mutex);
+    changed.insert(k);
+  });
+  {
+    std::lock_guard lock(mutex);
+    for (const auto& [key, entry] : *f.tiles().snapshot()) changed.insert(key);
+  }
+  std::signal(SIGINT, on_stop_signal);
+  std::signal(SIGTERM, on_stop_signal);
+  std::fprintf(stderr, "[dnmap-client] publishing the map for RViz on %s (frame %s)\n",
+               transport::ros_topic(o.topic).c_str(), o.frame.c_str());
+  const auto start = Clock::now();
+  while (!g_stop &&
+         (o.duration <= 0 || std::chrono::duration<double>(Clock::now() - start).count() < o.duration)) {
+    std::set<RegionKey> todo;
+    {
+      std::lock_guard lock(mutex);
+      todo.swap(changed);
+    }
+    for (const RegionKey& k : todo) {
+      MesherConfig mc;
+      mc.resolution = static_cast<float>(o.resolution);
+      mc.min_component_triangles = o.min_component;
+      Aabb box = regions.bounds(k);  // the region itself: neighbours mesh their own side of a border
+      const Aabb leaves = leaf_bounds(f.tiles());
+      box.min.z() = leaves.min.z();
+      box.max.z() = leaves.max.z();
+      ros2::Marker m;
+      m.header.frame_id = o.frame;
+      const double now =
+          std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+      m.header.stamp = {static_cast<int32_t>(now), static_cast<uint32_t>((now - std::floor(now)) * 1e9)};
+      m.ns = o.ns;
+      m.id = marker_id(k);
+      m.color = {0.75f, 0.75f, 0.8f, 1.0f};
+      if (!box.empty()) {
+        mc.box = box;
+        const TriangleMesh mesh = extract_mesh(f.tiles(), mc);
+        m.points.reserve(3 * mesh.triangles.size());
+        for (const auto& t : mesh.triangles)
+          for (int c = 0; c < 3; ++c) m.points.push_back(mesh.vertices[t[c]].cast<double>());
+      }
+      m.action = m.points.empty() ? ros2::Marker::DELETE : ros2::Marker::ADD;
+      markers.write(m);
+      print_json({{"region", {k.x, k.y}},
+                  {"marker_id", m.id},
+                  {"triangles", m.points.size() / 3},
+                  {"action", m.points.empty() ? "delete" : "add"}});
+    }
+    std::this_thread::sleep_for(std::chrono::duration<double>(o.period));
+  }
+  return 0;
+}
+
+void add_rviz(CLI::App& app, cli::Action& action) {
+  auto o = std::make_shared<RvizOptions>();
+  auto* sub =
+      app.add_subcommand("rviz", "publish the map as visualization_msgs/msg/Marker triangle lists for RViz");
+  sub->footer(
+      "Follows the map and publishes one visualization_msgs/msg/Marker (TRIANGLE_LIST, namespace --ns, id "
+      "from\n"
+      "the region key) per region on the ROS 2 topic rt/<topic>, with the ROS 2 type name\n"
+      "visualization_msgs::msg::dds_::Marker_ (reliable, transient-local: RViz set to 'Transient Local'\n"
+      "durability gets the whole map). Each region is re-meshed when its tile changes, at most once per\n"
+      "--period. Prints one JSON line per marker published. Runs until SIGINT/SIGTERM or --duration.");
+  sub->add_option("-t,--topic", o->topic, "ROS 2 topic (without rt/)");
+  sub->add_option("-f,--frame", o->frame, "header.frame_id of the markers (the server's map frame)");
+  sub->add_option("--ns", o->ns, "marker namespace");
+  sub->add_option("-r,--resolution", o->resolution, "mesh grid spacing in metres")
+      ->type_name("M")
+      ->check(CLI::Range(1e-3, 100.0));
+  sub->add_option("--min-component", o->min_component, "drop mesh pieces with fewer triangles")
+      ->type_name("N")
+      ->check(CLI::NonNegativeNumber);
+  sub->add_option("--period", o->period, "seconds between re-meshing rounds")
+      ->type_name("S")
+      ->check(CLI::Range(0.01, 3600.0));
+  sub->add_option("--duration", o->duration, "stop after S seconds (0: on SIGINT/SIGTERM)")
+      ->type_name("S")
+      ->check(CLI::NonNegativeNumber);
+  add_common_options(*sub, o->common);
+  cli::on_selected(*sub, action, [o] { return run_rviz(*o); });
+}
+
 // The subcommands' options and help.
 void add_robot(CLI::App& app, cli::Action& action) {
   auto o = std::make_shared<RobotOptions>();
@@ -426,6 +545,7 @@ int main(int argc, char** argv) {
   add_follow(app, action);
   add_query(app, action);
   add_mesh(app, action);
+  add_rviz(app, action);
   app.require_subcommand(1);
   return cli::run_app(app, argc, argv, [&] { return action(); });
 }

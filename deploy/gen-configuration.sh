@@ -54,7 +54,7 @@ cat <<'CLIENT'
 
 They have no configuration keys: only command-line options, listed here as their `--help` prints them.
 CLIENT
-for sub in robot follow query mesh; do
+for sub in robot follow query mesh rviz; do
   echo
   echo "### \`dnmap-client $sub\`"
   help_block "$client" "$sub"

@@ -10,13 +10,14 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
-#include <sstream>
 #include <optional>
+#include <sstream>
 #include <thread>
 #include <tuple>
 
@@ -46,7 +47,8 @@ ros2::Time ros_time(double t) {
 }
 
 // The ground z = 0 seen from the lidar 1.8 m above base_link: rings on the plane, in the lidar frame, in a
-// driver's layout (x, y, z float32 at 0, 4, 8, 4 bytes of padding, intensity float32 at 16, time float64 at 24).
+// driver's layout (x, y, z float32 at 0, 4, 8, 4 bytes of padding, intensity float32 at 16, time float64 at
+// 24).
 ros2::PointCloud2 ground_cloud(double stamp) {
   ros2::PointCloud2 c;
   c.header = {ros_time(stamp), "lidar"};
@@ -85,10 +87,23 @@ class Server {
     if (pid_ == 0) {
       const std::string exe = std::string(DNMAP_BINARY_DIR) + "/server/dnmap-server";
       if (!std::freopen(log_.c_str(), "a", stderr)) ::_exit(126);
-      std::vector<std::string> a = {exe, "--store", (dir / "s.db").string(), "--vendor", "fastdds", "--domain",
-                                    std::to_string(domain), "--dds-profile", "loopback", "--set",
-                                    "ros.cloud_topic=points", "--set", "ros.robot_id=ros_robot", "--set",
-                                    "update.iterations=300", "--set", "update.refine_iterations=0"};
+      std::vector<std::string> a = {exe,
+                                    "--store",
+                                    (dir / "s.db").string(),
+                                    "--vendor",
+                                    "fastdds",
+                                    "--domain",
+                                    std::to_string(domain),
+                                    "--dds-profile",
+                                    "loopback",
+                                    "--set",
+                                    "ros.cloud_topic=points",
+                                    "--set",
+                                    "ros.robot_id=ros_robot",
+                                    "--set",
+                                    "update.iterations=300",
+                                    "--set",
+                                    "update.refine_iterations=0"};
       if (odometry) a.insert(a.end(), {"--set", "ros.pose_source=odometry"});
       std::vector<char*> argv;
       for (auto& s : a) argv.push_back(s.data());
@@ -125,15 +140,19 @@ TEST_P(Ros2Ingest, PointCloud2AndPosesFromARos2TypedPublisherBuildTheMap) {
   const auto [vendor, odometry] = GetParam();
   // 218, 219 (tf) and 220, 221 (odometry): no other test uses these.
   const int domain = 218 + static_cast<int>(vendor) + (odometry ? 2 : 0);
-  const fs::path dir = fs::temp_directory_path() / ("dnmap_ros2_" + std::to_string(getpid()) + "_" +
-                                                    transport::vendor_name(vendor) + (odometry ? "_odom" : "_tf"));
+  const fs::path dir =
+      fs::temp_directory_path() / ("dnmap_ros2_" + std::to_string(getpid()) + "_" +
+                                   transport::vendor_name(vendor) + (odometry ? "_odom" : "_tf"));
   fs::remove_all(dir);
   fs::create_directories(dir);
   Server server(dir, domain, odometry);
 
-  auto robot = transport::Participant::create(transport::loopback_config(vendor, domain, DNMAP_DDS_PROFILE_DIR));
-  auto clouds = robot->create_writer<ros2::PointCloud2>(transport::ros_topic("/points"), transport::ros_cloud_qos());
-  auto tf_static = robot->create_writer<ros2::TFMessage>(transport::ros_topic("tf_static"), transport::ros_tf_static_qos());
+  auto robot =
+      transport::Participant::create(transport::loopback_config(vendor, domain, DNMAP_DDS_PROFILE_DIR));
+  auto clouds =
+      robot->create_writer<ros2::PointCloud2>(transport::ros_topic("/points"), transport::ros_cloud_qos());
+  auto tf_static = robot->create_writer<ros2::TFMessage>(transport::ros_topic("tf_static"),
+                                                         transport::ros_tf_static_qos());
   // Reliable as ROS 2's default publisher QoS; keep last 100 rather than 10, as the 31 poses go out at once
   // here (a real robot publishes them over 3 s).
   const transport::TopicQos odom_qos = transport::ros_odometry_qos();
@@ -181,8 +200,8 @@ TEST_P(Ros2Ingest, PointCloud2AndPosesFromARos2TypedPublisherBuildTheMap) {
     std::this_thread::sleep_for(100ms);
   }
 
-  auto follower_participant =
-      transport::Participant::create(transport::loopback_config(transport::Vendor::fastdds, domain, DNMAP_DDS_PROFILE_DIR));
+  auto follower_participant = transport::Participant::create(
+      transport::loopback_config(transport::Vendor::fastdds, domain, DNMAP_DDS_PROFILE_DIR));
   const RegionGrid grid(50.0, 3.0);
   client::TileFollower follower(*follower_participant, grid);
   const RegionKey key = grid.key_of(22.0, 25.0);
@@ -191,7 +210,8 @@ TEST_P(Ros2Ingest, PointCloud2AndPosesFromARos2TypedPublisherBuildTheMap) {
       << server.log();
   const std::string log = server.log();
   EXPECT_NE(log.find("ros: clouds from rt/points"), std::string::npos) << log;
-  EXPECT_NE(log.find("ros_robot seq 1000550000 accepted"), std::string::npos) << log;  // stamp in microseconds
+  EXPECT_NE(log.find("ros_robot seq 1000550000 accepted"), std::string::npos)
+      << log;  // stamp in microseconds
   EXPECT_EQ(log.find("ros: dropped"), std::string::npos) << log;
   EXPECT_NE(log.find(odometry ? "by rt/odom (odometry)" : "by rt/tf and"), std::string::npos) << log;
 
@@ -204,7 +224,8 @@ TEST_P(Ros2Ingest, PointCloud2AndPosesFromARos2TypedPublisherBuildTheMap) {
       const uint64_t seq = static_cast<uint64_t>(std::llround(t * 1e6));
       const auto submap = store.get_submap("ros_robot", seq);
       ASSERT_TRUE(submap.has_value()) << "seq " << seq << "\n" << log;
-      EXPECT_NEAR((submap->position - Vec3d(base_x(t), 25.0, 1.8)).norm(), 0.0, 1e-3) << submap->position.transpose();
+      EXPECT_NEAR((submap->position - Vec3d(base_x(t), 25.0, 1.8)).norm(), 0.0, 1e-3)
+          << submap->position.transpose();
       const Eigen::Quaterniond expected(Eigen::AngleAxisd(base_yaw(t), Vec3d::UnitZ()));
       EXPECT_NEAR(submap->orientation.angularDistance(expected), 0.0, 1e-3) << "seq " << seq;
     }
@@ -225,7 +246,85 @@ TEST_P(Ros2Ingest, PointCloud2AndPosesFromARos2TypedPublisherBuildTheMap) {
     ASSERT_TRUE(observed[i]) << points[i].transpose();
     EXPECT_NEAR(sdf[i], height[i], 0.2) << points[i].transpose();
   }
-  for (size_t i = 0; i + 3 < points.size(); i += 4) EXPECT_GT(sdf[i + 3], sdf[i] + 0.1f) << points[i].transpose();
+  for (size_t i = 0; i + 3 < points.size(); i += 4)
+    EXPECT_GT(sdf[i + 3], sdf[i] + 0.1f) << points[i].transpose();
+
+  // The way back (tf cases): `dnmap-client rviz` publishes the region as a visualization_msgs/msg/Marker
+  // triangle list, read here with the ROS 2 type from the same IDL; its triangles lie on the map's surface
+  // (the follower's SDF is 0 there) and on the plane the clouds sampled (z = 0), inside the region.
+  if (!odometry) {
+    auto viewer =
+        transport::Participant::create(transport::loopback_config(vendor, domain, DNMAP_DDS_PROFILE_DIR));
+    auto markers =
+        viewer->create_reader<ros2::Marker>(transport::ros_topic("dnmap_map"), transport::ros_marker_qos());
+    const pid_t rviz = ::fork();
+    if (rviz == 0) {
+      const std::string exe = std::string(DNMAP_BINARY_DIR) + "/client/dnmap-client";
+      if (!std::freopen((dir / "rviz.log").c_str(), "w", stderr) ||
+          !std::freopen((dir / "rviz.json").c_str(), "w", stdout))
+        ::_exit(126);
+      std::vector<std::string> a = {exe,
+                                    "rviz",
+                                    "--vendor",
+                                    transport::vendor_name(vendor),
+                                    "--domain",
+                                    std::to_string(domain),
+                                    "--dds-profile",
+                                    "loopback",
+                                    "--duration",
+                                    "40",
+                                    "--period",
+                                    "0.2",
+                                    "--frame",
+                                    "map"};
+      std::vector<char*> argv;
+      for (auto& x : a) argv.push_back(x.data());
+      argv.push_back(nullptr);
+      ::execv(exe.c_str(), argv.data());
+      ::_exit(127);
+    }
+    std::optional<ros2::Marker> got;
+    const int32_t id = static_cast<int32_t>((static_cast<uint32_t>(key.x & 0xffff) << 16) | (key.y & 0xffff));
+    for (auto until = std::chrono::steady_clock::now() + 40s;
+         !got && std::chrono::steady_clock::now() < until;)
+      if (auto m = markers.take(200ms); m && m->id == id && m->action == ros2::Marker::ADD)
+        got = std::move(m);
+    ::kill(rviz, SIGTERM);
+    int status = 0;
+    ::waitpid(rviz, &status, 0);
+    ASSERT_TRUE(got.has_value()) << "no marker for the region";
+    EXPECT_EQ(got->type, ros2::Marker::TRIANGLE_LIST);
+    EXPECT_EQ(got->header.frame_id, "map");
+    EXPECT_EQ(got->ns, "dnmap");
+    ASSERT_GT(got->points.size(), 300u);
+    ASSERT_EQ(got->points.size() % 3, 0u);
+    std::vector<Vec3f> vertices;
+    for (const Vec3d& v : got->points) vertices.push_back(v.cast<float>());
+    std::vector<float> at(vertices.size());
+    std::vector<uint8_t> seen(vertices.size());
+    follower.tiles().query(vertices, at, seen);
+    const Aabb region = grid.bounds(key);
+    size_t off_surface = 0, off_plane = 0, outside = 0;
+    std::vector<float> error(vertices.size());
+    for (size_t i = 0; i < vertices.size(); ++i) {
+      error[i] = std::abs(at[i]);
+      off_surface += error[i] > 0.05f;
+      off_plane += std::abs(vertices[i].z()) > 0.25f;
+      outside += vertices[i].x() < region.min.x() - 1e-3f || vertices[i].x() > region.max.x() + 1e-3f ||
+                 vertices[i].y() < region.min.y() - 1e-3f || vertices[i].y() > region.max.y() + 1e-3f;
+    }
+    std::sort(error.begin(), error.end());
+    // Marching cubes places a vertex where the SDF interpolated along a cell edge is 0; the SDF between grid
+    // points is not linear, so a vertex is near, not on, the zero set.
+    const float median = error[error.size() / 2], p99 = error[error.size() * 99 / 100], worst = error.back();
+    EXPECT_LT(median, 0.01f);
+    EXPECT_LT(p99, 0.1f);
+    EXPECT_LT(worst, 0.15f);
+    EXPECT_LT(off_surface, vertices.size() / 20) << "of " << vertices.size() << " vertices; median " << median
+                                                 << " p99 " << p99 << " max " << worst;  // |SDF| > 5 cm
+    EXPECT_EQ(off_plane, 0u) << "of " << vertices.size() << " vertices";
+    EXPECT_EQ(outside, 0u);
+  }
   fs::remove_all(dir);
 }
 

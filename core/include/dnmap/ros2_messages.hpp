@@ -65,4 +65,28 @@ struct Odometry {
   std::array<double, 36> twist_covariance{};
 };
 
+struct ColorRGBA {  // std_msgs/msg/ColorRGBA
+  float r = 0, g = 0, b = 0, a = 0;
+};
+
+// visualization_msgs/msg/Marker, the fields a triangle list uses; on the wire the texture, UV, text and
+// mesh-file fields are written empty and ignored when read.
+struct Marker {
+  enum Type : int32_t { TRIANGLE_LIST = 11 };
+  enum Action : int32_t { ADD = 0, DELETE = 2, DELETEALL = 3 };
+  Header header;
+  std::string ns;
+  int32_t id = 0;
+  int32_t type = TRIANGLE_LIST;
+  int32_t action = ADD;
+  Vec3d position = Vec3d::Zero();  // pose
+  Eigen::Quaterniond orientation = Eigen::Quaterniond::Identity();
+  Vec3d scale = Vec3d::Ones();
+  ColorRGBA color;
+  Time lifetime;  // builtin_interfaces/msg/Duration (sec, nanosec); zero: forever
+  bool frame_locked = false;
+  std::vector<Vec3d> points;  // TRIANGLE_LIST: three per triangle
+  std::vector<ColorRGBA> colors;  // empty, or one per point
+};
+
 }  // namespace dnmap::ros2

@@ -271,6 +271,63 @@ struct CycloneType<ros2::Odometry> {
 };
 
 template <>
+struct CycloneType<ros2::Marker> {
+  using Wire = visualization_msgs_msg_dds__Marker_;
+  static const dds_topic_descriptor_t* desc() { return &visualization_msgs_msg_dds__Marker__desc; }
+  struct Holder {
+    Wire wire{};
+    std::vector<geometry_msgs_msg_dds__Point_> points;
+    std::vector<std_msgs_msg_dds__ColorRGBA_> colors;
+  };
+  static void to(const ros2::Marker& in, Holder& h) {
+    Wire& w = h.wire;
+    w = Wire{};
+    w.header_ = borrow_header(in.header);
+    w.ns_ = borrow(in.ns);
+    w.id_ = in.id;
+    w.type_ = in.type;
+    w.action_ = in.action;
+    w.pose_.position_ = {in.position.x(), in.position.y(), in.position.z()};
+    w.pose_.orientation_ = {in.orientation.x(), in.orientation.y(), in.orientation.z(), in.orientation.w()};
+    w.scale_ = {in.scale.x(), in.scale.y(), in.scale.z()};
+    w.color_ = {in.color.r, in.color.g, in.color.b, in.color.a};
+    w.lifetime_ = {in.lifetime.sec, in.lifetime.nanosec};
+    w.frame_locked_ = in.frame_locked;
+    h.points.clear();
+    for (const Vec3d& p : in.points) h.points.push_back({p.x(), p.y(), p.z()});
+    w.points_ = borrow_seq<dds_sequence_geometry_msgs_msg_dds__Point_>(h.points);
+    h.colors.clear();
+    for (const auto& c : in.colors) h.colors.push_back({c.r, c.g, c.b, c.a});
+    w.colors_ = borrow_seq<dds_sequence_std_msgs_msg_dds__ColorRGBA_>(h.colors);
+    static char empty[] = "";
+    w.texture_resource_ = w.text_ = w.mesh_resource_ = w.mesh_file_.filename_ = empty;
+    w.texture_.header_.frame_id_ = w.texture_.format_ = empty;
+  }
+  static void from(const Wire& w, ros2::Marker& out) {
+    out.header = copy_header(w.header_);
+    out.ns = copy_str(w.ns_);
+    out.id = w.id_;
+    out.type = w.type_;
+    out.action = w.action_;
+    out.position = {w.pose_.position_.x_, w.pose_.position_.y_, w.pose_.position_.z_};
+    out.orientation = Eigen::Quaterniond(w.pose_.orientation_.w_, w.pose_.orientation_.x_, w.pose_.orientation_.y_,
+                                         w.pose_.orientation_.z_);
+    out.scale = {w.scale_.x_, w.scale_.y_, w.scale_.z_};
+    out.color = {w.color_.r_, w.color_.g_, w.color_.b_, w.color_.a_};
+    out.lifetime = {w.lifetime_.sec_, w.lifetime_.nanosec_};
+    out.frame_locked = w.frame_locked_;
+    out.points.clear();
+    for (uint32_t i = 0; i < w.points_._length; ++i)
+      out.points.emplace_back(w.points_._buffer[i].x_, w.points_._buffer[i].y_, w.points_._buffer[i].z_);
+    out.colors.clear();
+    for (uint32_t i = 0; i < w.colors_._length; ++i) {
+      const auto& c = w.colors_._buffer[i];
+      out.colors.push_back({c.r_, c.g_, c.b_, c.a_});
+    }
+  }
+};
+
+template <>
 struct CycloneType<msg::ServerStatus> {
   using Wire = dnmap_msgs_ServerStatus;
   static const dds_topic_descriptor_t* desc() { return &dnmap_msgs_ServerStatus_desc; }
@@ -631,6 +688,8 @@ class CycloneParticipant final : public Participant {
         return std::make_unique<CycloneWriter<ros2::TFMessage>>(core_, topic, qos);
       case MessageType::ros_odometry:
         return std::make_unique<CycloneWriter<ros2::Odometry>>(core_, topic, qos);
+      case MessageType::ros_marker:
+        return std::make_unique<CycloneWriter<ros2::Marker>>(core_, topic, qos);
     }
     throw Error("cyclonedds: unknown message type");
   }
@@ -653,6 +712,8 @@ class CycloneParticipant final : public Participant {
         return std::make_unique<CycloneReader<ros2::TFMessage>>(core_, topic, qos);
       case MessageType::ros_odometry:
         return std::make_unique<CycloneReader<ros2::Odometry>>(core_, topic, qos);
+      case MessageType::ros_marker:
+        return std::make_unique<CycloneReader<ros2::Marker>>(core_, topic, qos);
     }
     throw Error("cyclonedds: unknown message type");
   }

@@ -281,6 +281,72 @@ struct FastType<ros2::Odometry> {
 };
 
 template <>
+struct FastType<ros2::Marker> {
+  using Wire = visualization_msgs::msg::dds_::Marker_;
+  using PubSub = visualization_msgs::msg::dds_::Marker_PubSubType;
+  static std_msgs::msg::dds_::ColorRGBA_ color(const ros2::ColorRGBA& c) {
+    std_msgs::msg::dds_::ColorRGBA_ w;
+    w.r_(c.r);
+    w.g_(c.g);
+    w.b_(c.b);
+    w.a_(c.a);
+    return w;
+  }
+  static void to(const ros2::Marker& in, Wire& out) {
+    rosw::to(in.header, out.header_());
+    out.ns_(in.ns);
+    out.id_(in.id);
+    out.type_(in.type);
+    out.action_(in.action);
+    out.pose_().position_().x_(in.position.x());
+    out.pose_().position_().y_(in.position.y());
+    out.pose_().position_().z_(in.position.z());
+    out.pose_().orientation_().x_(in.orientation.x());
+    out.pose_().orientation_().y_(in.orientation.y());
+    out.pose_().orientation_().z_(in.orientation.z());
+    out.pose_().orientation_().w_(in.orientation.w());
+    out.scale_().x_(in.scale.x());
+    out.scale_().y_(in.scale.y());
+    out.scale_().z_(in.scale.z());
+    out.color_(color(in.color));
+    out.lifetime_().sec_(in.lifetime.sec);
+    out.lifetime_().nanosec_(in.lifetime.nanosec);
+    out.frame_locked_(in.frame_locked);
+    out.points_().clear();
+    out.points_().reserve(in.points.size());
+    for (const Vec3d& p : in.points) {
+      geometry_msgs::msg::dds_::Point_ w;
+      w.x_(p.x());
+      w.y_(p.y());
+      w.z_(p.z());
+      out.points_().push_back(w);
+    }
+    out.colors_().clear();
+    for (const auto& c : in.colors) out.colors_().push_back(color(c));
+  }
+  static void from(Wire& in, ros2::Marker& out) {
+    out.header = rosw::from(in.header_());
+    out.ns = std::move(in.ns_());
+    out.id = in.id_();
+    out.type = in.type_();
+    out.action = in.action_();
+    const auto& p = in.pose_();
+    out.position = {p.position_().x_(), p.position_().y_(), p.position_().z_()};
+    out.orientation = Eigen::Quaterniond(p.orientation_().w_(), p.orientation_().x_(), p.orientation_().y_(),
+                                         p.orientation_().z_());
+    out.scale = {in.scale_().x_(), in.scale_().y_(), in.scale_().z_()};
+    out.color = {in.color_().r_(), in.color_().g_(), in.color_().b_(), in.color_().a_()};
+    out.lifetime = {in.lifetime_().sec_(), in.lifetime_().nanosec_()};
+    out.frame_locked = in.frame_locked_();
+    out.points.clear();
+    out.points.reserve(in.points_().size());
+    for (const auto& w : in.points_()) out.points.emplace_back(w.x_(), w.y_(), w.z_());
+    out.colors.clear();
+    for (const auto& c : in.colors_()) out.colors.push_back({c.r_(), c.g_(), c.b_(), c.a_()});
+  }
+};
+
+template <>
 struct FastType<msg::ServerStatus> {
   using Wire = dnmap_msgs::ServerStatus;
   using PubSub = dnmap_msgs::ServerStatusPubSubType;
@@ -645,6 +711,8 @@ class FastParticipant final : public Participant {
         return std::make_unique<FastWriter<ros2::TFMessage>>(core_, topic, qos);
       case MessageType::ros_odometry:
         return std::make_unique<FastWriter<ros2::Odometry>>(core_, topic, qos);
+      case MessageType::ros_marker:
+        return std::make_unique<FastWriter<ros2::Marker>>(core_, topic, qos);
     }
     throw Error("fastdds: unknown message type");
   }
@@ -667,6 +735,8 @@ class FastParticipant final : public Participant {
         return std::make_unique<FastReader<ros2::TFMessage>>(core_, topic, qos);
       case MessageType::ros_odometry:
         return std::make_unique<FastReader<ros2::Odometry>>(core_, topic, qos);
+      case MessageType::ros_marker:
+        return std::make_unique<FastReader<ros2::Marker>>(core_, topic, qos);
     }
     throw Error("fastdds: unknown message type");
   }

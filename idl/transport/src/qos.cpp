@@ -81,6 +81,14 @@ TopicQos ros_odometry_qos() {
   return q;
 }
 
+TopicQos ros_marker_qos() {
+  TopicQos q;
+  q.durability = Durability::transient_local;
+  q.depth = 1000;
+  q.max_instances = 1;
+  return q;
+}
+
 TopicQos ros_tf_static_qos() {
   TopicQos q;
   q.durability = Durability::transient_local;

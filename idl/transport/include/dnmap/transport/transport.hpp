@@ -129,7 +129,7 @@ struct SampleOrigin {
 };
 
 enum class MessageType { submap, submap_ack, global_model, tile_update, server_status, ros_point_cloud, ros_tf,
-                         ros_odometry };
+                         ros_odometry, ros_marker };
 
 template <class T>
 struct MessageTraits;
@@ -147,6 +147,10 @@ template <>
 struct MessageTraits<ros2::TFMessage> {
   static constexpr MessageType type = MessageType::ros_tf;
 };
+template <>  // visualization_msgs::msg::dds_::Marker_
+struct MessageTraits<ros2::Marker> {
+  static constexpr MessageType type = MessageType::ros_marker;
+};
 template <>  // nav_msgs::msg::dds_::Odometry_
 struct MessageTraits<ros2::Odometry> {
   static constexpr MessageType type = MessageType::ros_odometry;
@@ -162,6 +166,9 @@ TopicQos ros_tf_qos();
 TopicQos ros_tf_static_qos();
 // Odometry: reliable (ROS 2's default publisher QoS; a best-effort publisher does not match), keep last 100.
 TopicQos ros_odometry_qos();
+// Markers for RViz: reliable, transient-local, keep last 1000 (one per region), so RViz started later gets
+// the whole map.
+TopicQos ros_marker_qos();
 
 template <>
 struct MessageTraits<msg::SubmapAck> {
