@@ -80,37 +80,31 @@ ros2::PointCloud2 ground_cloud(double stamp) {
   return c;
 }
 
+// Starts `exe args...` with stderr appended to `log` (and stdout written to `out` when given).
+pid_t spawn(const std::string& exe, const std::vector<std::string>& args, const fs::path& log,
+            const fs::path& out = {}) {
+  const pid_t pid = ::fork();
+  if (pid != 0) return pid;
+  if (!std::freopen(log.c_str(), "a", stderr) || (!out.empty() && !std::freopen(out.c_str(), "w", stdout)))
+    ::_exit(126);
+  std::vector<std::string> a = {exe};
+  a.insert(a.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (auto& x : a) argv.push_back(x.data());
+  argv.push_back(nullptr);
+  ::execv(exe.c_str(), argv.data());
+  ::_exit(127);
+}
+
 class Server {
  public:
   Server(const fs::path& dir, int domain, bool odometry) : log_(dir / "server.log") {
-    pid_ = ::fork();
-    if (pid_ == 0) {
-      const std::string exe = std::string(DNMAP_BINARY_DIR) + "/server/dnmap-server";
-      if (!std::freopen(log_.c_str(), "a", stderr)) ::_exit(126);
-      std::vector<std::string> a = {exe,
-                                    "--store",
-                                    (dir / "s.db").string(),
-                                    "--vendor",
-                                    "fastdds",
-                                    "--domain",
-                                    std::to_string(domain),
-                                    "--dds-profile",
-                                    "loopback",
-                                    "--set",
-                                    "ros.cloud_topic=points",
-                                    "--set",
-                                    "ros.robot_id=ros_robot",
-                                    "--set",
-                                    "update.iterations=300",
-                                    "--set",
-                                    "update.refine_iterations=0"};
-      if (odometry) a.insert(a.end(), {"--set", "ros.pose_source=odometry"});
-      std::vector<char*> argv;
-      for (auto& s : a) argv.push_back(s.data());
-      argv.push_back(nullptr);
-      ::execv(exe.c_str(), argv.data());
-      ::_exit(127);
-    }
+    std::vector<std::string> args = {"--store", (dir / "s.db").string(), "--vendor", "fastdds", "--domain",
+                                     std::to_string(domain), "--dds-profile", "loopback", "--set",
+                                     "ros.cloud_topic=points", "--set", "ros.robot_id=ros_robot", "--set",
+                                     "update.iterations=300", "--set", "update.refine_iterations=0"};
+    if (odometry) args.insert(args.end(), {"--set", "ros.pose_source=odometry"});
+    pid_ = spawn(std::string(DNMAP_BINARY_DIR) + "/server/dnmap-server", args, log_);
   }
   ~Server() {
     ::kill(pid_, SIGTERM);
@@ -257,32 +251,10 @@ TEST_P(Ros2Ingest, PointCloud2AndPosesFromARos2TypedPublisherBuildTheMap) {
         transport::Participant::create(transport::loopback_config(vendor, domain, DNMAP_DDS_PROFILE_DIR));
     auto markers =
         viewer->create_reader<ros2::Marker>(transport::ros_topic("dnmap_map"), transport::ros_marker_qos());
-    const pid_t rviz = ::fork();
-    if (rviz == 0) {
-      const std::string exe = std::string(DNMAP_BINARY_DIR) + "/client/dnmap-client";
-      if (!std::freopen((dir / "rviz.log").c_str(), "w", stderr) ||
-          !std::freopen((dir / "rviz.json").c_str(), "w", stdout))
-        ::_exit(126);
-      std::vector<std::string> a = {exe,
-                                    "rviz",
-                                    "--vendor",
-                                    transport::vendor_name(vendor),
-                                    "--domain",
-                                    std::to_string(domain),
-                                    "--dds-profile",
-                                    "loopback",
-                                    "--duration",
-                                    "40",
-                                    "--period",
-                                    "0.2",
-                                    "--frame",
-                                    "map"};
-      std::vector<char*> argv;
-      for (auto& x : a) argv.push_back(x.data());
-      argv.push_back(nullptr);
-      ::execv(exe.c_str(), argv.data());
-      ::_exit(127);
-    }
+    const pid_t rviz = spawn(std::string(DNMAP_BINARY_DIR) + "/client/dnmap-client",
+                             {"rviz", "--vendor", transport::vendor_name(vendor), "--domain", std::to_string(domain),
+                              "--dds-profile", "loopback", "--duration", "40", "--period", "0.2", "--frame", "map"},
+                             dir / "rviz.log", dir / "rviz.json");
     std::optional<ros2::Marker> got;
     const int32_t id = static_cast<int32_t>((static_cast<uint32_t>(key.x & 0xffff) << 16) | (key.y & 0xffff));
     for (auto until = std::chrono::steady_clock::now() + 40s;
