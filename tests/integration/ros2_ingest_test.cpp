@@ -247,6 +247,15 @@ TEST_P(Ros2Ingest, PointCloud2AndPosesFromARos2TypedPublisherBuildTheMap) {
   // triangle list, read here with the ROS 2 type from the same IDL; its triangles lie on the map's surface
   // (the follower's SDF is 0 there) and on the plane the clouds sampled (z = 0), inside the region.
   if (!odometry) {
+    // The map first settles (all three clouds trained in, no tile update for 3 s), so that the marker and
+    // the follower hold the same tile version.
+    uint64_t installed = follower.stats().tiles_installed;
+    for (auto last = std::chrono::steady_clock::now(), until = last + 60s;
+         std::chrono::steady_clock::now() < until && std::chrono::steady_clock::now() - last < 3s;) {
+      std::this_thread::sleep_for(100ms);
+      if (const uint64_t now = follower.stats().tiles_installed; now != installed)
+        installed = now, last = std::chrono::steady_clock::now();
+    }
     auto viewer =
         transport::Participant::create(transport::loopback_config(vendor, domain, DNMAP_DDS_PROFILE_DIR));
     auto markers =
