@@ -7,7 +7,7 @@
 #include <functional>
 #include <sstream>
 
-#include "dnmap/args.hpp"
+#include "dnmap/parse.hpp"
 
 namespace dnmap::server {
 namespace {
@@ -28,13 +28,15 @@ std::string show(double v) {
   return o.str();
 }
 
+// A real key in (lo, hi], or in [lo, hi] when `with_lo` (lo itself meaning "off").
 template <class T>
-Key real(const std::string& name, T ServerConfig::*field, double lo, double hi, const std::string& help) {
-  const std::string range = "(" + show(lo) + ", " + show(hi) + "]";
+Key real(const std::string& name, T ServerConfig::*field, double lo, double hi, const std::string& help,
+         bool with_lo = false) {
+  const std::string range = (with_lo ? "[" : "(") + show(lo) + ", " + show(hi) + "]";
   return {{name, range, help},
           [=](ServerConfig& c, const std::string& t) {
             const double v = parse_double(t, "config key " + name);
-            if (!(v > lo && v <= hi)) out_of_range(name, t, range);
+            if (!((with_lo ? v >= lo : v > lo) && v <= hi)) out_of_range(name, t, range);
             c.*field = static_cast<T>(v);
           },
           [=](const ServerConfig& c) { return show(static_cast<double>(c.*field)); }};
@@ -100,7 +102,8 @@ const std::vector<Key>& table() {
       text("server.id", &ServerConfig::id, "name in the status topic"),
       text("server.store", &ServerConfig::store, "SQLite database (WAL) holding submaps, models and tiles"),
       real("server.store_check_s", &ServerConfig::store_check_s, 0.0, 3600.0,
-           "seconds the integrity check of the store at open may take (0: none; unfinished: not a failure)"),
+           "seconds the integrity check of the store at open may take (0: none; unfinished: not a failure)",
+           true),
       real("server.status_period", &ServerConfig::status_period, 0.0, 3600.0,
            "seconds between status samples"),
       text("server.model_file", &ServerConfig::model_file,
@@ -129,6 +132,11 @@ const std::vector<Key>& table() {
            "ROS 2 topic of sensor_msgs/msg/PointCloud2 clouds to ingest, e.g. points (empty: off)"),
       text("ros.tf_topic", &ServerConfig::ros_tf_topic, "ROS 2 topic of tf2_msgs/msg/TFMessage transforms"),
       text("ros.tf_static_topic", &ServerConfig::ros_tf_static_topic, "ROS 2 topic of the static transforms"),
+      text("ros.pose_source", &ServerConfig::ros_pose_source,
+           "what poses the clouds: tf (ros.tf_topic), or odometry (nav_msgs/msg/Odometry on ros.odom_topic, "
+           "its header.frame_id being ros.map_frame); ros.tf_static_topic is read with either",
+           {"tf", "odometry"}),
+      text("ros.odom_topic", &ServerConfig::ros_odom_topic, "ROS 2 topic of nav_msgs/msg/Odometry (ros.pose_source odometry)"),
       text("ros.map_frame", &ServerConfig::ros_map_frame, "the frame the clouds are posed in"),
       text("ros.robot_id", &ServerConfig::ros_robot_id, "the robot id the ROS 2 clouds are stored under"),
       real("regions.size", &ServerConfig::region_size, 1.0, 10000.0, "edge of a square region (m)"),
@@ -300,6 +308,29 @@ std::string to_yaml(const ServerConfig& config) {
   out << "\n# mapping sections (data, sampling, model, train) as in `dnmap map --print-config`:\n"
       << to_yaml(config.mapping);
   return out.str();
+}
+
+std::string to_markdown(const ServerConfig& config) {
+  std::vector<MarkdownKey> keys;
+  for (const auto& k : table()) keys.push_back({k.info.name, k.get(config), k.info.range, k.info.help});
+  std::string out = markdown_key_table(keys);
+  // The mapping sections are the pipeline's keys; only the defaults the server changes are listed.
+  const PipelineConfig pipeline;
+  std::vector<MarkdownKey> changed;
+  for (const auto& k : config_keys()) {
+    const std::string mine = get_config_value(config.mapping, k.name);
+    if (mine != get_config_value(pipeline, k.name))
+      changed.push_back({k.name, mine, k.range,
+                         k.help + " (the pipeline's default: " + get_config_value(pipeline, k.name) + ")"});
+  }
+  out +=
+      "\n#### mapping sections (data, sampling, model, train)\n\nEvery key of `dnmap map --print-config`; "
+      "the server's "
+      "defaults differ from the pipeline's in these:\n\n| key | default | allowed | meaning "
+      "|\n|---|---|---|---|\n";
+  for (const auto& k : changed)
+    out += "| `" + k.name + "` | `" + k.value + "` | " + k.range + " | " + k.help + " |\n";
+  return out;
 }
 
 }  // namespace dnmap::server

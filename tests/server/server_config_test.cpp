@@ -29,6 +29,17 @@ TEST(ServerConfig, YamlAndOverridesReachServerAndPipelineKeys) {
   EXPECT_EQ(d.update_iterations, 55);
 }
 
+// The store's integrity check may be turned off with 0, as its help says; below 0 is refused.
+TEST(ServerConfig, StoreCheckTakesZeroForOff) {
+  ServerConfig c;
+  set_server_value(c, "server.store_check_s", "0");
+  EXPECT_EQ(c.store_check_s, 0.0);
+  set_server_value(c, "server.store_check_s", "2.5");
+  EXPECT_EQ(c.store_check_s, 2.5);
+  EXPECT_THROW(set_server_value(c, "server.store_check_s", "-0.5"), Error);
+  EXPECT_THROW(set_server_value(c, "server.store_check_s", "3601"), Error);
+}
+
 TEST(ServerConfig, ErrorsNameTheKeyAndRange) {
   ServerConfig c;
   auto message = [&](const std::string& key, const std::string& value) {

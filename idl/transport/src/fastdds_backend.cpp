@@ -241,6 +241,112 @@ struct FastType<ros2::TFMessage> {
 };
 
 template <>
+struct FastType<ros2::Odometry> {
+  using Wire = nav_msgs::msg::dds_::Odometry_;
+  using PubSub = nav_msgs::msg::dds_::Odometry_PubSubType;
+  static void to(const ros2::Odometry& in, Wire& out) {
+    rosw::to(in.header, out.header_());
+    out.child_frame_id_(in.child_frame_id);
+    auto& pose = out.pose_().pose_();
+    pose.position_().x_(in.position.x());
+    pose.position_().y_(in.position.y());
+    pose.position_().z_(in.position.z());
+    pose.orientation_().x_(in.orientation.x());
+    pose.orientation_().y_(in.orientation.y());
+    pose.orientation_().z_(in.orientation.z());
+    pose.orientation_().w_(in.orientation.w());
+    out.pose_().covariance_(in.pose_covariance);
+    auto& twist = out.twist_().twist_();
+    twist.linear_().x_(in.linear.x());
+    twist.linear_().y_(in.linear.y());
+    twist.linear_().z_(in.linear.z());
+    twist.angular_().x_(in.angular.x());
+    twist.angular_().y_(in.angular.y());
+    twist.angular_().z_(in.angular.z());
+    out.twist_().covariance_(in.twist_covariance);
+  }
+  static void from(Wire& in, ros2::Odometry& out) {
+    out.header = rosw::from(in.header_());
+    out.child_frame_id = std::move(in.child_frame_id_());
+    const auto& pose = in.pose_().pose_();
+    out.position = {pose.position_().x_(), pose.position_().y_(), pose.position_().z_()};
+    out.orientation = Eigen::Quaterniond(pose.orientation_().w_(), pose.orientation_().x_(),
+                                         pose.orientation_().y_(), pose.orientation_().z_());
+    out.pose_covariance = in.pose_().covariance_();
+    const auto& twist = in.twist_().twist_();
+    out.linear = {twist.linear_().x_(), twist.linear_().y_(), twist.linear_().z_()};
+    out.angular = {twist.angular_().x_(), twist.angular_().y_(), twist.angular_().z_()};
+    out.twist_covariance = in.twist_().covariance_();
+  }
+};
+
+template <>
+struct FastType<ros2::Marker> {
+  using Wire = visualization_msgs::msg::dds_::Marker_;
+  using PubSub = visualization_msgs::msg::dds_::Marker_PubSubType;
+  static std_msgs::msg::dds_::ColorRGBA_ color(const ros2::ColorRGBA& c) {
+    std_msgs::msg::dds_::ColorRGBA_ w;
+    w.r_(c.r);
+    w.g_(c.g);
+    w.b_(c.b);
+    w.a_(c.a);
+    return w;
+  }
+  static void to(const ros2::Marker& in, Wire& out) {
+    rosw::to(in.header, out.header_());
+    out.ns_(in.ns);
+    out.id_(in.id);
+    out.type_(in.type);
+    out.action_(in.action);
+    out.pose_().position_().x_(in.position.x());
+    out.pose_().position_().y_(in.position.y());
+    out.pose_().position_().z_(in.position.z());
+    out.pose_().orientation_().x_(in.orientation.x());
+    out.pose_().orientation_().y_(in.orientation.y());
+    out.pose_().orientation_().z_(in.orientation.z());
+    out.pose_().orientation_().w_(in.orientation.w());
+    out.scale_().x_(in.scale.x());
+    out.scale_().y_(in.scale.y());
+    out.scale_().z_(in.scale.z());
+    out.color_(color(in.color));
+    out.lifetime_().sec_(in.lifetime.sec);
+    out.lifetime_().nanosec_(in.lifetime.nanosec);
+    out.frame_locked_(in.frame_locked);
+    out.points_().clear();
+    out.points_().reserve(in.points.size());
+    for (const Vec3d& p : in.points) {
+      geometry_msgs::msg::dds_::Point_ w;
+      w.x_(p.x());
+      w.y_(p.y());
+      w.z_(p.z());
+      out.points_().push_back(w);
+    }
+    out.colors_().clear();
+    for (const auto& c : in.colors) out.colors_().push_back(color(c));
+  }
+  static void from(Wire& in, ros2::Marker& out) {
+    out.header = rosw::from(in.header_());
+    out.ns = std::move(in.ns_());
+    out.id = in.id_();
+    out.type = in.type_();
+    out.action = in.action_();
+    const auto& p = in.pose_();
+    out.position = {p.position_().x_(), p.position_().y_(), p.position_().z_()};
+    out.orientation = Eigen::Quaterniond(p.orientation_().w_(), p.orientation_().x_(), p.orientation_().y_(),
+                                         p.orientation_().z_());
+    out.scale = {in.scale_().x_(), in.scale_().y_(), in.scale_().z_()};
+    out.color = {in.color_().r_(), in.color_().g_(), in.color_().b_(), in.color_().a_()};
+    out.lifetime = {in.lifetime_().sec_(), in.lifetime_().nanosec_()};
+    out.frame_locked = in.frame_locked_();
+    out.points.clear();
+    out.points.reserve(in.points_().size());
+    for (const auto& w : in.points_()) out.points.emplace_back(w.x_(), w.y_(), w.z_());
+    out.colors.clear();
+    for (const auto& c : in.colors_()) out.colors.push_back({c.r_(), c.g_(), c.b_(), c.a_()});
+  }
+};
+
+template <>
 struct FastType<msg::ServerStatus> {
   using Wire = dnmap_msgs::ServerStatus;
   using PubSub = dnmap_msgs::ServerStatusPubSubType;
@@ -603,6 +709,10 @@ class FastParticipant final : public Participant {
         return std::make_unique<FastWriter<ros2::PointCloud2>>(core_, topic, qos);
       case MessageType::ros_tf:
         return std::make_unique<FastWriter<ros2::TFMessage>>(core_, topic, qos);
+      case MessageType::ros_odometry:
+        return std::make_unique<FastWriter<ros2::Odometry>>(core_, topic, qos);
+      case MessageType::ros_marker:
+        return std::make_unique<FastWriter<ros2::Marker>>(core_, topic, qos);
     }
     throw Error("fastdds: unknown message type");
   }
@@ -623,6 +733,10 @@ class FastParticipant final : public Participant {
         return std::make_unique<FastReader<ros2::PointCloud2>>(core_, topic, qos);
       case MessageType::ros_tf:
         return std::make_unique<FastReader<ros2::TFMessage>>(core_, topic, qos);
+      case MessageType::ros_odometry:
+        return std::make_unique<FastReader<ros2::Odometry>>(core_, topic, qos);
+      case MessageType::ros_marker:
+        return std::make_unique<FastReader<ros2::Marker>>(core_, topic, qos);
     }
     throw Error("fastdds: unknown message type");
   }
