@@ -100,6 +100,20 @@ bool same_config(const ModelConfig& a, const ModelConfig& b) {
          a.interpolation == b.interpolation;
 }
 
+// A block (a list's varints, a group's residuals): u64 frame length, then one zstd frame holding `raw`
+// (its content size recorded); an empty block is length 0 and no frame.
+void put_frame(Out& w, const std::vector<uint8_t>& raw) {
+  if (raw.empty()) {
+    w.put(uint64_t{0});
+    return;
+  }
+  std::vector<uint8_t> z(ZSTD_compressBound(raw.size()));
+  const size_t zn = ZSTD_compress(z.data(), z.size(), raw.data(), raw.size(), kZstdLevel);
+  if (ZSTD_isError(zn)) throw Error(std::string("map delta: zstd: ") + ZSTD_getErrorName(zn));
+  w.put(static_cast<uint64_t>(zn));
+  w.append(z.data(), zn);
+}
+
 // Sorted distinct values as varint gaps (the first from 0), zstd-compressed: count, length, frame.
 void put_sorted(Out& w, const std::vector<uint64_t>& values) {
   std::vector<uint8_t> raw;
@@ -114,29 +128,7 @@ void put_sorted(Out& w, const std::vector<uint64_t>& values) {
     raw.push_back(static_cast<uint8_t>(d));
   }
   w.put(static_cast<uint64_t>(values.size()));
-  if (values.empty()) {
-    w.put(uint64_t{0});
-    return;
-  }
-  std::vector<uint8_t> z(ZSTD_compressBound(raw.size()));
-  const size_t zn = ZSTD_compress(z.data(), z.size(), raw.data(), raw.size(), kZstdLevel);
-  if (ZSTD_isError(zn)) throw Error(std::string("map delta: zstd: ") + ZSTD_getErrorName(zn));
-  w.put(static_cast<uint64_t>(zn));
-  w.append(z.data(), zn);
-}
-
-// A residual block: u64 frame length, then one zstd frame holding `raw` (its content size recorded); an
-// empty block is length 0 and no frame.
-void put_frame(Out& w, const std::vector<uint8_t>& raw) {
-  if (raw.empty()) {
-    w.put(uint64_t{0});
-    return;
-  }
-  std::vector<uint8_t> z(ZSTD_compressBound(raw.size()));
-  const size_t zn = ZSTD_compress(z.data(), z.size(), raw.data(), raw.size(), kZstdLevel);
-  if (ZSTD_isError(zn)) throw Error(std::string("map delta: zstd: ") + ZSTD_getErrorName(zn));
-  w.put(static_cast<uint64_t>(zn));
-  w.append(z.data(), zn);
+  put_frame(w, raw);  // no values: no varints, length 0
 }
 
 // The inverse: exactly `size` bytes (the listed rows' residuals, so bounded by the rows the level holds),
