@@ -365,17 +365,17 @@ int run_rviz(const RvizOptions& o) {
   const auto start = Clock::now();
   while (!g_stop &&
          (o.duration <= 0 || std::chrono::duration<double>(Clock::now() - start).count() < o.duration)) {
-    std::set<RegionKey> todo;
+    std::set<RegionKey> due;  // regions whose tile changed since their last marker
     {
       std::lock_guard lock(mutex);
-      todo.swap(changed);
+      due.swap(changed);
     }
-    for (const RegionKey& k : todo) {
+    const Aabb leaves = due.empty() ? Aabb{} : leaf_bounds(f.tiles());  // once per batch: the z range
+    for (const RegionKey& k : due) {
       MesherConfig mc;
       mc.resolution = static_cast<float>(o.resolution);
       mc.min_component_triangles = o.min_component;
       Aabb box = regions.bounds(k);  // the region itself: neighbours mesh their own side of a border
-      const Aabb leaves = leaf_bounds(f.tiles());
       box.min.z() = leaves.min.z();
       box.max.z() = leaves.max.z();
       ros2::Marker m;
