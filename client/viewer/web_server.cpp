@@ -127,9 +127,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     });
   }
 
-  ~WsSession() {
-    if (open_) --server_->websockets_open;
-  }
+  ~WsSession() { mark_closed(); }
 
   void send(Item item) {
     if (closed_) return;
@@ -158,7 +156,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
 
   void drop(const char* why) {
     if (closed_) return;
-    closed_ = true;
+    mark_closed();
     ++server_->dropped_slow;
     std::fprintf(stderr, "[dnmap-viewer] disconnecting a browser: %s\n", why);
     beast::error_code ec;
@@ -172,7 +170,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
       if (ec) return self->fail(ec);
       if (!self->ws_.got_text()) {
         ++self->server_->bad_frames;
-        self->closed_ = true;
+        self->mark_closed();
         self->ws_.async_close(websocket::close_code::policy_error, [self](beast::error_code) {});
         self->server_->remove(self);
         return;
@@ -197,9 +195,17 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     if (ec.category() == beast::error_code(websocket::error::bad_opcode).category() && ec != websocket::error::closed)
       ++server_->bad_frames;
     if (!closed_) {
-      closed_ = true;
+      mark_closed();
       server_->remove(shared_from_this());
     }
+  }
+
+  // The session is closed from here on: no more sends, and it no longer counts as an open websocket,
+  // whenever its last pending handler lets it go.
+  void mark_closed() {
+    closed_ = true;
+    if (open_) --server_->websockets_open;
+    open_ = false;
   }
 
   void write_next() {
