@@ -6,7 +6,7 @@ add_library(dnmap_core SHARED ${DNMAP_CORE_SOURCES})
 set_target_properties(dnmap_core PROPERTIES EXPORT_NAME core VERSION ${PROJECT_VERSION}
                                             SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
 # errno is never read: without it, sqrt in the optimiser's row loops compiles to vector instructions.
-set_source_files_properties(src/trainer.cpp PROPERTIES COMPILE_OPTIONS -fno-math-errno)
+set_source_files_properties(src/trainer.cpp src/optimizer.cpp PROPERTIES COMPILE_OPTIONS -fno-math-errno)
 target_include_directories(dnmap_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
                                              $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 # No public header includes PCL (only dataset, metrics and mesher sources do).

@@ -9,16 +9,16 @@
 #include <sstream>
 
 #include "engine.hpp"
+#include "optimizer.hpp"
 
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
-#define DNMAP_TRAINER_MULTIVERSION __attribute__((target_clones("arch=x86-64-v3", "default")))
-#else
-#define DNMAP_TRAINER_MULTIVERSION
-#endif
 
 namespace dnmap {
 
 using engine::kChunk;
+using optim::AdamStep;
+using optim::Catchup;
+using optim::OwnEntries;
+using optim::RowTable;
 
 namespace {
 
@@ -44,12 +44,6 @@ inline double softplus(double y) {
 
 constexpr uint32_t kNoRow = 0xffffffffu;
 
-// One table of a level: values and interleaved [m W][v W] Adam state per row.
-struct RowTable {
-  float* values;
-  float* mv;
-  int W;
-};
 
 }  // namespace
 
@@ -132,60 +126,6 @@ void Trainer::set_samples(std::span<const RaySample> samples) {
 
 namespace {
 
-// Turns a row's accumulated code gradient into the gradient of its stored parameters.
-DNMAP_TRAINER_MULTIVERSION
-void chain_row(engine::CodeSource source, const float* values, float* grad, int W) {
-  switch (source) {
-    case engine::CodeSource::kLogitBits:
-      // Eq. 12 straight-through: b = sg[1(v>0) - sigmoid(v)] + sigmoid(v), so db/dv = sigmoid'(v).
-      for (int j = 0; j < W; ++j) {
-        const float p = 1.0f / (1.0f + engine::exp_vectorizable(-values[j]));
-        grad[j] *= p * (1.0f - p);
-      }
-      break;
-    case engine::CodeSource::kLogitSoftmax: {
-      float m = values[0];
-      for (int j = 1; j < W; ++j) m = std::max(m, values[j]);
-      double sum = 0.0;
-      for (int j = 0; j < W; ++j) sum += std::exp(static_cast<double>(values[j] - m));
-      double dot = 0.0;
-      for (int j = 0; j < W; ++j) dot += std::exp(static_cast<double>(values[j] - m)) / sum * grad[j];
-      for (int j = 0; j < W; ++j) {
-        const auto p = static_cast<float>(std::exp(static_cast<double>(values[j] - m)) / sum);
-        grad[j] = p * (grad[j] - static_cast<float>(dot));
-      }
-      break;
-    }
-    default:
-      break;
-  }
-}
-
-struct AdamStep {
-  float b1, b2, eps, step, bc2_sqrt;
-};
-
-// One Adam update (torch.optim.Adam form, coupled L2 decay) of n parameters; clears the gradient.
-DNMAP_TRAINER_MULTIVERSION
-void adam_update(const AdamStep& a, float* __restrict p, float* __restrict g, float* __restrict m,
-                 float* __restrict v, size_t n, float wd) {
-  for (size_t i = 0; i < n; ++i) {
-    const float gi = g[i] + wd * p[i];
-    m[i] = a.b1 * m[i] + (1.0f - a.b1) * gi;
-    v[i] = a.b2 * v[i] + (1.0f - a.b2) * gi * gi;
-    p[i] -= a.step * m[i] / (std::sqrt(v[i]) / a.bc2_sqrt + a.eps);
-    g[i] = 0.0f;
-  }
-}
-
-// The entries a thread owns at one level: chunk c's are own[c * kEntries .. + count[c]).
-struct OwnEntries {
-  static constexpr size_t kEntries = static_cast<size_t>(kChunk) * 8;
-  const uint32_t* own;
-  const uint32_t* count;
-  size_t chunks;
-};
-
 // Adds coef[e] * gamma[e / 8] to the gradient row of every owned entry e, in entry (batch) order, and marks
 // the row touched.
 DNMAP_TRAINER_MULTIVERSION
@@ -207,277 +147,6 @@ void scatter_rows(const OwnEntries& list, const uint32_t* rows, const float* coe
       }
       for (int j = 0; j < W; ++j) gr[j] += a * gm[j];
     }
-  }
-}
-
-// Chain to the stored parameters (chain_row) and one Adam step (adam_update) for the rows whose bits are set
-// in `bits` (row = first + bit), clearing their gradient. Eight-wide rows run as vectors with the scalar
-// code's operations, so both paths give the same numbers.
-DNMAP_TRAINER_MULTIVERSION
-void update_rows(const AdamStep& a, engine::CodeSource source, uint64_t bits, size_t first, int W,
-                 float* __restrict values, float* __restrict grad, float* __restrict mv, int32_t* last,
-                 int32_t iteration) {
-  using engine::load8;
-  using engine::store8;
-  using engine::V8;
-  const bool logits = source == engine::CodeSource::kLogitBits;
-  for (; bits; bits &= bits - 1) {
-    const size_t row = first + static_cast<size_t>(__builtin_ctzll(bits));
-    last[row] = iteration;
-    const size_t o = row * W;
-    float* p = values + o;
-    float* g = grad + o;
-    float* m = mv + 2 * o;
-    float* v = m + W;
-    if (W != 8 || !(logits || source == engine::CodeSource::kFloatRows)) {
-      chain_row(source, p, g, W);
-      adam_update(a, p, g, m, v, W, 0.0f);
-      continue;
-    }
-    V8 gi = load8(g);
-    const V8 x = load8(p);
-    if (logits) {
-      const V8 s = 1.0f / (1.0f + engine::exp_vectorizable(-x));  // Eq. 12: db/dv = sigmoid'(v)
-      gi *= s * (1.0f - s);
-    }
-    const V8 mi = a.b1 * load8(m) + (1.0f - a.b1) * gi;
-    const V8 vi = a.b2 * load8(v) + (1.0f - a.b2) * gi * gi;
-    V8 root;
-    for (int j = 0; j < 8; ++j) root[j] = std::sqrt(vi[j]);
-    store8(m, mi);
-    store8(v, vi);
-    store8(p, x - a.step * mi / (root / a.bc2_sqrt + a.eps));
-    store8(g, V8{});
-  }
-}
-
-}  // namespace
-
-namespace {
-AdamStep adam_step(const TrainConfig& c, int iteration) {
-  const float lr = iteration >= c.lr_drop_iteration ? c.lr * c.lr_drop_factor : c.lr;
-  const int t = iteration + 1;
-  AdamStep a;
-  a.b1 = c.beta1;
-  a.b2 = c.beta2;
-  a.eps = c.eps;
-  a.step = lr / (1.0f - static_cast<float>(std::pow(static_cast<double>(a.b1), t)));
-  a.bc2_sqrt = std::sqrt(1.0f - static_cast<float>(std::pow(static_cast<double>(a.b2), t)));
-  return a;
-}
-}  // namespace
-
-namespace {
-
-// Dense Adam (torch.optim.Adam: every row of a table moves every step, by its momentum when its gradient is
-// zero) at the cost of the rows a batch touches. A row whose gradient was zero in iterations j = a+1 .. b
-// has m_j = b1^(j-a) m_a, v_j = b2^(j-a) v_a and moves by sum_j step_j m_j / (s_j + eps) with
-// s_j = sqrt(v_j) / bc2_j. To first order in eps / s_j (the second order is below 1e-8 of the motion, under
-// float rounding) that is
-//   (m_a / sqrt(v_a)) sum_j c_j rho^(j-a) - (eps m_a / v_a) sum_j d_j sigma^(j-a)
-// with c_j = step_j bc2_j, d_j = step_j bc2_j^2, rho = b1 / sqrt(b2), sigma = b1 / b2; with the tails
-// T(j) = sum_{i>=1} c_{j+i} rho^i each sum is T(a) - rho^(b-a) T(b). Rows where eps / s_j is larger
-// (starved of gradient), or betas where the sums diverge, replay the skipped steps with the dense update's
-// own operations instead.
-struct Catchup {
-  const TrainConfig& config;
-  const std::vector<std::array<double, 2>>& tails;
-  const std::vector<std::array<float, 2>>& steps;
-  double rho = 0.0, sigma = 0.0;
-  int horizon = 0;      // skipped steps after which a row's further motion is below 1e-9 of it
-  bool closed = false;  // the closed form applies (rho, sigma < 1)
-  std::vector<double> b1k, b2k, rhok, sigmak, b2h;  // b1^k, b2^k, rho^k, sigma^k, b2^(k/2) for k < kTable
-
-  static constexpr int kTable = 4096;
-  static constexpr double kTailCut = 1e-13;
-
-  static std::vector<double> powers(double base) {
-    std::vector<double> p(kTable);
-    p[0] = 1.0;
-    for (int k = 1; k < kTable; ++k) p[k] = p[k - 1] * base;
-    return p;
-  }
-  static double power(const std::vector<double>& table, double base, int k) {
-    return k < kTable ? table[k] : std::pow(base, k);
-  }
-  static int terms(double r) {
-    return r <= 0.0 ? 1 : static_cast<int>(std::ceil(std::log(kTailCut) / std::log(r)));
-  }
-
-  Catchup(const TrainConfig& c, const std::vector<std::array<double, 2>>& t,
-          const std::vector<std::array<float, 2>>& s)
-      : config(c), tails(t), steps(s) {
-    const double b1 = config.beta1, b2 = config.beta2;
-    closed = b2 > 0.0 && b1 < b2;  // then also b1 < sqrt(b2)
-    rho = closed ? b1 / std::sqrt(b2) : 0.0;
-    sigma = closed ? b1 / b2 : 0.0;
-    const double slowest = std::max(sigma, b1);
-    horizon = slowest > 0.0 ? static_cast<int>(std::ceil(std::log(1e-9) / std::log(slowest))) : 1;
-    b1k = powers(b1);
-    b2k = powers(b2);
-    rhok = powers(rho);
-    sigmak = powers(sigma);
-    b2h = powers(std::sqrt(b2));
-  }
-
-  // Row of W values with its [m W][v W] state, current through iteration a, made current through
-  // iteration b > a as if its gradient had been zero since.
-  __attribute__((always_inline)) void row(float* p, float* m, float* v, int W, int a, int b) const {
-    const int k = b - a;
-    const auto m_decay = static_cast<float>(power(b1k, config.beta1, k));
-    const auto v_decay = static_cast<float>(power(b2k, config.beta2, k));
-    double s1 = 0.0, s2 = 0.0;
-    if (closed) {
-      s1 = tails[a + 1][0] - power(rhok, rho, k) * tails[b + 1][0];
-      s2 = tails[a + 1][1] - power(sigmak, sigma, k) * tails[b + 1][1];
-    }
-    const double eps = config.eps;
-    // Smallest s_j over the steps that still move the row (bc2 <= 1).
-    const double s_floor = power(b2h, std::sqrt(static_cast<double>(config.beta2)), std::min(k, horizon));
-    // Blocks of eight lanes in float: the closed form when every lane has momentum and eps is negligible for
-    // all (the common case), else the replay of the eight lanes together; the remaining lanes one by one.
-    using engine::load8;
-    using engine::V8;
-    const auto limit = static_cast<float>(eps / (1e-4 * s_floor));
-    int j0 = 0;
-    for (; j0 + 8 <= W; j0 += 8) {
-      float* pb = p + j0;
-      float* mb = m + j0;
-      float* vb = v + j0;
-      V8 m8 = load8(mb), v8 = load8(vb);
-      bool moving = false, all = closed;
-      V8 root;
-      for (int j = 0; j < 8; ++j) root[j] = std::sqrt(v8[j]);
-      for (int j = 0; j < 8; ++j) {
-        moving |= m8[j] != 0.0f;
-        all &= m8[j] != 0.0f && root[j] >= limit;
-      }
-      if (all) {
-        const auto f1 = static_cast<float>(s1), f2 = static_cast<float>(eps * s2);
-        engine::store8(pb, load8(pb) - m8 / root * f1 + f2 * m8 / v8);
-        engine::store8(mb, m8 * m_decay);
-        engine::store8(vb, v8 * v_decay);
-        continue;
-      }
-      int replay = 0;
-      if (moving) {
-        replay = closed ? std::min(k, horizon) : k;
-        V8 p8 = load8(pb);
-        for (int t = a + 1; t <= a + replay; ++t) {
-          const float step = steps[t][0], bc2 = steps[t][1];
-          m8 = config.beta1 * m8 + (1.0f - config.beta1) * 0.0f;
-          v8 = config.beta2 * v8 + (1.0f - config.beta2) * 0.0f * 0.0f;
-          for (int j = 0; j < 8; ++j) root[j] = std::sqrt(v8[j]);
-          p8 = p8 - step * m8 / (root / bc2 + config.eps);
-        }
-        engine::store8(pb, p8);
-      }
-      engine::store8(mb, m8 * static_cast<float>(power(b1k, config.beta1, k - replay)));
-      engine::store8(vb, v8 * static_cast<float>(power(b2k, config.beta2, k - replay)));
-    }
-    for (int j = j0; j < W; ++j) {
-      if (m[j] == 0.0f) {
-        v[j] *= v_decay;  // no momentum: only the second moment decays
-        continue;
-      }
-      const double vj = v[j], root = std::sqrt(vj);
-      if (closed && eps <= 1e-4 * root * s_floor) {
-        p[j] = static_cast<float>(p[j] - m[j] / root * s1 + eps * m[j] / vj * s2);
-        m[j] *= m_decay;
-        v[j] *= v_decay;
-        continue;
-      }
-      // Replay: the dense update with a zero gradient (adam_update's operations), then the decays of the
-      // steps that no longer move the row.
-      const int replay = closed ? std::min(k, horizon) : k;
-      for (int t = a + 1; t <= a + replay; ++t) {
-        const float step = steps[t][0], bc2 = steps[t][1];
-        m[j] = config.beta1 * m[j] + (1.0f - config.beta1) * 0.0f;
-        v[j] = config.beta2 * v[j] + (1.0f - config.beta2) * 0.0f * 0.0f;
-        p[j] -= step * m[j] / (std::sqrt(v[j]) / bc2 + config.eps);
-      }
-      m[j] *= static_cast<float>(power(b1k, config.beta1, k - replay));
-      v[j] *= static_cast<float>(power(b2k, config.beta2, k - replay));
-    }
-  }
-};
-
-// The catch-up tables for rows owed steps before `iteration` (extends the per-iteration tables).
-Catchup make_catchup(const TrainConfig& config, std::vector<std::array<double, 2>>& tails,
-                     std::vector<std::array<float, 2>>& steps, int iteration) {
-  Catchup cu(config, tails, steps);
-  const int n1 = Catchup::terms(cu.rho), n2 = Catchup::terms(cu.sigma);
-  const size_t need = static_cast<size_t>(iteration) + 1;
-  // The tail of j reads the steps of j+1 .. j+max(n1, n2).
-  while (steps.size() < need + std::max(n1, n2) + 1) {
-    const AdamStep s = adam_step(config, static_cast<int>(steps.size()));
-    steps.push_back({s.step, s.bc2_sqrt});
-  }
-  while (tails.size() < need) {
-    const int j = static_cast<int>(tails.size()) - 1;
-    std::array<double, 2> t = {0.0, 0.0};
-    if (cu.closed) {
-      double r = 1.0;
-      for (int i = 1; i <= n1; ++i) {
-        const double step = steps[j + i][0], bc2 = steps[j + i][1];
-        t[0] += step * bc2 * (r *= cu.rho);
-      }
-      r = 1.0;
-      for (int i = 1; i <= n2; ++i) {
-        const double step = steps[j + i][0], bc2 = steps[j + i][1];
-        t[1] += step * bc2 * bc2 * (r *= cu.sigma);
-      }
-    }
-    tails.push_back(t);
-  }
-  return cu;
-}
-
-// Brings the row of every owned entry current through iteration `target` in each table of its level.
-DNMAP_TRAINER_MULTIVERSION
-void catch_up_rows(const Catchup& cu, const OwnEntries& list, const uint32_t* rows, const RowTable* tables,
-                   int n_tables, int32_t* last, int target) {
-  for (size_t c = 0; c < list.chunks; ++c) {
-    const uint32_t* own = list.own + c * OwnEntries::kEntries;
-    const uint32_t n = list.count[c];
-    for (uint32_t i = 0; i < n; ++i) {
-      if (i + 32 < n) __builtin_prefetch(last + rows[own[i + 32]]);
-      if (i + 16 < n) {
-        // Rows owed steps are read here first (the forward pass then finds them cached).
-        const uint32_t ahead = rows[own[i + 16]];
-        if (last[ahead] < target)
-          for (int t = 0; t < n_tables; ++t) {
-            const size_t o = static_cast<size_t>(ahead) * tables[t].W;
-            __builtin_prefetch(tables[t].values + o, 1);
-            __builtin_prefetch(tables[t].values + o + tables[t].W - 1, 1);
-            __builtin_prefetch(tables[t].mv + 2 * o, 1);
-            __builtin_prefetch(tables[t].mv + 2 * o + 2 * tables[t].W - 1, 1);
-          }
-      }
-      const uint32_t row = rows[own[i]];
-      if (last[row] >= target) continue;
-      for (int t = 0; t < n_tables; ++t) {
-        const size_t o = static_cast<size_t>(row) * tables[t].W;
-        cu.row(tables[t].values + o, tables[t].mv + 2 * o, tables[t].mv + 2 * o + tables[t].W, tables[t].W,
-               last[row], target);
-      }
-      last[row] = target;
-    }
-  }
-}
-
-// Brings rows [begin, end) current through iteration `target`.
-DNMAP_TRAINER_MULTIVERSION
-void catch_up_range(const Catchup& cu, size_t begin, size_t end, const RowTable* tables, int n_tables,
-                    int32_t* last, int target) {
-  for (size_t r = begin; r < end; ++r) {
-    if (last[r] >= target) continue;
-    for (int t = 0; t < n_tables; ++t) {
-      const size_t o = r * tables[t].W;
-      cu.row(tables[t].values + o, tables[t].mv + 2 * o, tables[t].mv + 2 * o + tables[t].W, tables[t].W,
-             last[r], target);
-    }
-    last[r] = target;
   }
 }
 
@@ -675,8 +344,8 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
   const float inv_n = 1.0f / static_cast<float>(N);
   const float eik_scale = n_near > 0 ? config_.eikonal_weight / static_cast<float>(n_near) : 0.0f;
   std::optional<Catchup> catchup;
-  if (update) catchup.emplace(make_catchup(config_, st.tails, st.steps, iteration_));
-  const AdamStep adam = adam_step(config_, iteration_);
+  if (update) catchup.emplace(optim::make_catchup(config_, st.tails, st.steps, iteration_));
+  const AdamStep adam = optim::adam_step(config_, iteration_);
 
   // Octree look-up of the whole batch first: its corner rows are brought up to date (dense Adam, see
   // Catchup) before the forward pass reads them.
@@ -721,7 +390,7 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
     if (update)
       for (int l = 0; l < L; ++l) {
         const size_t lt = static_cast<size_t>(l) * T + tid;
-        catch_up_rows(*catchup, {st.own[lt].data(), st.own_count.data() + lt * chunks, chunks},
+        optim::catch_up_rows(*catchup, {st.own[lt].data(), st.own_count.data() + lt * chunks, chunks},
                       st.rows[l].data(), st.level_tables[l].data(),
                       static_cast<int>(st.level_tables[l].size()), st.last[l].data(), iteration_ - 1);
       }
@@ -802,7 +471,7 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
             __builtin_prefetch(values + row * W, 1);
             __builtin_prefetch(mv + row * 2 * W, 1);
           }
-        update_rows(adam, source, bitmap[w], w * 64, W, values, grad, mv, st.last[l].data(), iteration_);
+        optim::update_rows(adam, source, bitmap[w], w * 64, W, values, grad, mv, st.last[l].data(), iteration_);
         bitmap[w] = 0;
       }
     }
@@ -857,7 +526,7 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
         std::fill(st.grad[g].begin(), st.grad[g].end(), 0.0f);
         continue;
       }
-      adam_update(adam, grp.values.data(), st.grad[g].data(), st.m[g].data(), st.v[g].data(),
+      optim::adam_update(adam, grp.values.data(), st.grad[g].data(), st.m[g].data(), st.v[g].data(),
                   grp.values.size(), grp.name == "decoder" ? config_.weight_decay : 0.0f);
     }
 
@@ -895,7 +564,7 @@ TrainStats Trainer::loss_and_gradient(std::span<const RaySample> batch,
     for (size_t w = 0; w < touched.size(); ++w)
       for (uint64_t bits = touched[w]; bits; bits &= bits - 1) {
         const size_t o = (w * 64 + static_cast<size_t>(__builtin_ctzll(bits))) * W;
-        chain_row(info.source, values + o, grad.data() + o, W);
+        optim::chain_row(info.source, values + o, grad.data() + o, W);
         std::copy_n(grad.data() + o, W, out.data() + o);
         std::fill_n(grad.data() + o, W, 0.0f);
       }
@@ -928,7 +597,7 @@ TrainStats Trainer::update_with(std::span<const RaySample> batch) {
 void Trainer::catch_up_all() {
   State& st = *state_;
   if (st.last.empty() || iteration_ == 0) return;
-  const Catchup cu = make_catchup(config_, st.tails, st.steps, iteration_);
+  const Catchup cu = optim::make_catchup(config_, st.tails, st.steps, iteration_);
   const int target = iteration_ - 1;
   for (size_t l = 0; l < st.last.size(); ++l) {
     const RowTable* tables = st.level_tables[l].data();
@@ -938,7 +607,7 @@ void Trainer::catch_up_all() {
     const auto blocks = static_cast<long long>((rows + block - 1) / block);
 #pragma omp parallel for schedule(static) num_threads(st.threads)
     for (long long b = 0; b < blocks; ++b)
-      catch_up_range(cu, static_cast<size_t>(b) * block, std::min(rows, static_cast<size_t>(b + 1) * block),
+      optim::catch_up_range(cu, static_cast<size_t>(b) * block, std::min(rows, static_cast<size_t>(b + 1) * block),
                      tables, n_tables, last, target);
   }
 }
