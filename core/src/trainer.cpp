@@ -30,20 +30,12 @@ void require(bool ok, const char* field, T value, const char* range) {
   throw Error(msg.str());
 }
 
-uint64_t splitmix64(uint64_t& state) {
-  uint64_t z = (state += 0x9E3779B97F4A7C15ULL);
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-  return z ^ (z >> 31);
-}
-
 // log(1 + exp(y)) without overflow.
 inline double softplus(double y) {
   return y > 0 ? y + std::log1p(std::exp(-y)) : std::log1p(std::exp(y));
 }
 
 constexpr uint32_t kNoRow = 0xffffffffu;
-
 
 }  // namespace
 
@@ -105,10 +97,28 @@ struct Trainer::State {
   std::vector<engine::Workspace> ws;
   std::vector<std::vector<float>> R, delta;
   int threads = 1;
+
+  // One batch as the phases see it (order_batch).
+  struct Pass {
+    const RaySample* batch = nullptr;  // near-surface samples first
+    size_t n = 0, n_near = 0, chunks = 0;
+    float inv_n = 0.0f, eik_scale = 0.0f;  // 1 / N, lambda / N_near
+  };
+  // The phases of Trainer::compute, in order; locate .. scatter_and_update run inside one parallel region
+  // (each thread calls them with its id; their loops are the region's work-shared loops).
+  void prepare(NeuralMap& map, int iteration);
+  Pass order_batch(std::span<const RaySample> batch_in, std::vector<RaySample>& batch, float eikonal_weight);
+  void locate(const Pass& pass, int tid);
+  void catch_up_owned(const Pass& pass, const Catchup& catchup, int tid, int target);
+  void forward_backward(const Pass& pass, const ModelConfig& mc, int tid);
+  void scatter_and_update(const Pass& pass, const AdamStep* adam, int iteration, int tid);
+  void reduce_shared(const Pass& pass, const ModelConfig& mc);
+  void update_dense(const AdamStep& adam, const TrainConfig& config);
+  TrainStats stats(const Pass& pass, float eikonal_weight, int iteration) const;
 };
 
 Trainer::Trainer(NeuralMap& map, const TrainConfig& config)
-    : map_(map), config_(config), rng_state_(config.seed), state_(std::make_unique<State>()) {
+    : map_(map), config_(config), rng_{config.seed}, state_(std::make_unique<State>()) {
   config_.validate();
   state_->threads = config_.threads > 0 ? config_.threads : omp_get_max_threads();
 }
@@ -261,241 +271,260 @@ void backprop_layers(const LayerBackprop& b) {
 
 }  // namespace
 
-TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
-  State& st = *state_;
-  const ModelConfig& mc = map_.config();
-  const int D = mc.feature_dim, T = st.threads;
-  st.groups = map_.parameters();
-  const size_t G = st.groups.size();
-  st.m.resize(G);
-  st.v.resize(G);
-  st.grad.resize(G);
-  st.touched.resize(G);
+// The phases of one step (Trainer::compute). Each reads what the phases before it left in the State.
+
+// Parameter groups, their Adam state (grown with the map), the model's layers and the per-level tables.
+void Trainer::State::prepare(NeuralMap& map, int iteration) {
+  const ModelConfig& mc = map.config();
+  const int D = mc.feature_dim;
+  groups = map.parameters();
+  const size_t G = groups.size();
+  m.resize(G);
+  v.resize(G);
+  grad.resize(G);
+  touched.resize(G);
   for (size_t g = 0; g < G; ++g) {
-    const size_t n = st.groups[g].values.size();
-    if (st.groups[g].row_width > 0) {
-      st.m[g].resize(2 * n, 0.0f);
-      st.grad[g].resize(n, 0.0f);
-      st.touched[g].resize((n / st.groups[g].row_width + 63) / 64, 0);
+    const size_t n = groups[g].values.size();
+    if (groups[g].row_width > 0) {
+      m[g].resize(2 * n, 0.0f);
+      grad[g].resize(n, 0.0f);
+      touched[g].resize((n / groups[g].row_width + 63) / 64, 0);
     } else {
-      st.m[g].resize(n, 0.0f);
-      st.v[g].resize(n, 0.0f);
-      st.grad[g].resize(n, 0.0f);
+      m[g].resize(n, 0.0f);
+      v[g].resize(n, 0.0f);
+      grad[g].resize(n, 0.0f);
     }
   }
-  map_.build_model(st.comp, st.model, mc.efficient);
-  const engine::Model& model = st.model;
+  map.build_model(comp, model, mc.efficient);
   const size_t nl = model.layers.size();
-  st.layers.assign(nl, {});
-  st.shared_off.assign(nl, SIZE_MAX);
-  st.shared_size = model.dims.size;
+  layers.assign(nl, {});
+  shared_off.assign(nl, SIZE_MAX);
+  shared_size = model.dims.size;
   for (size_t li = 0; li < nl; ++li) {
     const engine::Layer& layer = model.layers[li];
-    const std::string name = layer.table == map_.continuous().data() && mc.has_continuous()
+    const std::string name = layer.table == map.continuous().data() && mc.has_continuous()
                                  ? std::string("continuous")
                                  : "table." + std::to_string(layer.level);
     for (size_t g = 0; g < G; ++g)
-      if (st.groups[g].name == name) st.layers[li].group = static_cast<int>(g);
-    st.layers[li].width = layer.width;
-    st.layers[li].source = layer.source;
+      if (groups[g].name == name) layers[li].group = static_cast<int>(g);
+    layers[li].width = layer.width;
+    layers[li].source = layer.source;
     if (!layer.identity) {
-      st.shared_off[li] = st.shared_size;
-      st.shared_size += static_cast<size_t>(D) * layer.width + D;
+      shared_off[li] = shared_size;
+      shared_size += static_cast<size_t>(D) * layer.width + D;
     }
   }
-  const int L = map_.octree().levels();
-  st.level_tables.assign(L, {});
-  st.last.resize(L);
+  const int L = map.octree().levels();
+  level_tables.assign(L, {});
+  last.resize(L);
   for (int l = 0; l < L; ++l)  // new rows: m = v = 0, nothing owed
-    st.last[l].resize(map_.octree().num_corners(l), iteration_ - 1);
+    last[l].resize(map.octree().num_corners(l), iteration - 1);
   for (size_t li = 0; li < nl; ++li) {
-    const int g = st.layers[li].group;
-    st.level_tables[model.layers[li].level].push_back(
-        {st.groups[g].values.data(), st.m[g].data(), st.layers[li].width});
+    const int g = layers[li].group;
+    level_tables[model.layers[li].level].push_back({groups[g].values.data(), m[g].data(), layers[li].width});
   }
+}
 
-  // Near-surface samples first, so each chunk's Eikonal columns are a prefix.
-  const size_t N = batch_in.size();
-  size_t n_near = 0;
-  for (const RaySample& r : batch_in) n_near += r.near_surface ? 1 : 0;
-  batch_.resize(N);
-  for (size_t i = 0, a = 0, b = n_near; i < N; ++i)
-    batch_[batch_in[i].near_surface ? a++ : b++] = batch_in[i];
+// The batch in `batch` with its near-surface samples first, so each chunk's Eikonal columns are a prefix,
+// and the per-batch buffers sized for it.
+Trainer::State::Pass Trainer::State::order_batch(std::span<const RaySample> batch_in, std::vector<RaySample>& batch,
+                                                 float eikonal_weight) {
+  Pass pass;
+  const size_t N = pass.n = batch_in.size();
+  for (const RaySample& r : batch_in) pass.n_near += r.near_surface ? 1 : 0;
+  batch.resize(N);
+  for (size_t i = 0, a = 0, b = pass.n_near; i < N; ++i)
+    batch[batch_in[i].near_surface ? a++ : b++] = batch_in[i];
+  pass.batch = batch.data();
+  pass.inv_n = 1.0f / static_cast<float>(N);
+  pass.eik_scale = pass.n_near > 0 ? eikonal_weight / static_cast<float>(pass.n_near) : 0.0f;
 
-  const size_t chunks = (N + kChunk - 1) / kChunk;
-  st.chunk_shared.assign(chunks * st.shared_size, 0.0f);
-  st.chunk_loss.assign(chunks * 2, 0.0);
-  st.rows.resize(L);
-  st.own.resize(static_cast<size_t>(L) * T);
-  st.own_count.resize(static_cast<size_t>(L) * T * chunks);
-  for (int l = 0; l < L; ++l) st.rows[l].resize(N * 8);  // every slot is written by its chunk
-  for (auto& own : st.own) own.resize(chunks * OwnEntries::kEntries);
-  st.coef.resize(nl);
-  st.gamma.resize(nl);
+  const size_t chunks = pass.chunks = (N + kChunk - 1) / kChunk;
+  const int L = static_cast<int>(last.size()), T = threads;
+  const size_t nl = model.layers.size();
+  chunk_shared.assign(chunks * shared_size, 0.0f);
+  chunk_loss.assign(chunks * 2, 0.0);
+  rows.resize(L);
+  own.resize(static_cast<size_t>(L) * T);
+  own_count.resize(static_cast<size_t>(L) * T * chunks);
+  for (int l = 0; l < L; ++l) rows[l].resize(N * 8);  // every slot is written by its chunk
+  for (auto& o : own) o.resize(chunks * OwnEntries::kEntries);
+  coef.resize(nl);
+  gamma.resize(nl);
   for (size_t li = 0; li < nl; ++li) {
-    st.coef[li].resize(N * 8);
-    st.gamma[li].resize(N * st.layers[li].width);
+    coef[li].resize(N * 8);
+    gamma[li].resize(N * layers[li].width);
   }
-  st.ws.resize(T);
-  st.R.resize(T);
-  st.delta.resize(T);
+  ws.resize(T);
+  R.resize(T);
+  delta.resize(T);
+  located.resize(chunks);
+  return pass;
+}
 
-  const float sig = mc.sigma;
-  const float inv_n = 1.0f / static_cast<float>(N);
-  const float eik_scale = n_near > 0 ? config_.eikonal_weight / static_cast<float>(n_near) : 0.0f;
-  std::optional<Catchup> catchup;
-  if (update) catchup.emplace(optim::make_catchup(config_, st.tails, st.steps, iteration_));
-  const AdamStep adam = optim::adam_step(config_, iteration_);
-
-  // Octree look-up of the whole batch first: its corner rows are brought up to date (dense Adam, see
-  // Catchup) before the forward pass reads them.
-  st.located.resize(chunks);
-#pragma omp parallel num_threads(T)
-  {
-    const int tid = omp_get_thread_num();
-    engine::Workspace& ws = st.ws[tid];
-    ws.resize(model);
-    std::vector<uint32_t*> own(T);
-    std::vector<uint32_t> count(T);
+// Inside the parallel region: the octree look-up of the whole batch, each chunk's corner rows, and per level
+// and thread the entries whose rows the thread owns.
+void Trainer::State::locate(const Pass& pass, int tid) {
+  const int L = static_cast<int>(last.size()), T = threads;
+  const size_t N = pass.n, chunks = pass.chunks;
+  engine::Workspace& w = ws[tid];
+  w.resize(model);
+  std::vector<uint32_t*> owned(T);
+  std::vector<uint32_t> count(T);
 #pragma omp for schedule(dynamic, 2)  // chunks write only their own slots and lists
-    for (long long c = 0; c < static_cast<long long>(chunks); ++c) {
-      const size_t first = static_cast<size_t>(c) * kChunk;
-      ws.n = static_cast<int>(std::min<size_t>(kChunk, N - first));
-      for (int s = 0; s < ws.n; ++s) ws.pts[s] = batch_[first + s].position();
-      engine::locate_chunk(model, ws, true);
-      for (int l = 0; l < L; ++l) {
-        uint32_t* rows = st.rows[l].data() + first * 8;
-        for (int t = 0; t < T; ++t) {
-          own[t] = st.own[static_cast<size_t>(l) * T + t].data() + c * OwnEntries::kEntries;
-          count[t] = 0;
-        }
-        for (int s = 0; s < ws.n; ++s) {
-          const bool valid = ws.valid[l * kChunk + s];
-          for (int k = 0; k < 8; ++k) {
-            const uint32_t row = valid ? ws.cw[l * kChunk + s].row[k] : kNoRow;
-            rows[s * 8 + k] = row;
-            if (!valid) continue;
-            const uint32_t t = (row >> 6) % static_cast<uint32_t>(T);
-            own[t][count[t]++] = static_cast<uint32_t>((first + s) * 8 + k);
-          }
-        }
-        for (int t = 0; t < T; ++t) st.own_count[(static_cast<size_t>(l) * T + t) * chunks + c] = count[t];
+  for (long long c = 0; c < static_cast<long long>(chunks); ++c) {
+    const size_t first = static_cast<size_t>(c) * kChunk;
+    w.n = static_cast<int>(std::min<size_t>(kChunk, N - first));
+    for (int s = 0; s < w.n; ++s) w.pts[s] = pass.batch[first + s].position();
+    engine::locate_chunk(model, w, true);
+    for (int l = 0; l < L; ++l) {
+      uint32_t* r = rows[l].data() + first * 8;
+      for (int t = 0; t < T; ++t) {
+        owned[t] = own[static_cast<size_t>(l) * T + t].data() + c * OwnEntries::kEntries;
+        count[t] = 0;
       }
-      auto& out = st.located[c];
-      out.cw.resize(ws.cw.size());
-      out.valid.resize(ws.valid.size());
-      ws.cw.swap(out.cw);
-      ws.valid.swap(out.valid);
+      for (int s = 0; s < w.n; ++s) {
+        const bool valid = w.valid[l * kChunk + s];
+        for (int k = 0; k < 8; ++k) {
+          const uint32_t row = valid ? w.cw[l * kChunk + s].row[k] : kNoRow;
+          r[s * 8 + k] = row;
+          if (!valid) continue;
+          const uint32_t t = (row >> 6) % static_cast<uint32_t>(T);
+          owned[t][count[t]++] = static_cast<uint32_t>((first + s) * 8 + k);
+        }
+      }
+      for (int t = 0; t < T; ++t) own_count[(static_cast<size_t>(l) * T + t) * chunks + c] = count[t];
     }
-    if (update)
-      for (int l = 0; l < L; ++l) {
-        const size_t lt = static_cast<size_t>(l) * T + tid;
-        optim::catch_up_rows(*catchup, {st.own[lt].data(), st.own_count.data() + lt * chunks, chunks},
-                      st.rows[l].data(), st.level_tables[l].data(),
-                      static_cast<int>(st.level_tables[l].size()), st.last[l].data(), iteration_ - 1);
-      }
-#pragma omp barrier  // every row is current before any chunk reads it
+    auto& out = located[c];
+    out.cw.resize(w.cw.size());
+    out.valid.resize(w.valid.size());
+    w.cw.swap(out.cw);
+    w.valid.swap(out.valid);
+  }
+}
 
-    std::vector<float>& R = st.R[tid];
-    std::vector<float>& delta = st.delta[tid];
-    R.assign(static_cast<size_t>(D) * kChunk, 0.0f);
-    delta.assign(kChunk, 0.0f);
-    std::vector<float> tmp(static_cast<size_t>(2) * std::max(D, 1 << (mc.has_codes() ? mc.bits : 0)) + 16);
-    // Chunks are independent and write their own slots, so dynamic scheduling keeps determinism.
+// Inside the parallel region: the rows this thread owns that the batch reads, brought current (dense Adam,
+// see Catchup) through iteration `target` before the forward pass reads them.
+void Trainer::State::catch_up_owned(const Pass& pass, const Catchup& catchup, int tid, int target) {
+  const int L = static_cast<int>(last.size()), T = threads;
+  for (int l = 0; l < L; ++l) {
+    const size_t lt = static_cast<size_t>(l) * T + tid;
+    optim::catch_up_rows(catchup, {own[lt].data(), own_count.data() + lt * pass.chunks, pass.chunks}, rows[l].data(),
+                         level_tables[l].data(), static_cast<int>(level_tables[l].size()), last[l].data(), target);
+  }
+}
+
+// Inside the parallel region: per chunk, the forward pass, the loss (Eq. 3 and 4) and the backward pass into
+// the per-corner coefficients and the chunk's shared gradients.
+void Trainer::State::forward_backward(const Pass& pass, const ModelConfig& mc, int tid) {
+  const int D = mc.feature_dim;
+  const float sig = mc.sigma;
+  const size_t N = pass.n, chunks = pass.chunks;
+  engine::Workspace& w = ws[tid];
+  std::vector<float>& Rt = R[tid];
+  std::vector<float>& dt = delta[tid];
+  Rt.assign(static_cast<size_t>(D) * kChunk, 0.0f);
+  dt.assign(kChunk, 0.0f);
+  std::vector<float> tmp(static_cast<size_t>(2) * std::max(D, 1 << (mc.has_codes() ? mc.bits : 0)) + 16);
+  // Chunks are independent and write their own slots, so dynamic scheduling keeps determinism.
 #pragma omp for schedule(dynamic, 2)
-    for (long long c = 0; c < static_cast<long long>(chunks); ++c) {
-      const size_t first = static_cast<size_t>(c) * kChunk;
-      ws.n = static_cast<int>(std::min<size_t>(kChunk, N - first));
-      const int ec = static_cast<int>(std::clamp<long long>(static_cast<long long>(n_near) - first, 0, ws.n));
-      ws.cw.swap(st.located[c].cw);
-      ws.valid.swap(st.located[c].valid);
-      engine::features_chunk(model, ws);
-      engine::mlp_forward(model.decoder, model.dims, ws);
-      engine::mlp_input_gradient(model.decoder, model.dims, ws);
-      engine::spatial_gradient_chunk(model, ws, ws.n);
+  for (long long c = 0; c < static_cast<long long>(chunks); ++c) {
+    const size_t first = static_cast<size_t>(c) * kChunk;
+    w.n = static_cast<int>(std::min<size_t>(kChunk, N - first));
+    const int ec = static_cast<int>(std::clamp<long long>(static_cast<long long>(pass.n_near) - first, 0, w.n));
+    w.cw.swap(located[c].cw);
+    w.valid.swap(located[c].valid);
+    engine::features_chunk(model, w);
+    engine::mlp_forward(model.decoder, model.dims, w);
+    engine::mlp_input_gradient(model.decoder, model.dims, w);
+    engine::spatial_gradient_chunk(model, w, w.n);
 
-      // Eq. 3: BCE(sigmoid(y), sigmoid(SDF / s)) with SDF = -label (labels are positive behind the surface).
-      double bce = 0.0, eik = 0.0;
-      std::fill(delta.begin(), delta.end(), 0.0f);
-      for (int s = 0; s < ws.n; ++s) {
-        const float t = engine::sigmoid(-batch_[first + s].sdf / sig);
-        const float y = ws.y[s];
-        bce += softplus(y) - static_cast<double>(t) * y;
-        delta[s] = (engine::sigmoid(y) - t) * inv_n;
-      }
-      // Eq. 4: (||grad SDF|| - 1)^2 with grad SDF = s * grad y; q = dE/d(grad y), scaled by lambda / N_near.
-      float q[kChunk][3] = {};
-      for (int s = 0; s < ec; ++s) {
-        const float gx = ws.grad[s], gy = ws.grad[kChunk + s], gz = ws.grad[2 * kChunk + s];
-        const float norm = std::sqrt(gx * gx + gy * gy + gz * gz);
-        const float e = sig * norm - 1.0f;
-        eik += static_cast<double>(e) * e;
-        const float k = norm > 1e-20f ? eik_scale * 2.0f * e * sig / norm : 0.0f;
-        q[s][0] = k * gx;
-        q[s][1] = k * gy;
-        q[s][2] = k * gz;
-      }
-      std::fill(R.begin(), R.end(), 0.0f);
-      float* shared = st.chunk_shared.data() + static_cast<size_t>(c) * st.shared_size;
-      backprop_layers({model, ws, first, ec, delta.data(), q, R.data(), shared, st.shared_off, st.coef,
-                       st.gamma, tmp.data()});
-      engine::mlp_weight_gradient(model.decoder, model.dims, ws, delta.data(), R.data(), ec, shared);
-      st.chunk_loss[2 * c] = bce;
-      st.chunk_loss[2 * c + 1] = eik;
-      ws.cw.swap(st.located[c].cw);
-      ws.valid.swap(st.located[c].valid);
+    // Eq. 3: BCE(sigmoid(y), sigmoid(SDF / s)) with SDF = -label (labels are positive behind the surface).
+    double bce = 0.0, eik = 0.0;
+    std::fill(dt.begin(), dt.end(), 0.0f);
+    for (int s = 0; s < w.n; ++s) {
+      const float t = engine::sigmoid(-pass.batch[first + s].sdf / sig);
+      const float y = w.y[s];
+      bce += softplus(y) - static_cast<double>(t) * y;
+      dt[s] = (engine::sigmoid(y) - t) * pass.inv_n;
     }
+    // Eq. 4: (||grad SDF|| - 1)^2 with grad SDF = s * grad y; q = dE/d(grad y), scaled by lambda / N_near.
+    float q[kChunk][3] = {};
+    for (int s = 0; s < ec; ++s) {
+      const float gx = w.grad[s], gy = w.grad[kChunk + s], gz = w.grad[2 * kChunk + s];
+      const float norm = std::sqrt(gx * gx + gy * gy + gz * gz);
+      const float e = sig * norm - 1.0f;
+      eik += static_cast<double>(e) * e;
+      const float k = norm > 1e-20f ? pass.eik_scale * 2.0f * e * sig / norm : 0.0f;
+      q[s][0] = k * gx;
+      q[s][1] = k * gy;
+      q[s][2] = k * gz;
+    }
+    std::fill(Rt.begin(), Rt.end(), 0.0f);
+    float* shared = chunk_shared.data() + static_cast<size_t>(c) * shared_size;
+    backprop_layers({model, w, first, ec, dt.data(), q, Rt.data(), shared, shared_off, coef, gamma, tmp.data()});
+    engine::mlp_weight_gradient(model.decoder, model.dims, w, dt.data(), Rt.data(), ec, shared);
+    chunk_loss[2 * c] = bce;
+    chunk_loss[2 * c + 1] = eik;
+    w.cw.swap(located[c].cw);
+    w.valid.swap(located[c].valid);
+  }
+}
 
-    // Row-owned scatter of the code gradients coef * gamma: each row is summed in batch order by one thread,
-    // which then (when updating) applies Adam to the rows it owns (the rest catch up later, see Catchup), in
-    // ascending row order.
-    for (size_t li = 0; li < nl; ++li) {
-      const int g = st.layers[li].group;
-      const int W = st.layers[li].width;
-      const int l = model.layers[li].level;
-      const size_t lt = static_cast<size_t>(l) * T + tid;
-      scatter_rows({st.own[lt].data(), st.own_count.data() + lt * chunks, chunks}, st.rows[l].data(),
-                   st.coef[li].data(), st.gamma[li].data(), W, st.grad[g].data(), st.touched[g].data());
-      if (!update) continue;
-      const engine::CodeSource source = st.layers[li].source;
-      float* values = st.groups[g].values.data();
-      float* mv = st.m[g].data();
-      float* grad = st.grad[g].data();
-      std::vector<uint64_t>& bitmap = st.touched[g];
-      const size_t ahead = 2 * static_cast<size_t>(T);
-      for (size_t w = tid; w < bitmap.size(); w += T) {
-        if (w + ahead < bitmap.size())
-          for (uint64_t bits = bitmap[w + ahead]; bits; bits &= bits - 1) {
-            // Load the rows this thread reaches two words from now.
-            const size_t row = (w + ahead) * 64 + static_cast<size_t>(__builtin_ctzll(bits));
-            __builtin_prefetch(values + row * W, 1);
-            __builtin_prefetch(mv + row * 2 * W, 1);
-          }
-        optim::update_rows(adam, source, bitmap[w], w * 64, W, values, grad, mv, st.last[l].data(), iteration_);
-        bitmap[w] = 0;
-      }
+// Inside the parallel region: the row-owned scatter of the code gradients coef * gamma: each row is summed in
+// batch order by one thread, which then (with `adam`) applies Adam to the rows it owns (the rest catch up
+// later, see Catchup), in ascending row order.
+void Trainer::State::scatter_and_update(const Pass& pass, const AdamStep* adam, int iteration, int tid) {
+  const int T = threads;
+  for (size_t li = 0; li < model.layers.size(); ++li) {
+    const int g = layers[li].group;
+    const int W = layers[li].width;
+    const int l = model.layers[li].level;
+    const size_t lt = static_cast<size_t>(l) * T + tid;
+    scatter_rows({own[lt].data(), own_count.data() + lt * pass.chunks, pass.chunks}, rows[l].data(),
+                 coef[li].data(), gamma[li].data(), W, grad[g].data(), touched[g].data());
+    if (!adam) continue;
+    const engine::CodeSource source = layers[li].source;
+    float* values = groups[g].values.data();
+    float* mv = m[g].data();
+    float* gr = grad[g].data();
+    std::vector<uint64_t>& bitmap = touched[g];
+    const size_t ahead = 2 * static_cast<size_t>(T);
+    for (size_t w = tid; w < bitmap.size(); w += T) {
+      if (w + ahead < bitmap.size())
+        for (uint64_t bits = bitmap[w + ahead]; bits; bits &= bits - 1) {
+          // Load the rows this thread reaches two words from now.
+          const size_t row = (w + ahead) * 64 + static_cast<size_t>(__builtin_ctzll(bits));
+          __builtin_prefetch(values + row * W, 1);
+          __builtin_prefetch(mv + row * 2 * W, 1);
+        }
+      optim::update_rows(*adam, source, bitmap[w], w * 64, W, values, gr, mv, last[l].data(), iteration);
+      bitmap[w] = 0;
     }
   }
+}
 
-  // Ordered reduction of the per-chunk shared gradients (independent of the thread count).
-  std::vector<float> shared(st.shared_size, 0.0f);
-  for (size_t c = 0; c < chunks; ++c) {
-    const float* src = st.chunk_shared.data() + c * st.shared_size;
-    for (size_t i = 0; i < st.shared_size; ++i) shared[i] += src[i];
+// The ordered reduction of the per-chunk shared gradients (independent of the thread count) into the decoder's
+// and the component sets' gradients.
+void Trainer::State::reduce_shared(const Pass& pass, const ModelConfig& mc) {
+  const int D = mc.feature_dim, B = mc.bits;
+  std::vector<float> shared(shared_size, 0.0f);
+  for (size_t c = 0; c < pass.chunks; ++c) {
+    const float* src = chunk_shared.data() + c * shared_size;
+    for (size_t i = 0; i < shared_size; ++i) shared[i] += src[i];
   }
-  auto& gdec = st.grad[0];
+  auto& gdec = grad[0];
   for (int i = 0; i < model.dims.size; ++i) gdec[i] += shared[i];
-  const int B = mc.bits;
-  for (size_t li = 0; li < nl; ++li) {
-    if (st.shared_off[li] == SIZE_MAX) continue;
+  for (size_t li = 0; li < model.layers.size(); ++li) {
+    if (shared_off[li] == SIZE_MAX) continue;
     const engine::Layer& layer = model.layers[li];
     const int W = layer.width;
-    const float* dM = shared.data() + st.shared_off[li];
+    const float* dM = shared.data() + shared_off[li];
     const float* dbeta = dM + static_cast<size_t>(D) * W;
     int cg = -1;
-    for (size_t g = 0; g < G; ++g)
-      if (st.groups[g].name == "components." + std::to_string(layer.level)) cg = static_cast<int>(g);
-    auto& gc = st.grad[cg];
+    for (size_t g = 0; g < groups.size(); ++g)
+      if (groups[g].name == "components." + std::to_string(layer.level)) cg = static_cast<int>(g);
+    auto& gc = grad[cg];
     switch (mc.mode) {
       case FeatureMode::kVq:
         for (int i = 0; i < W; ++i)
@@ -517,30 +546,56 @@ TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
         break;
     }
   }
+}
 
-  if (update)
-    for (size_t g = 0; g < G; ++g) {
-      auto& grp = st.groups[g];
-      if (grp.row_width > 0) continue;
-      if (grp.shared && config_.freeze_shared) {
-        std::fill(st.grad[g].begin(), st.grad[g].end(), 0.0f);
-        continue;
-      }
-      optim::adam_update(adam, grp.values.data(), st.grad[g].data(), st.m[g].data(), st.v[g].data(),
-                  grp.values.size(), grp.name == "decoder" ? config_.weight_decay : 0.0f);
+// One Adam step on every dense group (decoder, component sets) unless frozen.
+void Trainer::State::update_dense(const AdamStep& adam, const TrainConfig& config) {
+  for (size_t g = 0; g < groups.size(); ++g) {
+    auto& grp = groups[g];
+    if (grp.row_width > 0) continue;
+    if (grp.shared && config.freeze_shared) {
+      std::fill(grad[g].begin(), grad[g].end(), 0.0f);
+      continue;
     }
-
-  TrainStats stats;
-  double bce = 0.0, eik = 0.0;
-  for (size_t c = 0; c < chunks; ++c) {
-    bce += st.chunk_loss[2 * c];
-    eik += st.chunk_loss[2 * c + 1];
+    optim::adam_update(adam, grp.values.data(), grad[g].data(), m[g].data(), v[g].data(), grp.values.size(),
+                       grp.name == "decoder" ? config.weight_decay : 0.0f);
   }
-  stats.sdf_loss = bce / static_cast<double>(N);
-  stats.eikonal_loss = n_near > 0 ? eik / static_cast<double>(n_near) : 0.0;
-  stats.loss = stats.sdf_loss + config_.eikonal_weight * stats.eikonal_loss;
-  stats.iteration = iteration_;
-  return stats;
+}
+
+TrainStats Trainer::State::stats(const Pass& pass, float eikonal_weight, int iteration) const {
+  TrainStats out;
+  double bce = 0.0, eik = 0.0;
+  for (size_t c = 0; c < pass.chunks; ++c) {
+    bce += chunk_loss[2 * c];
+    eik += chunk_loss[2 * c + 1];
+  }
+  out.sdf_loss = bce / static_cast<double>(pass.n);
+  out.eikonal_loss = pass.n_near > 0 ? eik / static_cast<double>(pass.n_near) : 0.0;
+  out.loss = out.sdf_loss + eikonal_weight * out.eikonal_loss;
+  out.iteration = iteration;
+  return out;
+}
+
+TrainStats Trainer::compute(std::span<const RaySample> batch_in, bool update) {
+  State& st = *state_;
+  const ModelConfig& mc = map_.config();
+  st.prepare(map_, iteration_);
+  const State::Pass pass = st.order_batch(batch_in, batch_, config_.eikonal_weight);
+  std::optional<Catchup> catchup;
+  if (update) catchup.emplace(optim::make_catchup(config_, st.tails, st.steps, iteration_));
+  const AdamStep adam = optim::adam_step(config_, iteration_);
+#pragma omp parallel num_threads(st.threads)
+  {
+    const int tid = omp_get_thread_num();
+    st.locate(pass, tid);
+    if (update) st.catch_up_owned(pass, *catchup, tid, iteration_ - 1);
+#pragma omp barrier  // every row is current before any chunk reads it
+    st.forward_backward(pass, mc, tid);
+    st.scatter_and_update(pass, update ? &adam : nullptr, iteration_, tid);
+  }
+  st.reduce_shared(pass, mc);
+  if (update) st.update_dense(adam, config_);
+  return st.stats(pass, config_.eikonal_weight, iteration_);
 }
 
 TrainStats Trainer::loss_and_gradient(std::span<const RaySample> batch,
@@ -578,7 +633,7 @@ TrainStats Trainer::draw_and_update() {
   // Uniform with replacement; the modulo bias is below 2^-40 for any realistic sample count.
   const uint64_t n = samples_.size();
   indices_.resize(config_.batch);
-  for (int i = 0; i < config_.batch; ++i) indices_[i] = splitmix64(rng_state_) % n;
+  for (int i = 0; i < config_.batch; ++i) indices_[i] = rng_.next() % n;
   drawn_.resize(config_.batch);
   for (int i = 0; i < config_.batch; ++i) {
     if (i + 16 < config_.batch) __builtin_prefetch(&samples_[indices_[i + 16]]);

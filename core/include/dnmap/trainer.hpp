@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "dnmap/neural_map.hpp"
+#include "dnmap/random.hpp"
 #include "dnmap/sample.hpp"
 
 namespace dnmap {
@@ -77,7 +78,7 @@ class Trainer {
   std::vector<RaySample> samples_;
   std::vector<RaySample> batch_, drawn_;
   std::vector<uint64_t> indices_;
-  uint64_t rng_state_;
+  SplitMix64 rng_;  // the batch draws
   int iteration_ = 0;
   std::unique_ptr<State> state_;
 };
