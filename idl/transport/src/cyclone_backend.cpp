@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "backends.hpp"
+#include "cyclone_submap.hpp"
 #include "dnmap.h"
 #include "ros2.h"
 #include "dnmap/submap.hpp"
@@ -60,39 +61,8 @@ struct CycloneType<Submap> {
   struct Holder {
     Wire wire{};
   };
-  static void to(const Submap& in, Holder& h) {
-    Wire& w = h.wire;
-    w.robot_id = borrow(in.robot_id);
-    w.seq = in.sequence;
-    const msg::Time t = msg::to_time(in.stamp);
-    w.stamp = {t.sec, t.nanosec};
-    w.frame_id = borrow(in.frame_id);
-    w.sensor_pose.position = {in.position.x(), in.position.y(), in.position.z()};
-    w.sensor_pose.orientation = {in.orientation.x(), in.orientation.y(), in.orientation.z(),
-                                 in.orientation.w()};
-    w.points._maximum = w.points._length = static_cast<uint32_t>(3 * in.points.size());
-    w.points._buffer = in.points.empty() ? nullptr : const_cast<float*>(in.points.front().data());
-    w.points._release = false;
-    w.intensity = borrow_seq<dds_sequence_float>(in.intensity);
-  }
-  static void from(const Wire& w, Submap& out) {
-    if (w.points._length % 3 != 0) {
-      throw MalformedSubmap(
-          copy_str(w.robot_id), w.seq,
-          "points has " + std::to_string(w.points._length) + " floats, not a multiple of 3");
-    }
-    out.robot_id = copy_str(w.robot_id);
-    out.sequence = w.seq;
-    out.stamp = msg::to_seconds({w.stamp.sec, w.stamp.nanosec});
-    out.frame_id = copy_str(w.frame_id);
-    out.position = {w.sensor_pose.position.x, w.sensor_pose.position.y, w.sensor_pose.position.z};
-    out.orientation.coeffs() << w.sensor_pose.orientation.x, w.sensor_pose.orientation.y,
-        w.sensor_pose.orientation.z, w.sensor_pose.orientation.w;
-    out.points.resize(w.points._length / 3);
-    if (!out.points.empty())
-      std::memcpy(out.points.front().data(), w.points._buffer, sizeof(Vec3f) * out.points.size());
-    out.intensity = copy_seq<std::vector<float>>(w.intensity);
-  }
+  static void to(const Submap& in, Holder& h) { cyclone_wire::submap_to_wire(in, h.wire); }
+  static void from(const Wire& w, Submap& out) { cyclone_wire::submap_from_wire(w, out); }
 };
 
 template <>

@@ -1,4 +1,5 @@
 // Fast DDS 2.9 backend. The only file (with its generated types) that sees Fast DDS headers.
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <fastdds/dds/domain/DomainParticipant.hpp>
@@ -27,6 +28,7 @@
 #include "dnmap/submap.hpp"
 #include "dnmap/types.hpp"
 #include "dnmapPubSubTypes.h"
+#include "fastdds_submap.hpp"
 #include "ros2PubSubTypes.h"
 
 namespace dnmap::transport {
@@ -59,43 +61,8 @@ template <>
 struct FastType<Submap> {
   using Wire = dnmap_msgs::Submap;
   using PubSub = dnmap_msgs::SubmapPubSubType;
-  static void to(const Submap& in, Wire& out) {
-    out.robot_id(in.robot_id);
-    out.seq(in.sequence);
-    to_wire(msg::to_time(in.stamp), out.stamp());
-    out.frame_id(in.frame_id);
-    auto& pose = out.sensor_pose();
-    pose.position().x(in.position.x());
-    pose.position().y(in.position.y());
-    pose.position().z(in.position.z());
-    pose.orientation().x(in.orientation.x());
-    pose.orientation().y(in.orientation.y());
-    pose.orientation().z(in.orientation.z());
-    pose.orientation().w(in.orientation.w());
-    out.points().resize(3 * in.points.size());
-    if (!in.points.empty())
-      std::memcpy(out.points().data(), in.points.front().data(), sizeof(Vec3f) * in.points.size());
-    out.intensity(in.intensity);
-  }
-  static void from(Wire& in, Submap& out) {
-    if (in.points().size() % 3 != 0) {
-      throw MalformedSubmap(
-          in.robot_id(), in.seq(),
-          "points has " + std::to_string(in.points().size()) + " floats, not a multiple of 3");
-    }
-    out.robot_id = std::move(in.robot_id());
-    out.sequence = in.seq();
-    out.stamp = msg::to_seconds(from_wire(in.stamp()));
-    out.frame_id = std::move(in.frame_id());
-    const auto& pose = in.sensor_pose();
-    out.position = {pose.position().x(), pose.position().y(), pose.position().z()};
-    out.orientation.coeffs() << pose.orientation().x(), pose.orientation().y(), pose.orientation().z(),
-        pose.orientation().w();
-    out.points.resize(in.points().size() / 3);
-    if (!out.points.empty())
-      std::memcpy(out.points.front().data(), in.points().data(), sizeof(Vec3f) * out.points.size());
-    out.intensity = std::move(in.intensity());
-  }
+  static void to(const Submap& in, Wire& out) { fastdds_wire::submap_to_wire(in, out); }
+  static void from(Wire& in, Submap& out) { fastdds_wire::submap_from_wire(in, out); }
 };
 
 template <>
@@ -511,7 +478,7 @@ struct FastCore {
   template <class Plain>
   fdds::Topic* topic(const std::string& name) {
     std::lock_guard lock(mutex);
-    fdds::TypeSupport type(new typename FastType<Plain>::PubSub());
+    fdds::TypeSupport type(new fastdds_wire::Guarded<typename FastType<Plain>::PubSub>());
     const std::string type_name = type.get_type_name();
     if (registered.insert(type_name).second) {
       if (type.register_type(participant) != ReturnCode_t::RETCODE_OK) {
@@ -573,7 +540,7 @@ template <class Plain>
 class FastReader final : public detail::ReaderImpl {
  public:
   FastReader(std::shared_ptr<FastCore> core, const std::string& name, const TopicQos& qos)
-      : core_(std::move(core)) {
+      : core_(std::move(core)), topic_name_(name) {
     const ResolvedLimits limits = resolve_limits(qos, name);
     fdds::DataReaderQos rqos = fdds::DATAREADER_QOS_DEFAULT;
     apply_common(qos, limits, rqos);
@@ -586,8 +553,15 @@ class FastReader final : public detail::ReaderImpl {
   bool take(void* message, SampleOrigin* origin) override {
     typename FastType<Plain>::Wire wire;
     fdds::SampleInfo info;
-    while (reader_->take_next_sample(&wire, &info) == ReturnCode_t::RETCODE_OK) {
+    for (;;) {
+      fastdds_wire::undecodable_sample() = false;
+      if (reader_->take_next_sample(&wire, &info) != ReturnCode_t::RETCODE_OK) break;
       if (!info.valid_data) continue;  // instance state changes carry no data
+      if (fastdds_wire::undecodable_sample()) {  // taken, so it is gone; nothing to answer
+        std::fprintf(stderr, "[dnmap transport] fastdds: dropped an undecodable sample on %s\n",
+                     topic_name_.c_str());
+        continue;
+      }
       if (origin != nullptr) {
         const auto partitions = core_->writers.find(info.sample_identity.writer_guid());
         origin->known = partitions.has_value();
@@ -609,6 +583,7 @@ class FastReader final : public detail::ReaderImpl {
 
  private:
   std::shared_ptr<FastCore> core_;
+  std::string topic_name_;
   fdds::Subscriber* subscriber_ = nullptr;
   fdds::DataReader* reader_ = nullptr;
 };
