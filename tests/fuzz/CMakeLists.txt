@@ -59,3 +59,30 @@ target_include_directories(dnmap_fuzz_config PRIVATE ${PROJECT_SOURCE_DIR}/serve
 dnmap_fuzzer(dnmap_fuzz_kitti 4096 kitti_fuzz.cpp)
 dnmap_fuzzer(dnmap_fuzz_mesh 4096 mesh_fuzz.cpp)
 dnmap_fuzzer(dnmap_fuzz_point_cloud 4096 point_cloud_fuzz.cpp)
+
+# Submap conversion from each vendor's received sample (the transport backends' conversions, fed by each
+# vendor's own deserializer). Each vendor's half in a library of its own: both generate a dnmap.h.
+set(wire_halves)
+set(wire_defs)
+foreach(vendor fastdds cyclone)
+  if(TARGET dnmap_idl_${vendor})
+    add_library(dnmap_fuzz_submap_wire_${vendor} STATIC submap_wire_${vendor}.cpp)
+    target_include_directories(dnmap_fuzz_submap_wire_${vendor} PRIVATE ${PROJECT_SOURCE_DIR}/core/include
+      ${PROJECT_SOURCE_DIR}/idl/transport/include ${PROJECT_SOURCE_DIR}/idl/transport/src)
+    target_compile_options(dnmap_fuzz_submap_wire_${vendor} PRIVATE
+      -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+    target_link_libraries(dnmap_fuzz_submap_wire_${vendor} PRIVATE dnmap_idl_${vendor} Eigen3::Eigen)
+    target_compile_features(dnmap_fuzz_submap_wire_${vendor} PRIVATE cxx_std_20)
+    list(APPEND wire_halves dnmap_fuzz_submap_wire_${vendor})
+  endif()
+endforeach()
+if(wire_halves)
+  dnmap_fuzzer(dnmap_fuzz_submap_wire 4096 submap_wire_fuzz.cpp)
+  target_link_libraries(dnmap_fuzz_submap_wire PRIVATE ${wire_halves})
+  if(TARGET dnmap_idl_fastdds)
+    target_compile_definitions(dnmap_fuzz_submap_wire PRIVATE DNMAP_FUZZ_FASTDDS)
+  endif()
+  if(TARGET dnmap_idl_cyclone)
+    target_compile_definitions(dnmap_fuzz_submap_wire PRIVATE DNMAP_FUZZ_CYCLONEDDS)
+  endif()
+endif()
