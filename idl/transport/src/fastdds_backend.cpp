@@ -18,13 +18,19 @@
 #include <fastdds/dds/subscriber/qos/DataReaderQos.hpp>
 #include <fastdds/dds/topic/Topic.hpp>
 #include <fastdds/dds/topic/TypeSupport.hpp>
+#include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
+#include <fastdds/rtps/transport/test_UDPv4TransportDescriptor.h>
+#include <atomic>
+#include <cmath>
 #include <filesystem>
 #include <map>
 #include <mutex>
+#include <random>
 #include <set>
 
 #include "backends.hpp"
 #include "dnmap/transport/dds_config.hpp"
+#include "dnmap/transport/fault_injection.hpp"
 #include "dnmap/submap.hpp"
 #include "dnmap/types.hpp"
 #include "dnmapPubSubTypes.h"
@@ -588,6 +594,69 @@ class FastReader final : public detail::ReaderImpl {
   fdds::DataReader* reader_ = nullptr;
 };
 
+// ---- test-time loss injection (dnmap/transport/fault_injection.hpp) ---------------------------
+
+std::atomic<uint64_t> g_injected_messages{0}, g_injected_dropped{0};
+
+// The drop probability kFastddsDropPercentVariable asks for; 0: off.
+double requested_drop_probability() {
+  const char* v = std::getenv(kFastddsDropPercentVariable);
+  if (v == nullptr || *v == '\0') return 0.0;
+  char* end = nullptr;
+  const double percent = std::strtod(v, &end);
+  if (end == v || *end != '\0' || !std::isfinite(percent) || percent < 0.0 || percent > 100.0)
+    throw Error(std::string(kFastddsDropPercentVariable) +
+                " (a test fault injector) must be a percentage in [0, 100], got '" + v + "'");
+  return percent / 100.0;
+}
+
+// One participant's injector: a Bernoulli draw per outgoing RTPS message (per destination), counted.
+struct LossInjector {
+  explicit LossInjector(double p) : probability(p), rng(std::random_device{}()) {}
+  bool drop() {
+    bool dropped;
+    {
+      std::lock_guard lock(mutex);
+      dropped = std::bernoulli_distribution(probability)(rng);
+    }
+    ++messages;
+    ++g_injected_messages;
+    if (dropped) ++this->dropped, ++g_injected_dropped;
+    return dropped;
+  }
+  const double probability;
+  std::mutex mutex;
+  std::minstd_rand rng;
+  std::atomic<uint64_t> messages{0}, dropped{0};
+};
+
+// Replaces every UDPv4 transport of `pqos` (all of them: the built-in ones when it names none) with Fast
+// DDS's test transport on the same settings, dropping through `injector`. Other transports (shared
+// memory) are refused: loss on them would not be loss on a network.
+void inject_loss(fdds::DomainParticipantQos& pqos, const std::shared_ptr<LossInjector>& injector) {
+  namespace frtps = eprosima::fastdds::rtps;
+  auto& transports = pqos.transport().user_transports;
+  if (pqos.transport().use_builtin_transports) {
+    transports.push_back(std::make_shared<frtps::UDPv4TransportDescriptor>());
+    pqos.transport().use_builtin_transports = false;
+  }
+  for (auto& t : transports) {
+    const auto udp = std::dynamic_pointer_cast<frtps::UDPv4TransportDescriptor>(t);
+    if (!udp)
+      throw Error(std::string(kFastddsDropPercentVariable) +
+                  " needs UDPv4 transports only (the profile has another)");
+    auto test = std::make_shared<frtps::test_UDPv4TransportDescriptor>();
+    test->sendBufferSize = udp->sendBufferSize;
+    test->receiveBufferSize = udp->receiveBufferSize;
+    test->interfaceWhiteList = udp->interfaceWhiteList;
+    test->maxMessageSize = udp->maxMessageSize;
+    test->maxInitialPeersRange = udp->maxInitialPeersRange;
+    test->TTL = udp->TTL;
+    test->messages_filter_ = [injector](eprosima::fastrtps::rtps::CDRMessage_t&) { return injector->drop(); };
+    t = test;
+  }
+}
+
 // Fast DDS logs (e.g. its XML parser's errors about a FASTRTPS_DEFAULT_PROFILES_FILE) go to stdout by
 // default, where our tools print JSON: every kind goes to stderr instead. Before the factory exists, which
 // parses that file when first created.
@@ -633,6 +702,14 @@ class FastParticipant final : public Participant {
       source = "profile '" + profile + "' in " + config.profile_file;
     }
     if (config.security) add_security(*config.security, pqos);
+    if (const double p = requested_drop_probability(); p > 0.0) {
+      loss_ = std::make_shared<LossInjector>(p);
+      inject_loss(pqos, loss_);
+      std::fprintf(stderr,
+                   "[dnmap transport] fastdds: TEST FAULT INJECTION (%s): dropping each outgoing RTPS "
+                   "message with probability %.3f\n",
+                   kFastddsDropPercentVariable, p);
+    }
     core_->secure = config.security.has_value();
     // Discovery callbacks only (where a sample came from); statuses are polled.
     core_->participant =
@@ -643,6 +720,14 @@ class FastParticipant final : public Participant {
                                      "files (and that the certificate is not revoked; Fast DDS logged why above)"
                                    : ""));
     }
+  }
+
+  ~FastParticipant() override {
+    if (loss_)
+      std::fprintf(stderr,
+                   "[dnmap transport] fastdds: fault injection dropped %llu of %llu outgoing RTPS messages\n",
+                   static_cast<unsigned long long>(loss_->dropped.load()),
+                   static_cast<unsigned long long>(loss_->messages.load()));
   }
 
  private:
@@ -718,12 +803,17 @@ class FastParticipant final : public Participant {
 
  private:
   std::shared_ptr<FastCore> core_;
+  std::shared_ptr<LossInjector> loss_;  // null: no fault injection (always, outside tests)
 };
 
 }  // namespace
 
 std::unique_ptr<Participant> make_fastdds_participant(const ParticipantConfig& config) {
   return std::make_unique<FastParticipant>(config);
+}
+
+InjectedLoss fastdds_injected_loss() {
+  return {g_injected_messages.load(), g_injected_dropped.load()};
 }
 
 }  // namespace dnmap::transport

@@ -4,6 +4,7 @@
 #include <fstream>
 
 #include "backends.hpp"
+#include "dnmap/transport/fault_injection.hpp"
 #include "dnmap/types.hpp"
 
 namespace dnmap::transport {
@@ -75,5 +76,11 @@ std::unique_ptr<Participant> Participant::create(const ParticipantConfig& config
   }
   throw Error("transport: unknown vendor");
 }
+
+#ifndef DNMAP_WITH_FASTDDS
+InjectedLoss fastdds_injected_loss() {
+  return {};
+}
+#endif
 
 }  // namespace dnmap::transport
