@@ -96,11 +96,12 @@ std::vector<msg::SubmapAck> SubmapSender::poll() {
     if (pending_.erase(ack->seq) == 0) continue;
     taken.push_back(std::move(*ack));
   }
-  const auto now = std::chrono::steady_clock::now();
   for (auto& [seq, p] : pending_) {
-    if (now < p.due) continue;
+    if (std::chrono::steady_clock::now() < p.due) continue;
     writer_.write(p.submap);
-    p.due = next_due(now, ++p.attempts);
+    // The next delay counts from when this copy left: a write that blocked (a socket buffer full behind a
+    // link that lost its carrier) must not leave the next re-sends already due, a burst, not a back-off.
+    p.due = next_due(std::chrono::steady_clock::now(), ++p.attempts);
     ++resends_;
   }
   return taken;
