@@ -2,6 +2,8 @@
 // What the multi-process tests share: a small simulated city (made once per test binary), its robots'
 // submaps, a dnmap-server child process on a DDS domain of the test's own, participants on the loopback
 // profiles, fresh folders.
+#include <fcntl.h>
+#include <sched.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -56,16 +58,33 @@ inline std::vector<Submap> robot_submaps(int robot) {
   return out;
 }
 
+// Moves the calling thread (and the threads it starts later) into the network namespace `name`
+// (/var/run/netns/NAME, made by `ip netns add`); false when it cannot.
+inline bool enter_netns(const std::string& name) {
+  const int fd = ::open(("/var/run/netns/" + name).c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return false;
+  const bool ok = ::setns(fd, CLONE_NEWNET) == 0;
+  ::close(fd);
+  return ok;
+}
+
 class ServerProcess {
  public:
-  // The server's stderr goes to `log`, by default server.log beside the store.
+  // The server's stderr goes to `log`, by default server.log beside the store. With `netns` it runs in
+  // that network namespace, without the loopback profiles' variables (pass its --dds-profile in `extra`).
   ServerProcess(const fs::path& store, const std::string& vendor, int domain,
-                std::vector<std::string> extra = {}, const fs::path& log_file = {}) {
+                std::vector<std::string> extra = {}, const fs::path& log_file = {},
+                const std::string& netns = {}) {
     pid_ = ::fork();
     if (pid_ == 0) {
       const std::string exe = (kBin / "server/dnmap-server").string();
       const std::string log = (log_file.empty() ? store.parent_path() / "server.log" : log_file).string();
       if (!std::freopen(log.c_str(), "a", stderr)) ::_exit(126);
+      if (!netns.empty()) {
+        if (!enter_netns(netns)) ::_exit(125);
+        ::unsetenv("FASTRTPS_DEFAULT_PROFILES_FILE");
+        ::unsetenv("CYCLONEDDS_URI");
+      }
       const std::string d = std::to_string(domain);
       std::vector<std::string> a = {exe,
                                     "--store",
