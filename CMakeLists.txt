@@ -12,7 +12,7 @@ set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(DNMAP_BUILD_TESTS "Build the GoogleTest suites" ON)
-option(DNMAP_BUILD_BENCHMARKS "Build the Google Benchmark micro-benchmarks" ON)
+option(DNMAP_BUILD_BENCHMARKS "Build the benchmark programs beside the code (dnmap_wire_bench)" ON)
 option(DNMAP_WITH_FASTDDS "Build the Fast DDS transport backend" ON)
 option(DNMAP_WITH_CYCLONEDDS "Build the Cyclone DDS transport backend" ON)
 option(DNMAP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
@@ -64,9 +64,6 @@ if(DNMAP_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   include(GoogleTest)
-endif()
-if(DNMAP_BUILD_BENCHMARKS)
-  find_package(benchmark REQUIRED)
 endif()
 
 # Where the loopback DDS profiles live, for tests and tools started from the build tree.

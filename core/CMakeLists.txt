@@ -33,11 +33,3 @@ target_include_directories(dnmap PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/cli ${CMAKE
 target_link_libraries(dnmap PRIVATE dnmap_core dnmap_cli_support dnmap_warnings nlohmann_json::nlohmann_json)
 install(TARGETS dnmap)
 
-# Google Benchmark micro-benchmarks (optional).
-if(DNMAP_BUILD_BENCHMARKS)
-  file(GLOB DNMAP_MICRO_BENCH CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench/micro/*.cpp)
-  if(DNMAP_MICRO_BENCH)
-    add_executable(dnmap_micro_bench ${DNMAP_MICRO_BENCH})
-    target_link_libraries(dnmap_micro_bench PRIVATE dnmap_core dnmap_warnings benchmark::benchmark)
-  endif()
-endif()

@@ -6,7 +6,7 @@ set -euo pipefail
 PACKAGES=(
   build-essential cmake ninja-build pkg-config git
   libeigen3-dev libpcl-dev libyaml-cpp-dev libzstd-dev libsqlite3-dev nlohmann-json3-dev libcli11-dev
-  libgtest-dev libgmock-dev libbenchmark-dev
+  libgtest-dev libgmock-dev
   libfastcdr-dev libfastrtps-dev fastddsgen
   cyclonedds-dev cyclonedds-tools
   clang libclang-rt-14-dev clang-format
