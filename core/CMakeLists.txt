@@ -18,6 +18,8 @@ target_link_libraries(dnmap_core
 install(TARGETS dnmap_core EXPORT dnmapTargets)
 install(DIRECTORY include/dnmap DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} FILES_MATCHING PATTERN "*.hpp")
 
+add_subdirectory(sim)
+
 # What every program's command line shares (CLI11, header-only: a private build dependency, never
 # installed or exported): exit codes, --version from the project's version, config options, progress.
 add_library(dnmap_cli_support STATIC cli/support/cli_app.cpp cli/support/progress.cpp)
@@ -30,6 +32,6 @@ file(GLOB DNMAP_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.
      ${CMAKE_CURRENT_SOURCE_DIR}/bench/*.cpp)
 add_executable(dnmap ${DNMAP_CLI_SOURCES})
 target_include_directories(dnmap PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/cli ${CMAKE_CURRENT_SOURCE_DIR}/bench)
-target_link_libraries(dnmap PRIVATE dnmap_core dnmap_cli_support dnmap_warnings nlohmann_json::nlohmann_json)
+target_link_libraries(dnmap PRIVATE dnmap_core dnmap_sim dnmap_cli_support dnmap_warnings nlohmann_json::nlohmann_json)
 install(TARGETS dnmap)
 

@@ -27,7 +27,7 @@ endfunction()
 # its JSON with yaml-cpp (JSON is a subset of YAML's flow style).
 dnmap_test_suite(dnmap_core_tests core unit ${PROJECT_SOURCE_DIR}/core/bench/quality_bench.cpp)
 if(TARGET dnmap_core_tests)
-  target_link_libraries(dnmap_core_tests PRIVATE dnmap_core yaml-cpp nlohmann_json::nlohmann_json PkgConfig::ZSTD)  # hostile inputs are made with zstd
+  target_link_libraries(dnmap_core_tests PRIVATE dnmap_core dnmap_sim yaml-cpp nlohmann_json::nlohmann_json PkgConfig::ZSTD)  # hostile inputs are made with zstd
   target_include_directories(dnmap_core_tests PRIVATE ${PROJECT_SOURCE_DIR}/core/bench ${PROJECT_SOURCE_DIR}/core/cli)
 endif()
 
@@ -75,7 +75,7 @@ endif()
 # Map fidelity against analytic planes (trains maps and tiles: a minute or two, so not under the sanitizers).
 dnmap_test_suite(dnmap_fidelity_tests fidelity quality)
 if(TARGET dnmap_fidelity_tests)
-  target_link_libraries(dnmap_fidelity_tests PRIVATE dnmap_client dnmap_server dnmap_core)
+  target_link_libraries(dnmap_fidelity_tests PRIVATE dnmap_client dnmap_server dnmap_core dnmap_sim)
 endif()
 
 if(DNMAP_WITH_FASTDDS OR DNMAP_WITH_CYCLONEDDS)

@@ -10,12 +10,12 @@
 #include <sstream>
 #include <nlohmann/json.hpp>
 
-#include "dnmap/bvh.hpp"
+#include "dnmap/sim/bvh.hpp"
 #include "dnmap/config.hpp"
-#include "dnmap/kitti_writer.hpp"
+#include "dnmap/sim/kitti_writer.hpp"
 #include "dnmap/mapping.hpp"
 #include "dnmap/mesher.hpp"
-#include "dnmap/observed_surface.hpp"
+#include "dnmap/sim/observed_surface.hpp"
 #include "dnmap/svg_plot.hpp"
 
 namespace dnmap::bench {

@@ -8,11 +8,11 @@
 #include <vector>
 
 #include "dnmap/baked_map.hpp"
-#include "dnmap/city.hpp"
-#include "dnmap/lidar_sim.hpp"
+#include "dnmap/sim/city.hpp"
+#include "dnmap/sim/lidar_sim.hpp"
 #include "dnmap/metrics.hpp"
 #include "dnmap/model_config.hpp"
-#include "dnmap/trajectory.hpp"
+#include "dnmap/sim/trajectory.hpp"
 
 namespace dnmap::bench {
 

@@ -12,11 +12,11 @@
 #include <sstream>
 
 #include "commands.hpp"
-#include "dnmap/city.hpp"
-#include "dnmap/kitti_writer.hpp"
-#include "dnmap/lidar_sim.hpp"
-#include "dnmap/observed_surface.hpp"
-#include "dnmap/trajectory.hpp"
+#include "dnmap/sim/city.hpp"
+#include "dnmap/sim/kitti_writer.hpp"
+#include "dnmap/sim/lidar_sim.hpp"
+#include "dnmap/sim/observed_surface.hpp"
+#include "dnmap/sim/trajectory.hpp"
 #include "progress.hpp"
 
 namespace dnmap::cli {
@@ -155,7 +155,7 @@ int run_sim(const SimOptions& o) {
     total_points += s.points;
   }
   if (out) {
-    // The observed parts of the triangles: pieces near a return (see dnmap/observed_surface.hpp).
+    // The observed parts of the triangles: pieces near a return (see dnmap/sim/observed_surface.hpp).
     write_ply(*out / "gt_observed.ply", observed.extract());
     std::ofstream js(*out / "sim.json");
     js << "{\n  \"source\": " << json_string(source) << ",\n  \"seed\": " << seed

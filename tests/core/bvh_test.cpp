@@ -1,4 +1,4 @@
-#include "dnmap/bvh.hpp"
+#include "dnmap/sim/bvh.hpp"
 
 #include <gtest/gtest.h>
 

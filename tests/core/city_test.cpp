@@ -1,11 +1,11 @@
-#include "dnmap/city.hpp"
+#include "dnmap/sim/city.hpp"
 
 #include <gtest/gtest.h>
 
 #include <random>
 
-#include "dnmap/bvh.hpp"
-#include "dnmap/trajectory.hpp"
+#include "dnmap/sim/bvh.hpp"
+#include "dnmap/sim/trajectory.hpp"
 
 namespace dnmap {
 namespace {

@@ -1,4 +1,4 @@
-#include "dnmap/kitti_writer.hpp"
+#include "dnmap/sim/kitti_writer.hpp"
 
 #include <gtest/gtest.h>
 

@@ -1,4 +1,4 @@
-#include "dnmap/lidar_sim.hpp"
+#include "dnmap/sim/lidar_sim.hpp"
 
 #include <gtest/gtest.h>
 

@@ -1,4 +1,4 @@
-#include "dnmap/mesh_builder.hpp"
+#include "dnmap/sim/mesh_builder.hpp"
 
 #include <gtest/gtest.h>
 

@@ -1,10 +1,10 @@
-#include "dnmap/trajectory.hpp"
+#include "dnmap/sim/trajectory.hpp"
 
 #include <gtest/gtest.h>
 
 #include <cmath>
 
-#include "dnmap/mesh_builder.hpp"
+#include "dnmap/sim/mesh_builder.hpp"
 
 namespace dnmap {
 namespace {

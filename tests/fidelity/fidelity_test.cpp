@@ -16,8 +16,8 @@
 #include <string>
 
 #include "dnmap/baked_map.hpp"
-#include "dnmap/bvh.hpp"
-#include "dnmap/lidar_sim.hpp"
+#include "dnmap/sim/bvh.hpp"
+#include "dnmap/sim/lidar_sim.hpp"
 #include "dnmap/mesher.hpp"
 #include "dnmap/metrics.hpp"
 #include "dnmap/neural_map.hpp"

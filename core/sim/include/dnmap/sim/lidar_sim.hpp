@@ -4,7 +4,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "dnmap/bvh.hpp"
+#include "dnmap/sim/bvh.hpp"
 
 namespace dnmap {
 

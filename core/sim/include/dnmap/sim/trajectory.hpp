@@ -4,8 +4,8 @@
 #include <cstdint>
 #include <vector>
 
-#include "dnmap/bvh.hpp"
-#include "dnmap/city.hpp"
+#include "dnmap/sim/bvh.hpp"
+#include "dnmap/sim/city.hpp"
 
 namespace dnmap {
 

@@ -1,4 +1,4 @@
-#include "dnmap/trajectory.hpp"
+#include "dnmap/sim/trajectory.hpp"
 
 #include <algorithm>
 #include <cmath>

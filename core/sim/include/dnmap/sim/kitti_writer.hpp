@@ -6,7 +6,7 @@
 #include <fstream>
 #include <span>
 
-#include "dnmap/lidar_sim.hpp"
+#include "dnmap/sim/lidar_sim.hpp"
 
 namespace dnmap {
 

@@ -1,11 +1,11 @@
-#include "dnmap/city.hpp"
+#include "dnmap/sim/city.hpp"
 
 #include <algorithm>
 #include <array>
 #include <cmath>
 #include <numbers>
 
-#include "dnmap/mesh_builder.hpp"
+#include "dnmap/sim/mesh_builder.hpp"
 #include "dnmap/random.hpp"
 
 namespace dnmap {

@@ -1,4 +1,4 @@
-#include "dnmap/observed_surface.hpp"
+#include "dnmap/sim/observed_surface.hpp"
 
 #include <algorithm>
 #include <cmath>
