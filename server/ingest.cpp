@@ -80,6 +80,32 @@ std::optional<msg::SubmapAck> Ingest::handle(const Submap& s) {
     return ack;
   }
   try {
+    if (quota_.max_store_bytes > 0 && !store_.has_submap(s.robot_id, s.sequence)) {
+      const uint64_t used = store_.used_bytes();
+      if (used >= quota_.max_store_bytes) {
+        char reason[240];
+        std::snprintf(
+            reason, sizeof(reason),
+            "%s: the store holds %.2f GB of its %.2f GB (store.quota_gb); refused, not stored: keep the "
+            "submap or drop it, the server prunes absorbed submaps and frees space as it trains",
+            kStoreQuotaReason, static_cast<double>(used) / 1e9,
+            static_cast<double>(quota_.max_store_bytes) / 1e9);
+        ack.reason = reason;
+        auto& t = tallies_[tally_key];
+        ++t.rejected;
+        ++t.over_store_quota;
+        if (over_quota_++ == 0)
+          std::fprintf(stderr, "[dnmap-server] %s (first: %s/%llu)\n", reason, s.robot_id.c_str(),
+                       static_cast<unsigned long long>(s.sequence));
+        return ack;
+      }
+      if (over_quota_ > 0) {
+        std::fprintf(stderr,
+                     "[dnmap-server] store below its quota again: accepting submaps (%llu were refused)\n",
+                     static_cast<unsigned long long>(over_quota_));
+        over_quota_ = 0;
+      }
+    }
     const auto regions = grid_.regions_covering(world_points(s));
     if (store_.put_submap(s, regions) == Store::PutResult::kDuplicate) {
       ack.status = msg::AckStatus::duplicate;

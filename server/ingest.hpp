@@ -18,6 +18,7 @@ namespace dnmap::server {
 struct RobotTally {
   uint64_t accepted = 0, duplicate = 0, rejected = 0, points = 0, last_seq = 0;
   uint64_t throttled = 0;  // submaps not answered: over the robot's quota (re-sent later by the robot)
+  uint64_t over_store_quota = 0;        // of `rejected`: refused because the store is at store.quota_gb
   Vec3d last_position = Vec3d::Zero();  // the pose of the accepted submap with the highest seq
   Eigen::Quaterniond last_orientation = Eigen::Quaterniond::Identity();
 };
@@ -32,7 +33,13 @@ struct IngestQuota {
   double points_per_s = 5e6;
   double burst_s = 5.0;
   size_t max_robots = 256;
+  // store.quota_gb: beyond this many bytes of live store pages a valid submap is refused (rejected with a
+  // reason naming the quota, never stored, never acknowledged as accepted); 0: no quota.
+  uint64_t max_store_bytes = 0;
 };
+
+// The start of the reason a submap refused by the store quota is rejected with (robots see it).
+inline constexpr const char* kStoreQuotaReason = "store quota";
 
 // Tally keys that are not robot ids: submaps whose robot id is invalid, and robots beyond max_robots.
 inline constexpr const char* kInvalidRobot = "<invalid>";
@@ -69,6 +76,7 @@ class Ingest {
   std::map<std::string, RobotTally> tallies_;  // at most max_robots robots, plus the two keys above
   std::map<std::string, Bucket> buckets_;      // the same robots
   uint64_t full_unanswered_ = 0;               // copies not answered since the store became full
+  uint64_t over_quota_ = 0;                    // submaps refused since the store reached its quota
 };
 
 }  // namespace dnmap::server

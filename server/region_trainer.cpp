@@ -90,6 +90,22 @@ size_t RegionTrainer::add_samples(const SampleSet& samples) {
   return kept;
 }
 
+void RegionTrainer::restore(const RegionReplay& replay) {
+  if (!samples_.empty() || seen_ != 0) throw Error("a replay is restored into a fresh region trainer only");
+  std::vector<Vec3f> surface;
+  const size_t n = std::min(replay.samples.size(), config_.max_samples);
+  samples_.reserve(n);
+  for (size_t i = 0; i < n; ++i) {
+    const RaySample& s = replay.samples[i];
+    if (!in_box(s, box_)) continue;  // a replay of other region geometry keeps only what fits
+    samples_.push_back(s);
+    if (s.near_surface) surface.push_back(s.position());
+  }
+  seen_ = std::max<uint64_t>(replay.seen, samples_.size());
+  if (!surface.empty()) map_->allocate(surface);
+  samples_changed_ = !samples_.empty();
+}
+
 RegionTrainer::Run RegionTrainer::train(int iterations, const std::function<void()>& on_step,
                                         const std::function<bool()>& yield) {
   if (samples_.empty()) throw Error("region has no samples to train on");

@@ -23,6 +23,14 @@ struct RegionTrainingConfig {
   size_t max_samples = 2'000'000;  // replay buffer bound per region (reservoir sampling beyond it)
 };
 
+// What a region's trainer learns from, kept in the store so that an evicted trainer is rebuilt with the
+// same data (server/trainer_cache.hpp) and absorbed submaps can be pruned (docs/operations.md).
+struct RegionReplay {
+  SampleSet samples;        // the reservoir: a uniform sample of every sample the region was offered
+  uint64_t seen = 0;        // samples offered so far (the reservoir's denominator)
+  uint64_t iterations = 0;  // training steps the trainer had run
+};
+
 // Preprocessing and ray sampling of one submap in the map frame (the same as the offline pipeline).
 SampleSet sample_submap(const Submap& submap, const PreprocessConfig& preprocess,
                         const SamplingConfig& sampling);
@@ -40,8 +48,16 @@ class RegionTrainer {
                 const SharedModel* shared);
 
   // Keeps the samples inside the region's box (x-y, with margin) and allocates their voxels.
-  // Returns how many samples were kept.
+  // Returns how many samples were offered to the replay (inside the box).
+  // Replay policy: the first max_samples are kept; beyond that each new sample replaces a uniformly
+  // drawn one with probability max_samples / seen (reservoir sampling, Vitter's algorithm R), so the
+  // replay stays a uniform sample of everything the region saw, and its size never exceeds max_samples.
   size_t add_samples(const SampleSet& samples);
+  // The replay and the step count (what the store keeps of an evicted trainer).
+  RegionReplay replay() const { return {samples_, seen_, iterations_}; }
+  // A fresh trainer takes a stored replay: its samples (at most max_samples are kept) and their voxels.
+  // Training steps are not restored (the caller trains the rebuilt map up to replay.iterations).
+  void restore(const RegionReplay& replay);
   struct Run {
     double loss = 0.0;  // the mean loss of the last step
     int steps = 0;      // steps run: `iterations` unless it yielded

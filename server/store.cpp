@@ -5,15 +5,19 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdint>
 #include <cstring>
 
 namespace dnmap::server {
 namespace {
 
-constexpr int kSchemaVersion = 1;
+// 2: submap_regions.absorbed, replays and the pruned count (retention); a version 1 store is upgraded.
+constexpr int kSchemaVersion = 2;
 // Above limits.max_points' own range: a stored count beyond it is corrupt, and never allocated for.
 constexpr uint64_t kMaxStoredPoints = 100'000'000;
+// Above update.replay_samples' own range: a stored replay beyond it is corrupt, and never allocated for.
+constexpr uint64_t kMaxStoredSamples = 100'000'000;
 
 // Throws the error of the connection's last call: StoreFull for a full disk (or page limit), else Error.
 [[noreturn]] void throw_sqlite(sqlite3* db, const std::string& path, const std::string& what, const char* msg) {
@@ -123,9 +127,9 @@ Store::Store(const std::filesystem::path& path, const StoreOptions& options) : p
     exec("CREATE TABLE IF NOT EXISTS meta (name TEXT PRIMARY KEY, value INTEGER NOT NULL)");
     {
       Statement s(db_, "SELECT value FROM meta WHERE name='schema'", path_);
-      if (s.step() && s.i64(0) != kSchemaVersion)
+      if (s.step() && s.i64(0) != kSchemaVersion && s.i64(0) != 1)
         throw Error("store '" + path_ + "' has schema version " + std::to_string(s.i64(0)) +
-                    ", this server reads " + std::to_string(kSchemaVersion));
+                    ", this server reads " + std::to_string(kSchemaVersion) + " (and upgrades 1)");
     }
     exec(
         "CREATE TABLE IF NOT EXISTS submaps (robot_id TEXT NOT NULL, seq INTEGER NOT NULL, stamp REAL NOT "
@@ -142,6 +146,13 @@ Store::Store(const std::filesystem::path& path, const StoreOptions& options) : p
         " rx INTEGER NOT NULL, ry INTEGER NOT NULL, PRIMARY KEY (rx, ry, robot_id, seq),"
         " FOREIGN KEY (robot_id, seq) REFERENCES submaps (robot_id, seq))");
     exec("CREATE INDEX IF NOT EXISTS submap_regions_by_submap ON submap_regions (robot_id, seq)");
+    // Version 1 had neither column: added in place (nothing absorbed or pruned yet).
+    add_column("submap_regions", "absorbed");
+    add_column("submaps", "pruned");
+    exec(
+        "CREATE TABLE IF NOT EXISTS replays (rx INTEGER NOT NULL, ry INTEGER NOT NULL, seen INTEGER NOT NULL,"
+        " iterations INTEGER NOT NULL, num_samples INTEGER NOT NULL, samples BLOB NOT NULL, PRIMARY KEY (rx, "
+        "ry))");
     exec(
         "CREATE TABLE IF NOT EXISTS models (version INTEGER PRIMARY KEY, payload BLOB NOT NULL,"
         " created REAL NOT NULL)");
@@ -149,7 +160,8 @@ Store::Store(const std::filesystem::path& path, const StoreOptions& options) : p
         "CREATE TABLE IF NOT EXISTS tiles (rx INTEGER NOT NULL, ry INTEGER NOT NULL, version INTEGER NOT "
         "NULL,"
         " model_version INTEGER NOT NULL, payload BLOB NOT NULL, PRIMARY KEY (rx, ry))");
-    exec(("INSERT OR IGNORE INTO meta VALUES ('schema', " + std::to_string(kSchemaVersion) + ")").c_str());
+    exec(("INSERT OR REPLACE INTO meta VALUES ('schema', " + std::to_string(kSchemaVersion) + ")").c_str());
+    exec("INSERT OR IGNORE INTO meta VALUES ('pruned', 0)");
     dirty_tiles_of_older_models();
   } catch (...) {
     sqlite3_close(db_);
@@ -168,6 +180,14 @@ void Store::exec(const char* sql) const {
     sqlite3_free(err);
     throw_sqlite(db_, path_, "", msg.c_str());
   }
+}
+
+void Store::add_column(const char* table, const char* column) {
+  Statement cols(db_, ("PRAGMA table_info(" + std::string(table) + ")").c_str(), path_);
+  while (cols.step())
+    if (cols.text(1) == column) return;
+  exec(("ALTER TABLE " + std::string(table) + " ADD COLUMN " + column + " INTEGER NOT NULL DEFAULT 0")
+           .c_str());
 }
 
 void Store::fail(const std::string& what) const {
@@ -219,7 +239,9 @@ Store::PutResult Store::put_submap(const Submap& s, const std::vector<RegionKey>
     const auto intensity = compress(s.intensity.data(), s.intensity.size() * sizeof(float));
     const double now = now_seconds();
     Statement ins(
-        db_, "INSERT INTO submaps VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15)",
+        db_,
+        "INSERT INTO submaps (robot_id, seq, stamp, frame_id, px, py, pz, qx, qy, qz, qw, num_points, points,"
+        " intensity, received) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15)",
         path_);
     ins.bind(1, s.robot_id).bind(2, static_cast<int64_t>(s.sequence)).bind(3, s.stamp).bind(4, s.frame_id);
     ins.bind(5, s.position.x()).bind(6, s.position.y()).bind(7, s.position.z());
@@ -239,7 +261,8 @@ Store::PutResult Store::put_submap(const Submap& s, const std::vector<RegionKey>
                     " dirty_since = CASE WHEN generation > trained_generation THEN dirty_since ELSE ?3 END",
                     path_);
       reg.bind(1, int64_t{r.x}).bind(2, int64_t{r.y}).bind(3, now).step();
-      Statement link(db_, "INSERT OR IGNORE INTO submap_regions VALUES (?1, ?2, ?3, ?4)", path_);
+      Statement link(
+          db_, "INSERT OR IGNORE INTO submap_regions (robot_id, seq, rx, ry) VALUES (?1, ?2, ?3, ?4)", path_);
       link.bind(1, s.robot_id)
           .bind(2, static_cast<int64_t>(s.sequence))
           .bind(3, int64_t{r.x})
@@ -265,7 +288,7 @@ std::optional<Submap> Store::get_submap(const std::string& robot_id, uint64_t se
   std::lock_guard lock(mutex_);
   Statement s(db_,
               "SELECT stamp, frame_id, px, py, pz, qx, qy, qz, qw, num_points, points, intensity"
-              " FROM submaps WHERE robot_id = ?1 AND seq = ?2",
+              " FROM submaps WHERE robot_id = ?1 AND seq = ?2 AND pruned = 0",
               path_);
   s.bind(1, robot_id).bind(2, static_cast<int64_t>(sequence));
   if (!s.step()) return std::nullopt;
@@ -298,7 +321,8 @@ std::optional<Submap> Store::get_submap(const std::string& robot_id, uint64_t se
 std::vector<SubmapKey> Store::submaps_in_region(const RegionKey& region) const {
   std::lock_guard lock(mutex_);
   Statement s(db_,
-              "SELECT robot_id, seq FROM submap_regions WHERE rx = ?1 AND ry = ?2 ORDER BY robot_id, seq",
+              "SELECT robot_id, seq FROM submap_regions WHERE rx = ?1 AND ry = ?2 AND absorbed = 0"
+              " ORDER BY robot_id, seq",
               path_);
   s.bind(1, int64_t{region.x}).bind(2, int64_t{region.y});
   std::vector<SubmapKey> keys;
@@ -487,6 +511,103 @@ std::vector<RegionState> Store::dirty_regions() const {
   for (auto& r : regions())
     if (r.dirty()) out.push_back(r);
   return out;
+}
+
+size_t Store::put_replay(const RegionKey& region, const ReplayRecord& replay,
+                         const std::vector<SubmapKey>& absorbed) {
+  if (replay.samples.size() > kMaxStoredSamples)
+    throw Error("store: a replay of " + std::to_string(replay.samples.size()) +
+                " samples is out of the store's range");
+  const auto blob = compress(replay.samples.data(), replay.samples.size() * sizeof(RaySample));
+  std::lock_guard lock(mutex_);
+  exec("BEGIN IMMEDIATE");
+  size_t pruned = 0;
+  try {
+    Statement put(db_, "INSERT OR REPLACE INTO replays VALUES (?1, ?2, ?3, ?4, ?5, ?6)", path_);
+    put.bind(1, int64_t{region.x}).bind(2, int64_t{region.y}).bind(3, static_cast<int64_t>(replay.seen));
+    put.bind(4, static_cast<int64_t>(replay.iterations)).bind(5, static_cast<int64_t>(replay.samples.size()));
+    put.bind_blob(6, blob.data(), blob.size()).step();
+    for (const auto& key : absorbed) {
+      Statement mark(
+          db_,
+          "UPDATE submap_regions SET absorbed = 1 WHERE robot_id = ?1 AND seq = ?2 AND rx = ?3 AND ry = ?4",
+          path_);
+      mark.bind(1, key.robot_id).bind(2, static_cast<int64_t>(key.sequence));
+      mark.bind(3, int64_t{region.x}).bind(4, int64_t{region.y}).step();
+      Statement open(db_, "SELECT 1 FROM submap_regions WHERE robot_id = ?1 AND seq = ?2 AND absorbed = 0",
+                     path_);
+      open.bind(1, key.robot_id).bind(2, static_cast<int64_t>(key.sequence));
+      if (open.step()) continue;  // another region still trains on it
+      Statement links(db_, "DELETE FROM submap_regions WHERE robot_id = ?1 AND seq = ?2", path_);
+      links.bind(1, key.robot_id).bind(2, static_cast<int64_t>(key.sequence)).step();
+      // The row stays (a re-sent copy is still a duplicate, the robot's counts and last pose stay); its
+      // points and intensities go.
+      Statement del(
+          db_,
+          "UPDATE submaps SET points = x'', intensity = x'', pruned = 1 WHERE robot_id = ?1 AND seq = ?2"
+          " AND pruned = 0",
+          path_);
+      del.bind(1, key.robot_id).bind(2, static_cast<int64_t>(key.sequence)).step();
+      pruned += static_cast<size_t>(sqlite3_changes(db_));
+    }
+    Statement count(db_, "UPDATE meta SET value = value + ?1 WHERE name = 'pruned'", path_);
+    count.bind(1, static_cast<int64_t>(pruned)).step();
+    exec("COMMIT");
+  } catch (...) {
+    sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
+    throw;
+  }
+  return pruned;
+}
+
+std::optional<ReplayRecord> Store::replay(const RegionKey& region) const {
+  std::lock_guard lock(mutex_);
+  Statement s(db_, "SELECT seen, iterations, num_samples, samples FROM replays WHERE rx = ?1 AND ry = ?2",
+              path_);
+  s.bind(1, int64_t{region.x}).bind(2, int64_t{region.y});
+  if (!s.step()) return std::nullopt;
+  const std::string what =
+      "replay of region (" + std::to_string(region.x) + "," + std::to_string(region.y) + ")";
+  const int64_t n = s.i64(2);
+  if (n < 0 || static_cast<uint64_t>(n) > kMaxStoredSamples || s.i64(0) < n || s.i64(1) < 0)
+    throw Error("store: " + what + " is corrupt (" + std::to_string(n) + " samples)");
+  ReplayRecord r;
+  r.seen = static_cast<uint64_t>(s.i64(0));
+  r.iterations = static_cast<uint64_t>(s.i64(1));
+  const auto bytes = decompress(s.blob(3), static_cast<size_t>(n) * sizeof(RaySample), what);
+  r.samples.resize(static_cast<size_t>(n));
+  std::memcpy(static_cast<void*>(r.samples.data()), bytes.data(), bytes.size());
+  for (const auto& x : r.samples)
+    if (!std::isfinite(x.x) || !std::isfinite(x.y) || !std::isfinite(x.z) || !std::isfinite(x.sdf))
+      throw Error("store: " + what + " holds a sample that is not finite");
+  return r;
+}
+
+std::vector<std::pair<RegionKey, uint64_t>> Store::replay_iterations() const {
+  std::lock_guard lock(mutex_);
+  Statement s(db_, "SELECT rx, ry, iterations FROM replays ORDER BY rx, ry", path_);
+  std::vector<std::pair<RegionKey, uint64_t>> out;
+  while (s.step())
+    out.push_back(
+        {{static_cast<int32_t>(s.i64(0)), static_cast<int32_t>(s.i64(1))}, static_cast<uint64_t>(s.i64(2))});
+  return out;
+}
+
+uint64_t Store::used_bytes() const {
+  std::lock_guard lock(mutex_);
+  auto pragma = [&](const char* sql) {
+    Statement s(db_, sql, path_);
+    s.step();
+    return static_cast<uint64_t>(s.i64(0));
+  };
+  const uint64_t pages = pragma("PRAGMA page_count"), free_pages = pragma("PRAGMA freelist_count");
+  return (pages - std::min(pages, free_pages)) * pragma("PRAGMA page_size");
+}
+
+uint64_t Store::pruned_count() const {
+  std::lock_guard lock(mutex_);
+  Statement s(db_, "SELECT value FROM meta WHERE name = 'pruned'", path_);
+  return s.step() ? static_cast<uint64_t>(s.i64(0)) : 0;
 }
 
 }  // namespace dnmap::server

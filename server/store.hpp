@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "dnmap/region_grid.hpp"
+#include "dnmap/sample.hpp"
 #include "dnmap/submap.hpp"
 
 struct sqlite3;
@@ -51,6 +52,14 @@ struct RobotCounts {
   Eigen::Quaterniond last_orientation = Eigen::Quaterniond::Identity();
 };
 
+// A region's replay as the store keeps it (server/region_trainer.hpp, RegionReplay): the samples its
+// trainer learns from, how many it was offered, and the steps it had run.
+struct ReplayRecord {
+  SampleSet samples;
+  uint64_t seen = 0;
+  uint64_t iterations = 0;
+};
+
 struct StoreOptions {
   // Time budget of the integrity check at open (PRAGMA quick_check); 0 skips it. A check that does not
   // finish in time is abandoned (a large store), never counted as a failure.
@@ -75,12 +84,15 @@ class Store {
   // Stores the submap and marks `regions` dirty in one transaction; a (robot, sequence) already stored is
   // a duplicate and changes nothing.
   PutResult put_submap(const Submap& submap, const std::vector<RegionKey>& regions);
+  // Whether the submap was ever stored (a pruned one too: a re-sent copy stays a duplicate).
   bool has_submap(const std::string& robot_id, uint64_t sequence) const;
+  // nullopt when it was never stored or has been pruned.
   std::optional<Submap> get_submap(const std::string& robot_id, uint64_t sequence) const;
+  // The stored submaps of a region that its stored replay has not absorbed (all of them when it has none).
   std::vector<SubmapKey> submaps_in_region(const RegionKey& region) const;
   // The regions a stored submap feeds (as ingest recorded them), sorted.
   std::vector<RegionKey> regions_of(const std::string& robot_id, uint64_t sequence) const;
-  uint64_t submap_count() const;
+  uint64_t submap_count() const;  // every submap ever accepted, pruned ones too
   // Up to `limit` stored submaps in arrival order after the one with arrival number `after` (0: from the
   // first), each with its arrival number (for paging).
   std::vector<std::pair<int64_t, SubmapKey>> submaps_after(int64_t after, size_t limit) const;
@@ -111,8 +123,22 @@ class Store {
   std::vector<RegionState> regions() const;
   std::vector<RegionState> dirty_regions() const;  // most stale first
 
+  // Retention (docs/operations.md, "Retention and quota"). Stores the region's replay and records that it
+  // absorbed `absorbed` (submaps of the region whose samples were offered to it), then prunes every one of
+  // them that all the regions it touches have absorbed: one transaction. Returns the submaps pruned.
+  size_t put_replay(const RegionKey& region, const ReplayRecord& replay,
+                    const std::vector<SubmapKey>& absorbed);
+  std::optional<ReplayRecord> replay(const RegionKey& region) const;
+  // The training steps of every stored replay (no samples read).
+  std::vector<std::pair<RegionKey, uint64_t>> replay_iterations() const;
+  // Bytes the database's live pages take (pages freed by pruning are reused, so they do not count);
+  // the store quota (store.quota_gb) is checked against this.
+  uint64_t used_bytes() const;
+  uint64_t pruned_count() const;  // submaps pruned since the store was created
+
  private:
   void exec(const char* sql) const;
+  void add_column(const char* table, const char* column);  // an INTEGER NOT NULL DEFAULT 0, unless present
   void check_integrity(double seconds);
   [[noreturn]] void fail(const std::string& what) const;
   sqlite3* db_ = nullptr;
