@@ -87,24 +87,31 @@ MappingServer::MappingServer(const ServerConfig& config, std::unique_ptr<transpo
       grid_(config.region_size, config.region_margin),
       ingest_(store_, grid_, config.limits,
               IngestQuota{config.quota.submaps_per_s, config.quota.points_per_s, config.quota.burst_s,
-                          static_cast<size_t>(std::max(1, config.quota.max_robots))}),
+                          static_cast<size_t>(std::max(1, config.quota.max_robots)),
+                          static_cast<uint64_t>(std::max(0.0, config.store_quota_gb) * 1e9)}),
       participant_(std::move(participant)),
-      receiver_(*participant_, [this](const Submap& s) { return answer(s); },
-                [this](const std::string& writer, const std::string& claimed, uint64_t seq, const std::string& why) {
-                  refused(writer, claimed, seq, why);
-                }),
+      receiver_(
+          *participant_, [this](const Submap& s) { return answer(s); },
+          [this](const std::string& writer, const std::string& claimed, uint64_t seq,
+                 const std::string& why) { refused(writer, claimed, seq, why); }),
       tiles_(participant_->create_writer<msg::TileUpdate>(transport::kTileTopic, transport::map_qos())),
-      deltas_(participant_->create_writer<msg::TileUpdate>(transport::kTileDeltaTopic, transport::delta_qos())),
+      deltas_(
+          participant_->create_writer<msg::TileUpdate>(transport::kTileDeltaTopic, transport::delta_qos())),
       models_(participant_->create_writer<msg::GlobalModel>(transport::kModelTopic, transport::map_qos())),
-      status_(participant_->create_writer<msg::ServerStatus>(transport::kStatusTopic, transport::status_qos())),
+      status_(
+          participant_->create_writer<msg::ServerStatus>(transport::kStatusTopic, transport::status_qos())),
       watch_tiles_(participant_->create_reader<msg::TileUpdate>(transport::kTileTopic, transport::map_qos())),
-      watch_deltas_(participant_->create_reader<msg::TileUpdate>(transport::kTileDeltaTopic, transport::delta_qos())) {
+      watch_deltas_(
+          participant_->create_reader<msg::TileUpdate>(transport::kTileDeltaTopic, transport::delta_qos())),
+      regions_(static_cast<size_t>(std::max(1, config.max_trainers)),
+               [this](const RegionKey& key, Region& region) { evicted(key, region); }) {
   config_.validate();
   training_.model = config_.mapping.model;
   training_.train = config_.mapping.train;
   training_.preprocess = config_.mapping.data.preprocess;
   training_.sampling = config_.mapping.sampling_config();
   training_.max_samples = config_.replay_samples;
+  for (const auto& [region, steps] : store_.replay_iterations()) replay_steps_[region] = steps;
   prefetch_ = std::make_unique<SamplePrefetch>(
       [this](const SubmapKey& key, const Submap& s) { return sample_regions(key, s); },
       static_cast<size_t>(config_.prefetch_submaps));
@@ -271,7 +278,9 @@ void MappingServer::install_model_file() {
   store_.install_model(version, payload);  // the model and every region dirty: one transaction
   shared_ = shared;
   model_version_ = version;
-  regions_.clear();  // trainers were built on the previous shared model
+  regions_.clear();  // trainers were built on the previous shared model (their data is in the store)
+  evicted_unpublished_.clear();
+  trainers_resident_ = 0;
   publish_model(version, payload);
   log_line("shared model v" + std::to_string(version) + " loaded from " + file +
            (stored ? ": every tile is re-trained against it" : ""));
@@ -357,12 +366,83 @@ RegionSamples MappingServer::sample_regions(const SubmapKey& key, const Submap& 
                          store_.regions_of(key.robot_id, key.sequence), grid_);
 }
 
+// A region's trainer, made when it is not in memory (evicting the least recently used one beyond
+// server.max_trainers): from the region's stored replay when it has one, then its unabsorbed submaps are
+// fed by update_region, and its first update trains up to the steps the evicted trainer had run.
 RegionTrainer& MappingServer::trainer_for(const RegionKey& region) {
   auto& r = regions_[region];
-  if (!r.trainer)
-    r.trainer =
-        std::make_unique<RegionTrainer>(region, grid_.bounds_with_margin(region), training_, &*shared_);
+  if (r.trainer) return *r.trainer;
+  auto trainer =
+      std::make_unique<RegionTrainer>(region, grid_.bounds_with_margin(region), training_, &*shared_);
+  const auto replay = store_.replay(region);  // throws for a corrupt one: the region's update fails
+  if (replay) trainer->restore({replay->samples, replay->seen, replay->iterations});
+  const auto steps = replay_steps_.find(region);
+  r.catch_up_to = steps == replay_steps_.end() ? 0 : steps->second;
+  if (auto pending = evicted_unpublished_.find(region); pending != evicted_unpublished_.end()) {
+    r.unpublished = std::move(pending->second);
+    evicted_unpublished_.erase(pending);
+  }
+  r.trainer = std::move(trainer);
+  trainers_resident_ = regions_.size();
+  if (replay || r.catch_up_to > 0) {
+    ++trainers_rebuilt_;
+    log_line("trainer (" + std::to_string(region.x) + "," + std::to_string(region.y) +
+             ") rebuilt from the store: " + std::to_string(replay ? replay->samples.size() : 0) +
+             " replay samples, then its unabsorbed submaps; " + std::to_string(r.catch_up_to) +
+             " steps to catch up (" + std::to_string(regions_.size()) + " of " +
+             std::to_string(regions_.capacity()) + " trainers in memory)");
+  }
   return *r.trainer;
+}
+
+void MappingServer::save_replay(const RegionKey& key, Region& r, const char* why) {
+  const auto start = Clock::now();
+  RegionReplay replay = r.trainer->replay();
+  const std::vector<SubmapKey> absorbed(r.replayed.begin(), r.replayed.end());
+  const size_t samples = replay.samples.size();
+  uint64_t& steps = replay_steps_[key];
+  steps = std::max(steps, replay.iterations);  // a rebuilt trainer that has not caught up keeps the count
+  const size_t pruned = store_.put_replay(key, {std::move(replay.samples), replay.seen, steps}, absorbed);
+  r.replayed.clear();  // absorbed: the store no longer lists them for the region
+  char line[256];
+  std::snprintf(line, sizeof(line),
+                "replay (%d,%d) saved (%s): %zu samples, %zu submaps absorbed, %zu pruned, %.2f s", key.x,
+                key.y, why, samples, absorbed.size(), pruned, seconds_since(start));
+  log_line(line);
+}
+
+// Eviction loses nothing: with pruning on, the replay is saved (absorbing what was fed); with it off, or
+// when the save fails, every submap fed since the last save is still stored unabsorbed and is fed again.
+void MappingServer::evicted(const RegionKey& key, Region& r) {
+  ++trainers_evicted_;
+  trainers_resident_ = regions_.size();
+  if (!r.unpublished.empty()) evicted_unpublished_[key] = std::move(r.unpublished);
+  if (!r.trainer) return;
+  uint64_t& steps = replay_steps_[key];
+  const bool trained_more = r.trainer->iterations() > steps;  // the stored steps count is behind
+  steps = std::max(steps, r.trainer->iterations());
+  if (config_.absorb_submaps == 0) return;
+  try {
+    if (!r.replayed.empty() || trained_more) save_replay(key, r, "evicted");
+  } catch (const std::exception& e) {
+    log_line(
+        "trainer (" + std::to_string(key.x) + "," + std::to_string(key.y) +
+        ") evicted without saving its replay (its submaps stay in the store and are fed again): " + e.what());
+  }
+}
+
+void MappingServer::retain(const RegionKey& key, Region& r) {
+  if (config_.absorb_submaps == 0 || !r.trainer) return;
+  const uint64_t quota = static_cast<uint64_t>(config_.store_quota_gb * 1e9);
+  const bool over = quota > 0 && store_.used_bytes() >= quota;
+  if (!over && r.replayed.size() < static_cast<size_t>(config_.absorb_submaps)) return;
+  save_replay(key, r, over ? "the store is at its quota" : "store.absorb_submaps fed");
+  if (!over) return;
+  // At the quota every region in memory saves what it was fed: what they absorbed is pruned.
+  regions_.for_each([&](const RegionKey& k, Region& other) {
+    if (k != key && other.trainer && !other.replayed.empty())
+      save_replay(k, other, "the store is at its quota");
+  });
 }
 
 void MappingServer::update_region(const RegionState& state, int iterations, bool refinement) {
@@ -387,11 +467,17 @@ void MappingServer::update_region(const RegionState& state, int iterations, bool
       const double stamp = ready->stamp;
       sample_s += seconds_since(sample_start);
       for (const auto& [region, samples] : ready->regions) {
-        auto& r = regions_[region];
-        if (r.replayed.count(key)) continue;
-        trainer_for(region).add_samples(samples);
-        r.replayed.insert(key);
-        r.unpublished.push_back({key, stamp});
+        // Regions in memory take the samples now, and so do new ones while there is room; a region that
+        // would evict another takes them when it is updated itself (from the store).
+        Region* r = regions_.find(region);
+        if ((!r || !r->trainer) && regions_.size() < regions_.capacity()) {
+          trainer_for(region);
+          r = regions_.find(region);
+        }
+        if (!r || !r->trainer || r->replayed.count(key)) continue;
+        r->trainer->add_samples(samples);
+        r->replayed.insert(key);
+        r->unpublished.push_back({key, stamp});
       }
     } catch (const std::exception& e) {
       throw SubmapFailure(key, e.what());
@@ -406,6 +492,12 @@ void MappingServer::update_region(const RegionState& state, int iterations, bool
   }
   const double replay_s = seconds_since(start);
   auto mark = Clock::now();
+  // A rebuilt trainer first trains up to the steps its evicted predecessor had run (so that its tile is
+  // no worse than the one clients hold), then the update's own steps.
+  if (const uint64_t goal = regions_[state.region].catch_up_to; goal > trainer.iterations())
+    iterations =
+        static_cast<int>(std::min<uint64_t>(goal - trainer.iterations() + static_cast<uint64_t>(iterations),
+                                            static_cast<uint64_t>(std::numeric_limits<int>::max())));
   const auto run = trainer.train(iterations, [this] { ++steps_run_; },
                                  refinement ? std::function<bool()>([this] { return (stopping_ && *stopping_) || dirty_region_waiting(); })
                                             : std::function<bool()>());
@@ -441,6 +533,7 @@ void MappingServer::update_region(const RegionState& state, int iterations, bool
       static_cast<double>(record.payload.size()) / 1024.0, seconds_since(start), replay_s, sample_s, train_s, bake_s,
       publish_s);
   log_line(line);
+  retain(state.region, regions_[state.region]);
 }
 
 std::pair<TileRecord, size_t> MappingServer::publish_tile(const RegionKey& key, uint64_t version,
@@ -561,8 +654,13 @@ std::vector<std::pair<RegionState, uint64_t>> MappingServer::refinement_left() {
   const auto want = static_cast<uint64_t>(config_.refine_iterations);
   for (const auto& r : store_.regions()) {
     if (r.tile_version == 0) continue;
-    auto it = regions_.find(r.region);
-    const uint64_t done = it == regions_.end() || !it->second.trainer ? 0 : it->second.trainer->iterations();
+    const Region* in_memory = regions_.find(r.region);
+    const auto saved = replay_steps_.find(r.region);
+    // A rebuilt trainer still owing its catch-up counts as its predecessor had (update_region adds it).
+    const uint64_t done = in_memory && in_memory->trainer
+                              ? std::max(in_memory->trainer->iterations(), in_memory->catch_up_to)
+                          : saved != replay_steps_.end() ? saved->second
+                                                         : 0;
     if (done >= want) continue;
     left.emplace_back(r, want - done);
     work.push_back({r.region.x, r.region.y, 0.0, static_cast<uint32_t>(std::min<uint64_t>(want - done, std::numeric_limits<uint32_t>::max()))});
@@ -599,16 +697,25 @@ void MappingServer::status_loop(const std::atomic<bool>& stop) {
       std::sort(lat.begin(), lat.end());
       const SamplePrefetch::Stats pf = prefetch_ ? prefetch_->stats() : SamplePrefetch::Stats{};
       auto pct = [&](double p) { return lat.empty() ? 0.0 : lat[std::min(lat.size() - 1, size_t(p * lat.size()))]; };
-      char line[400];
+      char line[600];
       std::snprintf(
           line, sizeof(line),
-          "status: %llu submaps stored, %zu dirty regions, %.0f it/s, %llu tiles (%llu snapshots, %llu deltas; "
-          "%llu kB) published, latency p50 %.2f s p95 %.2f s (last %zu submaps), prefetched %llu of %llu sampled",
+          "status: %llu submaps stored, %zu dirty regions, %.0f it/s, %llu tiles (%llu snapshots, %llu "
+          "deltas; "
+          "%llu kB) published, latency p50 %.2f s p95 %.2f s (last %zu submaps), prefetched %llu of %llu "
+          "sampled; "
+          "%llu trainers in memory (%llu evicted, %llu rebuilt), store %.1f MB live, %llu submaps pruned",
           static_cast<unsigned long long>(store_.submap_count()), store_.dirty_regions().size(), rate,
-          static_cast<unsigned long long>(c.tiles_published), static_cast<unsigned long long>(c.snapshots_published),
+          static_cast<unsigned long long>(c.tiles_published),
+          static_cast<unsigned long long>(c.snapshots_published),
           static_cast<unsigned long long>(c.deltas_published),
           static_cast<unsigned long long>(c.tile_bytes_published / 1024), pct(0.5), pct(0.95), lat.size(),
-          static_cast<unsigned long long>(pf.hits), static_cast<unsigned long long>(pf.hits + pf.misses));
+          static_cast<unsigned long long>(pf.hits), static_cast<unsigned long long>(pf.hits + pf.misses),
+          static_cast<unsigned long long>(trainers_resident_.load()),
+          static_cast<unsigned long long>(trainers_evicted_.load()),
+          static_cast<unsigned long long>(trainers_rebuilt_.load()),
+          static_cast<double>(store_.used_bytes()) / 1e6,
+          static_cast<unsigned long long>(store_.pruned_count()));
       log_line(line);
       // Robots over their quota since the previous status (their submaps were not answered).
       for (const auto& [robot, t] : ingest_.tallies()) {
@@ -757,9 +864,9 @@ void MappingServer::reassert_regions() {
     const TileRecord record{key, version, stored->model_version, encode_tile(header, tile.body)};
     store_.replace_tile(record);
     write_tile(tiles_, msg::TileUpdate{key.x, key.y, version, record.model_version, msg::TileOp::update, record.payload});
-    if (auto r = regions_.find(key); r != regions_.end()) {
-      r->second.published_version = version;
-      r->second.chain = 0;
+    if (Region* r = regions_.find(key)) {
+      r->published_version = version;
+      r->chain = 0;
     }
     log_line("tile watch: a tile of region " + where + " v" + std::to_string(foreign) +
              " this server did not write: its map republished as v" + std::to_string(version));

@@ -15,11 +15,12 @@
 #include "dnmap/transport/submap_link.hpp"
 #include "dnmap/transport/transport.hpp"
 #include "ingest.hpp"
+#include "lru_cache.hpp"
 #include "region_trainer.hpp"
+#include "ros_ingest.hpp"
 #include "sample_prefetch.hpp"
 #include "server_config.hpp"
 #include "store.hpp"
-#include "ros_ingest.hpp"
 
 namespace dnmap::server {
 
@@ -145,14 +146,26 @@ class MappingServer {
     std::shared_ptr<const BakedMap> published;
     uint64_t published_version = 0, published_model = 0;
     int chain = 0;  // deltas since the region's last snapshot
+    uint64_t catch_up_to = 0;  // a rebuilt trainer trains up to the steps the evicted one had run
   };
+  // Trainers and memory (docs/operations.md): the regions held in memory (server.max_trainers), the
+  // least recently used evicted; a region is rebuilt from its stored replay and unabsorbed submaps.
+  void evicted(const RegionKey& key, Region& region);
+  // Saves the region's replay to the store, absorbing the submaps fed to it (they may then be pruned).
+  void save_replay(const RegionKey& key, Region& region, const char* why);
+  // After a region's tile: its replay is saved once store.absorb_submaps were fed, or when over the quota.
+  void retain(const RegionKey& key, Region& region);
   // Publishes `baked` as `version` of the region: a delta against the last published version when there
   // is one and it is clearly smaller, else a snapshot (and a snapshot at least every kDeltaDepth versions,
   // so the delta stream's history always reaches back to the latest snapshot). Returns the snapshot
   // envelope (stored, with `generation`, before anything is written) and the bytes written.
   std::pair<TileRecord, size_t> publish_tile(const RegionKey& key, uint64_t version, uint64_t generation,
                                              BakedMap baked);
-  std::map<RegionKey, Region> regions_;
+  LruCache<RegionKey, Region> regions_;
+  std::map<RegionKey, uint64_t> replay_steps_;  // steps of each region's trainer when last saved or evicted
+  // Submaps fed to an evicted trainer that no tile has published yet (their latency is logged later).
+  std::map<RegionKey, std::vector<std::pair<SubmapKey, double>>> evicted_unpublished_;
+  std::atomic<uint64_t> trainers_resident_{0}, trainers_evicted_{0}, trainers_rebuilt_{0};
   // Failures in a row (training thread). A region's entry ends with its next successful update; a region
   // at update.max_failures is quarantined until a submap reaches it (its generation grows), a submap for
   // the server's run. Failures while sampling one submap count against the submap, not its region.

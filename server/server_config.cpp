@@ -110,11 +110,14 @@ const std::vector<Key>& table() {
            "shared model (decoder + component sets) trained elsewhere; empty: see bootstrap.mode"),
       text("server.latency_log", &ServerConfig::latency_log,
            "append one JSON line per submap when a tile first includes it (empty: off)"),
+      integer("server.max_trainers", &ServerConfig::max_trainers, 1, 100000,
+              "region trainers held in memory; the least recently used beyond it is saved and rebuilt later"),
       text("dds.vendor", &ServerConfig::vendor, "DDS implementation", {"fastdds", "cyclonedds"}),
       integer("dds.domain", &ServerConfig::domain, -1, 232, "DDS domain id (-1: ROS_DOMAIN_ID, else 0)"),
-      text("dds.profile", &ServerConfig::profile,
-           "loopback, lan, or a vendor XML file (empty: FASTRTPS_DEFAULT_PROFILES_FILE or CYCLONEDDS_URI when "
-           "set, else loopback; docs/deploy.md)"),
+      text(
+          "dds.profile", &ServerConfig::profile,
+          "loopback, lan, or a vendor XML file (empty: FASTRTPS_DEFAULT_PROFILES_FILE or CYCLONEDDS_URI when "
+          "set, else loopback; docs/deploy.md)"),
       text("dds.profile_dir", &ServerConfig::profile_dir,
            "folder of the named profiles <vendor>-<name>.xml (empty: the installed share/dnmap/dds)"),
       {{"security.enabled", "false | true",
@@ -136,7 +139,8 @@ const std::vector<Key>& table() {
            "what poses the clouds: tf (ros.tf_topic), or odometry (nav_msgs/msg/Odometry on ros.odom_topic, "
            "its header.frame_id being ros.map_frame); ros.tf_static_topic is read with either",
            {"tf", "odometry"}),
-      text("ros.odom_topic", &ServerConfig::ros_odom_topic, "ROS 2 topic of nav_msgs/msg/Odometry (ros.pose_source odometry)"),
+      text("ros.odom_topic", &ServerConfig::ros_odom_topic,
+           "ROS 2 topic of nav_msgs/msg/Odometry (ros.pose_source odometry)"),
       text("ros.map_frame", &ServerConfig::ros_map_frame, "the frame the clouds are posed in"),
       text("ros.robot_id", &ServerConfig::ros_robot_id, "the robot id the ROS 2 clouds are stored under"),
       real("regions.size", &ServerConfig::region_size, 1.0, 10000.0, "edge of a square region (m)"),
@@ -196,6 +200,11 @@ const std::vector<Key>& table() {
          c.quota.max_robots = static_cast<int>(v);
        },
        [](const ServerConfig& c) { return std::to_string(c.quota.max_robots); }},
+      integer("store.absorb_submaps", &ServerConfig::absorb_submaps, 0, 10000000,
+              "submaps fed to a region before its replay is saved and the submaps it absorbed may be pruned "
+              "(0: never prune)"),
+      real("store.quota_gb", &ServerConfig::store_quota_gb, 0.0, 1e6,
+           "GB of live store pages beyond which new submaps are refused with a reason (0: no quota)", true),
   };
   return keys;
 }

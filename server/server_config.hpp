@@ -50,6 +50,15 @@ struct ServerConfig {
   // A region or a submap whose update failed this many times in a row is quarantined: reported in the
   // status and left alone (a region until new submaps reach it, a submap for the server's run).
   int max_failures = 3;
+  // Region trainers held in memory at once (each up to update.replay_samples samples, twice, plus its
+  // map): beyond this the least recently used one is evicted (its replay saved to the store) and rebuilt
+  // from the store when its region is updated again (docs/operations.md, "Trainers and memory").
+  int max_trainers = 16;
+  // store.* retention (docs/operations.md, "Retention and quota"): a region saves its replay once this
+  // many submaps were fed to it since the last save, and a submap every region it touches has saved is
+  // pruned (its points go; 0: never prune). Beyond quota_gb of live pages new submaps are refused.
+  int absorb_submaps = 500;
+  double store_quota_gb = 64.0;  // 0: no quota
   // bootstrap.*
   // "pretrained": serve from the first submap with server.model_file, or when that is empty the model
   // shipped in deploy/models; "joint": train the shared model on the first submaps (below).
