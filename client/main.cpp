@@ -77,6 +77,7 @@ struct RobotOptions {
   CommonOptions common;
   std::string data, robot_id;
   double rate = 2.0, timeout = 120;
+  double duration = 0;  // > 0: the sequence again and again until this many seconds passed
   int first = 0, last = -1, step = 1;
   long long resend_after = 1500, resend_max = 15000;
 };
@@ -100,28 +101,40 @@ int run_robot(const RobotOptions& o) {
   });
   const auto start = Clock::now();
   uint64_t bytes = 0;
-  for (size_t i = 0; i < data.size(); ++i) {
-    const Scan scan = data.load(i);
-    Submap s;
-    s.sequence = static_cast<uint64_t>(data.frame_index(i));
-    s.stamp = std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
-    s.frame_id = "lidar";
-    s.position = scan.pose.translation();
-    s.orientation = Eigen::Quaterniond(scan.pose.linear());
-    s.points = scan.points;
-    bytes += sizeof(Vec3f) * s.points.size() + sizeof(float) * s.intensity.size();
-    robot.publish(std::move(s));
-    if (rate > 0) std::this_thread::sleep_until(start + std::chrono::duration<double>((i + 1) / rate));
+  // With --duration the sequence repeats: pass k numbers its submaps after pass k-1's (a patrolling robot).
+  const uint64_t period = data.size() == 0 ? 1 : static_cast<uint64_t>(data.frame_index(data.size() - 1)) + 1;
+  uint64_t sent = 0;
+  for (uint64_t pass = 0;; ++pass) {
+    if (pass > 0 &&
+        (o.duration <= 0 || std::chrono::duration<double>(Clock::now() - start).count() >= o.duration))
+      break;
+    for (size_t i = 0; i < data.size(); ++i, ++sent) {
+      if (o.duration > 0 && std::chrono::duration<double>(Clock::now() - start).count() >= o.duration) break;
+      const Scan scan = data.load(i);
+      Submap s;
+      s.sequence = static_cast<uint64_t>(data.frame_index(i)) + pass * period;
+      s.stamp = std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+      s.frame_id = "lidar";
+      s.position = scan.pose.translation();
+      s.orientation = Eigen::Quaterniond(scan.pose.linear());
+      s.points = scan.points;
+      bytes += sizeof(Vec3f) * s.points.size() + sizeof(float) * s.intensity.size();
+      robot.publish(std::move(s));
+      if (rate > 0) std::this_thread::sleep_until(start + std::chrono::duration<double>((sent + 1) / rate));
+    }
   }
   const bool answered =
       robot.wait_all_answered(std::chrono::milliseconds(static_cast<long long>(o.timeout * 1000)));
   const auto st = robot.stats();
+  uint64_t over_quota = 0;  // rejections by the server's store quota (server.store.quota_gb)
+  for (const auto& r : robot.rejections()) over_quota += r.reason.rfind("store quota", 0) == 0 ? 1 : 0;
   const nlohmann::ordered_json summary = {
       {"robot", o.robot_id},
       {"published", st.published},
       {"accepted", st.accepted},
       {"duplicate", st.duplicate},
       {"rejected", st.rejected},
+      {"rejected_store_quota", over_quota},
       {"resent", st.resent},
       {"unanswered", st.in_flight},
       {"point_bytes", bytes},
@@ -454,6 +467,10 @@ void add_robot(CLI::App& app, cli::Action& action) {
   sub->add_option("--first", o->first, "first frame")->check(CLI::NonNegativeNumber);
   sub->add_option("--last", o->last, "last frame, inclusive (-1: the last)")->check(CLI::Range(-1, 1 << 30));
   sub->add_option("--step", o->step, "every N-th frame")->check(CLI::Range(1, 1 << 30));
+  sub->add_option("--duration", o->duration,
+                  "repeat the sequence until S seconds passed, numbering each pass after the last (0: once)")
+      ->type_name("S")
+      ->check(CLI::Range(0.0, 1e7));
   sub->add_option("--resend-after", o->resend_after, "re-send an unanswered submap after MS milliseconds")
       ->type_name("MS")
       ->check(CLI::Range(1LL, 3600000LL));

@@ -168,6 +168,15 @@ if(TARGET dnmap-server AND TARGET dnmap-client AND TARGET dnmap-viewer)
     "BUILD_DIR=${PROJECT_BINARY_DIR};SOURCE_DIR=${PROJECT_SOURCE_DIR};OMP_NUM_THREADS=2")
 endif()
 
+# The soak benchmark, short (server/bench/soak.sh, issue 16): 8 robots x 10 Hz of 64-beam scans for 40 s
+# against one server, a 1 GB store quota so that retention and refusal both run; fails when a submap is
+# lost or unanswered. About 60-75 s; domain 218. Not beside the demos (RESOURCE_LOCK): both load both cores.
+if(TARGET dnmap-server AND TARGET dnmap-client)
+  add_test(NAME soak_short COMMAND bash ${PROJECT_SOURCE_DIR}/server/bench/soak.sh ${PROJECT_BINARY_DIR})
+  set_tests_properties(soak_short PROPERTIES LABELS soak TIMEOUT 300 RESOURCE_LOCK dnmap_demo ENVIRONMENT
+    "DURATION=40;WARMUP=15;SCANS=10;SAMPLE_S=2;QUOTA_GB=1;DOMAIN=218;OUT=${PROJECT_BINARY_DIR}/soak_short")
+endif()
+
 # docs/configuration.md is what the programs print (deploy/gen-configuration.sh); under a second.
 if(TARGET dnmap-server AND TARGET dnmap-client AND TARGET dnmap-viewer)
   add_test(NAME configuration_doc COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/docs/configuration_doc_test.sh
