@@ -451,6 +451,8 @@ void MappingServer::update_region(const RegionState& state, int iterations, bool
   size_t added = 0;
   double sample_s = 0.0;  // of replay_s: sampling the submaps (or waiting for the prefetch worker)
   for (const auto& key : store_.submaps_in_region(state.region)) {
+    // A long backlog (the server behind its robots) gives way to stop: what was fed stays unabsorbed.
+    if (stopping_ && *stopping_) return;
     if (regions_[state.region].replayed.count(key)) continue;
     if (auto f = submap_failures_.find(key); f != submap_failures_.end() && f->second.second.quarantined) continue;
     try {
