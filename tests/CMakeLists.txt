@@ -174,7 +174,7 @@ endif()
 if(TARGET dnmap-server AND TARGET dnmap-client)
   add_test(NAME soak_short COMMAND bash ${PROJECT_SOURCE_DIR}/server/bench/soak.sh ${PROJECT_BINARY_DIR})
   set_tests_properties(soak_short PROPERTIES LABELS soak TIMEOUT 300 RESOURCE_LOCK dnmap_demo ENVIRONMENT
-    "DURATION=40;WARMUP=15;SCANS=10;SAMPLE_S=2;QUOTA_GB=1;DOMAIN=218;OUT=${PROJECT_BINARY_DIR}/soak_short")
+    "DURATION=40;WARMUP=15;SCANS=10;SAMPLE_S=2;QUOTA_GB=1;ANSWER_TIMEOUT=30;CATCH_UP=5;DOMAIN=218;OUT=${PROJECT_BINARY_DIR}/soak_short")
 endif()
 
 # docs/configuration.md is what the programs print (deploy/gen-configuration.sh); under a second.

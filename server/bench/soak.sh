@@ -7,6 +7,8 @@
 # size over time, and the submap-to-tile latency p50 / p95 (server.latency_log, as server/bench/latency.sh).
 # Usage: server/bench/soak.sh [BUILD_DIR] [--set key=value ...]
 #   env: ROBOTS=8 RATE=10 DURATION=600 SCANS=100 (per pass) BEAMS=64 COLUMNS=1024 QUOTA_GB=8 SAMPLE_S=5
+#        ANSWER_TIMEOUT=60 (s robots wait for their last answers) CATCH_UP=DURATION/5 (s the server may
+#        take to train what is left before it is stopped)
 #        OUT=/tmp/dnmap-soak MAX_LOST=0 (exit 1 when more were lost, or when any submap went unanswered)
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
@@ -37,7 +39,9 @@ start=$(date +%s.%N)
 (
   while kill -0 "$server" 2>/dev/null; do
     rss=$(awk '/^VmRSS:/ {print $2}' "/proc/$server/status" 2>/dev/null || echo 0)
-    bytes=$(cat "$out"/server.db "$out"/server.db-wal 2>/dev/null | wc -c)
+    db=$(stat -c %s "$out/server.db" 2>/dev/null || echo 0)
+    wal=$(stat -c %s "$out/server.db-wal" 2>/dev/null || echo 0)
+    bytes=$((db + wal))
     echo "$(date +%s.%N) $start ${rss:-0} $bytes" | awk '{printf "%.1f %s %s\n", $1 - $2, $3, $4}'
     sleep "$sample_s"
   done
@@ -45,20 +49,22 @@ start=$(date +%s.%N)
 sampler=$!
 for k in $(seq 0 $((robots - 1))); do
   "$bin/client/dnmap-client" robot --data "$out/city/robot_$k" --robot-id "robot_$k" --domain "$domain" \
-    --rate "$rate" --duration "$duration" --timeout 120 > "$out/robot_$k.json" 2> "$out/robot_$k.log" &
+    --rate "$rate" --duration "$duration" --timeout "${ANSWER_TIMEOUT:-60}" > "$out/robot_$k.json" 2> "$out/robot_$k.log" &
   pids+=($!)
 done
 for p in "${pids[@]}"; do wait "$p" || true; done
 pids=()
 robots_done=$(echo "$(date +%s.%N) $start" | awk '{print $1 - $2}')
-# Let the server catch up (bounded by a fifth of the run, at least 10 s), then stop it.
-for _ in $(seq 1 $(( duration / 5 > 10 ? duration / 5 : 10 ))); do
+# Let the server catch up (bounded: CATCH_UP seconds, by default a fifth of the run), then stop it.
+for _ in $(seq 1 "${CATCH_UP:-$((duration / 5))}"); do
   grep 'status:' "$out/server.log" | tail -n 1 | grep -q ' 0 dirty regions' && break
   sleep 1
 done
 kill "$sampler" 2>/dev/null || true
 sampler=
 kill "$server" 2>/dev/null || true
+for _ in $(seq 1 100); do kill -0 "$server" 2>/dev/null || break; sleep 0.2; done
+kill -9 "$server" 2>/dev/null || true  # a stop that takes longer: the store is durable, nothing is lost
 wait "$server" 2>/dev/null || true
 /usr/bin/python3 - "$out" "$robots" "$rate" "$duration" "$warmup" "$robots_done" "$quota" <<'PY'
 import glob, json, sqlite3, sys
