@@ -169,12 +169,12 @@ if(TARGET dnmap-server AND TARGET dnmap-client AND TARGET dnmap-viewer)
 endif()
 
 # The soak benchmark, short (server/bench/soak.sh, issue 16): 8 robots x 10 Hz of 64-beam scans for 40 s
-# against one server, a 1 GB store quota so that retention and refusal both run; fails when a submap is
+# against one server, a 0.5 GB store quota so that retention and refusal both run; fails when a submap is
 # lost or unanswered. About 60-75 s; domain 218. Not beside the demos (RESOURCE_LOCK): both load both cores.
 if(TARGET dnmap-server AND TARGET dnmap-client)
   add_test(NAME soak_short COMMAND bash ${PROJECT_SOURCE_DIR}/server/bench/soak.sh ${PROJECT_BINARY_DIR})
   set_tests_properties(soak_short PROPERTIES LABELS soak TIMEOUT 300 RESOURCE_LOCK dnmap_demo ENVIRONMENT
-    "DURATION=40;WARMUP=15;SCANS=10;SAMPLE_S=2;QUOTA_GB=1;ANSWER_TIMEOUT=30;CATCH_UP=5;DOMAIN=218;OUT=${PROJECT_BINARY_DIR}/soak_short")
+    "DURATION=40;WARMUP=15;SCANS=10;SAMPLE_S=2;QUOTA_GB=0.5;ANSWER_TIMEOUT=30;CATCH_UP=5;DOMAIN=218;OUT=${PROJECT_BINARY_DIR}/soak_short")
 endif()
 
 # docs/configuration.md is what the programs print (deploy/gen-configuration.sh); under a second.
