@@ -11,7 +11,6 @@
 #include "engine.hpp"
 #include "optimizer.hpp"
 
-
 namespace dnmap {
 
 using engine::kChunk;
