@@ -130,7 +130,10 @@ TEST(HostileProcess, ForgedTilesLeaveTheClientOnTheServersMap) {
   const RegionKey key = target.region;
   auto forger = participant("fastdds", domain);  // a participant of its own, as another process would be
   auto forged_tiles = forger->create_writer<msg::TileUpdate>(transport::kTileTopic, transport::map_qos());
-  ASSERT_TRUE(forged_tiles.wait_matched(1, 20s));
+  // Both readers of the tile topic, the server's watch and the follower: matched to the server's watch
+  // alone, the forger's first tile could reach the follower only after the server had answered it with a
+  // higher version, and be dropped there as stale instead of refused.
+  ASSERT_TRUE(forged_tiles.wait_matched(2, 20s));
   auto received = [&] { return follower.stats().snapshots_received; };
   auto version_of = [&](const RegionKey& k) { return store.tile(k)->tile_version; };
 
@@ -156,8 +159,8 @@ TEST(HostileProcess, ForgedTilesLeaveTheClientOnTheServersMap) {
   seen = received();
   rejected = follower.stats().tiles_rejected;
   forged_tiles.write(msg::TileUpdate{key.x, key.y, 0, 0, msg::TileOp::remove, {}});
-  ASSERT_TRUE(wait_for([&] { return received() > seen; }, 30s));
-  EXPECT_GT(follower.stats().tiles_rejected, rejected);
+  // The server answers the removal too: wait for the refusal, not for the first sample to arrive.
+  EXPECT_TRUE(wait_for([&] { return received() > seen && follower.stats().tiles_rejected > rejected; }, 30s));
   EXPECT_TRUE(follower.tiles().snapshot()->count(key)) << "an unversioned removal removed the region";
 
   // 4. A removal naming the held version applies (it could be the server's), and the server restores it.
