@@ -30,6 +30,9 @@ max_chamfer=${DEMO_MAX_CHAMFER_M:-0.08}
 min_precision=${DEMO_MIN_PRECISION:-0.87}
 export FASTRTPS_DEFAULT_PROFILES_FILE="$root/deploy/dds/fastdds-loopback.xml"
 export CYCLONEDDS_URI="file://$root/deploy/dds/cyclonedds-loopback.xml"
+# The server, the viewer, the robots and the client share this machine's cores: OpenMP threads that spin
+# at their barriers would take the cores from the others (the test suite measured a third slower).
+export OMP_WAIT_POLICY=${OMP_WAIT_POLICY:-PASSIVE}
 dnmap="$bin/core/dnmap"
 server="$bin/server/dnmap-server"
 client="$bin/client/dnmap-client"

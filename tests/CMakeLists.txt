@@ -4,21 +4,31 @@
 set(DNMAP_TEST_ENV
   "FASTRTPS_DEFAULT_PROFILES_FILE=${DNMAP_DDS_PROFILE_DIR}/fastdds-loopback.xml"
   "CYCLONEDDS_URI=file://${DNMAP_DDS_PROFILE_DIR}/cyclonedds-loopback.xml"
-  "OMP_NUM_THREADS=2")
+  "OMP_NUM_THREADS=2"
+  # ctest runs two jobs on two cores: OpenMP threads that spin at barriers while the other job holds the
+  # core slowed the whole suite by a third (497 s against 381 s on an idle 2-core machine).
+  "OMP_WAIT_POLICY=PASSIVE")
 
+# dnmap_test_suite(name dir label [extra sources...] [COST seconds]): COST is the scheduling estimate of
+# each of its tests (ctest starts the costliest first; a fresh tree has no timings of its own).
 function(dnmap_test_suite name dir label)
+  cmake_parse_arguments(PARSE_ARGV 3 arg "" "COST" "")
   file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/*_test.cpp)
   if(NOT sources)
     return()
   endif()
-  add_executable(${name} ${sources} ${ARGN})
+  set(cost)
+  if(arg_COST)
+    set(cost COST ${arg_COST})
+  endif()
+  add_executable(${name} ${sources} ${arg_UNPARSED_ARGUMENTS})
   target_link_libraries(${name} PRIVATE GTest::gtest GTest::gtest_main dnmap_warnings)
   target_compile_definitions(${name} PRIVATE
     DNMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     DNMAP_BINARY_DIR="${PROJECT_BINARY_DIR}"
     DNMAP_DDS_PROFILE_DIR="${DNMAP_DDS_PROFILE_DIR}")
   gtest_discover_tests(${name}
-    PROPERTIES LABELS ${label} ENVIRONMENT "${DNMAP_TEST_ENV}"
+    PROPERTIES LABELS ${label} ENVIRONMENT "${DNMAP_TEST_ENV}" ${cost}
     DISCOVERY_TIMEOUT 60)
   set(${name}_TARGET ${name} PARENT_SCOPE)
 endfunction()
@@ -51,7 +61,7 @@ if(TARGET dnmap_wire)
   # DDS-Security with real processes (label security): a PKI made by deploy/security/dnmap-pki.sh at test time,
   # a secured dnmap-server, peers playing the fleet and its attackers. About 15 s per vendor pairing.
   if(TARGET dnmap-server AND TARGET dnmap-client)
-    dnmap_test_suite(dnmap_security_tests security security)
+    dnmap_test_suite(dnmap_security_tests security security COST 8)
     if(TARGET dnmap_security_tests)
       target_link_libraries(dnmap_security_tests PRIVATE dnmap_server dnmap_core)  # reads the server's store
       add_dependencies(dnmap_security_tests dnmap-server dnmap-client dnmap_secure_peer)
@@ -73,7 +83,7 @@ if(TARGET dnmap_client_tests)
 endif()
 
 # Map fidelity against analytic planes (trains maps and tiles: a minute or two, so not under the sanitizers).
-dnmap_test_suite(dnmap_fidelity_tests fidelity quality)
+dnmap_test_suite(dnmap_fidelity_tests fidelity quality COST 40)
 if(TARGET dnmap_fidelity_tests)
   target_link_libraries(dnmap_fidelity_tests PRIVATE dnmap_client dnmap_server dnmap_core dnmap_sim)
 endif()
@@ -84,7 +94,7 @@ endif()
 
 # Multi-process tests of the server and client (real dnmap-server processes over loopback DDS).
 if(TARGET dnmap-server AND TARGET dnmap-client)
-  dnmap_test_suite(dnmap_integration_tests integration integration)
+  dnmap_test_suite(dnmap_integration_tests integration integration COST 10)
   if(TARGET dnmap_integration_tests)
     # SQLite: a test poisons the server's store with a trigger.
     target_link_libraries(dnmap_integration_tests PRIVATE dnmap_client dnmap_server dnmap_core SQLite::SQLite3
@@ -183,3 +193,19 @@ if(TARGET dnmap-server AND TARGET dnmap-client AND TARGET dnmap-viewer)
                                           ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
   set_tests_properties(configuration_doc PROPERTIES LABELS unit TIMEOUT 60)
 endif()
+
+# Every test above that is not a GoogleTest suite runs with the suites' environment too, and the long ones
+# get a scheduling estimate (seconds on an idle 2-core machine), so that a fresh tree starts them first
+# instead of ending on the four that share the dnmap_demo lock one after the other.
+get_property(dnmap_script_tests DIRECTORY PROPERTY TESTS)
+foreach(t IN LISTS dnmap_script_tests)
+  set_property(TEST ${t} APPEND PROPERTY ENVIRONMENT "OMP_WAIT_POLICY=PASSIVE")
+endforeach()
+foreach(t_cost IN ITEMS soak_short=60 viewer_browser=45 demo_short_secure=36 demo_short=35 json_stdout=19 install_find_package=15 cli=10)
+  string(REPLACE "=" ";" t_cost ${t_cost})
+  list(GET t_cost 0 t)
+  list(GET t_cost 1 c)
+  if(TEST ${t})
+    set_tests_properties(${t} PROPERTIES COST ${c})
+  endif()
+endforeach()
