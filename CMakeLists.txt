@@ -26,6 +26,7 @@ include(CMakePackageConfigHelpers)
 file(RELATIVE_PATH DNMAP_BIN_TO_LIB /${CMAKE_INSTALL_BINDIR} /${CMAKE_INSTALL_LIBDIR})
 set(CMAKE_INSTALL_RPATH "$ORIGIN/${DNMAP_BIN_TO_LIB};$ORIGIN")
 include(DnmapWarnings)
+include(DnmapGlue)
 include(DnmapIdl)
 
 if(DNMAP_NATIVE)

@@ -22,7 +22,7 @@ install(FILES ${DNMAP_CLIENT_HEADERS} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/dn
 
 if(DNMAP_CLIENT_HAS_DDS)
   add_executable(dnmap-client main.cpp)
-  target_link_libraries(dnmap-client PRIVATE dnmap_client dnmap_dds_cli dnmap_cli_support dnmap_warnings
+  target_link_libraries(dnmap-client PRIVATE dnmap_client dnmap_dds_cli dnmap_cli_support dnmap_warnings dnmap_glue
                                             nlohmann_json::nlohmann_json)
   install(TARGETS dnmap-client)
 endif()
@@ -40,7 +40,7 @@ if(Boost_FOUND)
   set(DNMAP_VIEWER_WEB_DIR ${CMAKE_CURRENT_SOURCE_DIR}/viewer/web CACHE INTERNAL "")
   if(DNMAP_CLIENT_HAS_DDS)
     add_executable(dnmap-viewer viewer/main.cpp)
-    target_link_libraries(dnmap-viewer PRIVATE dnmap_viewer dnmap_client dnmap_dds_cli dnmap_cli_support dnmap_warnings)
+    target_link_libraries(dnmap-viewer PRIVATE dnmap_viewer dnmap_client dnmap_dds_cli dnmap_cli_support dnmap_warnings dnmap_glue)
     target_compile_definitions(dnmap-viewer PRIVATE DNMAP_VIEWER_WEB_DIR="${DNMAP_VIEWER_WEB_DIR}")
     install(TARGETS dnmap-viewer)
     install(DIRECTORY viewer/web/ DESTINATION ${CMAKE_INSTALL_DATADIR}/dnmap/viewer)

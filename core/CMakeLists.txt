@@ -25,13 +25,18 @@ add_subdirectory(sim)
 add_library(dnmap_cli_support STATIC cli/support/cli_app.cpp cli/support/progress.cpp)
 target_include_directories(dnmap_cli_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/cli/support)
 target_compile_definitions(dnmap_cli_support PRIVATE DNMAP_VERSION="${PROJECT_VERSION}")
-target_link_libraries(dnmap_cli_support PUBLIC dnmap_core CLI11::CLI11 PRIVATE dnmap_warnings)
+target_link_libraries(dnmap_cli_support PUBLIC dnmap_core CLI11::CLI11 PRIVATE dnmap_warnings dnmap_glue)
 
 # The dnmap command-line tool: one file per subcommand group, benchmarks beside the code in bench/.
 file(GLOB DNMAP_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp
      ${CMAKE_CURRENT_SOURCE_DIR}/bench/*.cpp)
 add_executable(dnmap ${DNMAP_CLI_SOURCES})
 target_include_directories(dnmap PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/cli ${CMAKE_CURRENT_SOURCE_DIR}/bench)
-target_link_libraries(dnmap PRIVATE dnmap_core dnmap_sim dnmap_cli_support dnmap_warnings nlohmann_json::nlohmann_json)
+target_link_libraries(dnmap PRIVATE dnmap_core dnmap_sim dnmap_cli_support dnmap_warnings dnmap_glue
+                                    nlohmann_json::nlohmann_json)
+# The benchmarks' own loops are timed: they keep the build type's flags.
+file(GLOB DNMAP_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench/*.cpp)
+set_source_files_properties(${DNMAP_BENCH_SOURCES} TARGET_DIRECTORY dnmap PROPERTIES COMPILE_OPTIONS
+                            "$<$<CONFIG:Release>:-O3>")
 install(TARGETS dnmap)
 

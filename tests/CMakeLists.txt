@@ -22,7 +22,11 @@ function(dnmap_test_suite name dir label)
     set(cost COST ${arg_COST})
   endif()
   add_executable(${name} ${sources} ${arg_UNPARSED_ARGUMENTS})
-  target_link_libraries(${name} PRIVATE GTest::gtest GTest::gtest_main dnmap_warnings)
+  # Build time: the suites are a third of a fresh build. Their own code is assertions and oracles, so
+  # -O1 (dnmap_glue), and GoogleTest and Eigen parsed once a suite.
+  target_link_libraries(${name} PRIVATE GTest::gtest GTest::gtest_main dnmap_warnings dnmap_glue)
+  target_precompile_headers(${name} PRIVATE <gtest/gtest.h> <Eigen/Dense> <algorithm> <chrono> <filesystem>
+                            <functional> <map> <memory> <string> <thread> <vector>)
   target_compile_definitions(${name} PRIVATE
     DNMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     DNMAP_BINARY_DIR="${PROJECT_BINARY_DIR}"
@@ -44,7 +48,7 @@ endif()
 if(TARGET dnmap_wire)
   # The reader process of the cross-process wire tests.
   add_executable(dnmap_wire_peer wire/peer/wire_peer.cpp)
-  target_link_libraries(dnmap_wire_peer PRIVATE dnmap_wire dnmap_core dnmap_warnings CLI11::CLI11)
+  target_link_libraries(dnmap_wire_peer PRIVATE dnmap_wire dnmap_core dnmap_warnings dnmap_glue CLI11::CLI11)
   dnmap_test_suite(dnmap_wire_tests wire dds)
   if(TARGET dnmap_wire_tests)
     target_link_libraries(dnmap_wire_tests PRIVATE dnmap_wire dnmap_dds_cli dnmap_core)
@@ -56,7 +60,7 @@ endif()
 # The participants of the security tests (tests/security), each run as its own process.
 if(TARGET dnmap_wire)
   add_executable(dnmap_secure_peer security/peer/secure_peer.cpp)
-  target_link_libraries(dnmap_secure_peer PRIVATE dnmap_wire dnmap_core dnmap_warnings CLI11::CLI11)
+  target_link_libraries(dnmap_secure_peer PRIVATE dnmap_wire dnmap_core dnmap_warnings dnmap_glue CLI11::CLI11)
   target_compile_definitions(dnmap_secure_peer PRIVATE DNMAP_DDS_PROFILE_DIR="${DNMAP_DDS_PROFILE_DIR}")
   # DDS-Security with real processes (label security): a PKI made by deploy/security/dnmap-pki.sh at test time,
   # a secured dnmap-server, peers playing the fleet and its attackers. About 15 s per vendor pairing.

@@ -4,7 +4,7 @@
 dnmap_idl_library(dnmap_smoke_idl ${CMAKE_CURRENT_SOURCE_DIR}/Smoke.idl)
 
 add_executable(dnmap_dds_smoke_tests smoke_test.cpp)
-target_link_libraries(dnmap_dds_smoke_tests PRIVATE GTest::gtest GTest::gtest_main dnmap_warnings)
+target_link_libraries(dnmap_dds_smoke_tests PRIVATE GTest::gtest GTest::gtest_main dnmap_warnings dnmap_glue)
 target_compile_definitions(dnmap_dds_smoke_tests PRIVATE
   DNMAP_DDS_PROFILE_DIR="${DNMAP_DDS_PROFILE_DIR}")
 if(DNMAP_WITH_FASTDDS)
