@@ -1,9 +1,9 @@
 // Map fidelity against analytic ground truth: planes at every offset inside a leaf (on a face, just above
 // one, just below the next), tilted planes and vertical walls, each seen by a simulated 64-beam LiDAR at
 // the grazing angles a car's sensor sees a road at. For every plane, the share of the LiDAR returns that
-// fell on it lying within 10 cm of the mesh must be at least 98 %, at mesh resolutions 0.1, 0.07 and
-// 0.05 m, for the trainable map, the baked map (its fast kernel) and a client's tile set whose region
-// borders cross the scene.
+// fell on it lying within 10 cm of the mesh (exact point-to-triangle distance) must be at least 98 %, at
+// mesh resolutions 0.1, 0.07 and 0.05 m, for the trainable map, the baked map (its fast kernel) and a
+// client's tile set whose region borders cross the scene.
 //
 // These are the cases that lost surfaces before observed space was the union of closed leaf boxes: a
 // mesh cell in the upper half of a leaf has its top corners on the face of the leaf above, which a thin
@@ -13,13 +13,15 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
+#include <random>
 #include <string>
+#include <unordered_map>
 
 #include "dnmap/baked_map.hpp"
 #include "dnmap/sim/bvh.hpp"
 #include "dnmap/sim/lidar_sim.hpp"
 #include "dnmap/mesher.hpp"
-#include "dnmap/metrics.hpp"
 #include "dnmap/neural_map.hpp"
 #include "dnmap/ray_sampler.hpp"
 #include "dnmap/trainer.hpp"
@@ -145,14 +147,96 @@ Observed observe(const Scene& scene) {
   return out;
 }
 
-// Share of each plane's returns within 10 cm of the mesh (the mesh densely sampled); `missed` gets a
-// few of the returns that are not.
+// Squared distance from p to the triangle abc, exactly: the closest point by the triangle's Voronoi regions
+// (Ericson, Real-Time Collision Detection, 5.1.5); a degenerate triangle is its longest edge.
+float squared_distance_to_segment(const Vec3f& p, const Vec3f& a, const Vec3f& b) {
+  const Vec3f ab = b - a;
+  const float len2 = ab.squaredNorm();
+  const float t = len2 > 0.0f ? std::clamp((p - a).dot(ab) / len2, 0.0f, 1.0f) : 0.0f;
+  return (a + t * ab - p).squaredNorm();
+}
+
+float squared_distance_to_triangle(const Vec3f& p, const Vec3f& a, const Vec3f& b, const Vec3f& c) {
+  const Vec3f ab = b - a, ac = c - a, ap = p - a, bp = p - b, cp = p - c;
+  const float d1 = ab.dot(ap), d2 = ac.dot(ap);
+  if (d1 <= 0.0f && d2 <= 0.0f) return ap.squaredNorm();
+  const float d3 = ab.dot(bp), d4 = ac.dot(bp);
+  if (d3 >= 0.0f && d4 <= d3) return bp.squaredNorm();
+  const float d5 = ab.dot(cp), d6 = ac.dot(cp);
+  if (d6 >= 0.0f && d5 <= d6) return cp.squaredNorm();
+  const float vc = d1 * d4 - d3 * d2, vb = d5 * d2 - d1 * d6, va = d3 * d6 - d5 * d4;
+  if (vc <= 0.0f && d1 >= 0.0f && d3 <= 0.0f) return squared_distance_to_segment(p, a, b);
+  if (vb <= 0.0f && d2 >= 0.0f && d6 <= 0.0f) return squared_distance_to_segment(p, a, c);
+  if (va <= 0.0f && d4 - d3 >= 0.0f && d5 - d6 >= 0.0f) return squared_distance_to_segment(p, b, c);
+  const float sum = va + vb + vc;
+  if (!(sum > 0.0f))  // no area: the closest of its edges
+    return std::min({squared_distance_to_segment(p, a, b), squared_distance_to_segment(p, a, c),
+                     squared_distance_to_segment(p, b, c)});
+  const float v = vb / sum, w = vc / sum;
+  return (a + v * ab + w * ac - p).squaredNorm();
+}
+
+// For every point, whether some triangle of the mesh lies within `radius` of it (exact distances; the
+// triangles binned by centroid in cells of `radius`, a point searching the cells its candidates can be in).
+std::vector<bool> within_of_mesh(const TriangleMesh& mesh, const std::vector<Vec3f>& points, float radius) {
+  auto cell = [&](const Vec3f& p) { return Eigen::Vector3i((p / radius).array().floor().cast<int>()); };
+  auto key = [](const Eigen::Vector3i& c) {
+    return (static_cast<uint64_t>(c.x() + (1 << 20)) << 42) | (static_cast<uint64_t>(c.y() + (1 << 20)) << 21) |
+           static_cast<uint64_t>(c.z() + (1 << 20));
+  };
+  std::vector<std::pair<uint64_t, int>> binned(mesh.triangles.size());
+  float reach = 0.0f;  // farthest vertex from its triangle's centroid
+  for (size_t t = 0; t < mesh.triangles.size(); ++t) {
+    const Eigen::Vector3i& tri = mesh.triangles[t];
+    const Vec3f centroid = (mesh.vertices[tri.x()] + mesh.vertices[tri.y()] + mesh.vertices[tri.z()]) / 3.0f;
+    for (int k = 0; k < 3; ++k) reach = std::max(reach, (mesh.vertices[tri[k]] - centroid).norm());
+    binned[t] = {key(cell(centroid)), static_cast<int>(t)};
+  }
+  std::sort(binned.begin(), binned.end());
+  std::unordered_map<uint64_t, std::pair<size_t, size_t>> cells;  // key -> range in binned
+  for (size_t i = 0; i < binned.size();) {
+    size_t j = i;
+    while (j < binned.size() && binned[j].first == binned[i].first) ++j;
+    cells[binned[i].first] = {i, j};
+    i = j;
+  }
+  // The cells a candidate's centroid can be in (within radius + reach of the point), nearest first, so a
+  // point near the mesh stops after a cell or two.
+  const float search = radius + reach;
+  const int span = static_cast<int>(std::ceil(search / radius));
+  std::vector<Eigen::Vector3i> offsets;
+  for (int dx = -span; dx <= span; ++dx)
+    for (int dy = -span; dy <= span; ++dy)
+      for (int dz = -span; dz <= span; ++dz) offsets.emplace_back(dx, dy, dz);
+  std::sort(offsets.begin(), offsets.end(), [](const auto& a, const auto& b) { return a.squaredNorm() < b.squaredNorm(); });
+  const float r2 = radius * radius;
+  std::vector<bool> out(points.size(), false);
+  for (size_t i = 0; i < points.size(); ++i) {
+    const Vec3f& p = points[i];
+    const Eigen::Vector3i c = cell(p);
+    for (const Eigen::Vector3i& d : offsets) {
+      const Eigen::Vector3i at = c + d;
+      const Vec3f lo = at.cast<float>() * radius, gap = (lo - p).cwiseMax(p - (lo.array() + radius).matrix()).cwiseMax(0.0f);
+      if (gap.squaredNorm() > search * search) continue;  // no centroid within reach in that cell
+      const auto it = cells.find(key(at));
+      if (it == cells.end()) continue;
+      for (size_t b = it->second.first; b < it->second.second && !out[i]; ++b) {
+        const Eigen::Vector3i& tri = mesh.triangles[static_cast<size_t>(binned[b].second)];
+        out[i] = squared_distance_to_triangle(p, mesh.vertices[tri.x()], mesh.vertices[tri.y()], mesh.vertices[tri.z()]) <= r2;
+      }
+      if (out[i]) break;
+    }
+  }
+  return out;
+}
+
+// Share of each plane's returns within 10 cm of the mesh (exact point-to-triangle distances); `missed`
+// gets a few of the returns that are not.
 std::vector<double> recall_per_plane(const TriangleMesh& mesh, const Observed& obs,
                                      std::vector<std::vector<Vec3f>>& missed) {
-  const std::vector<Vec3f> on_mesh = sample_surface(mesh, 2'000'000, 7);  // about 2 cm apart
-  std::vector<Vec3f> all;  // one kd-tree for every plane's returns
+  std::vector<Vec3f> all;  // every plane's returns, in plane order
   for (const auto& returns : obs.returns) all.insert(all.end(), returns.begin(), returns.end());
-  const std::vector<float> d = nearest_distances(all, on_mesh);
+  const std::vector<bool> near_mesh = within_of_mesh(mesh, all, 0.1f);
   std::vector<double> out;
   missed.assign(obs.returns.size(), {});
   size_t at = 0;
@@ -160,7 +244,7 @@ std::vector<double> recall_per_plane(const TriangleMesh& mesh, const Observed& o
     const auto& returns = obs.returns[k];
     size_t near = 0;
     for (size_t i = 0; i < returns.size(); ++i, ++at) {
-      if (d[at] < 0.1f)
+      if (near_mesh[at])
         ++near;
       else if (missed[k].size() < 12)
         missed[k].push_back(returns[i]);
@@ -170,13 +254,14 @@ std::vector<double> recall_per_plane(const TriangleMesh& mesh, const Observed& o
   return out;
 }
 
-// The bar for every plane: 98 % of its returns within 10 cm of the mesh. Measured 2026-12-16
-// (trilinear interpolation, every mesh piece kept; 1500 steps): horizontal 98.7-100 %, tilted 98.2-99.9 %,
-// walls 98.5-100 %. With smoothstep weights the level plane 3 cm above z = 0 (a face of every level)
+// The bar for every plane: 98 % of its returns within 10 cm of the mesh. Measured 2026-12-18
+// (trilinear interpolation, every mesh piece kept; 1500 steps; exact distances): horizontal 99.3-100 %,
+// tilted 99.2-100 %, walls 98.5-100 % (2026-12-16, to a sampling of the mesh 2 cm apart, which reads
+// distances up to 1.4 cm long: 98.7-100, 98.2-99.9, 98.5-100 %). With smoothstep weights the level plane 3 cm above z = 0 (a face of every level)
 // kept 91.4-93.0 %; with pieces under 300 triangles removed the outer walls kept 94.7-98.2 %.
 constexpr double kRequired = 0.98;
 
-void expect_complete(const SdfField& field, const Observed& obs, const std::string& scene, const std::string& what) {
+void expect_complete(const SdfField& field, const Observed& obs, const std::string& what) {
   for (const float resolution : {0.1f, 0.07f, 0.05f}) {
     MesherConfig mc;
     mc.resolution = resolution;
@@ -201,6 +286,52 @@ void expect_complete(const SdfField& field, const Observed& obs, const std::stri
   }
 }
 
+// The oracle itself: exact distances against a dense barycentric sampling of each triangle (never nearer
+// than exact, at most a sampling step farther), including slivers and degenerate triangles; the binned
+// search against every triangle.
+TEST(FidelityOracle, TriangleDistanceAndBinnedSearchMatchBruteForce) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> u(-0.3f, 0.3f);
+  auto random_point = [&] { return Vec3f(u(rng), u(rng), u(rng)); };
+  for (int trial = 0; trial < 300; ++trial) {
+    Vec3f a = random_point(), b = random_point(), c = random_point();
+    if (trial % 10 == 0) c = a + 0.5f * (b - a);  // degenerate: on a line
+    if (trial % 10 == 1) b = c = a;               // a point
+    const Vec3f p = random_point();
+    float sampled = std::numeric_limits<float>::max();
+    constexpr int n = 200;
+    for (int i = 0; i <= n; ++i)
+      for (int j = 0; i + j <= n; ++j) {
+        const Vec3f q = a + (b - a) * (static_cast<float>(i) / n) + (c - a) * (static_cast<float>(j) / n);
+        sampled = std::min(sampled, (q - p).norm());
+      }
+    const float exact = std::sqrt(squared_distance_to_triangle(p, a, b, c));
+    const float step = std::max({(b - a).norm(), (c - a).norm(), (c - b).norm()}) / n;
+    EXPECT_LE(exact, sampled + 1e-5f) << "trial " << trial;
+    EXPECT_GE(exact, sampled - step - 1e-5f) << "trial " << trial;
+  }
+  TriangleMesh mesh;
+  for (int t = 0; t < 400; ++t) {
+    const Vec3f base = 4.0f * random_point();
+    for (int k = 0; k < 3; ++k) mesh.vertices.push_back(base + 0.3f * random_point());
+    mesh.triangles.emplace_back(3 * t, 3 * t + 1, 3 * t + 2);
+  }
+  std::vector<Vec3f> points;
+  for (int i = 0; i < 3000; ++i) points.push_back(4.0f * random_point());
+  const std::vector<bool> binned = within_of_mesh(mesh, points, 0.1f);
+  size_t near = 0;
+  for (size_t i = 0; i < points.size(); ++i) {
+    bool brute = false;
+    for (const auto& tri : mesh.triangles)
+      brute = brute || squared_distance_to_triangle(points[i], mesh.vertices[tri.x()], mesh.vertices[tri.y()],
+                                                    mesh.vertices[tri.z()]) <= 0.01f;
+    EXPECT_EQ(binned[i], brute) << "point " << i;
+    near += brute;
+  }
+  EXPECT_GT(near, 100u);  // the scene has both kinds
+  EXPECT_LT(near, points.size() - 100);
+}
+
 class Fidelity : public ::testing::TestWithParam<int> {};
 
 Scene scene_of(int which) {
@@ -222,11 +353,11 @@ TEST_P(Fidelity, EveryPlaneIsInTheMesh) {
   Trainer trainer(map, train);
   trainer.set_samples(obs.samples);
   trainer.train(train.iterations);
-  expect_complete(map, obs, scene.name, scene.name + ", trainable map");
+  expect_complete(map, obs, scene.name + ", trainable map");
 
   const BakedMap baked = bake(map);
   ASSERT_TRUE(baked.has_fast_query());
-  expect_complete(baked, obs, scene.name, scene.name + ", baked map");
+  expect_complete(baked, obs, scene.name + ", baked map");
 
   // The client's tile set: four regions whose borders x = 0 and y = 0 cross the scene, each tile holding
   // the baked map, so the set's own observed-space rule and border blending are what is measured (tiles
@@ -236,7 +367,7 @@ TEST_P(Fidelity, EveryPlaneIsInTheMesh) {
   const auto field = std::make_shared<const BakedMap>(baked);
   for (const RegionKey key : {RegionKey{-1, -1}, RegionKey{0, -1}, RegionKey{-1, 0}, RegionKey{0, 0}})
     ASSERT_TRUE(tiles.put(key, {field, 1, 1}));
-  expect_complete(tiles, obs, scene.name, scene.name + ", tile set");
+  expect_complete(tiles, obs, scene.name + ", tile set");
 }
 
 INSTANTIATE_TEST_SUITE_P(Planes, Fidelity, ::testing::Values(0, 1, 2), [](const auto& p) {
