@@ -56,19 +56,23 @@ with tempfile.TemporaryDirectory(prefix="dnmap_json_test_") as tmp:
     ids = ['plain', 'quote"inside', 'back\\slash', 'tab\tnew\nline', 'bell\x07', 'caf\u00e9 \u6f22\u5b57', '"}, {"x": 1']
     env = dict(os.environ)
     env["FASTRTPS_DEFAULT_PROFILES_FILE"] = conflict
+    # Every robot at once (no server: each waits its second for answers that do not come, then reports).
+    runs = []
     for vendor in ("fastdds", "cyclonedds"):
         for rid in ids:
-            p = subprocess.run([client, "robot", "--data", data, "--robot-id", rid, "--vendor", vendor,
-                                "--domain", domain, "--dds-profile", "loopback", "--rate", "0", "--timeout", "1"], env=env,
-                               capture_output=True, text=True, errors="surrogateescape")
-            what = f"{vendor} robot {rid!r}"
-            if p.returncode == 2 and not p.stdout.strip():
-                check("error" in p.stderr, f"{what}: refused with an error on stderr")
-                continue
-            j = one_json(p.stdout, what)
-            if j is not None:
-                check(j.get("robot") == rid, f"{what}: summary names the id exactly (got {j.get('robot')!r})")
-                check(j.get("published") == 3, f"{what}: 3 submaps published")
+            runs.append((f"{vendor} robot {rid!r}", rid, subprocess.Popen(
+                [client, "robot", "--data", data, "--robot-id", rid, "--vendor", vendor, "--domain", domain,
+                 "--dds-profile", "loopback", "--rate", "0", "--timeout", "1"], env=env,
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, errors="surrogateescape")))
+    for what, rid, proc in runs:
+        stdout, stderr = proc.communicate(timeout=120)
+        if proc.returncode == 2 and not stdout.strip():
+            check("error" in stderr, f"{what}: refused with an error on stderr")
+            continue
+        j = one_json(stdout, what)
+        if j is not None:
+            check(j.get("robot") == rid, f"{what}: summary names the id exactly (got {j.get('robot')!r})")
+            check(j.get("published") == 3, f"{what}: 3 submaps published")
 
     # dnmap map --json: only JSON on stdout; the human summary goes to stderr.
     p = subprocess.run([dnmap, "map", "--data", data, "--out", f"{tmp}/map", "--json", "--quiet", "--holdout", "3",
