@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Configures and builds DNMap into BUILD_DIR (default: build/), Release, both DDS vendors.
-# Extra arguments are passed to cmake's configure step (e.g. -DDNMAP_WITH_CYCLONEDDS=OFF).
+# Extra arguments are passed to cmake's configure step (e.g. -DDNMAP_WITH_CYCLONEDDS=OFF); BUILD_TARGETS
+# (space-separated) builds only those targets and what they need.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 build_dir=${BUILD_DIR:-$root/build}
@@ -12,4 +13,6 @@ if [[ ! -f "$build_dir/CMakeCache.txt" ]]; then
 elif [[ $# -gt 0 ]]; then
   cmake "$build_dir" "$@"
 fi
-cmake --build "$build_dir" -j "$jobs"
+targets=()
+[[ -n ${BUILD_TARGETS:-} ]] && read -r -a targets <<< "$BUILD_TARGETS"
+cmake --build "$build_dir" -j "$jobs" ${targets[@]+--target "${targets[@]}"}
