@@ -148,7 +148,7 @@ Observed observe(const Scene& scene) {
 }
 
 // Squared distance from p to the triangle abc, exactly: the closest point by the triangle's Voronoi regions
-// (Ericson, Real-Time Collision Detection, 5.1.5); a degenerate triangle is its longest edge.
+// (Ericson, Real-Time Collision Detection, 5.1.5); for a triangle without area, its nearest edge.
 float squared_distance_to_segment(const Vec3f& p, const Vec3f& a, const Vec3f& b) {
   const Vec3f ab = b - a;
   const float len2 = ab.squaredNorm();
