@@ -109,11 +109,11 @@ if(TARGET dnmap-server AND TARGET dnmap-client)
   # thresholds from measured short runs (docs/benchmarks.md). Domain 210 is outside the range the other
   # integration tests draw from (20-199), so parallel ctest jobs never share a DDS domain.
   add_test(NAME demo_short COMMAND bash ${PROJECT_SOURCE_DIR}/deploy/demo.sh)
-  set_tests_properties(demo_short PROPERTIES LABELS integration TIMEOUT 900 RESOURCE_LOCK dnmap_demo ENVIRONMENT
+  set_tests_properties(demo_short PROPERTIES COST 35 LABELS integration TIMEOUT 900 RESOURCE_LOCK dnmap_demo ENVIRONMENT
     "DEMO_SKIP_SETUP=1;DEMO_VIEWER=0;BUILD_DIR=${PROJECT_BINARY_DIR};DEMO_OUT=${PROJECT_BINARY_DIR}/demo_short;DEMO_SCANS=5;DEMO_DOMAIN=210;DEMO_SERVER_CONFIG=${PROJECT_SOURCE_DIR}/deploy/config/demo-short-server.yaml;DEMO_QUERY_POINTS=500000;DEMO_EVAL_SAMPLES=1000000;DEMO_MIN_FSCORE=0.68;DEMO_MAX_CHAMFER_M=0.12;DEMO_MIN_PRECISION=0.72")
   # The same with DEMO_SECURE=1: a PKI in the out dir, every participant secured (all on Fast DDS); about 40 s.
   add_test(NAME demo_short_secure COMMAND bash ${PROJECT_SOURCE_DIR}/deploy/demo.sh)
-  set_tests_properties(demo_short_secure PROPERTIES LABELS security TIMEOUT 900 RESOURCE_LOCK dnmap_demo ENVIRONMENT
+  set_tests_properties(demo_short_secure PROPERTIES COST 36 LABELS security TIMEOUT 900 RESOURCE_LOCK dnmap_demo ENVIRONMENT
     "DEMO_SECURE=1;DEMO_SKIP_SETUP=1;DEMO_VIEWER=0;BUILD_DIR=${PROJECT_BINARY_DIR};DEMO_OUT=${PROJECT_BINARY_DIR}/demo_short_secure;DEMO_SCANS=5;DEMO_DOMAIN=230;DEMO_SERVER_CONFIG=${PROJECT_SOURCE_DIR}/deploy/config/demo-short-server.yaml;DEMO_QUERY_POINTS=500000;DEMO_EVAL_SAMPLES=1000000;DEMO_MIN_FSCORE=0.68;DEMO_MAX_CHAMFER_M=0.12;DEMO_MIN_PRECISION=0.72")
 endif()
 
@@ -128,7 +128,7 @@ endif()
 if(TARGET dnmap-viewer AND TARGET dnmap-server)
   add_test(NAME viewer_browser COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tests/viewer/browser_test.py)
   # Not beside demo_short (RESOURCE_LOCK): two training servers at once would slow both.
-  set_tests_properties(viewer_browser PROPERTIES LABELS browser TIMEOUT 420 RESOURCE_LOCK dnmap_demo ENVIRONMENT
+  set_tests_properties(viewer_browser PROPERTIES COST 45 LABELS browser TIMEOUT 420 RESOURCE_LOCK dnmap_demo ENVIRONMENT
     "BUILD_DIR=${PROJECT_BINARY_DIR};DEMO_OUT=${PROJECT_BINARY_DIR}/viewer_browser;DEMO_DOMAIN=211;DEMO_SERVER_CONFIG=${PROJECT_SOURCE_DIR}/deploy/config/demo-short-server.yaml;DEMO_HOLD=1;DEMO_MIN_FSCORE=0.62;DEMO_MAX_CHAMFER_M=0.20;DEMO_MIN_PRECISION=0.70")
 endif()
 
@@ -136,7 +136,7 @@ endif()
 # find_package(dnmap), run against the installed dnmap-server (domain 212, outside the other tests' ranges).
 if(TARGET dnmap-server AND TARGET dnmap-client)
   add_test(NAME install_find_package COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/install_test.sh)
-  set_tests_properties(install_find_package PROPERTIES LABELS integration TIMEOUT 300 ENVIRONMENT
+  set_tests_properties(install_find_package PROPERTIES COST 15 LABELS integration TIMEOUT 300 ENVIRONMENT
     "BUILD_DIR=${PROJECT_BINARY_DIR};SOURCE_DIR=${PROJECT_SOURCE_DIR};DOMAIN=212")
 endif()
 
@@ -144,7 +144,7 @@ endif()
 # own XML errors kept off stdout), parsed back by Python's json. Domain 213.
 if(TARGET dnmap-client)
   add_test(NAME json_stdout COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/json/stdout_json_test.py)
-  set_tests_properties(json_stdout PROPERTIES LABELS integration TIMEOUT 300 ENVIRONMENT
+  set_tests_properties(json_stdout PROPERTIES COST 19 LABELS integration TIMEOUT 300 ENVIRONMENT
     "BUILD_DIR=${PROJECT_BINARY_DIR};SOURCE_DIR=${PROJECT_SOURCE_DIR};DOMAIN=213")
 endif()
 
@@ -178,7 +178,7 @@ endif()
 # bad input, repeated --set in order, progress on stderr with stdout clean. No DDS participant; about 5 s.
 if(TARGET dnmap-server AND TARGET dnmap-client AND TARGET dnmap-viewer)
   add_test(NAME cli COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/cli/cli_test.py)
-  set_tests_properties(cli PROPERTIES LABELS unit TIMEOUT 120 ENVIRONMENT
+  set_tests_properties(cli PROPERTIES COST 10 LABELS unit TIMEOUT 120 ENVIRONMENT
     "BUILD_DIR=${PROJECT_BINARY_DIR};SOURCE_DIR=${PROJECT_SOURCE_DIR};OMP_NUM_THREADS=2")
 endif()
 
@@ -187,7 +187,7 @@ endif()
 # lost or unanswered. About 60-75 s; domain 218. Not beside the demos (RESOURCE_LOCK): both load both cores.
 if(TARGET dnmap-server AND TARGET dnmap-client)
   add_test(NAME soak_short COMMAND bash ${PROJECT_SOURCE_DIR}/server/bench/soak.sh ${PROJECT_BINARY_DIR})
-  set_tests_properties(soak_short PROPERTIES LABELS soak TIMEOUT 300 RESOURCE_LOCK dnmap_demo ENVIRONMENT
+  set_tests_properties(soak_short PROPERTIES COST 60 LABELS soak TIMEOUT 300 RESOURCE_LOCK dnmap_demo ENVIRONMENT
     "DURATION=40;WARMUP=15;SCANS=10;SAMPLE_S=2;QUOTA_GB=0.5;ANSWER_TIMEOUT=30;CATCH_UP=5;DOMAIN=218;OUT=${PROJECT_BINARY_DIR}/soak_short")
 endif()
 
@@ -198,18 +198,10 @@ if(TARGET dnmap-server AND TARGET dnmap-client AND TARGET dnmap-viewer)
   set_tests_properties(configuration_doc PROPERTIES LABELS unit TIMEOUT 60)
 endif()
 
-# Every test above that is not a GoogleTest suite runs with the suites' environment too, and the long ones
-# get a scheduling estimate (seconds on an idle 2-core machine), so that a fresh tree starts them first
-# instead of ending on the four that share the dnmap_demo lock one after the other.
+# Every test above that is not a GoogleTest suite runs with the suites' environment too. (The long ones
+# carry a COST, seconds on an idle 2-core machine, so that a fresh tree starts them first instead of
+# ending on the four that share the dnmap_demo lock one after the other.)
 get_property(dnmap_script_tests DIRECTORY PROPERTY TESTS)
 foreach(t IN LISTS dnmap_script_tests)
   set_property(TEST ${t} APPEND PROPERTY ENVIRONMENT "OMP_WAIT_POLICY=PASSIVE")
-endforeach()
-foreach(t_cost IN ITEMS soak_short=60 viewer_browser=45 demo_short_secure=36 demo_short=35 json_stdout=19 install_find_package=15 cli=10)
-  string(REPLACE "=" ";" t_cost ${t_cost})
-  list(GET t_cost 0 t)
-  list(GET t_cost 1 c)
-  if(TEST ${t})
-    set_tests_properties(${t} PROPERTIES COST ${c})
-  endif()
 endforeach()
