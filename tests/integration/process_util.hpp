@@ -13,6 +13,7 @@
 #include <thread>
 
 #include "dnmap/dataset.hpp"
+#include "../test_domain.hpp"
 #include "dnmap/transport/transport.hpp"
 
 namespace dnmap::itest {
@@ -23,8 +24,9 @@ namespace fs = std::filesystem;
 
 inline const fs::path kBin = DNMAP_BINARY_DIR;
 
+// This process's own domain for `salt` (../test_domain.hpp).
 inline int domain_for(int salt) {
-  return 20 + static_cast<int>((getpid() * 7 + salt) % 180);
+  return dds_test::reserve_domain(salt);
 }
 
 // One small simulated city, shared by the tests of this binary.

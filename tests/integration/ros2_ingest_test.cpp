@@ -21,6 +21,7 @@
 #include <thread>
 #include <tuple>
 
+#include "../test_domain.hpp"
 #include "dnmap/ros2_messages.hpp"
 #include "dnmap/transport/transport.hpp"
 #include "store.hpp"
@@ -132,8 +133,7 @@ class Ros2Ingest : public testing::TestWithParam<std::tuple<transport::Vendor, b
 
 TEST_P(Ros2Ingest, PointCloud2AndPosesFromARos2TypedPublisherBuildTheMap) {
   const auto [vendor, odometry] = GetParam();
-  // 218, 219 (tf) and 220, 221 (odometry): no other test uses these.
-  const int domain = 218 + static_cast<int>(vendor) + (odometry ? 2 : 0);
+  const int domain = dds_test::reserve_domain();
   const fs::path dir =
       fs::temp_directory_path() / ("dnmap_ros2_" + std::to_string(getpid()) + "_" +
                                    transport::vendor_name(vendor) + (odometry ? "_odom" : "_tf"));

@@ -8,6 +8,7 @@
 #include <thread>
 
 #include "../core/growing_map.hpp"
+#include "../test_domain.hpp"
 #include "dnmap/transport/transport.hpp"
 #include "tile_follower.hpp"
 
@@ -52,7 +53,7 @@ class TileStreamPair : public testing::TestWithParam<VendorPair> {};
 
 TEST_P(TileStreamPair, LostDeltasRecoverFromSnapshotsAndLateJoinerCatchesUp) {
   const testing_support::Stream& s = stream();
-  const int domain = 20 + static_cast<int>((getpid() * 7 + 91) % 180);
+  const int domain = dds_test::reserve_domain();
   auto w = participant(GetParam().writer, domain);
   auto models = w->create_writer<msg::GlobalModel>(transport::kModelTopic, transport::map_qos());
   auto tiles = w->create_writer<msg::TileUpdate>(transport::kTileTopic, transport::map_qos());

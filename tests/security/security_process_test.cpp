@@ -24,6 +24,7 @@
 #include <thread>
 #include <vector>
 
+#include "../test_domain.hpp"
 #include "store.hpp"
 
 namespace {
@@ -34,9 +35,9 @@ namespace fs = std::filesystem;
 const fs::path kBin = DNMAP_BINARY_DIR;
 const fs::path kSource = DNMAP_SOURCE_DIR;
 
-// 212..229: beside the other tests' domains (10..211) and within Cyclone's 0..230.
+// This process's own domain for `salt` (../test_domain.hpp).
 int domain_for(int salt) {
-  return 212 + static_cast<int>((getpid() + salt) % 18);
+  return dnmap::dds_test::reserve_domain(salt);
 }
 
 std::string run(const std::string& cmd) {

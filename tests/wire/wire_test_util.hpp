@@ -12,12 +12,13 @@
 #include "dnmap/messages.hpp"
 #include "dnmap/submap.hpp"
 #include "dnmap/transport/transport.hpp"
+#include "../test_domain.hpp"
 
 namespace dnmap::wiretest {
 
-// Separate domain per process so concurrent test runs do not cross-talk.
+// This process's own domain (../test_domain.hpp): concurrent test runs do not cross-talk.
 inline int test_domain() {
-  return 10 + static_cast<int>(getpid() % 200);
+  return dds_test::reserve_domain();
 }
 
 // Pseudo-random bytes (splitmix64) so that a shifted or truncated copy cannot match by chance.

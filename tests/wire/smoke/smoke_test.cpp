@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include "../../test_domain.hpp"
 #include "smoke_endpoint.hpp"
 
 namespace dnmap::smoke {
@@ -10,9 +11,9 @@ namespace {
 
 using namespace std::chrono_literals;
 
-// Separate domain per process so concurrent test runs do not cross-talk.
-int test_domain() {
-  return 10 + static_cast<int>(getpid() % 200);
+// This process's own domains (../../test_domain.hpp): concurrent test runs do not cross-talk.
+int test_domain(int salt = 0) {
+  return dnmap::dds_test::reserve_domain(salt);
 }
 
 Hello make_hello(int32_t id, const std::string& text, size_t bytes) {
@@ -58,8 +59,8 @@ TEST(DdsSmoke, FastToFast) {
 
 #if defined(DNMAP_WITH_CYCLONEDDS)
 TEST(DdsSmoke, CycloneToCyclone) {
-  auto a = make_cyclone_endpoint(test_domain() + 1, DNMAP_DDS_PROFILE_DIR, "smoke_cc_a", "smoke_cc_b");
-  auto b = make_cyclone_endpoint(test_domain() + 1, DNMAP_DDS_PROFILE_DIR, "smoke_cc_b", "smoke_cc_a");
+  auto a = make_cyclone_endpoint(test_domain(1), DNMAP_DDS_PROFILE_DIR, "smoke_cc_a", "smoke_cc_b");
+  auto b = make_cyclone_endpoint(test_domain(1), DNMAP_DDS_PROFILE_DIR, "smoke_cc_b", "smoke_cc_a");
   exchange(*a, *b);
 }
 #endif
