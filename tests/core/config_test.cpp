@@ -133,7 +133,7 @@ TEST(Config, ErrorsNameTheKeyAndRange) {
   msg = error_of([&] { apply_override(c, "model.mode=octree"); });
   EXPECT_NE(msg.find("dnmap-discrete"), std::string::npos) << msg;
   msg = error_of([&] { apply_override(c, "model.efficient=maybe"); });
-  EXPECT_NE(msg.find("true or false"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("true | false"), std::string::npos) << msg;
   msg = error_of([&] { apply_yaml(c, "model:\n  bits: 4\n  leaf_size: -1\n", "my.yaml"); });
   EXPECT_NE(msg.find("my.yaml:3"), std::string::npos) << msg;
   EXPECT_NE(msg.find("model.leaf_size"), std::string::npos) << msg;

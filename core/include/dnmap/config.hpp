@@ -9,14 +9,16 @@
 //   mesh:      marching resolution, small-piece removal
 //   eval:      SHINE's evaluation protocol
 //
-// A YAML file holds any subset of these sections; `--set section.key=value` overrides on top. An
-// unknown section or key, a malformed value or one out of range is a dnmap::Error naming the key
-// (and the file and line for YAML) and the allowed range.
+// A YAML file holds any subset of these sections; `--set section.key=value` overrides on top. The keys
+// are a table of dnmap/config_table.hpp, the engine every program's configuration shares: an unknown
+// section or key, a malformed value or one out of range is a dnmap::Error naming the key (and the file
+// and line for YAML) and the allowed range.
 #include <cstdint>
 #include <filesystem>
 #include <string>
 #include <vector>
 
+#include "dnmap/config_table.hpp"
 #include "dnmap/dataset.hpp"
 #include "dnmap/mesher.hpp"
 #include "dnmap/metrics.hpp"
@@ -52,11 +54,8 @@ struct PipelineConfig {
   DatasetOptions dataset_options() const;
 };
 
-struct ConfigKey {
-  std::string name;   // "section.key"
-  std::string range;  // human-readable allowed values
-  std::string help;
-};
+// Every key of the pipeline (data, sampling, model, train, mesh, eval), in order.
+const ConfigTable<PipelineConfig>& pipeline_config_table();
 const std::vector<ConfigKey>& config_keys();
 
 // Sets one key from text; throws naming the key and its allowed range.
@@ -67,15 +66,11 @@ void apply_override(PipelineConfig& config, const std::string& assignment);
 // Applies a YAML document (sections of key: value) on top of `config`. `source` names it in errors.
 void apply_yaml(PipelineConfig& config, const std::string& yaml_text, const std::string& source);
 PipelineConfig load_config(const std::filesystem::path& path);
-// Every key with its effective value, by section, with the allowed range as a comment.
+// Every key with its effective value, by section, with the meaning and allowed range as a comment; it
+// reads back (apply_yaml) to the same configuration.
 std::string to_yaml(const PipelineConfig& config);
 // The same as Markdown tables, one per section (key, effective value, allowed range, meaning): the
 // generator of docs/configuration.md.
 std::string to_markdown(const PipelineConfig& config);
-struct MarkdownKey {
-  std::string name, value, range, help;
-};
-// Keys named "section.key", in order, as one table per section.
-std::string markdown_key_table(const std::vector<MarkdownKey>& keys);
 
 }  // namespace dnmap

@@ -14,7 +14,7 @@ sampling:
   surface_samples: 3                # N_S, samples per ray in the +-band_sigmas*s band; integer in [0, 1000]
   free_samples: 6                   # N_F, free-space samples per ray; integer in [0, 1000]
   band_sigmas: 3                    # half-width of the surface band in units of s (paper: 3); (0, 100]
-  free_mode: depth_ratio            # uniform sensor..end point, or SHINE's depth ratio; one of uniform depth_ratio
+  free_mode: depth_ratio            # uniform sensor..end point, or SHINE's depth ratio; uniform | depth_ratio
   begin_ratio: 0.5                  # depth_ratio mode: lowest ratio; [0, 0.999999]
   end_dist: 1                       # m, depth_ratio mode: reach behind the end point; [0, 100]
   seed: 42                          # sampling seed; integer in [0, 9223372036854775807]
@@ -24,13 +24,13 @@ model:
   feature_levels: 3                 # L, octree levels holding features; integer in [1, 8]
   feature_dim: 8                    # D, feature dimension; integer in [1, 64]
   bits: 8                           # B, bits per corner; integer in [1, 16]
-  mode: dnmap                       # feature mode; one of dnmap dnmap-discrete shine vq decomposition-naive
+  mode: dnmap                       # feature mode; dnmap | dnmap-discrete | shine | vq | decomposition-naive
   hidden_dim: 32                    # decoder hidden width; integer in [1, 256]
   sigma: 0.05                       # s of Eq. 3 (m); also sets the sampling band; (0, 10]
   seed: 1                           # initialisation seed; integer in [0, 9223372036854775807]
-  efficient: true                   # Eq. 14 efficient implementation; true or false
-  half_continuous: true             # baked maps store the continuous embeddings at half precision; true or false
-  interpolation: trilinear          # corner interpolation (paper: trilinear); one of trilinear smoothstep
+  efficient: true                   # Eq. 14 efficient implementation; true | false
+  half_continuous: true             # baked maps store the continuous embeddings at half precision; true | false
+  interpolation: trilinear          # corner interpolation (paper: trilinear); trilinear | smoothstep
 
 train:
   iterations: 20000                 # optimisation steps; integer in [0, 100000000]
@@ -40,7 +40,7 @@ train:
   lr_drop_factor: 0.1               # learning-rate decay factor; (0, 1]
   weight_decay: 1e-07               # decoder weight decay; [0, 1]
   eikonal_weight: 0.1               # Eikonal loss weight (Eq. 5); [0, 100]
-  freeze_shared: false              # freeze decoder and component sets; true or false
+  freeze_shared: false              # freeze decoder and component sets; true | false
   threads: 0                        # OpenMP threads, 0 = default; integer in [0, 1024]
   beta1: 0.9                        # Adam beta1; [0, 0.999999]
   beta2: 0.99                       # Adam beta2; [0, 0.999999]
@@ -49,7 +49,7 @@ train:
 
 mesh:
   resolution: 0.1                   # m, grid spacing (rounded down to divide the leaf); (0, 10]
-  method: cubes                     # marching cubes or marching tetrahedra (about 3x the triangles); one of cubes tetrahedra
+  method: cubes                     # marching cubes or marching tetrahedra (about 3x the triangles); cubes | tetrahedra
   min_component_triangles: 0        # pieces with fewer triangles are removed; integer in [0, 100000000]
   block_cells: 32                   # cells per block edge (memory bound); integer in [1, 512]
 
