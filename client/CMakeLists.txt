@@ -3,8 +3,8 @@
 set(DNMAP_CLIENT_HEADERS tile_set.hpp tile_assembler.hpp)
 set(DNMAP_CLIENT_SOURCES tile_set.cpp tile_assembler.cpp)
 if(TARGET dnmap_wire)
-  list(APPEND DNMAP_CLIENT_HEADERS tile_follower.hpp submap_publisher.hpp)
-  list(APPEND DNMAP_CLIENT_SOURCES tile_follower.cpp submap_publisher.cpp)
+  list(APPEND DNMAP_CLIENT_HEADERS tile_follower.hpp submap_publisher.hpp client_config.hpp)
+  list(APPEND DNMAP_CLIENT_SOURCES tile_follower.cpp submap_publisher.cpp client_config.cpp)
 endif()
 add_library(dnmap_client SHARED ${DNMAP_CLIENT_SOURCES})
 set_target_properties(dnmap_client PROPERTIES EXPORT_NAME client

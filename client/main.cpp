@@ -16,6 +16,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cli_app.hpp"
+#include "client_config.hpp"
 #include "dds_cli.hpp"
 #include "dnmap/dataset.hpp"
 #include "dnmap/mesher.hpp"
@@ -38,26 +39,44 @@ void print_json(const nlohmann::ordered_json& value) {
   std::cout << value.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) << "\n" << std::flush;
 }
 
-// What every subcommand has: the DDS set-up and the server's region geometry.
+// What every subcommand has: its configuration (client_config.hpp: the DDS set-up and the server's
+// region geometry) from --config, then --set and the options that stand for a key in the order given.
 struct CommonOptions {
-  transport::DdsOptions dds;
-  double region_size = 50.0, margin = 3.0;
+  cli::ConfigOptions config;
+  cli::PrintConfig print;
+  client::ClientConfig settings;  // resolved from the above before the subcommand runs (configured())
 };
 
 void add_common_options(CLI::App& sub, CommonOptions& o, bool regions = true) {
-  transport::add_dds_options(sub, o.dds);
+  cli::add_config_options(sub, o.config, "YAML file with sections dds, security, regions",
+                          "dnmap-client " + sub.get_name() + " --print-config");
+  cli::add_print_config(sub, o.print);
+  transport::add_dds_options(sub, o.config.sets);
   if (!regions) return;
-  // The server's regions.size and regions.margin: tiles are keyed by the first, and the second bounds how
-  // far beyond its region a tile may answer when neighbouring tiles are blended at a border.
-  sub.add_option("--region-size", o.region_size, "the server's regions.size (tiles are keyed by it)")
+  cli::add_key_option(sub, "--region-size", o.config.sets, "regions.size",
+                      "as --set regions.size=M: the server's regions.size (tiles are keyed by it)")
       ->type_name("M")
       ->check(CLI::Range(1e-3, 1e6))
       ->group("Map");
-  sub.add_option("--margin", o.margin,
-                 "the server's regions.margin: tiles are blended across borders over +-margin/2")
+  cli::add_key_option(sub, "--margin", o.config.sets, "regions.margin",
+                      "as --set regions.margin=M: the server's regions.margin (tiles are blended across "
+                      "borders over +-margin/2)")
       ->type_name("M")
       ->check(CLI::Range(0.0, 1e6))
       ->group("Map");
+}
+
+// The subcommand's configuration resolved, then printed (--print-config) or `run`.
+cli::Action configured(CommonOptions& o, cli::Action run) {
+  return [&o, run = std::move(run)] {
+    cli::apply_config_options(client::client_config_table(), o.settings, o.config);
+    o.settings.validate();
+    if (o.print.print) {
+      std::cout << cli::print_config(client::client_config_table(), o.settings, o.print);
+      return cli::kExitOk;
+    }
+    return run();
+  };
 }
 
 std::unique_ptr<transport::Participant> participant(transport::DdsOptions options,
@@ -70,7 +89,7 @@ std::unique_ptr<transport::Participant> participant(transport::DdsOptions option
 }
 
 RegionGrid grid(const CommonOptions& o) {
-  return RegionGrid(o.region_size, o.margin);
+  return o.settings.grid();
 }
 
 struct RobotOptions {
@@ -89,7 +108,7 @@ int run_robot(const RobotOptions& o) {
   opts.step = o.step;
   const Dataset data = Dataset::open(o.data, opts);
   const double rate = o.rate;
-  auto p = participant(o.common.dds, o.robot_id);
+  auto p = participant(o.common.settings.dds, o.robot_id);
   client::PublisherOptions po;
   po.resend_after = std::chrono::milliseconds(o.resend_after);
   po.resend_max = std::chrono::milliseconds(o.resend_max);
@@ -187,7 +206,7 @@ struct FollowOptions {
 };
 
 int run_follow(const FollowOptions& o) {
-  auto p = participant(o.common.dds);
+  auto p = participant(o.common.settings.dds);
   client::TileFollower f(*p, grid(o.common));
   f.set_area({o.x, o.y, o.radius});
   f.on_tile([](const RegionKey& k, uint64_t v, const std::string& error) {
@@ -226,7 +245,7 @@ int run_query(const QueryOptions& opt) {
       throw Error("points line " + std::to_string(n) + ": expected 'x y z'");
     pts.push_back(v);
   }
-  auto p = participant(opt.common.dds);
+  auto p = participant(opt.common.settings.dds);
   client::TileFollower f(*p, grid(opt.common));
   wait_for_map(f, opt.settle, opt.timeout, 1, nullptr, opt.quiet);
   std::vector<float> d(pts.size());
@@ -252,7 +271,7 @@ struct MeshOptions {
 };
 
 int run_mesh(const MeshOptions& o) {
-  auto p = participant(o.common.dds);
+  auto p = participant(o.common.settings.dds);
   client::TileFollower f(*p, grid(o.common));
   auto status = p->create_reader<msg::ServerStatus>(transport::kStatusTopic, transport::status_qos());
   wait_for_map(f, o.settle, o.timeout, static_cast<size_t>(o.min_tiles), o.wait_idle ? &status : nullptr,
@@ -356,7 +375,7 @@ int32_t marker_id(const RegionKey& k) {
 // rt/<topic> (transient-local, so RViz started later gets the whole map), re-meshed at most once per
 // --period after its tile changed; a region whose mesh is empty is deleted. One JSON line per marker.
 int run_rviz(const RvizOptions& o) {
-  auto p = participant(o.common.dds);
+  auto p = participant(o.common.settings.dds);
   const RegionGrid regions = grid(o.common);
   client::TileFollower f(*p, regions);
   auto markers = p->create_writer<ros2::Marker>(transport::ros_topic(o.topic), transport::ros_marker_qos());
@@ -445,7 +464,7 @@ void add_rviz(CLI::App& app, cli::Action& action) {
       ->type_name("S")
       ->check(CLI::NonNegativeNumber);
   add_common_options(*sub, o->common);
-  cli::on_selected(*sub, action, [o] { return run_rviz(*o); });
+  cli::on_selected(*sub, action, configured(o->common, [o] { return run_rviz(*o); }));
 }
 
 // The subcommands' options and help.
@@ -481,7 +500,7 @@ void add_robot(CLI::App& app, cli::Action& action) {
       ->type_name("S")
       ->check(CLI::Range(0.0, 1e6));
   add_common_options(*sub, o->common, false);
-  cli::on_selected(*sub, action, [o] { return run_robot(*o); });
+  cli::on_selected(*sub, action, configured(o->common, [o] { return run_robot(*o); }));
 }
 
 void add_follow(CLI::App& app, cli::Action& action) {
@@ -497,7 +516,7 @@ void add_follow(CLI::App& app, cli::Action& action) {
       ->type_name("R")
       ->check(CLI::NonNegativeNumber);
   add_common_options(*sub, o->common);
-  cli::on_selected(*sub, action, [o] { return run_follow(*o); });
+  cli::on_selected(*sub, action, configured(o->common, [o] { return run_follow(*o); }));
 }
 
 void add_query(CLI::App& app, cli::Action& action) {
@@ -518,7 +537,7 @@ void add_query(CLI::App& app, cli::Action& action) {
   sub->add_flag("--normals", o->normals, "the unit normal instead of the gradient");
   sub->add_flag("-q,--quiet", o->quiet, "no progress on stderr");
   add_common_options(*sub, o->common);
-  cli::on_selected(*sub, action, [o] { return run_query(*o); });
+  cli::on_selected(*sub, action, configured(o->common, [o] { return run_query(*o); }));
 }
 
 void add_mesh(CLI::App& app, cli::Action& action) {
@@ -551,7 +570,7 @@ void add_mesh(CLI::App& app, cli::Action& action) {
   sub->add_flag("--wait-idle", o->wait_idle, "also wait for the server to report no work left");
   sub->add_flag("-q,--quiet", o->quiet, "no progress on stderr");
   add_common_options(*sub, o->common);
-  cli::on_selected(*sub, action, [o] { return run_mesh(*o); });
+  cli::on_selected(*sub, action, configured(o->common, [o] { return run_mesh(*o); }));
 }
 
 }  // namespace

@@ -52,8 +52,24 @@ cat <<'CLIENT'
 
 ## `dnmap-client` and `dnmap-viewer`
 
-They have no configuration keys: only command-line options, listed here as their `--help` prints them.
+Their keys are the DDS set-up and the server's region geometry, with the server's names, allowed values and
+defaults (give them the values the server has), and the viewer's own. Every subcommand of `dnmap-client`
+takes `--config FILE`, `--set` and `--print-config`, as `dnmap-viewer` does; the options that stand for a
+key (`--vendor` for `dds.vendor`, `--region-size` for `regions.size`, ...) count as a `--set` where they
+stand. The other options (what to do: `--rate`, `--timeout`, ...) are listed with each `--help` below.
+
+### Keys of `dnmap-client`
+
 CLIENT
+"$client" follow --print-config --format markdown
+cat <<'VIEWER'
+
+### Keys of `dnmap-viewer`
+
+The client's, then the viewer's own.
+
+VIEWER
+"$viewer" --print-config --format markdown | sed -n '/^#### `viewer`/,$p'
 for sub in robot follow query mesh rviz; do
   echo
   echo "### \`dnmap-client $sub\`"

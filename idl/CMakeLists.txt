@@ -31,7 +31,7 @@ endif()
 # The library the server, the client and the tools link (dnmap::transport when installed): QoS presets,
 # the submap protocol, and a backend picked at run time. Shared, so the vendors stay private to it.
 add_library(dnmap_wire SHARED transport/src/participant.cpp transport/src/submap_link.cpp transport/src/qos.cpp
-                              transport/src/dds_config.cpp)
+                              transport/src/dds_config.cpp transport/src/dds_keys.cpp)
 set_target_properties(dnmap_wire PROPERTIES EXPORT_NAME transport OUTPUT_NAME dnmap_transport
   VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
 target_include_directories(dnmap_wire PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/transport/include>
@@ -51,7 +51,7 @@ endif()
 # The programs' DDS options (CLI11; private to the programs, not installed).
 add_library(dnmap_dds_cli STATIC transport/cli/dds_cli.cpp)
 target_include_directories(dnmap_dds_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/transport/cli)
-target_link_libraries(dnmap_dds_cli PUBLIC dnmap_wire CLI11::CLI11 PRIVATE dnmap_warnings dnmap_glue)
+target_link_libraries(dnmap_dds_cli PUBLIC dnmap_wire dnmap_cli_support CLI11::CLI11 PRIVATE dnmap_warnings dnmap_glue)
 
 # Throughput benchmark between two participants over the loopback profiles.
 if(DNMAP_BUILD_BENCHMARKS)

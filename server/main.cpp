@@ -17,8 +17,8 @@ void on_signal(int) {
 
 std::string key_list() {
   std::string out = "Keys (also every data/sampling/model/train key of `dnmap map --print-config`):\n";
-  for (const auto& k : dnmap::server::server_keys())
-    out += "  " + k.name + "  " + k.range + "  " + k.help + "\n";
+  for (const auto& k : dnmap::server::server_config_table().keys())
+    if (!dnmap::pipeline_config_table().contains(k.name)) out += "  " + k.name + "  " + k.range + "  " + k.help + "\n";
   return out;
 }
 
@@ -34,14 +34,10 @@ int main(int argc, char** argv) {
       "restart republishes the stored tiles and resumes the dirty regions. Progress and logs on stderr."};
   cli::setup_app(app, "dnmap-server");
   app.footer(key_list());
-  std::string config_file;
-  cli::KeyValues keys;  // --set and the options that stand for a key, in the order given
+  cli::ConfigOptions options;  // the file, then --set and the options that stand for a key, in the order given
   cli::PrintConfig print;
-  app.add_option("-c,--config", config_file, "YAML file with the sections below")
-      ->type_name("FILE")
-      ->check(CLI::ExistingFile);
-  cli::add_key_option(app, "--set", keys, "", "override one key (repeatable; later ones win)")
-      ->type_name("SECTION.KEY=V");
+  cli::add_config_options(app, options, "YAML file with the sections below", "dnmap-server --print-config");
+  cli::KeyValues& keys = options.sets;
   cli::add_key_option(app, "-s,--store", keys, "server.store", "as --set server.store=DB")->type_name("DB");
   cli::add_key_option(app, "--vendor", keys, "dds.vendor", "as --set dds.vendor=V")
       ->type_name("fastdds|cyclonedds")
@@ -56,8 +52,7 @@ int main(int argc, char** argv) {
   cli::add_print_config(app, print);
   return cli::run_app(app, argc, argv, [&] {
     server::ServerConfig config;
-    if (!config_file.empty()) config = server::load_server_config(config_file);
-    for (const auto& [key, value] : keys) server::set_server_value(config, key, value);
+    cli::apply_config_options(server::server_config_table(), config, options);
     config.validate();
     if (print.print) {
       std::cout << (print.format == "markdown" ? server::to_markdown(config) : server::to_yaml(config));

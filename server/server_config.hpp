@@ -19,7 +19,9 @@ struct ServerConfig {
   double status_period = 1.0;  // s
   std::string model_file;   // a shared model trained elsewhere (dnmap map --shared-out); empty: bootstrap
   std::string latency_log;  // JSON lines: publication-to-tile latency of every submap (benchmarks)
-  // dds.*
+  // dds.*: the keys of transport::dds_config_table(), which dnmap-client and dnmap-viewer read, spelt the
+  // same, over fields of the server's own since this library builds without a DDS vendor
+  // (ClientConfig.KeysAreTheServersKeys holds the names, ranges and defaults equal).
   std::string vendor = "fastdds";
   int domain = -1;          // -1: ROS_DOMAIN_ID, else 0
   std::string profile;      // loopback, lan, a file; empty: the vendor's variable, else loopback
@@ -95,15 +97,14 @@ struct ServerConfig {
   void validate() const;
 };
 
-struct ServerKey {
-  std::string name, range, help;
-};
-const std::vector<ServerKey>& server_keys();
+// The server's sections, then the pipeline's keys over ServerConfig::mapping (dnmap/config_table.hpp).
+const ConfigTable<ServerConfig>& server_config_table();
 
 // Sets a key (server sections, or the pipeline's); throws dnmap::Error naming the key and its range.
 void set_server_value(ServerConfig& config, const std::string& key, const std::string& value);
 void apply_server_yaml(ServerConfig& config, const std::string& yaml_text, const std::string& source);
 ServerConfig load_server_config(const std::filesystem::path& path);
+// Every key, the pipeline's included, with its effective value; reads back to the same configuration.
 std::string to_yaml(const ServerConfig& config);
 // The server sections as Markdown tables (docs/configuration.md), then the mapping defaults it changes.
 std::string to_markdown(const ServerConfig& config);

@@ -7,6 +7,8 @@
 #include <thread>
 
 #include "cli_app.hpp"
+#include "client_config.hpp"
+#include "dnmap/config_table.hpp"
 #include "dds_cli.hpp"
 #include "dnmap/install_dirs.hpp"
 #include "dnmap/transport/dds_config.hpp"
@@ -23,22 +25,61 @@ extern "C" void on_signal(int) {
   g_stop = true;
 }
 
-struct ViewerOptions {
-  transport::DdsOptions dds;
+// The viewer's keys: the client's (client_config.hpp), then viewer.*.
+struct ViewerSettings {
+  client::ClientConfig client;
   viewer::ViewerConfig vc;
-  double region_size = 50.0, margin = 3.0, x = 0, y = 0, radius = 0, duration = 0;
+};
+
+const ConfigTable<ViewerSettings>& viewer_config_table() {
+  using V = ViewerSettings;
+  static const ConfigTable<V> table =
+      ConfigTable<V>()
+          .include(client::client_config_table(), &V::client)
+          .add({text_key<V>("viewer.bind", [](V& v) -> std::string& { return v.vc.web.bind; },
+                            "address to listen on (127.0.0.1: this machine only)", {"an address", true, 255}),
+                int_key<V>("viewer.port", [](V& v) -> uint16_t& { return v.vc.web.port; }, 0, 65535,
+                           "HTTP/WebSocket port (0 picks a free one)"),
+                real_key<V>("viewer.resolution", [](V& v) -> float& { return v.vc.mesher.resolution; }, 1e-3, 100,
+                            Lower::closed, "mesh grid spacing for the browser (m)"),
+                int_key<V>("viewer.min_component_triangles",
+                           [](V& v) -> int& { return v.vc.mesher.min_component_triangles; }, 0, 1000000000,
+                           "drop mesh pieces with fewer triangles"),
+                int_key<V>("viewer.max_connections", [](V& v) -> size_t& { return v.vc.web.max_connections; }, 1,
+                           1000000, "browsers and HTTP connections at once"),
+                real_key<V>("viewer.stall_seconds", [](V& v) -> double& { return v.vc.web.stall_seconds; }, 0,
+                            86400, Lower::open, "disconnect a browser that has not read for this many seconds"),
+                text_key<V>("viewer.web_dir", [](V& v) -> std::string& { return v.vc.web.web_dir; },
+                            "the page (empty: the installed one)"),
+                text_key<V>("viewer.three_dir", [](V& v) -> std::string& { return v.vc.web.three_dir; },
+                            "three.js (Debian's libjs-three)")});
+  return table;
+}
+
+struct ViewerOptions {
+  cli::ConfigOptions config;
+  cli::PrintConfig print;
+  double x = 0, y = 0, radius = 0, duration = 0;
 };
 
 int run(const ViewerOptions& o) {
-  viewer::ViewerConfig vc = o.vc;
+  ViewerSettings settings;
+  cli::apply_config_options(viewer_config_table(), settings, o.config);
+  settings.client.validate();
+  if (o.print.print) {
+    std::cout << cli::print_config(viewer_config_table(), settings, o.print);
+    return cli::kExitOk;
+  }
+  viewer::ViewerConfig vc = settings.vc;
   if (vc.web.web_dir.empty()) vc.web.web_dir = data_dir("viewer", DNMAP_VIEWER_WEB_DIR);
   vc.mesher.validate();
   vc.web.validate();
 
-  const auto dds = transport::resolve_dds(o.dds, transport::DdsEnvironment::current());
+  const transport::DdsOptions& dds_options = settings.client.dds;
+  const auto dds = transport::resolve_dds(dds_options, transport::DdsEnvironment::current());
   std::fprintf(stderr, "[dnmap-viewer] %s\n", dds.describe().c_str());
   auto participant = transport::Participant::create(dds.config);
-  const RegionGrid grid(o.region_size, o.margin);
+  const RegionGrid grid = settings.client.grid();
 
   client::TileFollower follower(*participant, grid);
   // Shared with the follower's callback, which may still run on the follower's thread while run() returns.
@@ -56,7 +97,7 @@ int run(const ViewerOptions& o) {
       participant->create_reader<msg::ServerStatus>(transport::kStatusTopic, transport::status_qos());
 
   std::printf("dnmap-viewer: serving %s (domain %d, %s%s)\n", view.url().c_str(), participant->domain_id(),
-              transport::vendor_name(o.dds.vendor), participant->secure() ? ", secured" : "");
+              transport::vendor_name(dds_options.vendor), participant->secure() ? ", secured" : "");
   std::fflush(stdout);
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
@@ -85,42 +126,45 @@ int main(int argc, char** argv) {
       "browsers. Prints the page's URL on its first line of output."};
   cli::setup_app(app, "dnmap-viewer");
   ViewerOptions o;
-  o.vc.mesher.resolution = 0.2f;
-  o.vc.mesher.min_component_triangles = 50;
-  app.add_option("--bind", o.vc.web.bind, "address to listen on (127.0.0.1: this machine only)")
+  cli::KeyValues& keys = o.config.sets;
+  cli::add_config_options(app, o.config, "YAML file with sections dds, security, regions, viewer",
+                          "dnmap-viewer --print-config");
+  cli::add_print_config(app, o.print);
+  cli::add_key_option(app, "--bind", keys, "viewer.bind", "address to listen on (127.0.0.1: this machine only)")
       ->type_name("ADDR");
-  app.add_option("-p,--port", o.vc.web.port, "HTTP/WebSocket port (0 picks a free one)")
+  cli::add_key_option(app, "-p,--port", keys, "viewer.port", "HTTP/WebSocket port (0 picks a free one)")
       ->check(CLI::Range(0, 65535));
-  app.add_option("-r,--resolution", o.vc.mesher.resolution, "mesh grid spacing for the browser")
+  cli::add_key_option(app, "-r,--resolution", keys, "viewer.resolution", "mesh grid spacing for the browser")
       ->type_name("M")
       ->check(CLI::Range(1e-3, 100.0));
-  app.add_option("--min-component", o.vc.mesher.min_component_triangles,
-                 "drop mesh pieces with fewer triangles")
+  cli::add_key_option(app, "--min-component", keys, "viewer.min_component_triangles",
+                      "drop mesh pieces with fewer triangles")
       ->type_name("N")
       ->check(CLI::NonNegativeNumber);
   app.add_option("-x,--x", o.x, "centre of the followed area (with --radius)");
   app.add_option("-y,--y", o.y, "centre of the followed area (with --radius)");
   app.add_option("--radius", o.radius, "follow only the regions within R of (x, y) (0: all)")
       ->check(CLI::NonNegativeNumber);
-  app.add_option("--max-connections", o.vc.web.max_connections, "browsers and HTTP connections at once")
+  cli::add_key_option(app, "--max-connections", keys, "viewer.max_connections",
+                      "browsers and HTTP connections at once")
       ->check(CLI::Range(1, 1000000));
-  app.add_option("--stall-seconds", o.vc.web.stall_seconds,
-                 "disconnect a browser that has not read for S seconds")
+  cli::add_key_option(app, "--stall-seconds", keys, "viewer.stall_seconds",
+                      "disconnect a browser that has not read for S seconds")
       ->type_name("S")
       ->check(CLI::PositiveNumber);
-  app.add_option("--web-dir", o.vc.web.web_dir, "the page (default: the installed one)")
+  cli::add_key_option(app, "--web-dir", keys, "viewer.web_dir", "the page (default: the installed one)")
       ->check(CLI::ExistingDirectory);
-  app.add_option("--three-dir", o.vc.web.three_dir, "three.js (default: Debian's libjs-three)")
+  cli::add_key_option(app, "--three-dir", keys, "viewer.three_dir", "three.js (default: Debian's libjs-three)")
       ->check(CLI::ExistingDirectory);
   app.add_option("--duration", o.duration, "stop after S seconds (0: on SIGINT/SIGTERM)")
       ->type_name("S")
       ->check(CLI::NonNegativeNumber);
-  app.add_option("--region-size", o.region_size, "the server's regions.size")
+  cli::add_key_option(app, "--region-size", keys, "regions.size", "the server's regions.size")
       ->type_name("M")
       ->check(CLI::Range(1e-3, 1e6));
-  app.add_option("--margin", o.margin, "the server's regions.margin")
+  cli::add_key_option(app, "--margin", keys, "regions.margin", "the server's regions.margin")
       ->type_name("M")
       ->check(CLI::Range(0.0, 1e6));
-  transport::add_dds_options(app, o.dds);
+  transport::add_dds_options(app, keys);
   return cli::run_app(app, argc, argv, [&] { return run(o); });
 }

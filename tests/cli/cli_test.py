@@ -64,13 +64,14 @@ helps = {
     ("dnmap-client", "robot"): ["--data", "--robot-id", "--rate", "--first", "--last", "--step", "--resend-after",
                                 "--timeout", "--vendor", "--domain", "--dds-profile", "--profile-dir", "--security",
                                 "--identity"],
-    ("dnmap-client", "follow"): ["--duration", "--x", "--y", "--radius", "--region-size", "--margin", "--vendor"],
+    ("dnmap-client", "follow"): ["--duration", "--x", "--y", "--radius", "--region-size", "--margin", "--vendor",
+                                 "--config", "--set", "--print-config"],
     ("dnmap-client", "query"): ["--points", "--settle", "--timeout", "--normals", "--region-size", "--domain"],
     ("dnmap-client", "mesh"): ["--out", "--resolution", "--box", "--settle", "--timeout", "--min-tiles",
                                "--query-bench", "--wait-idle", "--quiet", "--region-size", "--margin", "--security"],
     ("dnmap-viewer",): ["--bind", "--port", "--resolution", "--min-component", "--x", "--radius", "--max-connections",
                         "--stall-seconds", "--web-dir", "--three-dir", "--duration", "--region-size", "--vendor",
-                        "--domain", "--dds-profile", "--version"],
+                        "--domain", "--dds-profile", "--version", "--config", "--set", "--print-config"],
 }
 for path, options in helps.items():
     for flag in ("-h", "--help"):
@@ -110,6 +111,12 @@ bad = [
     (("dnmap-client", "query", "--domain", "-3"), "--domain"),
     (("dnmap-client",), "subcommand"),
     (("dnmap-viewer", "--port", "70000"), "--port"),
+    # The client's and the viewer's keys: the one engine's refusals, naming the key.
+    (("dnmap-client", "follow", "--print-config", "--set", "regions.margin=30"), "regions.margin"),
+    (("dnmap-client", "query", "--print-config", "--set", "model.bits=4"), "model.bits"),
+    (("dnmap-client", "mesh", "--out", "m.ply", "--print-config", "--set", "dds.domain=300"), "dds.domain"),
+    (("dnmap-viewer", "--print-config", "--set", "viewer.port=70000"), "viewer.port"),
+    (("dnmap-viewer", "--print-config", "--set", "viewer.bind="), "viewer.bind"),
 ]
 for args, name in bad:
     p = run(*args)
@@ -145,6 +152,27 @@ p = run("dnmap-server", "--print-config", "--store", "b.db", "--set", "server.st
 check(yaml_value(p.stdout, "server", "store") == "a.db" and yaml_value(p.stdout, "regions", "size") == "40"
       and yaml_value(p.stdout, "train", "batch") == "1024",
       "dnmap-server: --set after --store wins; server and mapping keys both set")
+# The client's and the viewer's keys: the file first, then the options and --set in the order typed.
+with tempfile.TemporaryDirectory(prefix="dnmap_cli_keys_") as tmp:
+    with open(f"{tmp}/client.yaml", "w") as f:
+        f.write("regions:\n  size: 40\n  margin: 5\ndds:\n  domain: 7\n  vendor: cyclonedds\n")
+    p = run("dnmap-client", "follow", "--config", f"{tmp}/client.yaml", "--print-config", "--domain", "9",
+            "--set", "regions.margin=2", "--margin", "1.5")
+    check(p.returncode == 0 and yaml_value(p.stdout, "dds", "domain") == "9"
+          and yaml_value(p.stdout, "dds", "vendor") == "cyclonedds" and yaml_value(p.stdout, "regions", "size") == "40"
+          and yaml_value(p.stdout, "regions", "margin") == "1.5",
+          f"dnmap-client follow: file, then --domain/--set/--margin in order ({p.stdout!r} {p.stderr[-200:]!r})")
+    with open(f"{tmp}/viewer.yaml", "w") as f:
+        f.write("viewer:\n  port: 9000\n  resolution: 0.25\nregions:\n  size: 40\n")
+    p = run("dnmap-viewer", "--config", f"{tmp}/viewer.yaml", "--print-config", "--port", "9100")
+    check(p.returncode == 0 and yaml_value(p.stdout, "viewer", "port") == "9100"
+          and yaml_value(p.stdout, "viewer", "resolution") == "0.25" and yaml_value(p.stdout, "regions", "size") == "40",
+          f"dnmap-viewer: file, then --port ({p.stdout!r} {p.stderr[-200:]!r})")
+    with open(f"{tmp}/server.yaml", "w") as f:
+        f.write("server:\n  store: s.db\n")
+    p = run("dnmap-client", "query", "--config", f"{tmp}/server.yaml", "--print-config")
+    check(p.returncode == 2 and f"{tmp}/server.yaml:2" in p.stderr and "unknown config section" in p.stderr,
+          f"dnmap-client: a key it has not is refused with the file and line ({p.stderr.strip()[:200]!r})")
 
 # Progress on stderr, stdout clean.
 with tempfile.TemporaryDirectory(prefix="dnmap_cli_test_") as tmp:

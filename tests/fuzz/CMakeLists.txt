@@ -15,8 +15,11 @@ set(core_src ${PROJECT_SOURCE_DIR}/core/src)
 set(DNMAP_FUZZ_SECONDS 30 CACHE STRING "seconds each fuzz ctest entry fuzzes")
 
 file(GLOB fuzz_core_sources CONFIGURE_DEPENDS ${core_src}/*.cpp)
-add_library(dnmap_fuzz_core STATIC ${fuzz_core_sources} ${PROJECT_SOURCE_DIR}/server/server_config.cpp)
-target_include_directories(dnmap_fuzz_core PRIVATE ${PROJECT_SOURCE_DIR}/core/include ${core_src})
+# The server's configuration and the DDS set-up's keys (dds_keys.cpp needs no vendor) for the config harness.
+add_library(dnmap_fuzz_core STATIC ${fuzz_core_sources} ${PROJECT_SOURCE_DIR}/server/server_config.cpp
+                                   ${PROJECT_SOURCE_DIR}/idl/transport/src/dds_keys.cpp)
+target_include_directories(dnmap_fuzz_core PRIVATE ${PROJECT_SOURCE_DIR}/core/include ${core_src}
+                                                   ${PROJECT_SOURCE_DIR}/idl/transport/include)
 target_include_directories(dnmap_fuzz_core SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(dnmap_fuzz_core PRIVATE ${PCL_DEFINITIONS})
 target_compile_options(dnmap_fuzz_core PRIVATE -fsanitize=fuzzer-no-link,address,undefined
@@ -55,7 +58,8 @@ endforeach()
 dnmap_fuzzer(dnmap_fuzz_tile_assembler 4096 tile_assembler_fuzz.cpp ${PROJECT_SOURCE_DIR}/client/tile_assembler.cpp)
 target_include_directories(dnmap_fuzz_tile_assembler PRIVATE ${PROJECT_SOURCE_DIR}/client)
 dnmap_fuzzer(dnmap_fuzz_config 12288 config_fuzz.cpp)
-target_include_directories(dnmap_fuzz_config PRIVATE ${PROJECT_SOURCE_DIR}/server)
+target_include_directories(dnmap_fuzz_config PRIVATE ${PROJECT_SOURCE_DIR}/server
+                                                     ${PROJECT_SOURCE_DIR}/idl/transport/include)
 dnmap_fuzzer(dnmap_fuzz_kitti 4096 kitti_fuzz.cpp)
 dnmap_fuzzer(dnmap_fuzz_mesh 4096 mesh_fuzz.cpp)
 dnmap_fuzzer(dnmap_fuzz_point_cloud 4096 point_cloud_fuzz.cpp)

@@ -1,11 +1,12 @@
-// libFuzzer: the YAML configuration parsers (dnmap's pipeline config, `dnmap map --config`, and
-// dnmap-server's, `--config`) on the same bytes. Bad input must be refused with a dnmap::Error (anything
+// libFuzzer: the YAML configuration parsers (dnmap's pipeline config, `dnmap map --config`, dnmap-server's,
+// `--config`, and the DDS set-up's keys that dnmap-client and dnmap-viewer read) on the same bytes. Bad input must be refused with a dnmap::Error (anything
 // else escapes and is a crash); an accepted config must print (to_yaml) to a text that parses back to the
 // same config, printed identically.
 #include <cstdlib>
 #include <string>
 
 #include "dnmap/config.hpp"
+#include "dnmap/transport/dds_config.hpp"
 #include "server_config.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
@@ -40,6 +41,22 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       dnmap::server::ServerConfig again;
       dnmap::server::apply_server_yaml(again, printed, "printed.yaml");
       if (dnmap::server::to_yaml(again) != printed) std::abort();
+    }
+  }
+  {
+    const auto& table = dnmap::transport::dds_config_table();
+    dnmap::transport::DdsOptions o;
+    bool ok = true;
+    try {
+      table.apply_yaml(o, text, "fuzz.yaml");
+    } catch (const dnmap::Error&) {
+      ok = false;
+    }
+    if (ok) {
+      const std::string printed = table.to_yaml(o);
+      dnmap::transport::DdsOptions again;
+      table.apply_yaml(again, printed, "printed.yaml");
+      if (table.to_yaml(again) != printed) std::abort();
     }
   }
   return 0;

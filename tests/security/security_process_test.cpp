@@ -310,8 +310,8 @@ TEST(SecureConfig, MissingFilesAreNamed) {
   out = run(server + " --set security.enabled=true --set security.dir=" + fleet.pki().string() +
             " --set security.identity=robot_7 --store /dev/null --domain 229 2>&1");
   EXPECT_NE(out.find((fleet.pki() / "robot_7/cert.pem").string() + " is missing"), std::string::npos) << out;
-  out = run(server + " --set security.enabled=yes --print-config 2>&1");
-  EXPECT_NE(out.find("security.enabled: value 'yes' is out of range"), std::string::npos) << out;
+  out = run(server + " --set security.enabled=sure --print-config 2>&1");
+  EXPECT_NE(out.find("security.enabled: value 'sure' is out of range (allowed: true | false)"), std::string::npos) << out;
 }
 
 }  // namespace

@@ -21,12 +21,15 @@ TEST(ServerConfig, YamlAndOverridesReachServerAndPipelineKeys) {
   EXPECT_EQ(c.mapping.train.batch, 1024);
   EXPECT_EQ(c.update_iterations, 55);
   c.validate();
-  // The effective configuration reads back to the same values.
+  // The effective configuration, the pipeline's sections included, reads back to the same values.
   ServerConfig d;
   const std::string yaml = to_yaml(c);
-  apply_server_yaml(d, yaml.substr(0, yaml.find("# mapping sections")), "round trip");
+  apply_server_yaml(d, yaml, "round trip");
+  EXPECT_EQ(to_yaml(d), yaml);
   EXPECT_EQ(d.store, c.store);
   EXPECT_EQ(d.update_iterations, 55);
+  EXPECT_EQ(d.mapping.model.bits, 6);
+  EXPECT_EQ(d.mapping.train.batch, 1024);
 }
 
 // The store's integrity check may be turned off with 0, as its help says; below 0 is refused.
@@ -53,7 +56,12 @@ TEST(ServerConfig, ErrorsNameTheKeyAndRange) {
   EXPECT_NE(message("dds.vendor", "opensplice").find("dds.vendor"), std::string::npos);
   EXPECT_NE(message("dds.domain", "999").find("[-1, 232]"), std::string::npos);
   EXPECT_NE(message("regions.size", "-1").find("regions.size"), std::string::npos);
-  EXPECT_NE(message("server.colour", "red").find("unknown config key server.colour"), std::string::npos);
+  EXPECT_NE(message("server.colour", "red").find("unknown config key 'server.colour' (keys of server: id store"),
+            std::string::npos);
+  EXPECT_NE(message("servr.id", "x").find("unknown config section in 'servr.id' (sections: server dds"),
+            std::string::npos);
+  EXPECT_NE(message("server.id", "").find("server.id: needs a value"), std::string::npos);
+  EXPECT_NE(message("limits.max_points", "1.5").find("limits.max_points"), std::string::npos);
   EXPECT_NE(message("model.bits", "99").find("model.bits"), std::string::npos);
   EXPECT_NE(message("update.iterations", "ten").find("update.iterations"), std::string::npos);
   ServerConfig m;
@@ -78,10 +86,10 @@ TEST(ServerConfig, SecurityKeys) {
   c.validate();
   EXPECT_NE(to_yaml(c).find("  enabled: true"), std::string::npos);
   try {
-    set_server_value(c, "security.enabled", "on");
+    set_server_value(c, "security.enabled", "maybe");
     FAIL();
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("security.enabled: value 'on' is out of range (allowed: false | true)"),
+    EXPECT_NE(std::string(e.what()).find("security.enabled: value 'maybe' is out of range (allowed: true | false)"),
               std::string::npos)
         << e.what();
   }

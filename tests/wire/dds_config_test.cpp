@@ -147,13 +147,15 @@ TEST_F(DdsConfig, DomainOptionBeatsRosDomainIdWhichBeatsZero) {
 }
 
 TEST_F(DdsConfig, CommandLineSpelling) {
-  // The options as the programs spell them (dds_cli.hpp), parsed by CLI11.
+  // The options as the programs spell them (dds_cli.hpp), parsed by CLI11: each stands for its key.
   auto parse = [](std::vector<std::string> args) {
     CLI::App app;
-    DdsOptions o;
-    add_dds_options(app, o);
+    cli::KeyValues keys;
+    add_dds_options(app, keys);
     std::reverse(args.begin(), args.end());  // CLI11 takes a vector in reverse order
     app.parse(args);
+    DdsOptions o;
+    for (const auto& [key, value] : keys) dds_config_table().set(o, key, value);
     return o;
   };
   const DdsOptions o = parse({"--vendor", "cyclonedds", "--domain", "9", "--dds-profile", "lan"});
@@ -164,6 +166,28 @@ TEST_F(DdsConfig, CommandLineSpelling) {
   EXPECT_THROW(parse({"--domain", "x"}), CLI::ParseError);
   EXPECT_THROW(parse({"--domain", "233"}), CLI::ParseError);
   EXPECT_THROW(parse({"--vendor", "opensplice"}), CLI::ParseError);
+  // The last one typed wins, as with --set.
+  EXPECT_EQ(parse({"--domain", "3", "--domain", "4"}).domain, 4);
+}
+
+// The keys the options stand for, as a file or --set gives them.
+TEST_F(DdsConfig, KeysOfTheDdsSetUp) {
+  DdsOptions o;
+  dds_config_table().apply_yaml(o, "dds:\n  vendor: cyclonedds\n  domain: 12\n  profile: lan\n"
+                                   "security:\n  dir: /pki\n  identity: robot_3\n", "c.yaml");
+  EXPECT_EQ(o.vendor, Vendor::cyclonedds);
+  EXPECT_EQ(o.domain, 12);
+  EXPECT_EQ(o.profile, "lan");
+  EXPECT_EQ(o.security_dir, "/pki");
+  EXPECT_EQ(o.identity, "robot_3");
+  dds_config_table().set(o, "dds.domain", "-1");
+  EXPECT_FALSE(o.domain.has_value());  // -1: ROS_DOMAIN_ID, else 0
+  EXPECT_EQ(dds_config_table().get(o, "dds.domain"), "-1");
+  EXPECT_THROW(dds_config_table().set(o, "dds.domain", "233"), Error);
+  EXPECT_THROW(dds_config_table().set(o, "dds.vendor", "opensplice"), Error);
+  DdsOptions back;
+  dds_config_table().apply_yaml(back, dds_config_table().to_yaml(o), "printed.yaml");
+  EXPECT_EQ(dds_config_table().to_yaml(back), dds_config_table().to_yaml(o));
 }
 
 }  // namespace

@@ -124,13 +124,11 @@ CLI::Option* add_key_option(CLI::App& app, const std::string& name, KeyValues& o
   return opt;
 }
 
-void add_config_options(CLI::App& app, ConfigOptions& options) {
-  app.add_option("-c,--config", options.file,
-                 "YAML file with sections data, sampling, model, train, mesh, eval")
-      ->check(CLI::ExistingFile)
-      ->group("Configuration");
+void add_config_options(CLI::App& app, ConfigOptions& options, const std::string& file_help,
+                        const std::string& lister) {
+  app.add_option("-c,--config", options.file, file_help)->check(CLI::ExistingFile)->group("Configuration");
   add_key_option(app, "--set", options.sets, "",
-                 "override one key, SECTION.KEY=VALUE (repeatable; `dnmap map --print-config` lists them)")
+                 "override one key, SECTION.KEY=VALUE (repeatable; `" + lister + "` lists them)")
       ->type_name("SECTION.KEY=V")
       ->group("Configuration");
 }

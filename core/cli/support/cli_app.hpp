@@ -10,6 +10,8 @@
 #include <utility>
 #include <vector>
 
+#include "dnmap/config_table.hpp"
+
 namespace dnmap::cli {
 
 constexpr int kExitOk = 0;
@@ -39,12 +41,23 @@ using KeyValues = std::vector<std::pair<std::string, std::string>>;
 CLI::Option* add_key_option(CLI::App& app, const std::string& name, KeyValues& out, const std::string& key,
                             const std::string& help);
 
-// The pipeline's configuration options of `dnmap map`, `mesh`, `eval`: --config FILE and repeated --set.
+// A program's configuration options: --config FILE and repeated --set (and the options that stand for a
+// key, recorded into `sets` where they stand). `file_help` says what the file holds, `lister` which
+// command lists the keys.
 struct ConfigOptions {
   std::string file;
   KeyValues sets;  // ("section.key", "value")
 };
-void add_config_options(CLI::App& app, ConfigOptions& options);
+void add_config_options(CLI::App& app, ConfigOptions& options,
+                        const std::string& file_help = "YAML file with sections data, sampling, model, train, mesh, eval",
+                        const std::string& lister = "dnmap map --print-config");
+// `config` with the file, then the keys in the order given (dnmap/config_table.hpp: every error names
+// the key, and the file and line).
+template <class C>
+void apply_config_options(const ConfigTable<C>& table, C& config, const ConfigOptions& options) {
+  if (!options.file.empty()) table.apply_file(config, options.file);
+  for (const auto& [key, value] : options.sets) table.set(config, key, value);
+}
 
 // --print-config [--format yaml|markdown]
 struct PrintConfig {
@@ -52,5 +65,9 @@ struct PrintConfig {
   std::string format = "yaml";
 };
 void add_print_config(CLI::App& app, PrintConfig& options);
+template <class C>
+std::string print_config(const ConfigTable<C>& table, const C& config, const PrintConfig& options) {
+  return options.format == "markdown" ? markdown_key_table(table.markdown_keys(config)) : table.to_yaml(config);
+}
 
 }  // namespace dnmap::cli

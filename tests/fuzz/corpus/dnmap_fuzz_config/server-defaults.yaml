@@ -1,62 +1,68 @@
 server:
-  id: dnmap-server  # text: name in the status topic
-  store: dnmap-server.db  # text: SQLite database (WAL) holding submaps, models and tiles
-  store_check_s: 10  # (0, 3600]: seconds the integrity check of the store at open may take (0: none; unfinished: not a failure)
-  status_period: 1  # (0, 3600]: seconds between status samples
-  model_file: ""  # text: shared model (decoder + component sets) trained elsewhere; empty: see bootstrap.mode
-  latency_log: ""  # text: append one JSON line per submap when a tile first includes it (empty: off)
+  id: dnmap-server                  # name in the status topic; 1..64 bytes of text
+  store: dnmap-server.db            # SQLite database (WAL) holding submaps, models and tiles; text
+  store_check_s: 10                 # seconds the integrity check of the store at open may take (0: none; unfinished: not a failure); [0, 3600]
+  status_period: 1                  # seconds between status samples; (0, 3600]
+  model_file: ""                    # shared model (decoder + component sets) trained elsewhere; empty: see bootstrap.mode; text
+  latency_log: ""                   # append one JSON line per submap when a tile first includes it (empty: off); text
+  max_trainers: 16                  # region trainers held in memory; the least recently used beyond it is saved and rebuilt later; integer in [1, 100000]
 
 dds:
-  vendor: fastdds  # fastdds | cyclonedds: DDS implementation
-  domain: -1  # integer in [-1, 232]: DDS domain id (-1: ROS_DOMAIN_ID, else 0)
-  profile: ""  # text: loopback, lan, or a vendor XML file (empty: FASTRTPS_DEFAULT_PROFILES_FILE or CYCLONEDDS_URI when set, else loopback; docs/deploy.md)
-  profile_dir: ""  # text: folder of the named profiles <vendor>-<name>.xml (empty: the installed share/dnmap/dds)
+  vendor: fastdds                   # DDS implementation; fastdds | cyclonedds
+  domain: -1                        # DDS domain id (-1: ROS_DOMAIN_ID, else 0); integer in [-1, 232]
+  profile: ""                       # loopback, lan, or a vendor XML file (empty: FASTRTPS_DEFAULT_PROFILES_FILE or CYCLONEDDS_URI when set, else loopback; docs/deploy.md); text
+  profile_dir: ""                   # folder of the named profiles <vendor>-<name>.xml (empty: the installed share/dnmap/dds); text
 
 security:
-  enabled: false  # false | true: DDS-Security: authenticated, access-controlled, encrypted; robots write only as themselves
-  dir: ""  # text: PKI folder made by deploy/security/dnmap-pki.sh (CAs, governance, CRL, one folder per identity)
-  identity: server  # text: this server's identity: the folder of security.dir holding cert.pem, key.pem, permissions.p7s
+  enabled: false                    # DDS-Security: authenticated, access-controlled, encrypted; robots write only as themselves; true | false
+  dir: ""                           # PKI folder made by deploy/security/dnmap-pki.sh (CAs, governance, CRL, one folder per identity); text
+  identity: server                  # this server's identity: the folder of security.dir holding cert.pem, key.pem, permissions.p7s; text
 
 ros:
-  cloud_topic: ""  # text: ROS 2 topic of sensor_msgs/msg/PointCloud2 clouds to ingest, e.g. points (empty: off)
-  tf_topic: tf  # text: ROS 2 topic of tf2_msgs/msg/TFMessage transforms
-  tf_static_topic: tf_static  # text: ROS 2 topic of the static transforms
-  map_frame: map  # text: the frame the clouds are posed in
-  robot_id: ros2  # text: the robot id the ROS 2 clouds are stored under
+  cloud_topic: ""                   # ROS 2 topic of sensor_msgs/msg/PointCloud2 clouds to ingest, e.g. points (empty: off); text
+  tf_topic: tf                      # ROS 2 topic of tf2_msgs/msg/TFMessage transforms; text
+  tf_static_topic: tf_static        # ROS 2 topic of the static transforms; text
+  pose_source: tf                   # what poses the clouds: tf (ros.tf_topic), or odometry (nav_msgs/msg/Odometry on ros.odom_topic, its header.frame_id being ros.map_frame); ros.tf_static_topic is read with either; tf | odometry
+  odom_topic: odom                  # ROS 2 topic of nav_msgs/msg/Odometry (ros.pose_source odometry); text
+  map_frame: map                    # the frame the clouds are posed in; text
+  robot_id: ros2                    # the robot id the ROS 2 clouds are stored under; text
 
 regions:
-  size: 50  # (1, 10000]: edge of a square region (m)
-  margin: 3  # [0, regions.size / 2): overlap of a tile beyond its region (m)
+  size: 50                          # edge of a square region (m); (1, 10000]
+  margin: 3                         # overlap of a tile beyond its region (m); [0, regions.size / 2)
 
 update:
-  iterations: 100  # integer in [1, 1000000]: training steps per tile update
-  replay_samples: 1500000  # integer in [1000, 100000000]: samples kept per region
-  refine_iterations: 3000  # integer in [0, 100000000]: steps a region keeps getting while the server is idle
-  refine_chunk: 500  # integer in [1, 1000000]: steps per refinement update while idle (each publishes a tile)
-  publish_tolerance: 0  # [0, 1]: a float row clients hold is re-sent once it moved by more than this (0: every change)
-  prefetch_submaps: 16  # integer in [0, 1024]: accepted submaps sampled ahead on a worker thread, queued or ready (0: none)
-  max_failures: 3  # integer in [1, 1000]: failed updates in a row before a region or submap is quarantined (reported in the status)
+  iterations: 10                    # training steps of the update that publishes new submaps (small: latency); integer in [1, 1000000]
+  replay_samples: 1500000           # samples kept per region; integer in [1000, 100000000]
+  refine_iterations: 3000           # steps a region keeps getting while the server is idle; integer in [0, 100000000]
+  refine_chunk: 3000                # steps per refinement update while idle (each publishes a tile; yields to new submaps); integer in [1, 1000000]
+  publish_tolerance: 0              # a float row clients hold is re-sent once it moved by more than this (0: every change); [0, 1]
+  prefetch_submaps: 16              # accepted submaps sampled ahead on a worker thread, queued or ready (0: none); integer in [0, 1024]
+  max_failures: 3                   # failed updates in a row before a region or submap is quarantined (reported in the status); integer in [1, 1000]
 
 bootstrap:
-  mode: pretrained  # pretrained | joint: pretrained: serve from the first submap with server.model_file (empty: the model shipped in deploy/models); joint: train the shared model on the first submaps
-  submaps: 6  # integer in [1, 100000]: accepted submaps before the shared model is trained
-  iterations: 1500  # integer in [1, 1000000]: joint training steps of the shared model
-  wait: 10  # (0, 86400]: seconds after the first submap before bootstrapping with fewer submaps
+  mode: pretrained                  # pretrained: serve from the first submap with server.model_file (empty: the model shipped in deploy/models); joint: train the shared model on the first submaps; pretrained | joint
+  submaps: 6                        # accepted submaps before the shared model is trained; integer in [1, 100000]
+  iterations: 1500                  # joint training steps of the shared model; integer in [1, 1000000]
+  wait: 10                          # seconds after the first submap before bootstrapping with fewer submaps; (0, 86400]
 
 limits:
-  max_points: 1e+06  # (0, 1e+08]: points per submap
-  max_robot_id_length: 64  # (0, 1024]: robot id length
-  max_point_range: 300  # (0, 100000]: largest point range (m)
-  max_distance_from_origin: 20000  # (0, 1e+09]: largest sensor distance from the map origin (m)
-  max_frame_id_length: 64  # (0, 1024]: frame id length
+  max_points: 1000000               # points per submap; integer in [1, 100000000]
+  max_robot_id_length: 64           # robot id length; integer in [1, 1024]
+  max_point_range: 300              # largest point range (m); (0, 100000]
+  max_distance_from_origin: 20000   # largest sensor distance from the map origin (m); (0, 1e+09]
+  max_frame_id_length: 64           # frame id length; integer in [1, 1024]
 
 quota:
-  submaps_per_s: 20  # (0, 1e+06]: submaps a robot may send per second, sustained
-  points_per_s: 5e+06  # (0, 1e+10]: points a robot may send per second, sustained
-  burst_s: 5  # (0, 3600]: seconds of both rates a robot may send at once
-  max_robots: 256  # integer in [1, 100000]: distinct robot ids served (others are rejected)
+  submaps_per_s: 20                 # submaps a robot may send per second, sustained; (0, 1e+06]
+  points_per_s: 5e+06               # points a robot may send per second, sustained; (0, 1e+10]
+  burst_s: 5                        # seconds of both rates a robot may send at once; (0, 3600]
+  max_robots: 256                   # distinct robot ids served (others are rejected); integer in [1, 100000]
 
-# mapping sections (data, sampling, model, train) as in `dnmap map --print-config`:
+store:
+  absorb_submaps: 500               # submaps fed to a region before its replay is saved and the submaps it absorbed may be pruned (0: never prune); integer in [0, 10000000]
+  quota_gb: 64                      # GB of live store pages beyond which new submaps are refused with a reason (0: no quota); [0, 1e+06]
+
 data:
   first_frame: 0                    # first frame of the sequence to use; integer in [0, 100000000]
   last_frame: -1                    # last frame (inclusive), -1 = the last one; integer in [-1, 100000000]
@@ -73,7 +79,7 @@ sampling:
   surface_samples: 3                # N_S, samples per ray in the +-band_sigmas*s band; integer in [0, 1000]
   free_samples: 6                   # N_F, free-space samples per ray; integer in [0, 1000]
   band_sigmas: 3                    # half-width of the surface band in units of s (paper: 3); (0, 100]
-  free_mode: depth_ratio            # uniform sensor..end point, or SHINE's depth ratio; one of uniform depth_ratio
+  free_mode: depth_ratio            # uniform sensor..end point, or SHINE's depth ratio; uniform | depth_ratio
   begin_ratio: 0.5                  # depth_ratio mode: lowest ratio; [0, 0.999999]
   end_dist: 1                       # m, depth_ratio mode: reach behind the end point; [0, 100]
   seed: 42                          # sampling seed; integer in [0, 9223372036854775807]
@@ -83,13 +89,13 @@ model:
   feature_levels: 3                 # L, octree levels holding features; integer in [1, 8]
   feature_dim: 8                    # D, feature dimension; integer in [1, 64]
   bits: 8                           # B, bits per corner; integer in [1, 16]
-  mode: dnmap                       # feature mode; one of dnmap dnmap-discrete shine vq decomposition-naive
+  mode: dnmap                       # feature mode; dnmap | dnmap-discrete | shine | vq | decomposition-naive
   hidden_dim: 32                    # decoder hidden width; integer in [1, 256]
   sigma: 0.05                       # s of Eq. 3 (m); also sets the sampling band; (0, 10]
   seed: 1                           # initialisation seed; integer in [0, 9223372036854775807]
-  efficient: true                   # Eq. 14 efficient implementation; true or false
-  half_continuous: true             # baked maps store the continuous embeddings at half precision; true or false
-  interpolation: trilinear          # corner interpolation (paper: trilinear); one of trilinear smoothstep
+  efficient: true                   # Eq. 14 efficient implementation; true | false
+  half_continuous: true             # baked maps store the continuous embeddings at half precision; true | false
+  interpolation: trilinear          # corner interpolation (paper: trilinear); trilinear | smoothstep
 
 train:
   iterations: 20000                 # optimisation steps; integer in [0, 100000000]
@@ -99,7 +105,7 @@ train:
   lr_drop_factor: 0.1               # learning-rate decay factor; (0, 1]
   weight_decay: 1e-07               # decoder weight decay; [0, 1]
   eikonal_weight: 0.1               # Eikonal loss weight (Eq. 5); [0, 100]
-  freeze_shared: false              # freeze decoder and component sets; true or false
+  freeze_shared: false              # freeze decoder and component sets; true | false
   threads: 0                        # OpenMP threads, 0 = default; integer in [0, 1024]
   beta1: 0.9                        # Adam beta1; [0, 0.999999]
   beta2: 0.99                       # Adam beta2; [0, 0.999999]
@@ -108,7 +114,7 @@ train:
 
 mesh:
   resolution: 0.1                   # m, grid spacing (rounded down to divide the leaf); (0, 10]
-  method: cubes                     # marching cubes or marching tetrahedra (about 3x the triangles); one of cubes tetrahedra
+  method: cubes                     # marching cubes or marching tetrahedra (about 3x the triangles); cubes | tetrahedra
   min_component_triangles: 0        # pieces with fewer triangles are removed; integer in [0, 100000000]
   block_cells: 32                   # cells per block edge (memory bound); integer in [1, 512]
 

@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "dnmap/config_table.hpp"
 #include "dnmap/transport/transport.hpp"
 
 namespace dnmap::transport {
@@ -39,6 +40,12 @@ struct ResolvedDds {
   std::string identity;        // the DDS-Security identity; empty: not secured
   std::string describe() const;  // one line for logs
 };
+
+// The DDS set-up as configuration keys, spelt the same in every program (dnmap/config_table.hpp):
+// dds.vendor, dds.domain (-1: unset), dds.profile, dds.profile_dir, security.dir, security.identity.
+// dnmap-server, dnmap-client and dnmap-viewer include it in their tables; their --vendor, --domain, ...
+// options stand for these keys (dds_cli.hpp).
+const ConfigTable<DdsOptions>& dds_config_table();
 
 // Throws dnmap::Error naming the option or variable at fault (unknown profile name, bad ROS_DOMAIN_ID, ...).
 // `option_name` is how the program spells its profile option in messages ("--dds-profile", "dds.profile").
