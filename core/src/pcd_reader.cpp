@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <limits>
 #include <sstream>
 #include <string>
@@ -56,15 +57,20 @@ float to_float(double v) {
   return static_cast<float>(v);
 }
 
-}  // namespace
+// What the header says, checked: the fields (with their offsets), the body's encoding and where it
+// starts, the points.
+struct PcdHeader {
+  std::vector<Field> fields;
+  std::string mode;  // ascii, binary, binary_compressed
+  size_t body = 0;   // where the body starts in the file
+  size_t n = 0;      // points
+  size_t point_size = 0, values = 0;
+  int ix = -1, iy = -1, iz = -1;
+};
 
-std::vector<Vec3f> read_pcd(const std::filesystem::path& path, std::size_t* dropped) {
-  const std::string file = path.string();
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error("cannot open scan '" + file + "'");
-  const std::string data((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  const auto fail = [&](const std::string& why) { return Error(file + ": malformed PCD: " + why); };
+using Fail = std::function<Error(const std::string&)>;
 
+PcdHeader read_header(const std::string& data, const Fail& fail) {
   std::vector<Field> fields;
   std::vector<size_t> sizes;
   std::vector<char> types;
@@ -161,70 +167,106 @@ std::vector<Vec3f> read_pcd(const std::filesystem::path& path, std::size_t* drop
   }
   if (ix < 0 || iy < 0 || iz < 0) throw fail("no x, y and z fields");
   if (values > kMaxValues) throw fail(std::to_string(values) + " values per point (at most " + std::to_string(kMaxValues) + ")");
-  const size_t n = static_cast<size_t>(points);
-  std::vector<Vec3f> out;
+  PcdHeader h;
+  h.fields = std::move(fields);
+  h.mode = mode;
+  h.body = pos;
+  h.n = static_cast<size_t>(points);
+  h.point_size = point_size;
+  h.values = values;
+  h.ix = ix, h.iy = iy, h.iz = iz;
+  return h;
+}
 
-  if (mode == "ascii") {
-    // At least one character and a separator per value: a header cannot claim more than the body holds.
-    if (n > 0 && (data.size() - pos) / (2 * values) + 1 < n) throw fail("POINTS claims more points than the file holds");
-    out.reserve(n);
-    std::vector<double> v(values);
-    while (pos < data.size() && out.size() < n) {
-      size_t end = data.find('\n', pos);
-      if (end == std::string::npos) end = data.size();
-      const char* p = data.data() + pos;
-      const char* const stop = data.data() + end;
-      pos = end + 1;
-      size_t k = 0;
-      while (true) {
-        while (p < stop && std::isspace(static_cast<unsigned char>(*p))) ++p;
-        if (p >= stop) break;
-        const char* tok_end = p;
-        while (tok_end < stop && !std::isspace(static_cast<unsigned char>(*tok_end))) ++tok_end;
-        if (k == values) throw fail("a point with more than " + std::to_string(values) + " values");
-        const std::string tok(p, tok_end);
-        char* used = nullptr;
-        v[k++] = std::strtod(tok.c_str(), &used);
-        if (used != tok.c_str() + tok.size()) throw fail("'" + tok.substr(0, 20) + "' is not a number");
-        p = tok_end;
-      }
-      if (k == 0) continue;  // a blank line
-      if (k != values) throw fail("point " + std::to_string(out.size()) + " has " + std::to_string(k) + " values, not " + std::to_string(values));
-      out.emplace_back(to_float(v[fields[static_cast<size_t>(ix)].offset]), to_float(v[fields[static_cast<size_t>(iy)].offset]),
-                       to_float(v[fields[static_cast<size_t>(iz)].offset]));
+std::vector<Vec3f> read_ascii(const std::string& data, const PcdHeader& h, const Fail& fail) {
+  const auto& [fields, mode, body, n, point_size, values, ix, iy, iz] = h;
+  size_t pos = body;
+  std::vector<Vec3f> out;
+  // At least one character and a separator per value: a header cannot claim more than the body holds.
+  if (n > 0 && (data.size() - pos) / (2 * values) + 1 < n) throw fail("POINTS claims more points than the file holds");
+  out.reserve(n);
+  std::vector<double> v(values);
+  while (pos < data.size() && out.size() < n) {
+    size_t end = data.find('\n', pos);
+    if (end == std::string::npos) end = data.size();
+    const char* p = data.data() + pos;
+    const char* const stop = data.data() + end;
+    pos = end + 1;
+    size_t k = 0;
+    while (true) {
+      while (p < stop && std::isspace(static_cast<unsigned char>(*p))) ++p;
+      if (p >= stop) break;
+      const char* tok_end = p;
+      while (tok_end < stop && !std::isspace(static_cast<unsigned char>(*tok_end))) ++tok_end;
+      if (k == values) throw fail("a point with more than " + std::to_string(values) + " values");
+      const std::string tok(p, tok_end);
+      char* used = nullptr;
+      v[k++] = std::strtod(tok.c_str(), &used);
+      if (used != tok.c_str() + tok.size()) throw fail("'" + tok.substr(0, 20) + "' is not a number");
+      p = tok_end;
     }
-    if (out.size() != n) throw fail("the body holds " + std::to_string(out.size()) + " of " + std::to_string(n) + " points");
-  } else if (mode == "binary") {
-    if ((data.size() - pos) / point_size < n) throw fail("the binary body is shorter than POINTS x point size");
-    out.reserve(n);
-    for (size_t i = 0; i < n; ++i) {
-      const char* p = data.data() + pos + i * point_size;
-      out.emplace_back(to_float(value_at(p + fields[static_cast<size_t>(ix)].offset, fields[static_cast<size_t>(ix)])),
-                       to_float(value_at(p + fields[static_cast<size_t>(iy)].offset, fields[static_cast<size_t>(iy)])),
-                       to_float(value_at(p + fields[static_cast<size_t>(iz)].offset, fields[static_cast<size_t>(iz)])));
-    }
-  } else {
-    // u32 compressed size, u32 uncompressed size, LZF; the body is field after field (all x, then all y...).
-    if (data.size() - pos < 8) throw fail("the compressed body has no sizes");
-    uint32_t packed = 0, unpacked = 0;
-    std::memcpy(&packed, data.data() + pos, 4);
-    std::memcpy(&unpacked, data.data() + pos + 4, 4);
-    pos += 8;
-    if (packed > data.size() - pos) throw fail("the compressed body is shorter than its size says");
-    if (static_cast<uint64_t>(unpacked) != static_cast<uint64_t>(n) * point_size)
-      throw fail("the uncompressed size is not POINTS x point size");
-    // LZF expands at most about 100-fold: a small file cannot claim a huge body (a bomb).
-    if (unpacked > 128ull * packed + 1024) throw fail("the compressed body claims an implausible size");
-    std::vector<char> body(unpacked);
-    if (unpacked > 0 && pcl::lzfDecompress(data.data() + pos, packed, body.data(), unpacked) != unpacked)
-      throw fail("the compressed body does not decompress to its size");
-    const auto column = [&](int f, size_t i) {
-      const Field& field = fields[static_cast<size_t>(f)];
-      return to_float(value_at(body.data() + field.offset * n + i * field.size * field.count, field));
-    };
-    out.reserve(n);
-    for (size_t i = 0; i < n; ++i) out.emplace_back(column(ix, i), column(iy, i), column(iz, i));
+    if (k == 0) continue;  // a blank line
+    if (k != values) throw fail("point " + std::to_string(out.size()) + " has " + std::to_string(k) + " values, not " + std::to_string(values));
+    out.emplace_back(to_float(v[fields[static_cast<size_t>(ix)].offset]), to_float(v[fields[static_cast<size_t>(iy)].offset]),
+                     to_float(v[fields[static_cast<size_t>(iz)].offset]));
   }
+  if (out.size() != n) throw fail("the body holds " + std::to_string(out.size()) + " of " + std::to_string(n) + " points");
+  return out;
+}
+
+std::vector<Vec3f> read_binary(const std::string& data, const PcdHeader& h, const Fail& fail) {
+  const auto& [fields, mode, pos, n, point_size, values, ix, iy, iz] = h;
+  std::vector<Vec3f> out;
+  if ((data.size() - pos) / point_size < n) throw fail("the binary body is shorter than POINTS x point size");
+  out.reserve(n);
+  for (size_t i = 0; i < n; ++i) {
+    const char* p = data.data() + pos + i * point_size;
+    out.emplace_back(to_float(value_at(p + fields[static_cast<size_t>(ix)].offset, fields[static_cast<size_t>(ix)])),
+                     to_float(value_at(p + fields[static_cast<size_t>(iy)].offset, fields[static_cast<size_t>(iy)])),
+                     to_float(value_at(p + fields[static_cast<size_t>(iz)].offset, fields[static_cast<size_t>(iz)])));
+  }
+  return out;
+}
+
+std::vector<Vec3f> read_compressed(const std::string& data, const PcdHeader& h, const Fail& fail) {
+  const auto& [fields, mode, body_at, n, point_size, values, ix, iy, iz] = h;
+  size_t pos = body_at;
+  std::vector<Vec3f> out;
+  // u32 compressed size, u32 uncompressed size, LZF; the body is field after field (all x, then all y...).
+  if (data.size() - pos < 8) throw fail("the compressed body has no sizes");
+  uint32_t packed = 0, unpacked = 0;
+  std::memcpy(&packed, data.data() + pos, 4);
+  std::memcpy(&unpacked, data.data() + pos + 4, 4);
+  pos += 8;
+  if (packed > data.size() - pos) throw fail("the compressed body is shorter than its size says");
+  if (static_cast<uint64_t>(unpacked) != static_cast<uint64_t>(n) * point_size)
+    throw fail("the uncompressed size is not POINTS x point size");
+  // LZF expands at most about 100-fold: a small file cannot claim a huge body (a bomb).
+  if (unpacked > 128ull * packed + 1024) throw fail("the compressed body claims an implausible size");
+  std::vector<char> body(unpacked);
+  if (unpacked > 0 && pcl::lzfDecompress(data.data() + pos, packed, body.data(), unpacked) != unpacked)
+    throw fail("the compressed body does not decompress to its size");
+  const auto column = [&](int f, size_t i) {
+    const Field& field = fields[static_cast<size_t>(f)];
+    return to_float(value_at(body.data() + field.offset * n + i * field.size * field.count, field));
+  };
+  out.reserve(n);
+  for (size_t i = 0; i < n; ++i) out.emplace_back(column(ix, i), column(iy, i), column(iz, i));
+  return out;
+}
+
+}  // namespace
+
+std::vector<Vec3f> read_pcd(const std::filesystem::path& path, std::size_t* dropped) {
+  const std::string file = path.string();
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error("cannot open scan '" + file + "'");
+  const std::string data((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const Fail fail = [&](const std::string& why) { return Error(file + ": malformed PCD: " + why); };
+  const PcdHeader header = read_header(data, fail);
+  std::vector<Vec3f> out = header.mode == "ascii"    ? read_ascii(data, header, fail)
+                           : header.mode == "binary" ? read_binary(data, header, fail)
+                                                     : read_compressed(data, header, fail);
   const std::size_t before = out.size();
   std::erase_if(out, [](const Vec3f& p) { return !p.allFinite(); });
   if (dropped) *dropped = before - out.size();
