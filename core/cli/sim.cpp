@@ -55,72 +55,49 @@ struct RobotStats {
   size_t scans = 0, points = 0;
 };
 
-int run_sim(const SimOptions& o) {
-  const bool bench = o.bench;
-  const std::optional<fs::path> out = o.out ? std::optional<fs::path>(*o.out) : std::nullopt;
-  if (!out && !bench) throw Error("missing required option --out (see --help)");
-  const uint64_t seed = static_cast<uint64_t>(o.seed);
-
-  LidarConfig lidar = o.lidar;
-  lidar.motion_distortion = o.motion_distortion;
-  lidar.seed = seed;
-  lidar.validate();
-  const double observed_range = o.observed_range.value_or(lidar.max_range);
-  const float observed_sq = static_cast<float>(observed_range * observed_range);
-
-  TrajectoryConfig route = o.route;
-  route.robots = o.robots;
-  route.scans = o.scans;
-  route.seed = seed;
-  route.validate();
-
-  // The scene.
-  auto t0 = Clock::now();
+// The scene: a mesh file (scaled, y-up turned z-up) or a procedural city with its streets.
+struct Scene {
   TriangleMesh mesh;
   std::optional<StreetGrid> streets;
   std::string source;
+};
+
+Scene load_scene(const SimOptions& o, uint64_t seed) {
+  Scene scene;
   if (const auto& file = o.mesh) {
-    mesh = read_mesh(*file);
-    if (mesh.empty()) throw Error(*file + ": the mesh has no triangles");
+    scene.mesh = read_mesh(*file);
+    if (scene.mesh.empty()) throw Error(*file + ": the mesh has no triangles");
     const double scale = o.mesh_scale.value_or(1.0);
-    const bool y_up = o.y_up;
-    for (Vec3f& v : mesh.vertices) {
-      if (y_up) v = Vec3f(v.x(), -v.z(), v.y());  // +90 deg about x: keeps the winding
+    for (Vec3f& v : scene.mesh.vertices) {
+      if (o.y_up) v = Vec3f(v.x(), -v.z(), v.y());  // +90 deg about x: keeps the winding
       v *= static_cast<float>(scale);
     }
-    source = "mesh:" + *file;
+    scene.source = "mesh:" + *file;
   } else {
     CityConfig city_cfg;
     city_cfg.seed = seed;
     city_cfg.blocks_x = city_cfg.blocks_y = o.blocks.value_or(city_cfg.blocks_x);
     City city = generate_city(city_cfg);
-    mesh = std::move(city.mesh);
-    streets = city.streets;
-    source = "city";
+    scene.mesh = std::move(city.mesh);
+    scene.streets = city.streets;
+    scene.source = "city";
   }
-  const double scene_s = seconds_since(t0);
-  t0 = Clock::now();
-  const Bvh bvh(mesh);
-  const double bvh_s = seconds_since(t0);
-  const std::vector<Trajectory> drives =
-      streets ? street_trajectories(*streets, route) : orbit_trajectories(bvh, route);
+  return scene;
+}
 
-  if (out) {
-    std::error_code ec;
-    fs::create_directories(*out, ec);
-    if (ec) throw Error("cannot create '" + out->string() + "': " + ec.message());
-    write_ply(*out / "gt_mesh.ply", mesh);
-  }
-
-  const LidarSimulator sensor(bvh, lidar);
+// Every robot's drive scanned (each written as a KITTI sequence under `out`), the returns within
+// `observed_range` marking the observed surface; the seconds spent ray casting in `sim_s`.
+std::vector<RobotStats> scan_drives(const std::vector<Trajectory>& drives, const LidarSimulator& sensor,
+                                    const LidarConfig& lidar, double observed_range, ObservedSurface& observed,
+                                    const std::optional<fs::path>& out, bool quiet, double& sim_s) {
+  const float observed_sq = static_cast<float>(observed_range * observed_range);
   const double sweep = 1.0 / lidar.rate_hz;
-  ObservedSurface observed(mesh);
   std::vector<RobotStats> stats(drives.size());
-  double sim_s = 0.0;
   size_t total_planned = 0;
   for (const auto& d : drives) total_planned += d.poses().size();
-  ProgressBar progress("sim", static_cast<long>(total_planned), !o.quiet);
+  ProgressBar progress("sim", static_cast<long>(total_planned), !quiet);
   long scans_done = 0;
+  sim_s = 0.0;
   for (size_t k = 0; k < drives.size(); ++k) {
     std::optional<KittiWriter> writer;
     if (out) writer.emplace(*out / ("robot_" + std::to_string(k)));
@@ -145,8 +122,70 @@ int run_sim(const SimOptions& o) {
     }
     if (writer) writer->close();
   }
-
   progress.finish();
+  return stats;
+}
+
+void write_sim_json(const fs::path& file, const Scene& scene, uint64_t seed, size_t observed_count,
+                    double observed_range, const LidarConfig& lidar, const TrajectoryConfig& route,
+                    const std::vector<RobotStats>& stats) {
+  const Aabb box = scene.mesh.bounds();
+  std::ofstream js(file);
+  js << "{\n  \"source\": " << json_string(scene.source) << ",\n  \"seed\": " << seed
+     << ",\n  \"triangles\": " << scene.mesh.triangles.size() << ",\n  \"observed_triangles\": " << observed_count
+     << ",\n  \"observed_range\": " << observed_range << ",\n  \"bounds\": {\"min\": " << json_vec(box.min)
+     << ", \"max\": " << json_vec(box.max) << "}"
+     << ",\n  \"lidar\": {\"beams\": " << lidar.beams << ", \"columns\": " << lidar.columns
+     << ", \"rate_hz\": " << lidar.rate_hz << ", \"max_range\": " << lidar.max_range
+     << ", \"noise_sigma\": " << lidar.range_noise_sigma << ", \"dropout\": " << lidar.dropout
+     << ", \"motion_distortion\": " << (lidar.motion_distortion ? "true" : "false") << "}"
+     << ",\n  \"spacing\": " << route.spacing << ",\n  \"speed\": " << route.speed << ",\n  \"robots\": [";
+  for (size_t k = 0; k < stats.size(); ++k)
+    js << (k ? ", " : "") << "{\"dir\": \"robot_" << k << "\", \"scans\": " << stats[k].scans
+       << ", \"points\": " << stats[k].points << "}";
+  js << "]\n}\n";
+  if (!js) throw Error("failed writing '" + file.string() + "'");
+}
+
+int run_sim(const SimOptions& o) {
+  const bool bench = o.bench;
+  const std::optional<fs::path> out = o.out ? std::optional<fs::path>(*o.out) : std::nullopt;
+  if (!out && !bench) throw Error("missing required option --out (see --help)");
+  const uint64_t seed = static_cast<uint64_t>(o.seed);
+
+  LidarConfig lidar = o.lidar;
+  lidar.motion_distortion = o.motion_distortion;
+  lidar.seed = seed;
+  lidar.validate();
+  const double observed_range = o.observed_range.value_or(lidar.max_range);
+
+  TrajectoryConfig route = o.route;
+  route.robots = o.robots;
+  route.scans = o.scans;
+  route.seed = seed;
+  route.validate();
+
+  auto t0 = Clock::now();
+  const Scene scene = load_scene(o, seed);
+  const TriangleMesh& mesh = scene.mesh;
+  const double scene_s = seconds_since(t0);
+  t0 = Clock::now();
+  const Bvh bvh(mesh);
+  const double bvh_s = seconds_since(t0);
+  const std::vector<Trajectory> drives =
+      scene.streets ? street_trajectories(*scene.streets, route) : orbit_trajectories(bvh, route);
+
+  if (out) {
+    std::error_code ec;
+    fs::create_directories(*out, ec);
+    if (ec) throw Error("cannot create '" + out->string() + "': " + ec.message());
+    write_ply(*out / "gt_mesh.ply", mesh);
+  }
+
+  const LidarSimulator sensor(bvh, lidar);
+  ObservedSurface observed(mesh);
+  double sim_s = 0.0;
+  const std::vector<RobotStats> stats = scan_drives(drives, sensor, lidar, observed_range, observed, out, o.quiet, sim_s);
   const Aabb box = mesh.bounds();
   const size_t observed_count = observed.observed_triangles();
   size_t total_scans = 0, total_points = 0;
@@ -157,23 +196,10 @@ int run_sim(const SimOptions& o) {
   if (out) {
     // The observed parts of the triangles: pieces near a return (see dnmap/sim/observed_surface.hpp).
     write_ply(*out / "gt_observed.ply", observed.extract());
-    std::ofstream js(*out / "sim.json");
-    js << "{\n  \"source\": " << json_string(source) << ",\n  \"seed\": " << seed
-       << ",\n  \"triangles\": " << mesh.triangles.size() << ",\n  \"observed_triangles\": " << observed_count
-       << ",\n  \"observed_range\": " << observed_range << ",\n  \"bounds\": {\"min\": " << json_vec(box.min)
-       << ", \"max\": " << json_vec(box.max) << "}"
-       << ",\n  \"lidar\": {\"beams\": " << lidar.beams << ", \"columns\": " << lidar.columns
-       << ", \"rate_hz\": " << lidar.rate_hz << ", \"max_range\": " << lidar.max_range
-       << ", \"noise_sigma\": " << lidar.range_noise_sigma << ", \"dropout\": " << lidar.dropout
-       << ", \"motion_distortion\": " << (lidar.motion_distortion ? "true" : "false") << "}"
-       << ",\n  \"spacing\": " << route.spacing << ",\n  \"speed\": " << route.speed << ",\n  \"robots\": [";
-    for (size_t k = 0; k < stats.size(); ++k)
-      js << (k ? ", " : "") << "{\"dir\": \"robot_" << k << "\", \"scans\": " << stats[k].scans
-         << ", \"points\": " << stats[k].points << "}";
-    js << "]\n}\n";
-    if (!js) throw Error("failed writing '" + (*out / "sim.json").string() + "'");
+    write_sim_json(*out / "sim.json", scene, seed, observed_count, observed_range, lidar, route, stats);
   }
 
+  const std::string& source = scene.source;
   const double scans_per_s = sim_s > 0.0 ? total_scans / sim_s : 0.0;
   std::printf(
       "scene: %s, %zu triangles, bounds [%.1f %.1f %.1f] .. [%.1f %.1f %.1f] (built in %.2f s, BVH %.2f s)\n",

@@ -31,6 +31,7 @@ const TextRule kPath{"a path (empty: default)"};
 
 using C = PipelineConfig;
 
+// One entry per key, in the order printed: a table, long because the pipeline has that many keys.
 std::vector<ConfigEntry<C>> entries() {
     std::vector<ConfigEntry<C>> t;
     // data
