@@ -179,8 +179,10 @@ PcdHeader read_header(const std::string& data, const Fail& fail) {
 }
 
 std::vector<Vec3f> read_ascii(const std::string& data, const PcdHeader& h, const Fail& fail) {
-  const auto& [fields, mode, body, n, point_size, values, ix, iy, iz] = h;
-  size_t pos = body;
+  const std::vector<Field>& fields = h.fields;
+  const size_t n = h.n, values = h.values;
+  const int ix = h.ix, iy = h.iy, iz = h.iz;
+  size_t pos = h.body;
   std::vector<Vec3f> out;
   // At least one character and a separator per value: a header cannot claim more than the body holds.
   if (n > 0 && (data.size() - pos) / (2 * values) + 1 < n) throw fail("POINTS claims more points than the file holds");
@@ -215,7 +217,9 @@ std::vector<Vec3f> read_ascii(const std::string& data, const PcdHeader& h, const
 }
 
 std::vector<Vec3f> read_binary(const std::string& data, const PcdHeader& h, const Fail& fail) {
-  const auto& [fields, mode, pos, n, point_size, values, ix, iy, iz] = h;
+  const std::vector<Field>& fields = h.fields;
+  const size_t n = h.n, point_size = h.point_size, pos = h.body;
+  const int ix = h.ix, iy = h.iy, iz = h.iz;
   std::vector<Vec3f> out;
   if ((data.size() - pos) / point_size < n) throw fail("the binary body is shorter than POINTS x point size");
   out.reserve(n);
@@ -229,8 +233,9 @@ std::vector<Vec3f> read_binary(const std::string& data, const PcdHeader& h, cons
 }
 
 std::vector<Vec3f> read_compressed(const std::string& data, const PcdHeader& h, const Fail& fail) {
-  const auto& [fields, mode, body_at, n, point_size, values, ix, iy, iz] = h;
-  size_t pos = body_at;
+  const std::vector<Field>& fields = h.fields;
+  const size_t n = h.n, point_size = h.point_size;
+  size_t pos = h.body;
   std::vector<Vec3f> out;
   // u32 compressed size, u32 uncompressed size, LZF; the body is field after field (all x, then all y...).
   if (data.size() - pos < 8) throw fail("the compressed body has no sizes");
@@ -251,7 +256,7 @@ std::vector<Vec3f> read_compressed(const std::string& data, const PcdHeader& h, 
     return to_float(value_at(body.data() + field.offset * n + i * field.size * field.count, field));
   };
   out.reserve(n);
-  for (size_t i = 0; i < n; ++i) out.emplace_back(column(ix, i), column(iy, i), column(iz, i));
+  for (size_t i = 0; i < n; ++i) out.emplace_back(column(h.ix, i), column(h.iy, i), column(h.iz, i));
   return out;
 }
 
