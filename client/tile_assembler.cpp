@@ -4,7 +4,7 @@
 #include <set>
 
 #include "dnmap/tile_codec.hpp"
-#include "dnmap/tile_delta.hpp"
+#include "dnmap/tile_map.hpp"
 
 namespace dnmap::client {
 namespace {
@@ -30,7 +30,7 @@ uint64_t delta_base(const msg::TileUpdate& u) {
   const DecodedTile tile = open_envelope(u);
   if (tile.header.body_format != kBodyMapDelta)
     throw Error("body format " + std::to_string(tile.header.body_format) + " on the delta stream");
-  const uint64_t base = map_delta_base(tile.body);
+  const uint64_t base = tile_base_version(tile);
   if (base == 0 || base >= u.tile_version)
     throw Error("delta base v" + std::to_string(base) + " is not older than the tile");
   if (u.tile_version - base != 1)
@@ -247,16 +247,8 @@ std::vector<AssembledTile> TileAssembler::add_model(uint64_t version, const Shar
 
 void TileAssembler::apply_snapshot(Region& region, const msg::TileUpdate& u, std::vector<AssembledTile>& out) {
   const DecodedTile tile = open_envelope(u);
-  std::shared_ptr<const BakedMap> map;
-  if (tile.header.body_format == kBodyDnmMap) {
-    map = std::make_shared<const BakedMap>(decode_map(tile.body, kTileMapLimits));
-  } else if (tile.header.body_format == kBodyMapDelta) {
-    if (map_delta_base(tile.body) != 0) throw Error("a delta on the snapshot topic");
-    map = std::make_shared<const BakedMap>(
-        apply_map_delta(nullptr, tile.body, *model(u.model_version), nullptr, kTileMapLimits));
-  } else {
-    throw Error("unknown body format " + std::to_string(tile.header.body_format));
-  }
+  if (tile_base_version(tile) != 0) throw Error("a delta on the snapshot topic");
+  auto map = std::make_shared<const BakedMap>(open_tile(tile, nullptr, *model(u.model_version), kTileMapLimits));
   if (region.held && u.tile_version < region.held->tile_version) ++stats_.resets;
   region.held = AssembledTile{{u.region_x, u.region_y}, map, u.tile_version, u.model_version, u.payload.size(), false};
   ++stats_.snapshots_applied;
@@ -266,7 +258,7 @@ void TileAssembler::apply_snapshot(Region& region, const msg::TileUpdate& u, std
 void TileAssembler::apply_delta(Region& region, const msg::TileUpdate& u, std::vector<AssembledTile>& out) {
   const DecodedTile tile = open_envelope(u);
   auto map = std::make_shared<const BakedMap>(
-      apply_map_delta(region.held->map.get(), tile.body, *model(u.model_version), nullptr, kTileMapLimits));
+      open_tile(tile, region.held->map.get(), *model(u.model_version), kTileMapLimits));
   region.held = AssembledTile{{u.region_x, u.region_y}, map, u.tile_version, u.model_version, u.payload.size(), true};
   ++stats_.deltas_applied;
   out.push_back(*region.held);

@@ -20,12 +20,9 @@
 #include "dnmap/messages.hpp"
 #include "dnmap/neural_map.hpp"
 #include "dnmap/region_grid.hpp"
+#include "dnmap/tile_map.hpp"  // the body formats a tile may hold (kBodyDnmMap, kBodyMapDelta)
 
 namespace dnmap::client {
-
-// Tile envelope body formats (docs/protocol.md, "Tile envelope").
-inline constexpr uint32_t kBodyDnmMap = 1;    // a whole .dnm map with its own copy of the shared model
-inline constexpr uint32_t kBodyMapDelta = 2;  // a DNMD map delta (base version 0: a full snapshot)
 
 struct AssemblerLimits {
   size_t max_waiting_per_region = 64;          // deltas waiting for their base or model, per region

@@ -13,6 +13,7 @@
 #include "dnmap/transport/dds_config.hpp"
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
+#include "dnmap/tile_map.hpp"
 #include "latency_log.hpp"
 
 namespace dnmap::server {
@@ -29,9 +30,8 @@ double unix_now() {
   return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
 }
 
-// Tile bodies are map deltas naming the shared model version (docs/protocol.md, "Map delta body"); a
-// snapshot is the delta from nothing.
-constexpr uint32_t kBodyMapDelta = 2;
+// Tiles are made by make_tile (dnmap/tile_map.hpp): map deltas naming the shared model version
+// (docs/protocol.md, "Map delta body"), a snapshot being the delta from nothing.
 // A delta is sent only when it is below this share of the snapshot: otherwise the snapshot costs little
 // more and also serves late joiners.
 constexpr double kDeltaMaxShare = 0.7;
@@ -549,14 +549,13 @@ std::pair<TileRecord, size_t> MappingServer::publish_tile(const RegionKey& key, 
   header.region_y = key.y;
   header.tile_version = version;
   header.model_version = model;
-  header.body_format = kBodyMapDelta;
-  const auto snapshot = encode_tile(header, encode_map_delta(nullptr, 0, baked));
+  const auto snapshot = make_tile(header, baked);
   std::vector<uint8_t> delta;
   if (r.published && r.published_model == model && r.published_version + 1 == version &&
       r.chain + 1 < transport::kDeltaDepth) {
     try {
-      auto body = encode_map_delta(r.published.get(), r.published_version, baked);
-      if (body.size() < kDeltaMaxShare * static_cast<double>(snapshot.size())) delta = encode_tile(header, body);
+      auto tile = make_tile(header, baked, r.published.get());
+      if (tile.size() < kDeltaMaxShare * static_cast<double>(snapshot.size())) delta = std::move(tile);
     } catch (const Error&) {
       // Not an extension of the published version (cannot happen while leaves only grow): a snapshot.
     }
