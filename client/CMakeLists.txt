@@ -1,16 +1,18 @@
 # The client SDK (dnmap::client when installed): hold tiles and query SDFs locally (tile set, assembler),
 # and, with a DDS vendor, follow the tiles a server publishes and publish submaps; and the dnmap-client tool.
-set(DNMAP_CLIENT_HEADERS tile_set.hpp tile_assembler.hpp)
+# Public headers under include/dnmap/client/, as they are installed.
+set(DNMAP_CLIENT_HEADERS include/dnmap/client/tile_set.hpp include/dnmap/client/tile_assembler.hpp)
 set(DNMAP_CLIENT_SOURCES tile_set.cpp tile_assembler.cpp)
 if(TARGET dnmap_wire)
-  list(APPEND DNMAP_CLIENT_HEADERS tile_follower.hpp submap_publisher.hpp client_config.hpp)
+  list(APPEND DNMAP_CLIENT_HEADERS include/dnmap/client/tile_follower.hpp include/dnmap/client/submap_publisher.hpp
+                                   include/dnmap/client/client_config.hpp)
   list(APPEND DNMAP_CLIENT_SOURCES tile_follower.cpp submap_publisher.cpp client_config.cpp)
 endif()
 add_library(dnmap_client SHARED ${DNMAP_CLIENT_SOURCES})
 set_target_properties(dnmap_client PROPERTIES EXPORT_NAME client
   VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
-# Installed as <dnmap/client/...>; in the build tree the folder itself is on the path.
-target_include_directories(dnmap_client PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}>
+# <dnmap/client/...> in the build tree and installed.
+target_include_directories(dnmap_client PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
                                                $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(dnmap_client PUBLIC dnmap_core PRIVATE dnmap_warnings)
 if(TARGET dnmap_wire)
@@ -34,7 +36,7 @@ if(Boost_FOUND)
   find_package(Threads REQUIRED)
   add_library(dnmap_viewer STATIC viewer/mesh_codec.cpp viewer/region_mesher.cpp viewer/web_server.cpp
                                   viewer/viewer.cpp)
-  target_include_directories(dnmap_viewer PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/viewer)
+  target_include_directories(dnmap_viewer PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/viewer/include)
   target_link_libraries(dnmap_viewer PUBLIC dnmap_client Boost::boost Threads::Threads
                                      PRIVATE dnmap_warnings nlohmann_json::nlohmann_json)
   set(DNMAP_VIEWER_WEB_DIR ${CMAKE_CURRENT_SOURCE_DIR}/viewer/web CACHE INTERNAL "")

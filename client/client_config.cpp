@@ -1,4 +1,4 @@
-#include "client_config.hpp"
+#include "dnmap/client/client_config.hpp"
 
 namespace dnmap::client {
 

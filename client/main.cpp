@@ -16,7 +16,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cli_app.hpp"
-#include "client_config.hpp"
+#include "dnmap/client/client_config.hpp"
 #include "dds_cli.hpp"
 #include "dnmap/dataset.hpp"
 #include "dnmap/mesher.hpp"
@@ -25,8 +25,8 @@
 #include "dnmap/tile_delta.hpp"
 #include "dnmap/transport/dds_config.hpp"
 #include "progress.hpp"
-#include "submap_publisher.hpp"
-#include "tile_follower.hpp"
+#include "dnmap/client/submap_publisher.hpp"
+#include "dnmap/client/tile_follower.hpp"
 
 namespace {
 

@@ -1,4 +1,4 @@
-#include "submap_publisher.hpp"
+#include "dnmap/client/submap_publisher.hpp"
 
 namespace dnmap::client {
 

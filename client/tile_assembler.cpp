@@ -1,4 +1,4 @@
-#include "tile_assembler.hpp"
+#include "dnmap/client/tile_assembler.hpp"
 
 #include <algorithm>
 #include <set>

@@ -1,4 +1,4 @@
-#include "tile_follower.hpp"
+#include "dnmap/client/tile_follower.hpp"
 
 #include <cmath>
 

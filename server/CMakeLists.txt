@@ -2,7 +2,7 @@
 set(DNMAP_SERVER_CORE store.cpp ingest.cpp region_trainer.cpp sample_prefetch.cpp server_config.cpp latency_log.cpp
                       ros_ingest.cpp)
 add_library(dnmap_server STATIC ${DNMAP_SERVER_CORE})
-target_include_directories(dnmap_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_include_directories(dnmap_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(dnmap_server PUBLIC dnmap_core PRIVATE dnmap_warnings SQLite::SQLite3 PkgConfig::ZSTD yaml-cpp
                                    nlohmann_json::nlohmann_json)
 

@@ -1,4 +1,4 @@
-#include "ingest.hpp"
+#include "dnmap/server/ingest.hpp"
 
 #include <algorithm>
 #include <chrono>

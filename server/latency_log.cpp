@@ -1,4 +1,4 @@
-#include "latency_log.hpp"
+#include "dnmap/server/latency_log.hpp"
 
 #include <nlohmann/json.hpp>
 

@@ -6,7 +6,7 @@
 #include <iostream>
 
 #include "cli_app.hpp"
-#include "mapping_server.hpp"
+#include "dnmap/server/mapping_server.hpp"
 
 namespace {
 

@@ -1,4 +1,4 @@
-#include "mapping_server.hpp"
+#include "dnmap/server/mapping_server.hpp"
 
 #include "progress.hpp"
 
@@ -14,7 +14,7 @@
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
 #include "dnmap/tile_map.hpp"
-#include "latency_log.hpp"
+#include "dnmap/server/latency_log.hpp"
 
 namespace dnmap::server {
 namespace {

@@ -1,4 +1,4 @@
-#include "region_trainer.hpp"
+#include "dnmap/server/region_trainer.hpp"
 
 #include <algorithm>
 

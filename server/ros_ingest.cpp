@@ -1,4 +1,4 @@
-#include "ros_ingest.hpp"
+#include "dnmap/server/ros_ingest.hpp"
 
 #include <bit>
 #include <cmath>

@@ -1,4 +1,4 @@
-#include "sample_prefetch.hpp"
+#include "dnmap/server/sample_prefetch.hpp"
 
 #include <algorithm>
 

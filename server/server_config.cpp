@@ -1,4 +1,4 @@
-#include "server_config.hpp"
+#include "dnmap/server/server_config.hpp"
 
 #include <sstream>
 

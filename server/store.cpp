@@ -1,4 +1,4 @@
-#include "store.hpp"
+#include "dnmap/server/store.hpp"
 
 #include <sqlite3.h>
 #include <zstd.h>

@@ -7,13 +7,13 @@
 #include <thread>
 
 #include "cli_app.hpp"
-#include "client_config.hpp"
+#include "dnmap/client/client_config.hpp"
 #include "dnmap/config_table.hpp"
 #include "dds_cli.hpp"
 #include "dnmap/install_dirs.hpp"
 #include "dnmap/transport/dds_config.hpp"
-#include "tile_follower.hpp"
-#include "viewer.hpp"
+#include "dnmap/client/tile_follower.hpp"
+#include "dnmap/viewer/viewer.hpp"
 
 namespace {
 

@@ -1,4 +1,4 @@
-#include "mesh_codec.hpp"
+#include "dnmap/viewer/mesh_codec.hpp"
 
 #include <algorithm>
 #include <cmath>

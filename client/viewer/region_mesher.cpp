@@ -1,9 +1,9 @@
-#include "region_mesher.hpp"
+#include "dnmap/viewer/region_mesher.hpp"
 
 #include <algorithm>
 #include <cstdio>
 
-#include "mesh_codec.hpp"
+#include "dnmap/viewer/mesh_codec.hpp"
 
 namespace dnmap::viewer {
 

@@ -1,4 +1,4 @@
-#include "viewer.hpp"
+#include "dnmap/viewer/viewer.hpp"
 
 #include <algorithm>
 #include <boost/property_tree/json_parser.hpp>

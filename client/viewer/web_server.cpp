@@ -1,4 +1,4 @@
-#include "web_server.hpp"
+#include "dnmap/viewer/web_server.hpp"
 
 #include <utility>  // before Asio: Boost 1.74 uses std::exchange without it under C++20
 #include <boost/asio.hpp>

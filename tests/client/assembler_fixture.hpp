@@ -4,7 +4,7 @@
 #include <vector>
 
 #include "../core/growing_map.hpp"
-#include "tile_assembler.hpp"
+#include "dnmap/client/tile_assembler.hpp"
 
 namespace dnmap::testing_support {
 

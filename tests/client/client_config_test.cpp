@@ -1,10 +1,10 @@
 // dnmap-client's and dnmap-viewer's keys (client_config.hpp): the DDS set-up and the region geometry,
 // spelt as the server spells them, through the one configuration engine.
-#include "client_config.hpp"
+#include "dnmap/client/client_config.hpp"
 
 #include <gtest/gtest.h>
 
-#include "server_config.hpp"
+#include "dnmap/server/server_config.hpp"
 
 namespace dnmap::client {
 namespace {

@@ -12,8 +12,8 @@
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
 #include "assembler_fixture.hpp"
-#include "tile_assembler.hpp"
-#include "tile_set.hpp"
+#include "dnmap/client/tile_assembler.hpp"
+#include "dnmap/client/tile_set.hpp"
 
 namespace dnmap::client {
 namespace {

@@ -7,7 +7,7 @@
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
 #include "assembler_fixture.hpp"
-#include "tile_assembler.hpp"
+#include "dnmap/client/tile_assembler.hpp"
 
 namespace dnmap::client {
 namespace {

@@ -6,7 +6,7 @@
 #include "../core/growing_map.hpp"
 #include "dnmap/tile_codec.hpp"
 #include "assembler_fixture.hpp"
-#include "tile_assembler.hpp"
+#include "dnmap/client/tile_assembler.hpp"
 
 namespace dnmap::client {
 namespace {

@@ -1,4 +1,4 @@
-#include "tile_set.hpp"
+#include "dnmap/client/tile_set.hpp"
 
 #include <gtest/gtest.h>
 

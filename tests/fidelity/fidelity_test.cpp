@@ -25,7 +25,7 @@
 #include "dnmap/neural_map.hpp"
 #include "dnmap/ray_sampler.hpp"
 #include "dnmap/trainer.hpp"
-#include "tile_set.hpp"
+#include "dnmap/client/tile_set.hpp"
 
 namespace dnmap::client {
 namespace {

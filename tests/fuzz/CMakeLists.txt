@@ -19,7 +19,8 @@ file(GLOB fuzz_core_sources CONFIGURE_DEPENDS ${core_src}/*.cpp)
 add_library(dnmap_fuzz_core STATIC ${fuzz_core_sources} ${PROJECT_SOURCE_DIR}/server/server_config.cpp
                                    ${PROJECT_SOURCE_DIR}/idl/transport/src/dds_keys.cpp)
 target_include_directories(dnmap_fuzz_core PRIVATE ${PROJECT_SOURCE_DIR}/core/include ${core_src}
-                                                   ${PROJECT_SOURCE_DIR}/idl/transport/include)
+                                                   ${PROJECT_SOURCE_DIR}/idl/transport/include
+                                                   ${PROJECT_SOURCE_DIR}/server/include)
 target_include_directories(dnmap_fuzz_core SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(dnmap_fuzz_core PRIVATE ${PCL_DEFINITIONS})
 target_compile_options(dnmap_fuzz_core PRIVATE -fsanitize=fuzzer-no-link,address,undefined
@@ -56,9 +57,9 @@ foreach(f map_decode map_delta shared_model)
   dnmap_fuzzer(dnmap_fuzz_${f} 32768 ${f}_fuzz.cpp)
 endforeach()
 dnmap_fuzzer(dnmap_fuzz_tile_assembler 4096 tile_assembler_fuzz.cpp ${PROJECT_SOURCE_DIR}/client/tile_assembler.cpp)
-target_include_directories(dnmap_fuzz_tile_assembler PRIVATE ${PROJECT_SOURCE_DIR}/client)
+target_include_directories(dnmap_fuzz_tile_assembler PRIVATE ${PROJECT_SOURCE_DIR}/client/include)
 dnmap_fuzzer(dnmap_fuzz_config 12288 config_fuzz.cpp)
-target_include_directories(dnmap_fuzz_config PRIVATE ${PROJECT_SOURCE_DIR}/server
+target_include_directories(dnmap_fuzz_config PRIVATE ${PROJECT_SOURCE_DIR}/server/include
                                                      ${PROJECT_SOURCE_DIR}/idl/transport/include)
 dnmap_fuzzer(dnmap_fuzz_kitti 4096 kitti_fuzz.cpp)
 dnmap_fuzzer(dnmap_fuzz_mesh 4096 mesh_fuzz.cpp)

@@ -7,7 +7,7 @@
 
 #include "dnmap/config.hpp"
 #include "dnmap/transport/dds_config.hpp"
-#include "server_config.hpp"
+#include "dnmap/server/server_config.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string text(reinterpret_cast<const char*>(data), size);

@@ -1,4 +1,4 @@
-// libFuzzer: the client's tile assembly (client/tile_assembler.hpp) driven by arbitrary sequences of
+// libFuzzer: the client's tile assembly (dnmap/client/tile_assembler.hpp) driven by arbitrary sequences of
 // models, snapshots, deltas and removals: real updates with forged regions, versions, models and damaged
 // payloads, and arbitrary payloads. Errors must be dnmap::Error; after every step the assembler stays
 // within its limits (waiting updates, their bytes, regions, models) and a held tile's version is never 0.
@@ -7,7 +7,7 @@
 #include <cstdlib>
 
 #include "fuzz_seeds.hpp"
-#include "tile_assembler.hpp"
+#include "dnmap/client/tile_assembler.hpp"
 
 namespace {
 

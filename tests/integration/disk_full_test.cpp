@@ -14,8 +14,8 @@
 #include <sstream>
 
 #include "process_util.hpp"
-#include "store.hpp"
-#include "submap_publisher.hpp"
+#include "dnmap/server/store.hpp"
+#include "dnmap/client/submap_publisher.hpp"
 
 namespace dnmap {
 namespace {

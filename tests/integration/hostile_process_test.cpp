@@ -19,11 +19,11 @@
 #include "dnmap/baked_map.hpp"
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
-#include "ingest.hpp"
+#include "dnmap/server/ingest.hpp"
 #include "process_util.hpp"
-#include "store.hpp"
-#include "submap_publisher.hpp"
-#include "tile_follower.hpp"
+#include "dnmap/server/store.hpp"
+#include "dnmap/client/submap_publisher.hpp"
+#include "dnmap/client/tile_follower.hpp"
 
 namespace dnmap {
 namespace {

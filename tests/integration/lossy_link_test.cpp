@@ -15,10 +15,10 @@
 
 #include "dnmap/transport/fault_injection.hpp"
 #include "process_util.hpp"
-#include "store.hpp"
-#include "submap_publisher.hpp"
+#include "dnmap/server/store.hpp"
+#include "dnmap/client/submap_publisher.hpp"
 #include "tile_compare.hpp"
-#include "tile_follower.hpp"
+#include "dnmap/client/tile_follower.hpp"
 
 namespace dnmap {
 namespace {

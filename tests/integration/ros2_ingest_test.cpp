@@ -24,8 +24,8 @@
 #include "../test_domain.hpp"
 #include "dnmap/ros2_messages.hpp"
 #include "dnmap/transport/transport.hpp"
-#include "store.hpp"
-#include "tile_follower.hpp"
+#include "dnmap/server/store.hpp"
+#include "dnmap/client/tile_follower.hpp"
 
 namespace dnmap {
 namespace {

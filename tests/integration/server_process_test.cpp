@@ -21,9 +21,9 @@
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
 #include "process_util.hpp"
-#include "store.hpp"
-#include "submap_publisher.hpp"
-#include "tile_follower.hpp"
+#include "dnmap/server/store.hpp"
+#include "dnmap/client/submap_publisher.hpp"
+#include "dnmap/client/tile_follower.hpp"
 
 namespace dnmap {
 namespace {

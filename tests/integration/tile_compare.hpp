@@ -6,8 +6,8 @@
 #include "dnmap/baked_map.hpp"
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
-#include "store.hpp"
-#include "tile_follower.hpp"
+#include "dnmap/server/store.hpp"
+#include "dnmap/client/tile_follower.hpp"
 
 namespace dnmap::itest {
 

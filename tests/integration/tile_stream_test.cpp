@@ -10,7 +10,7 @@
 #include "../core/growing_map.hpp"
 #include "../test_domain.hpp"
 #include "dnmap/transport/transport.hpp"
-#include "tile_follower.hpp"
+#include "dnmap/client/tile_follower.hpp"
 
 namespace dnmap {
 namespace {

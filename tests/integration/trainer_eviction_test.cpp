@@ -14,10 +14,10 @@
 #include "dnmap/neural_map.hpp"
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
-#include "ingest.hpp"
+#include "dnmap/server/ingest.hpp"
 #include "process_util.hpp"
-#include "store.hpp"
-#include "submap_publisher.hpp"
+#include "dnmap/server/store.hpp"
+#include "dnmap/client/submap_publisher.hpp"
 
 namespace dnmap {
 namespace {

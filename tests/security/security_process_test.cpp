@@ -25,7 +25,7 @@
 #include <vector>
 
 #include "../test_domain.hpp"
-#include "store.hpp"
+#include "dnmap/server/store.hpp"
 
 namespace {
 

@@ -5,7 +5,7 @@
 
 #include <filesystem>
 
-#include "ingest.hpp"
+#include "dnmap/server/ingest.hpp"
 
 namespace dnmap::server {
 namespace {

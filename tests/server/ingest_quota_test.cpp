@@ -7,8 +7,8 @@
 
 #include <filesystem>
 
-#include "ingest.hpp"
-#include "server_config.hpp"
+#include "dnmap/server/ingest.hpp"
+#include "dnmap/server/server_config.hpp"
 
 namespace dnmap::server {
 namespace {

@@ -1,4 +1,4 @@
-#include "ingest.hpp"
+#include "dnmap/server/ingest.hpp"
 
 #include <gtest/gtest.h>
 #include <unistd.h>

@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-#include "latency_log.hpp"
+#include "dnmap/server/latency_log.hpp"
 
 namespace dnmap::server {
 namespace {

@@ -13,9 +13,9 @@
 #include <random>
 #include <set>
 
-#include "ingest.hpp"
+#include "dnmap/server/ingest.hpp"
 #include "power_cut_vfs.hpp"
-#include "store.hpp"
+#include "dnmap/server/store.hpp"
 
 namespace dnmap::server {
 namespace {

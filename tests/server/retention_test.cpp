@@ -7,10 +7,10 @@
 #include <filesystem>
 #include <random>
 
-#include "ingest.hpp"
-#include "lru_cache.hpp"
-#include "region_trainer.hpp"
-#include "store.hpp"
+#include "dnmap/server/ingest.hpp"
+#include "dnmap/server/lru_cache.hpp"
+#include "dnmap/server/region_trainer.hpp"
+#include "dnmap/server/store.hpp"
 
 namespace dnmap::server {
 namespace {

@@ -1,6 +1,6 @@
 // ROS 2 ingest without DDS: PointCloud2 layouts decoded against the points written into them, transforms
 // composed and interpolated against poses computed by hand, clouds waiting for their transform.
-#include "ros_ingest.hpp"
+#include "dnmap/server/ros_ingest.hpp"
 
 #include <gtest/gtest.h>
 

@@ -1,7 +1,7 @@
 // The prefetch worker: what it hands back is what the training thread would have sampled itself (the
 // oracle is a direct call of the same sampler), it stays within its bound, a take of a submap still in the
 // queue does not wait, and a take of the one being sampled waits for it.
-#include "sample_prefetch.hpp"
+#include "dnmap/server/sample_prefetch.hpp"
 
 #include <gtest/gtest.h>
 
@@ -10,7 +10,7 @@
 #include <cstring>
 #include <future>
 
-#include "region_trainer.hpp"
+#include "dnmap/server/region_trainer.hpp"
 
 namespace dnmap::server {
 namespace {

@@ -1,4 +1,4 @@
-#include "store.hpp"
+#include "dnmap/server/store.hpp"
 
 #include <gtest/gtest.h>
 #include <signal.h>

@@ -12,8 +12,8 @@
 #include <map>
 #include <thread>
 
-#include "mesh_codec.hpp"
-#include "viewer.hpp"
+#include "dnmap/viewer/mesh_codec.hpp"
+#include "dnmap/viewer/viewer.hpp"
 
 namespace dnmap::viewer {
 namespace {

@@ -10,7 +10,7 @@
 #include "dnmap/messages.hpp"
 #include "dnmap/region_grid.hpp"
 #include "dnmap/submap.hpp"
-#include "store.hpp"
+#include "dnmap/server/store.hpp"
 
 namespace dnmap::server {
 

@@ -14,13 +14,13 @@
 
 #include "dnmap/transport/submap_link.hpp"
 #include "dnmap/transport/transport.hpp"
-#include "ingest.hpp"
-#include "lru_cache.hpp"
-#include "region_trainer.hpp"
-#include "ros_ingest.hpp"
-#include "sample_prefetch.hpp"
-#include "server_config.hpp"
-#include "store.hpp"
+#include "dnmap/server/ingest.hpp"
+#include "dnmap/server/lru_cache.hpp"
+#include "dnmap/server/region_trainer.hpp"
+#include "dnmap/server/ros_ingest.hpp"
+#include "dnmap/server/sample_prefetch.hpp"
+#include "dnmap/server/server_config.hpp"
+#include "dnmap/server/store.hpp"
 
 namespace dnmap::server {
 

@@ -19,9 +19,9 @@
 #include <thread>
 
 #include "dnmap/ray_sampler.hpp"
-#include "region_trainer.hpp"
+#include "dnmap/server/region_trainer.hpp"
 #include "dnmap/submap.hpp"
-#include "store.hpp"
+#include "dnmap/server/store.hpp"
 
 namespace dnmap::server {
 

@@ -13,7 +13,7 @@
 #include <thread>
 
 #include "dnmap/mesher.hpp"
-#include "tile_set.hpp"
+#include "dnmap/client/tile_set.hpp"
 
 namespace dnmap::viewer {
 

@@ -13,9 +13,9 @@
 #include <string>
 
 #include "dnmap/messages.hpp"
-#include "region_mesher.hpp"
-#include "tile_set.hpp"
-#include "web_server.hpp"
+#include "dnmap/viewer/region_mesher.hpp"
+#include "dnmap/client/tile_set.hpp"
+#include "dnmap/viewer/web_server.hpp"
 
 namespace dnmap::viewer {
 

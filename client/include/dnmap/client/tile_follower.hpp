@@ -15,8 +15,8 @@
 
 #include "dnmap/messages.hpp"
 #include "dnmap/transport/transport.hpp"
-#include "tile_assembler.hpp"
-#include "tile_set.hpp"
+#include "dnmap/client/tile_assembler.hpp"
+#include "dnmap/client/tile_set.hpp"
 
 namespace dnmap::client {
 
