@@ -37,9 +37,10 @@ function(dnmap_test_suite name dir label)
   set(${name}_TARGET ${name} PARENT_SCOPE)
 endfunction()
 
-# The quality benchmark (core/bench/) is compiled in as well: its test runs it on a tiny scene and parses
+# The quality benchmark and its SVG plotter (core/bench/) are compiled in as well: its test runs it on a tiny scene and parses
 # its JSON with yaml-cpp (JSON is a subset of YAML's flow style).
-dnmap_test_suite(dnmap_core_tests core unit ${PROJECT_SOURCE_DIR}/core/bench/quality_bench.cpp)
+dnmap_test_suite(dnmap_core_tests core unit ${PROJECT_SOURCE_DIR}/core/bench/quality_bench.cpp
+                 ${PROJECT_SOURCE_DIR}/core/bench/svg_plot.cpp)
 if(TARGET dnmap_core_tests)
   target_link_libraries(dnmap_core_tests PRIVATE dnmap_core dnmap_sim yaml-cpp nlohmann_json::nlohmann_json PkgConfig::ZSTD)  # hostile inputs are made with zstd
   target_include_directories(dnmap_core_tests PRIVATE ${PROJECT_SOURCE_DIR}/core/bench ${PROJECT_SOURCE_DIR}/core/cli)

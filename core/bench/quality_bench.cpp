@@ -16,7 +16,7 @@
 #include "dnmap/mapping.hpp"
 #include "dnmap/mesher.hpp"
 #include "dnmap/sim/observed_surface.hpp"
-#include "dnmap/svg_plot.hpp"
+#include "svg_plot.hpp"
 
 namespace dnmap::bench {
 

@@ -1,4 +1,4 @@
-#include "dnmap/svg_plot.hpp"
+#include "svg_plot.hpp"
 
 #include <gtest/gtest.h>
 

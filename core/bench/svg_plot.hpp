@@ -1,6 +1,6 @@
 #pragma once
-// Scatter and line plots as standalone SVG: axes with round ticks, labels, legend. Used by the benchmarks
-// to plot quality against storage.
+// Scatter and line plots as standalone SVG: axes with round ticks, labels, legend. The benchmarks' (the
+// quality benchmark plots quality against storage), so it lives with them, not in the library.
 #include <filesystem>
 #include <string>
 #include <vector>
