@@ -410,6 +410,138 @@ FixedHeader read_fixed_header(std::span<const uint8_t> body) {
   return {version, r.get<uint64_t>("base version")};
 }
 
+// The new map's octree: the base's leaves and the new ones the body lists. Bounded before anything is
+// allocated: the structure first (every group's values present), then the new leaves by the cap and by
+// the base's finest corners plus the finest rows listed (distinct leaves have distinct corners
+// leaf + (0, 0, 0), each a base corner or a new one, which must be listed); every level's corners by the
+// base's plus the rows listed there, checked while the octree is built, so scattered new leaves stop it early.
+FeatureOctree read_delta_tree(In& r, const ModelConfig& c, const Kinds& kinds, const BakedMap* base,
+                              const MapLimits& limits) {
+  const int L = c.feature_levels;
+  const DeltaShape shape = scan_delta(r, c, kinds);
+  const uint64_t base_leaves = base ? base->octree().num_voxels(L - 1) : 0;
+  if (bounded::add(shape.new_leaves, base_leaves) > limits.max_leaves)
+    In::fail(std::to_string(shape.new_leaves) + " new leaves on " + std::to_string(base_leaves) +
+             " exceed the limit of " + std::to_string(limits.max_leaves) + " leaves");
+  const uint64_t base_finest = base ? base->octree().num_corners(L - 1) : 0;
+  if (shape.new_leaves > bounded::add(base_finest, shape.rows[L - 1]))
+    In::fail(std::to_string(shape.new_leaves) + " new leaves need more corners than the base's " +
+             std::to_string(base_finest) + " and the " + std::to_string(shape.rows[L - 1]) + " finest rows listed");
+  const std::vector<uint64_t> added =
+      get_sorted(r, shape.new_leaves, uint64_t{1} << (3 * kMortonBits), "leaf key");
+  std::vector<uint64_t> keys = base ? base->octree().voxel_keys(L - 1) : std::vector<uint64_t>{};
+  keys.insert(keys.end(), added.begin(), added.end());
+  std::sort(keys.begin(), keys.end());
+  if (std::adjacent_find(keys.begin(), keys.end()) != keys.end()) In::fail("a new leaf the base already holds");
+  std::vector<Vec3i> leaves(keys.size());
+  std::transform(keys.begin(), keys.end(), leaves.begin(), morton_decode);
+  FeatureOctree tree(c.leaf_size, L, c.interpolation);
+  std::vector<uint64_t> corner_bound(static_cast<size_t>(L));
+  for (int l = 0; l < L; ++l)
+    corner_bound[l] = bounded::add(base ? base->octree().num_corners(l) : 0, shape.rows[l]);
+  try {
+    bounded::allocate_checked(tree, leaves, [&](const FeatureOctree& t) {
+      if (const uint64_t rows = bounded::total_corners(t); rows > limits.max_rows)
+        In::fail(std::to_string(rows) + " corner rows exceed the limit of " + std::to_string(limits.max_rows));
+      for (int l = 0; l < L; ++l)
+        if (t.num_corners(l) > corner_bound[l])
+          In::fail("level " + std::to_string(l) + " has more new corners than the " + std::to_string(shape.rows[l]) +
+                   " rows listed");
+    });
+  } catch (const Error& e) {
+    if (std::string(e.what()).rfind("map delta", 0) == 0) throw;
+    In::fail(e.what());
+  }
+  return tree;
+}
+
+void expect_group(In& r, uint8_t kind, int width) {
+  if (r.get<uint8_t>("element kind") != kind || r.get<uint8_t>("row width") != width)
+    In::fail("a row group of another element kind or width than the map stores");
+}
+
+// Every row with no base row (`from` kMissing) must be among those listed.
+void check_new_rows_listed(const std::vector<uint32_t>& from, const std::vector<uint64_t>& rows) {
+  size_t i = 0;
+  for (size_t row = 0; row < from.size(); ++row) {
+    const bool listed = i < rows.size() && rows[i] == row;
+    if (listed) ++i;
+    if (!listed && from[row] == FlatHashMap::kMissing) In::fail("a new corner row without its value");
+  }
+}
+
+// One level's codes: the base's where a row has one, then the listed rows (XOR residuals against the
+// base in a delta of format 3).
+void read_codes(In& r, const Kinds& kinds, const BakedMap* base, int l, int B, const std::vector<uint32_t>& from,
+                const std::vector<uint64_t>& rows, std::span<uint8_t> dst) {
+  expect_group(r, kinds.codes, B);
+  const uint64_t packed_size = (rows.size() * B + 7) / 8;
+  std::vector<uint8_t> residuals;
+  const std::span<const uint8_t> packed = kinds.codes == kCodesXor
+                                              ? std::span<const uint8_t>(residuals = get_frame(r, packed_size, "codes"))
+                                              : r.take(packed_size, "codes");
+  for (size_t row = 0; row < from.size(); ++row)
+    if (from[row] != FlatHashMap::kMissing) set_bits(dst, row * B, B, base->code(l, from[row]));
+  for (size_t i = 0; i < rows.size(); ++i) {
+    uint32_t code = get_bits(packed, i * B, B);
+    if (kinds.codes == kCodesXor && from[rows[i]] != FlatHashMap::kMissing) code ^= base->code(l, from[rows[i]]);
+    set_bits(dst, rows[i] * B, B, code);
+  }
+}
+
+// One level's float features (shine): the base's rows, then the listed ones.
+void read_features(In& r, const BakedMap* base, int l, int D, const std::vector<uint32_t>& from,
+                   const std::vector<uint64_t>& rows, float* dst) {
+  expect_group(r, kFloat32, D);
+  const auto values = r.take(rows.size() * D * sizeof(float), "features");
+  for (size_t row = 0; row < from.size(); ++row)
+    if (from[row] != FlatHashMap::kMissing)
+      std::memcpy(dst + row * D, base->features(l).data() + from[row] * D, sizeof(float) * D);
+  for (size_t i = 0; i < rows.size(); ++i)
+    std::memcpy(dst + rows[i] * D, values.data() + i * D * sizeof(float), sizeof(float) * D);
+}
+
+// The continuous rows of level 0 (`level0`: each row's base row): the base's, then the listed ones as
+// float32, binary16, or binary16 ordinal residuals against the base's. Returns how many were listed.
+uint64_t read_continuous(In& r, const ModelConfig& c, const Kinds& kinds, const BakedMap* base,
+                         const std::vector<uint32_t>& level0, float* dst) {
+  const int D = c.feature_dim;
+  const std::vector<uint64_t> rows = get_sorted(r, level0.size(), level0.size(), "continuous row index");
+  check_new_rows_listed(level0, rows);
+  const size_t element = c.half_continuous ? sizeof(uint16_t) : sizeof(float);
+  const uint8_t kind = c.half_continuous ? kinds.half : kFloat32;
+  expect_group(r, kind, D);
+  std::vector<uint8_t> residuals;
+  const auto values = kind == kFloat16Diff ? std::span<const uint8_t>(residuals = get_frame(r, rows.size() * D * element, "continuous rows"))
+                                           : r.take(rows.size() * D * element, "continuous rows");
+  for (size_t row = 0; row < level0.size(); ++row)
+    if (level0[row] != FlatHashMap::kMissing)
+      std::memcpy(dst + row * D, base->continuous().data() + level0[row] * D, sizeof(float) * D);
+  const size_t n = rows.size() * static_cast<size_t>(D);
+  for (size_t i = 0; i < rows.size(); ++i) {
+    if (kind == kFloat16Diff) {
+      const uint32_t b = level0[rows[i]];
+      for (int d = 0; d < D; ++d) {
+        const size_t k = i * static_cast<size_t>(D) + static_cast<size_t>(d);
+        const uint16_t z = static_cast<uint16_t>(values[k] | values[n + k] << 8);
+        const uint16_t h0 = b == FlatHashMap::kMissing ? 0 : float_to_half(base->continuous()[size_t{b} * D + d]);
+        const uint16_t h = half_from_ordinal(static_cast<uint16_t>(half_ordinal(h0) + unzigzag16(z)));
+        dst[rows[i] * D + d] = half_to_float(h);
+      }
+      continue;
+    }
+    if (!c.half_continuous) {
+      std::memcpy(dst + rows[i] * D, values.data() + i * D * sizeof(float), sizeof(float) * D);
+      continue;
+    }
+    for (int d = 0; d < D; ++d) {
+      const size_t at = (i * D + static_cast<size_t>(d)) * 2;
+      dst[rows[i] * D + d] = half_to_float(static_cast<uint16_t>(values[at] | values[at + 1] << 8));
+    }
+  }
+  return rows.size();
+}
+
 }  // namespace
 
 uint64_t map_delta_base(std::span<const uint8_t> body) { return read_fixed_header(body).base_version; }
@@ -437,46 +569,7 @@ BakedMap apply_map_delta(const BakedMap* base, std::span<const uint8_t> body, co
     In::fail(std::string("the named shared model does not fit: ") + e.what());
   }
 
-  // Bounded before anything is allocated: the structure first (every group's values present), then the new
-  // leaves by the cap and by the base's finest corners plus the finest rows listed (distinct leaves have
-  // distinct corners leaf + (0, 0, 0), each a base corner or a new one, which must be listed).
-  const DeltaShape shape = scan_delta(r, c, kinds);
-  const uint64_t base_leaves = base ? base->octree().num_voxels(L - 1) : 0;
-  if (bounded::add(shape.new_leaves, base_leaves) > limits.max_leaves)
-    In::fail(std::to_string(shape.new_leaves) + " new leaves on " + std::to_string(base_leaves) +
-             " exceed the limit of " + std::to_string(limits.max_leaves) + " leaves");
-  const uint64_t base_finest = base ? base->octree().num_corners(L - 1) : 0;
-  if (shape.new_leaves > bounded::add(base_finest, shape.rows[L - 1]))
-    In::fail(std::to_string(shape.new_leaves) + " new leaves need more corners than the base's " +
-             std::to_string(base_finest) + " and the " + std::to_string(shape.rows[L - 1]) + " finest rows listed");
-  const std::vector<uint64_t> added =
-      get_sorted(r, shape.new_leaves, uint64_t{1} << (3 * kMortonBits), "leaf key");
-  std::vector<uint64_t> keys = base ? base->octree().voxel_keys(L - 1) : std::vector<uint64_t>{};
-  keys.insert(keys.end(), added.begin(), added.end());
-  std::sort(keys.begin(), keys.end());
-  if (std::adjacent_find(keys.begin(), keys.end()) != keys.end()) In::fail("a new leaf the base already holds");
-  std::vector<Vec3i> leaves(keys.size());
-  std::transform(keys.begin(), keys.end(), leaves.begin(), morton_decode);
-  out.tree_ = FeatureOctree(c.leaf_size, L, c.interpolation);
-  // Every new corner must be listed: a level's corners never exceed the base's plus the rows listed there.
-  // Checked while the octree is built, so scattered new leaves stop it early.
-  std::vector<uint64_t> corner_bound(static_cast<size_t>(L));
-  for (int l = 0; l < L; ++l)
-    corner_bound[l] = bounded::add(base ? base->octree().num_corners(l) : 0, shape.rows[l]);
-  try {
-    bounded::allocate_checked(out.tree_, leaves, [&](const FeatureOctree& tree) {
-      if (const uint64_t rows = bounded::total_corners(tree); rows > limits.max_rows)
-        In::fail(std::to_string(rows) + " corner rows exceed the limit of " + std::to_string(limits.max_rows));
-      for (int l = 0; l < L; ++l)
-        if (tree.num_corners(l) > corner_bound[l])
-          In::fail("level " + std::to_string(l) + " has more new corners than the " + std::to_string(shape.rows[l]) +
-                   " rows listed");
-    });
-  } catch (const Error& e) {
-    if (std::string(e.what()).rfind("map delta", 0) == 0) throw;
-    In::fail(e.what());
-  }
-  std::vector<Vec3i>().swap(leaves);
+  out.tree_ = read_delta_tree(r, c, kinds, base, limits);
   out.resize_for_tree();
   out.decoder_ = derived.decoder_;
   out.offsets_ = derived.offsets_;
@@ -484,90 +577,22 @@ BakedMap apply_map_delta(const BakedMap* base, std::span<const uint8_t> body, co
 
   uint64_t changed = 0;
   std::vector<uint32_t> level0;
-  auto group_header = [&](uint8_t kind, int width) {
-    if (r.get<uint8_t>("element kind") != kind || r.get<uint8_t>("row width") != width)
-      In::fail("a row group of another element kind or width than the map stores");
-  };
-  auto check_new_rows_listed = [](const std::vector<uint32_t>& from, const std::vector<uint64_t>& rows) {
-    size_t i = 0;
-    for (size_t row = 0; row < from.size(); ++row) {
-      const bool listed = i < rows.size() && rows[i] == row;
-      if (listed) ++i;
-      if (!listed && from[row] == FlatHashMap::kMissing) In::fail("a new corner row without its value");
-    }
-  };
   for (int l = 0; l < L; ++l) {
     const std::vector<uint32_t> from = base_rows(base ? &base->octree() : nullptr, out.tree_, l);
     const std::vector<uint64_t> rows = get_sorted(r, from.size(), from.size(), "row index");
     check_new_rows_listed(from, rows);
     changed += rows.size();
-    if (c.has_codes()) {
-      group_header(kinds.codes, B);
-      const uint64_t packed_size = (rows.size() * B + 7) / 8;
-      std::vector<uint8_t> residuals;
-      const std::span<const uint8_t> packed = kinds.codes == kCodesXor
-                                                  ? std::span<const uint8_t>(residuals = get_frame(r, packed_size, "codes"))
-                                                  : r.take(packed_size, "codes");
-      std::span<uint8_t> dst = out.codes_[l];
-      for (size_t row = 0; row < from.size(); ++row)
-        if (from[row] != FlatHashMap::kMissing) set_bits(dst, row * B, B, base->code(l, from[row]));
-      for (size_t i = 0; i < rows.size(); ++i) {
-        uint32_t code = get_bits(packed, i * B, B);
-        if (kinds.codes == kCodesXor && from[rows[i]] != FlatHashMap::kMissing) code ^= base->code(l, from[rows[i]]);
-        set_bits(dst, rows[i] * B, B, code);
-      }
-    } else {
-      group_header(kFloat32, D);
-      const auto values = r.take(rows.size() * D * sizeof(float), "features");
-      float* dst = out.features_[l].data();
-      for (size_t row = 0; row < from.size(); ++row)
-        if (from[row] != FlatHashMap::kMissing)
-          std::memcpy(dst + row * D, base->features(l).data() + from[row] * D, sizeof(float) * D);
-      for (size_t i = 0; i < rows.size(); ++i)
-        std::memcpy(dst + rows[i] * D, values.data() + i * D * sizeof(float), sizeof(float) * D);
-    }
+    if (c.has_codes())
+      read_codes(r, kinds, base, l, B, from, rows, out.codes_[l]);
+    else
+      read_features(r, base, l, D, from, rows, out.features_[l].data());
     if (l == 0) level0 = from;
   }
-  if (c.has_continuous()) {
-    const std::vector<uint64_t> rows = get_sorted(r, level0.size(), level0.size(), "continuous row index");
-    check_new_rows_listed(level0, rows);
-    changed += rows.size();
-    const size_t element = c.half_continuous ? sizeof(uint16_t) : sizeof(float);
-    const uint8_t kind = c.half_continuous ? kinds.half : kFloat32;
-    group_header(kind, D);
-    std::vector<uint8_t> residuals;
-    const auto values = kind == kFloat16Diff ? std::span<const uint8_t>(residuals = get_frame(r, rows.size() * D * element, "continuous rows"))
-                                             : r.take(rows.size() * D * element, "continuous rows");
-    float* dst = out.continuous_.data();
-    for (size_t row = 0; row < level0.size(); ++row)
-      if (level0[row] != FlatHashMap::kMissing)
-        std::memcpy(dst + row * D, base->continuous().data() + level0[row] * D, sizeof(float) * D);
-    const size_t n = rows.size() * static_cast<size_t>(D);
-    for (size_t i = 0; i < rows.size(); ++i) {
-      if (kind == kFloat16Diff) {
-        const uint32_t b = level0[rows[i]];
-        for (int d = 0; d < D; ++d) {
-          const size_t k = i * static_cast<size_t>(D) + static_cast<size_t>(d);
-          const uint16_t z = static_cast<uint16_t>(values[k] | values[n + k] << 8);
-          const uint16_t h0 = b == FlatHashMap::kMissing ? 0 : float_to_half(base->continuous()[size_t{b} * D + d]);
-          const uint16_t h = half_from_ordinal(static_cast<uint16_t>(half_ordinal(h0) + unzigzag16(z)));
-          dst[rows[i] * D + d] = half_to_float(h);
-        }
-        continue;
-      }
-      if (!c.half_continuous) {
-        std::memcpy(dst + rows[i] * D, values.data() + i * D * sizeof(float), sizeof(float) * D);
-        continue;
-      }
-      for (int d = 0; d < D; ++d) {
-        const size_t at = (i * D + static_cast<size_t>(d)) * 2;
-        dst[rows[i] * D + d] = half_to_float(static_cast<uint16_t>(values[at] | values[at + 1] << 8));
-      }
-    }
-  }
+  if (c.has_continuous()) changed += read_continuous(r, c, kinds, base, level0, out.continuous_.data());
   if (r.remaining() != 0) In::fail(std::to_string(r.remaining()) + " trailing bytes");
   out.derive();
-  if (summary) *summary = {base_version, keys.size() - base_leaves, changed};
+  const uint64_t base_leaves = base ? base->octree().num_voxels(L - 1) : 0;
+  if (summary) *summary = {base_version, out.tree_.num_voxels(L - 1) - base_leaves, changed};
   return out;
 }
 
