@@ -16,8 +16,10 @@
 #include <nlohmann/json.hpp>
 
 #include "cli_app.hpp"
-#include "dnmap/client/client_config.hpp"
 #include "dds_cli.hpp"
+#include "dnmap/client/client_config.hpp"
+#include "dnmap/client/submap_publisher.hpp"
+#include "dnmap/client/tile_follower.hpp"
 #include "dnmap/dataset.hpp"
 #include "dnmap/mesher.hpp"
 #include "dnmap/ros2_messages.hpp"
@@ -25,8 +27,6 @@
 #include "dnmap/tile_delta.hpp"
 #include "dnmap/transport/dds_config.hpp"
 #include "progress.hpp"
-#include "dnmap/client/submap_publisher.hpp"
-#include "dnmap/client/tile_follower.hpp"
 
 namespace {
 

@@ -10,11 +10,11 @@
 
 #include "dnmap/crc32c.hpp"
 #include "dnmap/install_dirs.hpp"
-#include "dnmap/transport/dds_config.hpp"
+#include "dnmap/server/latency_log.hpp"
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
 #include "dnmap/tile_map.hpp"
-#include "dnmap/server/latency_log.hpp"
+#include "dnmap/transport/dds_config.hpp"
 
 namespace dnmap::server {
 namespace {

@@ -7,12 +7,12 @@
 #include <thread>
 
 #include "cli_app.hpp"
-#include "dnmap/client/client_config.hpp"
-#include "dnmap/config_table.hpp"
 #include "dds_cli.hpp"
+#include "dnmap/client/client_config.hpp"
+#include "dnmap/client/tile_follower.hpp"
+#include "dnmap/config_table.hpp"
 #include "dnmap/install_dirs.hpp"
 #include "dnmap/transport/dds_config.hpp"
-#include "dnmap/client/tile_follower.hpp"
 #include "dnmap/viewer/viewer.hpp"
 
 namespace {

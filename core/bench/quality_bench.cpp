@@ -10,11 +10,11 @@
 #include <sstream>
 #include <nlohmann/json.hpp>
 
-#include "dnmap/sim/bvh.hpp"
 #include "dnmap/config.hpp"
-#include "dnmap/sim/kitti_writer.hpp"
 #include "dnmap/mapping.hpp"
 #include "dnmap/mesher.hpp"
+#include "dnmap/sim/bvh.hpp"
+#include "dnmap/sim/kitti_writer.hpp"
 #include "dnmap/sim/observed_surface.hpp"
 #include "svg_plot.hpp"
 

@@ -17,9 +17,9 @@
 #include <sstream>
 #include <string>
 
+#include "bounded_decode.hpp"
 #include "dnmap/half.hpp"
 #include "dnmap/morton.hpp"
-#include "bounded_decode.hpp"
 #include "model_config_codec.hpp"
 
 namespace dnmap {

@@ -7,9 +7,9 @@
 #include <cmath>
 #include <cstdio>
 
+#include "dnmap/client/tile_set.hpp"
 #include "dnmap/server/region_trainer.hpp"
 #include "synthetic_scene.hpp"
-#include "dnmap/client/tile_set.hpp"
 
 namespace dnmap::client {
 namespace {

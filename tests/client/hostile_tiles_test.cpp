@@ -9,11 +9,11 @@
 
 #include "../alloc_counter.hpp"
 #include "../core/growing_map.hpp"
-#include "dnmap/tile_codec.hpp"
-#include "dnmap/tile_delta.hpp"
 #include "assembler_fixture.hpp"
 #include "dnmap/client/tile_assembler.hpp"
 #include "dnmap/client/tile_set.hpp"
+#include "dnmap/tile_codec.hpp"
+#include "dnmap/tile_delta.hpp"
 
 namespace dnmap::client {
 namespace {

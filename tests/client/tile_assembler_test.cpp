@@ -4,10 +4,10 @@
 #include <gtest/gtest.h>
 
 #include "../core/growing_map.hpp"
-#include "dnmap/tile_codec.hpp"
-#include "dnmap/tile_delta.hpp"
 #include "assembler_fixture.hpp"
 #include "dnmap/client/tile_assembler.hpp"
+#include "dnmap/tile_codec.hpp"
+#include "dnmap/tile_delta.hpp"
 
 namespace dnmap::client {
 namespace {

@@ -4,9 +4,9 @@
 #include <gtest/gtest.h>
 
 #include "../core/growing_map.hpp"
-#include "dnmap/tile_codec.hpp"
 #include "assembler_fixture.hpp"
 #include "dnmap/client/tile_assembler.hpp"
+#include "dnmap/tile_codec.hpp"
 
 namespace dnmap::client {
 namespace {

@@ -19,13 +19,13 @@
 #include <unordered_map>
 
 #include "dnmap/baked_map.hpp"
-#include "dnmap/sim/bvh.hpp"
-#include "dnmap/sim/lidar_sim.hpp"
+#include "dnmap/client/tile_set.hpp"
 #include "dnmap/mesher.hpp"
 #include "dnmap/neural_map.hpp"
 #include "dnmap/ray_sampler.hpp"
+#include "dnmap/sim/bvh.hpp"
+#include "dnmap/sim/lidar_sim.hpp"
 #include "dnmap/trainer.hpp"
-#include "dnmap/client/tile_set.hpp"
 
 namespace dnmap::client {
 namespace {

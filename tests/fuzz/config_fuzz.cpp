@@ -6,8 +6,8 @@
 #include <string>
 
 #include "dnmap/config.hpp"
-#include "dnmap/transport/dds_config.hpp"
 #include "dnmap/server/server_config.hpp"
+#include "dnmap/transport/dds_config.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string text(reinterpret_cast<const char*>(data), size);

@@ -6,8 +6,8 @@
 
 #include <cstdlib>
 
-#include "fuzz_seeds.hpp"
 #include "dnmap/client/tile_assembler.hpp"
+#include "fuzz_seeds.hpp"
 
 namespace {
 

@@ -13,9 +13,9 @@
 #include <map>
 #include <sstream>
 
-#include "process_util.hpp"
-#include "dnmap/server/store.hpp"
 #include "dnmap/client/submap_publisher.hpp"
+#include "dnmap/server/store.hpp"
+#include "process_util.hpp"
 
 namespace dnmap {
 namespace {

@@ -17,13 +17,13 @@
 
 #include "../core/growing_map.hpp"
 #include "dnmap/baked_map.hpp"
-#include "dnmap/tile_codec.hpp"
-#include "dnmap/tile_delta.hpp"
-#include "dnmap/server/ingest.hpp"
-#include "process_util.hpp"
-#include "dnmap/server/store.hpp"
 #include "dnmap/client/submap_publisher.hpp"
 #include "dnmap/client/tile_follower.hpp"
+#include "dnmap/server/ingest.hpp"
+#include "dnmap/server/store.hpp"
+#include "dnmap/tile_codec.hpp"
+#include "dnmap/tile_delta.hpp"
+#include "process_util.hpp"
 
 namespace dnmap {
 namespace {

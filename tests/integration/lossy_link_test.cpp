@@ -13,12 +13,12 @@
 #include <regex>
 #include <sstream>
 
+#include "dnmap/client/submap_publisher.hpp"
+#include "dnmap/client/tile_follower.hpp"
+#include "dnmap/server/store.hpp"
 #include "dnmap/transport/fault_injection.hpp"
 #include "process_util.hpp"
-#include "dnmap/server/store.hpp"
-#include "dnmap/client/submap_publisher.hpp"
 #include "tile_compare.hpp"
-#include "dnmap/client/tile_follower.hpp"
 
 namespace dnmap {
 namespace {

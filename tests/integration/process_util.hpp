@@ -12,8 +12,8 @@
 #include <filesystem>
 #include <thread>
 
-#include "dnmap/dataset.hpp"
 #include "../test_domain.hpp"
+#include "dnmap/dataset.hpp"
 #include "dnmap/transport/transport.hpp"
 
 namespace dnmap::itest {

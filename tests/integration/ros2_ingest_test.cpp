@@ -22,10 +22,10 @@
 #include <tuple>
 
 #include "../test_domain.hpp"
-#include "dnmap/ros2_messages.hpp"
-#include "dnmap/transport/transport.hpp"
-#include "dnmap/server/store.hpp"
 #include "dnmap/client/tile_follower.hpp"
+#include "dnmap/ros2_messages.hpp"
+#include "dnmap/server/store.hpp"
+#include "dnmap/transport/transport.hpp"
 
 namespace dnmap {
 namespace {

@@ -16,14 +16,14 @@
 #include <thread>
 
 #include "dnmap/baked_map.hpp"
+#include "dnmap/client/submap_publisher.hpp"
+#include "dnmap/client/tile_follower.hpp"
 #include "dnmap/dataset.hpp"
 #include "dnmap/neural_map.hpp"
+#include "dnmap/server/store.hpp"
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
 #include "process_util.hpp"
-#include "dnmap/server/store.hpp"
-#include "dnmap/client/submap_publisher.hpp"
-#include "dnmap/client/tile_follower.hpp"
 
 namespace dnmap {
 namespace {

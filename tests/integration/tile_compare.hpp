@@ -4,10 +4,10 @@
 #include <string>
 
 #include "dnmap/baked_map.hpp"
+#include "dnmap/client/tile_follower.hpp"
+#include "dnmap/server/store.hpp"
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
-#include "dnmap/server/store.hpp"
-#include "dnmap/client/tile_follower.hpp"
 
 namespace dnmap::itest {
 

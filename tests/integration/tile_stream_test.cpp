@@ -9,8 +9,8 @@
 
 #include "../core/growing_map.hpp"
 #include "../test_domain.hpp"
-#include "dnmap/transport/transport.hpp"
 #include "dnmap/client/tile_follower.hpp"
+#include "dnmap/transport/transport.hpp"
 
 namespace dnmap {
 namespace {

@@ -11,13 +11,13 @@
 #include <regex>
 
 #include "dnmap/baked_map.hpp"
+#include "dnmap/client/submap_publisher.hpp"
 #include "dnmap/neural_map.hpp"
+#include "dnmap/server/ingest.hpp"
+#include "dnmap/server/store.hpp"
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
-#include "dnmap/server/ingest.hpp"
 #include "process_util.hpp"
-#include "dnmap/server/store.hpp"
-#include "dnmap/client/submap_publisher.hpp"
 
 namespace dnmap {
 namespace {

@@ -14,8 +14,8 @@
 #include <set>
 
 #include "dnmap/server/ingest.hpp"
-#include "power_cut_vfs.hpp"
 #include "dnmap/server/store.hpp"
+#include "power_cut_vfs.hpp"
 
 namespace dnmap::server {
 namespace {

@@ -9,10 +9,10 @@
 #include <string>
 #include <vector>
 
+#include "../test_domain.hpp"
 #include "dnmap/messages.hpp"
 #include "dnmap/submap.hpp"
 #include "dnmap/transport/transport.hpp"
-#include "../test_domain.hpp"
 
 namespace dnmap::wiretest {
 

@@ -2,8 +2,10 @@
 // The one configuration engine of every program: a table of keys "section.key" over a config struct,
 // each with its allowed values and its meaning. A key is set from text (a YAML file of sections, or
 // `--set section.key=value`), printed back as YAML that reads back to the same config, and listed as
-// Markdown (docs/configuration.md). `dnmap` (PipelineConfig, dnmap/config.hpp) and `dnmap-server`
-// (ServerConfig, whose table includes the pipeline's) are tables of this one type.
+// Markdown (docs/configuration.md). Every program's keys are tables of this one type: `dnmap`'s
+// (PipelineConfig, dnmap/config.hpp), `dnmap-server`'s (ServerConfig, which includes the pipeline's), the
+// DDS set-up's (transport::dds_config_table()) and, including it, `dnmap-client`'s (ClientConfig) and
+// `dnmap-viewer`'s.
 //
 // Every refusal is a dnmap::Error naming the key, the value and what is allowed, after the file and line
 // for YAML:
@@ -11,8 +13,8 @@
 //   unknown config key 'model.bitz' (keys of model: leaf_size feature_levels ...)
 //   unknown config section in 'modle.bits' (sections: data sampling ...)
 //   my.yaml:3: config key model.leaf_size: ...
-// Text values are printable UTF-8 (no control characters) of at most 4096 bytes, so that any accepted
-// value prints as a YAML scalar that reads back as itself.
+// Text values are printable UTF-8 (no control characters) of at most 4096 bytes (or a key's own bound),
+// so that any accepted value prints as a YAML scalar that reads back as itself.
 #include <cstddef>
 #include <filesystem>
 #include <functional>

@@ -13,10 +13,10 @@
 #include <optional>
 #include <thread>
 
-#include "dnmap/messages.hpp"
-#include "dnmap/transport/transport.hpp"
 #include "dnmap/client/tile_assembler.hpp"
 #include "dnmap/client/tile_set.hpp"
+#include "dnmap/messages.hpp"
+#include "dnmap/transport/transport.hpp"
 
 namespace dnmap::client {
 

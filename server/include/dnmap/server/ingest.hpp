@@ -9,8 +9,8 @@
 
 #include "dnmap/messages.hpp"
 #include "dnmap/region_grid.hpp"
-#include "dnmap/submap.hpp"
 #include "dnmap/server/store.hpp"
+#include "dnmap/submap.hpp"
 
 namespace dnmap::server {
 

@@ -12,8 +12,6 @@
 #include <optional>
 #include <set>
 
-#include "dnmap/transport/submap_link.hpp"
-#include "dnmap/transport/transport.hpp"
 #include "dnmap/server/ingest.hpp"
 #include "dnmap/server/lru_cache.hpp"
 #include "dnmap/server/region_trainer.hpp"
@@ -21,6 +19,8 @@
 #include "dnmap/server/sample_prefetch.hpp"
 #include "dnmap/server/server_config.hpp"
 #include "dnmap/server/store.hpp"
+#include "dnmap/transport/submap_link.hpp"
+#include "dnmap/transport/transport.hpp"
 
 namespace dnmap::server {
 

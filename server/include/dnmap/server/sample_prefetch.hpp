@@ -20,8 +20,8 @@
 
 #include "dnmap/ray_sampler.hpp"
 #include "dnmap/server/region_trainer.hpp"
-#include "dnmap/submap.hpp"
 #include "dnmap/server/store.hpp"
+#include "dnmap/submap.hpp"
 
 namespace dnmap::server {
 

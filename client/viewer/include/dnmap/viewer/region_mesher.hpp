@@ -12,8 +12,8 @@
 #include <string>
 #include <thread>
 
-#include "dnmap/mesher.hpp"
 #include "dnmap/client/tile_set.hpp"
+#include "dnmap/mesher.hpp"
 
 namespace dnmap::viewer {
 

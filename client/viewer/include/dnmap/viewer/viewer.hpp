@@ -12,9 +12,9 @@
 #include <optional>
 #include <string>
 
+#include "dnmap/client/tile_set.hpp"
 #include "dnmap/messages.hpp"
 #include "dnmap/viewer/region_mesher.hpp"
-#include "dnmap/client/tile_set.hpp"
 #include "dnmap/viewer/web_server.hpp"
 
 namespace dnmap::viewer {
