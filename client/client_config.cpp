@@ -3,9 +3,7 @@
 namespace dnmap::client {
 
 void ClientConfig::validate() const {
-  if (!(region_margin < region_size / 2))
-    throw Error("config key regions.margin: " + config_text::format_real(region_margin, false) +
-                " must be below regions.size / 2 (" + config_text::format_real(region_size / 2, false) + ")");
+  check_region_keys(region_size, region_margin);
 }
 
 const ConfigTable<ClientConfig>& client_config_table() {

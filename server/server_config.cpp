@@ -1,14 +1,12 @@
 #include "dnmap/server/server_config.hpp"
 
-#include <sstream>
+#include "dnmap/region_grid.hpp"
 
 namespace dnmap::server {
 namespace {
 
 std::string show(double v) {
-  std::ostringstream o;
-  o << v;
-  return o.str();
+  return config_text::format_real(v, false);
 }
 
 using S = ServerConfig;
@@ -116,9 +114,7 @@ ServerConfig::ServerConfig() {
 void ServerConfig::validate() const {
   if (security && security_dir.empty())
     throw Error("config key security.dir: security.enabled is true but no PKI folder is named");
-  if (!(region_margin < region_size / 2))
-    throw Error("config key regions.margin: " + show(region_margin) + " must be below regions.size / 2 (" +
-                show(region_size / 2) + ")");
+  check_region_keys(region_size, region_margin);
   if (quota.burst_s * quota.points_per_s < static_cast<double>(limits.max_points))
     throw Error("config keys quota.burst_s/quota.points_per_s: a burst of " + show(quota.burst_s * quota.points_per_s) +
                 " points cannot hold one submap of limits.max_points = " + show(static_cast<double>(limits.max_points)));

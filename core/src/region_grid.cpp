@@ -4,7 +4,15 @@
 #include <cmath>
 #include <set>
 
+#include "dnmap/config_table.hpp"
+
 namespace dnmap {
+
+void check_region_keys(double size, double margin) {
+  if (!(margin < size / 2))
+    throw Error("config key regions.margin: " + config_text::format_real(margin, false) +
+                " must be below regions.size / 2 (" + config_text::format_real(size / 2, false) + ")");
+}
 
 RegionGrid::RegionGrid(double size, double margin) : size_(size), margin_(margin) {
   if (!(size > 0.0) || !std::isfinite(size)) throw Error("region size must be a positive number of metres");

@@ -15,6 +15,10 @@ struct RegionKey {
   auto operator<=>(const RegionKey&) const = default;
 };
 
+// The cross-check of the configuration keys regions.size and regions.margin, which the server and every
+// client read alike: throws dnmap::Error naming both keys unless margin < size / 2.
+void check_region_keys(double size, double margin);
+
 class RegionGrid {
  public:
   RegionGrid(double size, double margin);
