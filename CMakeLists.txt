@@ -71,9 +71,7 @@ endif()
 set(DNMAP_DDS_PROFILE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/deploy/dds)
 
 add_subdirectory(core)
-if(DNMAP_WITH_FASTDDS OR DNMAP_WITH_CYCLONEDDS)
-  add_subdirectory(idl)
-endif()
+add_subdirectory(idl)  # without a DDS vendor: only the wire's plain types
 add_subdirectory(server)
 add_subdirectory(client)
 

@@ -14,7 +14,8 @@ set_target_properties(dnmap_client PROPERTIES EXPORT_NAME client
 # <dnmap/client/...> in the build tree and installed.
 target_include_directories(dnmap_client PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
                                                $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-target_link_libraries(dnmap_client PUBLIC dnmap_core PRIVATE dnmap_warnings)
+# The wire's plain types (dnmap/transport/messages.hpp), installed with the core's headers.
+target_link_libraries(dnmap_client PUBLIC dnmap_core $<BUILD_INTERFACE:dnmap_wire_common> PRIVATE dnmap_warnings)
 if(TARGET dnmap_wire)
   target_link_libraries(dnmap_client PUBLIC dnmap_wire)
   set(DNMAP_CLIENT_HAS_DDS ON)
@@ -37,8 +38,9 @@ if(Boost_FOUND)
   add_library(dnmap_viewer STATIC viewer/mesh_codec.cpp viewer/region_mesher.cpp viewer/web_server.cpp
                                   viewer/viewer.cpp)
   target_include_directories(dnmap_viewer PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/viewer/include)
-  target_link_libraries(dnmap_viewer PUBLIC dnmap_client Boost::boost Threads::Threads
-                                     PRIVATE dnmap_warnings nlohmann_json::nlohmann_json)
+  # Boost.Beast stays behind the web server's interface: no public header includes Boost.
+  target_link_libraries(dnmap_viewer PUBLIC dnmap_client Threads::Threads
+                                     PRIVATE dnmap_warnings Boost::boost nlohmann_json::nlohmann_json)
   set(DNMAP_VIEWER_WEB_DIR ${CMAKE_CURRENT_SOURCE_DIR}/viewer/web CACHE INTERNAL "")
   if(DNMAP_CLIENT_HAS_DDS)
     add_executable(dnmap-viewer viewer/main.cpp)

@@ -22,10 +22,10 @@
 #include "dnmap/client/tile_follower.hpp"
 #include "dnmap/dataset.hpp"
 #include "dnmap/mesher.hpp"
-#include "dnmap/ros2_messages.hpp"
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
 #include "dnmap/transport/dds_config.hpp"
+#include "dnmap/transport/ros2_messages.hpp"
 #include "progress.hpp"
 
 namespace {

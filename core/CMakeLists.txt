@@ -12,9 +12,10 @@ target_include_directories(dnmap_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_S
 # No public header includes PCL (only dataset, metrics and mesher sources do).
 target_compile_definitions(dnmap_core PRIVATE ${PCL_DEFINITIONS})
 target_include_directories(dnmap_core SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
+# Eigen is in the public headers; OpenMP only in the sources (a target that uses it links it itself).
 target_link_libraries(dnmap_core
-  PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX Threads::Threads
-  PRIVATE dnmap_warnings ${PCL_LIBRARIES} yaml-cpp PkgConfig::ZSTD ${CMAKE_DL_LIBS})
+  PUBLIC Eigen3::Eigen Threads::Threads
+  PRIVATE dnmap_warnings OpenMP::OpenMP_CXX ${PCL_LIBRARIES} yaml-cpp PkgConfig::ZSTD ${CMAKE_DL_LIBS})
 install(TARGETS dnmap_core EXPORT dnmapTargets)
 install(DIRECTORY include/dnmap DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} FILES_MATCHING PATTERN "*.hpp")
 
@@ -33,7 +34,7 @@ file(GLOB DNMAP_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.
 add_executable(dnmap ${DNMAP_CLI_SOURCES})
 target_include_directories(dnmap PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/cli ${CMAKE_CURRENT_SOURCE_DIR}/bench)
 target_link_libraries(dnmap PRIVATE dnmap_core dnmap_sim dnmap_cli_support dnmap_warnings dnmap_glue
-                                    nlohmann_json::nlohmann_json)
+                                    nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX)  # the engine bench's threads
 # The benchmarks' own loops are timed: they keep the build type's flags.
 file(GLOB DNMAP_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench/*.cpp)
 set_source_files_properties(${DNMAP_BENCH_SOURCES} TARGET_DIRECTORY dnmap PROPERTIES COMPILE_OPTIONS

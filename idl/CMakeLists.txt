@@ -1,12 +1,21 @@
-# The wire: IDL types generated for each enabled vendor, and the transport library over them.
-dnmap_idl_library(dnmap_idl ${CMAKE_CURRENT_SOURCE_DIR}/dnmap.idl)
-# ROS 2's own message types (sensor_msgs PointCloud2, tf2_msgs TFMessage), for ingest without a bridge.
-dnmap_idl_library(dnmap_ros_idl ${CMAKE_CURRENT_SOURCE_DIR}/ros2.idl)
+# The wire: its types as plain C++ (messages.hpp, ros2_messages.hpp), the IDL types generated for each
+# enabled vendor, and the transport library over them.
 
-# Public headers of the transport (no vendor header is reachable from them), for the backends.
+# Public headers of the transport (no vendor header is reachable from them): for the backends, and for
+# the server's library, which works with the wire's plain types and builds without a DDS vendor.
 add_library(dnmap_wire_common INTERFACE)
 target_include_directories(dnmap_wire_common INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/transport/include)
 target_link_libraries(dnmap_wire_common INTERFACE dnmap_core)
+# Installed whether or not a vendor is: the client SDK's headers include them.
+install(FILES transport/include/dnmap/transport/messages.hpp transport/include/dnmap/transport/ros2_messages.hpp
+        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/dnmap/transport)
+if(NOT DNMAP_WITH_FASTDDS AND NOT DNMAP_WITH_CYCLONEDDS)
+  return()
+endif()
+
+dnmap_idl_library(dnmap_idl ${CMAKE_CURRENT_SOURCE_DIR}/dnmap.idl)
+# ROS 2's own message types (sensor_msgs PointCloud2, tf2_msgs TFMessage), for ingest without a bridge.
+dnmap_idl_library(dnmap_ros_idl ${CMAKE_CURRENT_SOURCE_DIR}/ros2.idl)
 
 # Each backend in its own library: both vendors generate a header named dnmap.h.
 set(backends)
@@ -40,7 +49,8 @@ target_link_libraries(dnmap_wire PUBLIC dnmap_core PRIVATE ${backends} dnmap_wir
 # Installed programs find <prefix>/share/dnmap/dds; the build tree falls back to the source's deploy/dds.
 target_compile_definitions(dnmap_wire PRIVATE DNMAP_DDS_PROFILE_DIR="${DNMAP_DDS_PROFILE_DIR}")
 install(TARGETS dnmap_wire EXPORT dnmapTargets)
-install(DIRECTORY transport/include/dnmap DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} FILES_MATCHING PATTERN "*.hpp")
+install(DIRECTORY transport/include/dnmap DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} FILES_MATCHING PATTERN "*.hpp"
+        PATTERN "*messages.hpp" EXCLUDE)
 if(DNMAP_WITH_FASTDDS)
   target_compile_definitions(dnmap_wire PRIVATE DNMAP_WITH_FASTDDS)
 endif()

@@ -3,7 +3,7 @@ set(DNMAP_SERVER_CORE store.cpp ingest.cpp region_trainer.cpp sample_prefetch.cp
                       ros_ingest.cpp)
 add_library(dnmap_server STATIC ${DNMAP_SERVER_CORE})
 target_include_directories(dnmap_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(dnmap_server PUBLIC dnmap_core PRIVATE dnmap_warnings SQLite::SQLite3 PkgConfig::ZSTD
+target_link_libraries(dnmap_server PUBLIC dnmap_core dnmap_wire_common PRIVATE dnmap_warnings SQLite::SQLite3 PkgConfig::ZSTD
                                    nlohmann_json::nlohmann_json)
 
 # The daemon needs the transport (at least one DDS vendor).

@@ -42,7 +42,7 @@ endfunction()
 dnmap_test_suite(dnmap_core_tests core unit ${PROJECT_SOURCE_DIR}/core/bench/quality_bench.cpp
                  ${PROJECT_SOURCE_DIR}/core/bench/svg_plot.cpp)
 if(TARGET dnmap_core_tests)
-  target_link_libraries(dnmap_core_tests PRIVATE dnmap_core dnmap_sim yaml-cpp nlohmann_json::nlohmann_json PkgConfig::ZSTD)  # hostile inputs are made with zstd
+  target_link_libraries(dnmap_core_tests PRIVATE dnmap_core dnmap_sim dnmap_wire_common OpenMP::OpenMP_CXX yaml-cpp nlohmann_json::nlohmann_json PkgConfig::ZSTD)  # hostile inputs are made with zstd
   target_include_directories(dnmap_core_tests PRIVATE ${PROJECT_SOURCE_DIR}/core/bench ${PROJECT_SOURCE_DIR}/core/cli)
 endif()
 
@@ -84,6 +84,10 @@ dnmap_test_suite(dnmap_client_tests client unit)
 if(TARGET dnmap_client_tests)
   # The border test trains tiles as the server does (dnmap_server has no DDS) on a generated street.
   target_link_libraries(dnmap_client_tests PRIVATE dnmap_client dnmap_server dnmap_core)
+  if(NOT TARGET dnmap_wire)  # ClientConfig holds the DDS keys: the client library has it with a vendor only
+    set_source_files_properties(client/client_config_test.cpp TARGET_DIRECTORY dnmap_client_tests
+                                PROPERTIES HEADER_FILE_ONLY ON)
+  endif()
   target_include_directories(dnmap_client_tests PRIVATE ${PROJECT_SOURCE_DIR}/core/bench)
 endif()
 
@@ -123,7 +127,7 @@ endif()
 if(TARGET dnmap_viewer)
   dnmap_test_suite(dnmap_viewer_tests viewer unit)
   if(TARGET dnmap_viewer_tests)
-    target_link_libraries(dnmap_viewer_tests PRIVATE dnmap_viewer dnmap_client dnmap_core)
+    target_link_libraries(dnmap_viewer_tests PRIVATE dnmap_viewer dnmap_client dnmap_core Boost::boost)  # its WebSocket peer
   endif()
 endif()
 if(TARGET dnmap-viewer AND TARGET dnmap-server)

@@ -5,4 +5,4 @@ file(GLOB DNMAP_SIM_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.
 add_library(dnmap_sim STATIC ${DNMAP_SIM_SOURCES})
 set_target_properties(dnmap_sim PROPERTIES POSITION_INDEPENDENT_CODE ON)
 target_include_directories(dnmap_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(dnmap_sim PUBLIC dnmap_core PRIVATE dnmap_warnings)
+target_link_libraries(dnmap_sim PUBLIC dnmap_core PRIVATE dnmap_warnings OpenMP::OpenMP_CXX)

@@ -9,10 +9,10 @@
 
 #include "../../core/bench/synthetic_scene.hpp"
 #include "dnmap/baked_map.hpp"
-#include "dnmap/messages.hpp"
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
 #include "dnmap/trainer.hpp"
+#include "dnmap/transport/messages.hpp"
 
 namespace dnmap::testing_support {
 

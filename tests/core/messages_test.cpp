@@ -4,7 +4,7 @@
 #include <cmath>
 #include <limits>
 
-#include "dnmap/messages.hpp"
+#include "dnmap/transport/messages.hpp"
 
 namespace dnmap::msg {
 namespace {

@@ -23,8 +23,8 @@
 
 #include "../test_domain.hpp"
 #include "dnmap/client/tile_follower.hpp"
-#include "dnmap/ros2_messages.hpp"
 #include "dnmap/server/store.hpp"
+#include "dnmap/transport/ros2_messages.hpp"
 #include "dnmap/transport/transport.hpp"
 
 namespace dnmap {

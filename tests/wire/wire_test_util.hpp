@@ -10,8 +10,8 @@
 #include <vector>
 
 #include "../test_domain.hpp"
-#include "dnmap/messages.hpp"
 #include "dnmap/submap.hpp"
+#include "dnmap/transport/messages.hpp"
 #include "dnmap/transport/transport.hpp"
 
 namespace dnmap::wiretest {

@@ -17,10 +17,10 @@
 #include <vector>
 
 #include "dnmap/baked_map.hpp"
-#include "dnmap/messages.hpp"
 #include "dnmap/neural_map.hpp"
 #include "dnmap/region_grid.hpp"
 #include "dnmap/tile_map.hpp"  // the body formats a tile may hold (kBodyDnmMap, kBodyMapDelta)
+#include "dnmap/transport/messages.hpp"
 
 namespace dnmap::client {
 

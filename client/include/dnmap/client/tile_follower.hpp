@@ -15,7 +15,7 @@
 
 #include "dnmap/client/tile_assembler.hpp"
 #include "dnmap/client/tile_set.hpp"
-#include "dnmap/messages.hpp"
+#include "dnmap/transport/messages.hpp"
 #include "dnmap/transport/transport.hpp"
 
 namespace dnmap::client {

@@ -7,10 +7,10 @@
 #include <optional>
 #include <string>
 
-#include "dnmap/messages.hpp"
 #include "dnmap/region_grid.hpp"
 #include "dnmap/server/store.hpp"
 #include "dnmap/submap.hpp"
+#include "dnmap/transport/messages.hpp"
 
 namespace dnmap::server {
 

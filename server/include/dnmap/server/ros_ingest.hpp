@@ -10,8 +10,8 @@
 #include <string>
 #include <vector>
 
-#include "dnmap/ros2_messages.hpp"
 #include "dnmap/submap.hpp"
+#include "dnmap/transport/ros2_messages.hpp"
 
 namespace dnmap::server {
 

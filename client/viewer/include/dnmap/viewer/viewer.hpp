@@ -13,7 +13,7 @@
 #include <string>
 
 #include "dnmap/client/tile_set.hpp"
-#include "dnmap/messages.hpp"
+#include "dnmap/transport/messages.hpp"
 #include "dnmap/viewer/region_mesher.hpp"
 #include "dnmap/viewer/web_server.hpp"
 

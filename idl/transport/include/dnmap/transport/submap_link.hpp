@@ -10,8 +10,8 @@
 #include <string>
 #include <vector>
 
-#include "dnmap/messages.hpp"
 #include "dnmap/submap.hpp"
+#include "dnmap/transport/messages.hpp"
 #include "dnmap/transport/transport.hpp"
 
 namespace dnmap::transport {

@@ -11,9 +11,9 @@
 #include <string_view>
 #include <vector>
 
-#include "dnmap/messages.hpp"
-#include "dnmap/ros2_messages.hpp"
 #include "dnmap/submap.hpp"
+#include "dnmap/transport/messages.hpp"
+#include "dnmap/transport/ros2_messages.hpp"
 #include "dnmap/types.hpp"
 
 namespace dnmap::transport {
