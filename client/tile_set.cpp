@@ -78,6 +78,32 @@ TileSet::AxisSplit TileSet::split(double c) const {
   return a;
 }
 
+namespace {
+template <bool kGradient>
+void ask(const SdfField& field, std::span<const Vec3f> p, std::span<float> d, std::span<Vec3f> g,
+         std::span<uint8_t> o) {
+  if constexpr (kGradient)
+    field.query_gradient(p, d, g, o);
+  else
+    field.query(p, d, o);
+}
+
+// A point in a region without a tile.
+template <bool kGradient>
+void answer_missing(size_t i, std::span<float> sdf, std::span<Vec3f> gradient, std::span<uint8_t> observed) {
+  sdf[i] = std::numeric_limits<float>::quiet_NaN();
+  observed[i] = 0;
+  if constexpr (kGradient) gradient[i] = Vec3f::Zero();
+}
+}  // namespace
+
+struct TileSet::RegionGroup {
+  const SdfField* field = nullptr;  // null: no tile for the region
+  std::vector<uint32_t> index;
+  std::vector<float> weight, slope_x, slope_y;
+  std::vector<uint8_t> own;  // the point lies in this region
+};
+
 template <bool kGradient>
 void TileSet::answer(std::span<const Vec3f> points, std::span<float> sdf, std::span<Vec3f> gradient,
                      std::span<uint8_t> observed) const {
@@ -86,58 +112,43 @@ void TileSet::answer(std::span<const Vec3f> points, std::span<float> sdf, std::s
     throw Error("TileSet query: output spans are shorter than the points");
   if (n == 0) return;
   const auto snap = snapshot();
-  const float nan = std::numeric_limits<float>::quiet_NaN();
+  if (answer_in_one_region<kGradient>(*snap, points, sdf, gradient, observed)) return;
+  RegionGroups groups = group_by_region(*snap, points);
+  blend<kGradient>(groups, points, sdf, gradient, observed);
+}
 
-  auto call = [&](const SdfField& field, std::span<const Vec3f> p, std::span<float> d, std::span<Vec3f> g,
-                  std::span<uint8_t> o) {
-    if constexpr (kGradient)
-      field.query_gradient(p, d, g, o);
-    else
-      field.query(p, d, o);
-  };
-  auto missing = [&](size_t i) {
-    sdf[i] = nan;
-    observed[i] = 0;
-    if constexpr (kGradient) gradient[i] = Vec3f::Zero();
-  };
-
-  // The common case for a planner: every point well inside one region. No gathering, no blending.
-  {
-    const RegionKey first{split(points[0].x()).index[0], split(points[0].y()).index[0]};
-    bool single = true;
-    for (const auto& p : points) {
-      const AxisSplit ax = split(p.x()), ay = split(p.y());
-      if (ax.n != 1 || ay.n != 1 || ax.index[0] != first.x || ay.index[0] != first.y) {
-        single = false;
-        break;
-      }
-    }
-    if (single) {
-      auto it = snap->find(first);
-      if (it != snap->end()) return call(*it->second.field, points, sdf, gradient, observed);
-      for (size_t i = 0; i < n; ++i) missing(i);
-      return;
-    }
+// The common case for a planner: every point well inside one region. No gathering, no blending.
+template <bool kGradient>
+bool TileSet::answer_in_one_region(const Snapshot& snap, std::span<const Vec3f> points, std::span<float> sdf,
+                                   std::span<Vec3f> gradient, std::span<uint8_t> observed) const {
+  const RegionKey first{split(points[0].x()).index[0], split(points[0].y()).index[0]};
+  for (const auto& p : points) {
+    const AxisSplit ax = split(p.x()), ay = split(p.y());
+    if (ax.n != 1 || ay.n != 1 || ax.index[0] != first.x || ay.index[0] != first.y) return false;
   }
+  auto it = snap.find(first);
+  if (it != snap.end()) {
+    ask<kGradient>(*it->second.field, points, sdf, gradient, observed);
+  } else {
+    for (size_t i = 0; i < points.size(); ++i) answer_missing<kGradient>(i, sdf, gradient, observed);
+  }
+  return true;
+}
 
-  // One group of points per region that any point draws on, with that region's weight for each point.
-  struct Group {
-    const SdfField* field = nullptr;
-    std::vector<uint32_t> index;
-    std::vector<float> weight, slope_x, slope_y;
-    std::vector<uint8_t> own;  // the point lies in this region
-  };
+// One group of points per region that any point draws on, with that region's weight for each point.
+TileSet::RegionGroups TileSet::group_by_region(const Snapshot& snap, std::span<const Vec3f> points) const {
+  const size_t n = points.size();
   // A batch touches few regions: a flat list with the last hit cached beats a tree per point.
-  std::vector<std::pair<RegionKey, Group>> groups;
+  RegionGroups groups;
   size_t last = 0;
-  auto group_of = [&](const RegionKey& key) -> Group& {
+  auto group_of = [&](const RegionKey& key) -> RegionGroup& {
     if (last < groups.size() && groups[last].first == key) return groups[last].second;
     for (last = 0; last < groups.size(); ++last)
       if (groups[last].first == key) return groups[last].second;
-    auto tile = snap->find(key);
-    groups.emplace_back(key, Group{});
-    Group& g = groups.back().second;
-    g.field = tile == snap->end() ? nullptr : tile->second.field.get();
+    auto tile = snap.find(key);
+    groups.emplace_back(key, RegionGroup{});
+    RegionGroup& g = groups.back().second;
+    g.field = tile == snap.end() ? nullptr : tile->second.field.get();
     g.index.reserve(n);
     return g;
   };
@@ -145,10 +156,10 @@ void TileSet::answer(std::span<const Vec3f> points, std::span<float> sdf, std::s
     const AxisSplit ax = split(points[i].x()), ay = split(points[i].y());
     for (int a = 0; a < ax.n; ++a)
       for (int b = 0; b < ay.n; ++b) {
-        Group& g = group_of(RegionKey{ax.index[a], ay.index[b]});
+        RegionGroup& g = group_of(RegionKey{ax.index[a], ay.index[b]});
         if (!g.field) {
           if (a == 0 && b == 0) g.own.push_back(1), g.index.push_back(static_cast<uint32_t>(i));
-          continue;  // only the own region's absence matters (for the fallback below)
+          continue;  // only the own region's absence matters (for the fallback in blend)
         }
         g.index.push_back(static_cast<uint32_t>(i));
         g.weight.push_back(ax.weight[a] * ay.weight[b]);
@@ -157,8 +168,14 @@ void TileSet::answer(std::span<const Vec3f> points, std::span<float> sdf, std::s
         g.own.push_back(a == 0 && b == 0 ? 1 : 0);
       }
   }
+  return groups;
+}
 
-  // Sums over the tiles that observe a point: W = sum w_k, A = sum w_k f_k, dW and dA their gradients.
+// Sums over the tiles that observe a point: W = sum w_k, A = sum w_k f_k, dW and dA their gradients.
+template <bool kGradient>
+void TileSet::blend(RegionGroups& groups, std::span<const Vec3f> points, std::span<float> sdf,
+                    std::span<Vec3f> gradient, std::span<uint8_t> observed) {
+  const size_t n = points.size();
   std::vector<float> sum_w(n, 0.0f), sum_f(n, 0.0f);
   std::vector<Vec3f> sum_dw, sum_df;
   if constexpr (kGradient) sum_dw.assign(n, Vec3f::Zero()), sum_df.assign(n, Vec3f::Zero());
@@ -167,14 +184,15 @@ void TileSet::answer(std::span<const Vec3f> points, std::span<float> sdf, std::s
   std::vector<uint8_t> o;
   for (auto& [key, group] : groups) {
     if (!group.field) {
-      for (size_t k = 0; k < group.index.size(); ++k) missing(group.index[k]);
+      for (size_t k = 0; k < group.index.size(); ++k)
+        answer_missing<kGradient>(group.index[k], sdf, gradient, observed);
       continue;
     }
     const size_t m = group.index.size();
     p.resize(m), d.resize(m), o.resize(m);
     if constexpr (kGradient) g.resize(m);
     for (size_t k = 0; k < m; ++k) p[k] = points[group.index[k]];
-    call(*group.field, p, d, g, o);
+    ask<kGradient>(*group.field, p, d, g, o);
     for (size_t k = 0; k < m; ++k) {
       const size_t i = group.index[k];
       if (group.own[k]) {  // the fallback answer when no tile observes the point

@@ -228,6 +228,10 @@ void BakedQuery::closed_box_fallback(Scratch& ws, const Vec3f& p, int s) const {
       }
 }
 
+// Five stages over a chunk of points, about 120 lines, kept in one function on purpose: it is the query's
+// hot loop, compiled once per instruction set (DNMAP_QUERY_MULTIVERSION), and each stage starts the
+// memory loads the next one waits for. A stage moved into a function the compiler does not inline would
+// run at the default instruction set only (target_clones clones this function, not its callees).
 DNMAP_QUERY_MULTIVERSION
 void BakedQuery::chunk(Scratch& ws, const Vec3f* points, int n, float* sdf, Vec3f* gradient,
                        uint8_t* observed, bool with_gradient) const {

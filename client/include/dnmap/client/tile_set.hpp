@@ -6,6 +6,8 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <utility>
+#include <vector>
 
 #include "dnmap/region_grid.hpp"
 #include "dnmap/sdf_field.hpp"
@@ -58,9 +60,20 @@ class TileSet : public SdfField {
  private:
   struct AxisSplit;  // the one or two regions along one axis that share a coordinate, with weights
   AxisSplit split(double coordinate) const;
+  // A query's three steps: the common case of a batch inside one region; else the points grouped by
+  // every region they draw on; then each group asked of its tile and the answers blended.
+  struct RegionGroup;  // the points of a batch that draw on one region, with that region's weights
+  using RegionGroups = std::vector<std::pair<RegionKey, RegionGroup>>;
   template <bool kGradient>
   void answer(std::span<const Vec3f> points, std::span<float> sdf, std::span<Vec3f> gradient,
               std::span<uint8_t> observed) const;
+  template <bool kGradient>
+  bool answer_in_one_region(const Snapshot& snap, std::span<const Vec3f> points, std::span<float> sdf,
+                            std::span<Vec3f> gradient, std::span<uint8_t> observed) const;
+  RegionGroups group_by_region(const Snapshot& snap, std::span<const Vec3f> points) const;
+  template <bool kGradient>
+  static void blend(RegionGroups& groups, std::span<const Vec3f> points, std::span<float> sdf,
+                    std::span<Vec3f> gradient, std::span<uint8_t> observed);
 
   RegionGrid grid_;
   double blend_;
