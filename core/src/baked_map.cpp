@@ -92,8 +92,8 @@ BakedMap bake(const NeuralMap& map) {
         }
         if (l == 0 && mc.has_continuous())
           for (int d = 0; d < D; ++d) {
-            const float v = map.continuous()[static_cast<size_t>(src) * D + d];
-            out.continuous_[r * D + d] = mc.half_continuous ? round_to_half(v) : v;  // what the file holds
+            const float value = map.continuous()[static_cast<size_t>(src) * D + d];
+            out.continuous_[r * D + d] = mc.half_continuous ? round_to_half(value) : value;  // what the file holds
           }
       }
     }

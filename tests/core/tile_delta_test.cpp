@@ -141,10 +141,12 @@ TEST(MapDelta, SettledRowsStayWithinToleranceAndTheDeltaLeavesThemOut) {
     }
     EXPECT_GT(kept, 0u);
     EXPECT_GT(sent, 0u);
-    if (mode != FeatureMode::kShine)
-      for (int l = 0; l < v2.config().feature_levels; ++l)
+    if (mode != FeatureMode::kShine) {
+      for (int l = 0; l < v2.config().feature_levels; ++l) {
         ASSERT_TRUE(std::equal(settled.packed_codes(l).begin(), settled.packed_codes(l).end(),
                                v2.packed_codes(l).begin(), v2.packed_codes(l).end()));
+      }
+    }
     const auto exact = encode_map_delta(&v1, 1, v2);
     const auto body = encode_map_delta(&v1, 1, settled);
     EXPECT_LT(body.size(), exact.size());

@@ -229,7 +229,9 @@ TEST_P(SecureServer, OnlyEnrolledRobotsWriteAsThemselvesAndOnlyTheServerPublishe
   }
   const std::string r_model = client_model.get(), r_rogue = rogue_ack.get();
   EXPECT_EQ(num(r_model, "readers_matched"), 0) << r_model;
-  if (fast) EXPECT_EQ(num(r_rogue, "readers_matched"), 0) << r_rogue;  // authenticated, no permissions
+  if (fast) {
+    EXPECT_EQ(num(r_rogue, "readers_matched"), 0) << r_rogue;  // authenticated, no permissions
+  }
 
   const std::string r_client = client_read.get(), r_robot = robot_read.get();
   EXPECT_GE(num(r_client, "models"), 1) << r_client;
@@ -273,7 +275,7 @@ TEST_P(SecureServer, OnlyEnrolledRobotsWriteAsThemselvesAndOnlyTheServerPublishe
 INSTANTIATE_TEST_SUITE_P(Vendors, SecureServer,
                          ::testing::Values(Vendors{"fastdds", "fastdds"}, Vendors{"cyclonedds", "cyclonedds"},
                                            Vendors{"fastdds", "cyclonedds"}),
-                         [](const auto& info) { return info.param.server + "_" + info.param.peers; });
+                         [](const auto& p) { return p.param.server + "_" + p.param.peers; });
 
 // The script's inventory: states from the CRL, and the handshake order keys that decide which secured
 // Fast/Cyclone pairs work (the Cyclone side must have the lower key; the mixed test above relies on it).
