@@ -19,19 +19,12 @@ scans=${DEMO_SCANS:-20}                   # scans per robot (1 m apart)
 server_config=${DEMO_SERVER_CONFIG:-$root/deploy/config/demo-server.yaml}
 query_points=${DEMO_QUERY_POINTS:-4000000}
 eval_samples=${DEMO_EVAL_SAMPLES:-10000000}  # points sampled on each mesh for the metrics (SHINE's 10M)
-# A DDS domain of this run's own: the first of 20..209 no other run or test holds (an flock on
-# /tmp/dnmap-dds-domains/<domain>.lock, as the tests take theirs: tests/test_domain.hpp), held until the
-# demo and the processes it starts end. DEMO_DOMAIN names one instead.
+# A DDS domain of this run's own, taken by lock until the demo and the processes it starts end
+# (deploy/dds-domain.sh). DEMO_DOMAIN names one instead.
 domain=${DEMO_DOMAIN:-}
 if [[ -z $domain ]]; then
-  mkdir -p /tmp/dnmap-dds-domains
-  for ((i = 0; i < 190; ++i)); do
-    d=$((20 + ($$ + i) % 190))
-    exec {domain_lock}>>"/tmp/dnmap-dds-domains/$d.lock"
-    if flock -n "$domain_lock"; then domain=$d; break; fi
-    exec {domain_lock}>&-
-  done
-  [[ -n $domain ]] || { echo "demo: no free DDS domain in 20..209 (/tmp/dnmap-dds-domains)" >&2; exit 1; }
+  source "$root/deploy/dds-domain.sh"
+  take_dds_domain
 fi
 # Thresholds from measured runs (docs/benchmarks.md, "End-to-end demo", run 12 on 2026-12-16, trilinear
 # weights and every mesh piece kept: F-score 89.5 %, Chamfer-L1 4.4 cm, precision 91.2 %, recall 88.0 %

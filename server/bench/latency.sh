@@ -9,7 +9,11 @@ root=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
 bin=${1:-$root/build}
 robots=${ROBOTS:-4}; rate=${RATE:-2}; scans=${SCANS:-20}
 out=${OUT:-/tmp/dnmap-latency}
-domain=$((40 + $$ % 150))
+domain=${DOMAIN:-}
+if [[ -z $domain ]]; then  # one no other run or test holds, until this script ends (deploy/dds-domain.sh)
+  source "$root/deploy/dds-domain.sh"
+  take_dds_domain
+fi
 rm -rf "$out"; mkdir -p "$out"
 "$bin/core/dnmap" sim --out "$out/city" --robots "$robots" --scans "$scans" --seed 2 > /dev/null
 "$bin/server/dnmap-server" --store "$out/server.db" --domain "$domain" --config "$root/deploy/config/demo-server.yaml" \
