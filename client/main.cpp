@@ -15,8 +15,8 @@
 
 #include <nlohmann/json.hpp>
 
-#include "cli_app.hpp"
-#include "dds_cli.hpp"
+#include "dnmap/cli/cli_app.hpp"
+#include "dnmap/cli/progress.hpp"
 #include "dnmap/client/client_config.hpp"
 #include "dnmap/client/submap_publisher.hpp"
 #include "dnmap/client/tile_follower.hpp"
@@ -24,9 +24,9 @@
 #include "dnmap/mesher.hpp"
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
+#include "dnmap/transport/dds_cli.hpp"
 #include "dnmap/transport/dds_config.hpp"
 #include "dnmap/transport/ros2_messages.hpp"
-#include "progress.hpp"
 
 namespace {
 

@@ -24,7 +24,7 @@ add_subdirectory(sim)
 # What every program's command line shares (CLI11, header-only: a private build dependency, never
 # installed or exported): exit codes, --version from the project's version, config options, progress.
 add_library(dnmap_cli_support STATIC cli/support/cli_app.cpp cli/support/progress.cpp)
-target_include_directories(dnmap_cli_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/cli/support)
+target_include_directories(dnmap_cli_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/cli/support/include)
 target_compile_definitions(dnmap_cli_support PRIVATE DNMAP_VERSION="${PROJECT_VERSION}")
 target_link_libraries(dnmap_cli_support PUBLIC dnmap_core CLI11::CLI11 PRIVATE dnmap_warnings dnmap_glue)
 

@@ -60,7 +60,7 @@ endif()
 
 # The programs' DDS options (CLI11; private to the programs, not installed).
 add_library(dnmap_dds_cli STATIC transport/cli/dds_cli.cpp)
-target_include_directories(dnmap_dds_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/transport/cli)
+target_include_directories(dnmap_dds_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/transport/cli/include)
 target_link_libraries(dnmap_dds_cli PUBLIC dnmap_wire dnmap_cli_support CLI11::CLI11 PRIVATE dnmap_warnings dnmap_glue)
 
 # Throughput benchmark between two participants over the loopback profiles.

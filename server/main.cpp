@@ -5,7 +5,7 @@
 #include <cstdio>
 #include <iostream>
 
-#include "cli_app.hpp"
+#include "dnmap/cli/cli_app.hpp"
 #include "dnmap/server/mapping_server.hpp"
 
 namespace {

@@ -1,6 +1,6 @@
 #include "dnmap/server/mapping_server.hpp"
 
-#include "progress.hpp"
+#include "dnmap/cli/progress.hpp"
 
 #include <algorithm>
 #include <chrono>

@@ -6,12 +6,12 @@
 #include <memory>
 #include <thread>
 
-#include "cli_app.hpp"
-#include "dds_cli.hpp"
+#include "dnmap/cli/cli_app.hpp"
 #include "dnmap/client/client_config.hpp"
 #include "dnmap/client/tile_follower.hpp"
 #include "dnmap/config_table.hpp"
 #include "dnmap/install_dirs.hpp"
+#include "dnmap/transport/dds_cli.hpp"
 #include "dnmap/transport/dds_config.hpp"
 #include "dnmap/viewer/viewer.hpp"
 

@@ -13,9 +13,9 @@
 
 #include "commands.hpp"
 #include "dnmap/baked_map.hpp"
+#include "dnmap/cli/progress.hpp"
 #include "dnmap/tile_delta.hpp"
 #include "dnmap/trainer.hpp"
-#include "progress.hpp"
 #include "quality_bench.hpp"
 #include "synthetic_scene.hpp"
 

@@ -1,6 +1,6 @@
 #pragma once
 // The pipeline configuration a command runs with: defaults, then the YAML file, then every --set in order.
-#include "cli_app.hpp"
+#include "dnmap/cli/cli_app.hpp"
 #include "dnmap/config.hpp"
 
 namespace dnmap::cli {

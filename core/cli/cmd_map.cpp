@@ -11,8 +11,8 @@
 #include "cli_config.hpp"
 
 #include "commands.hpp"
+#include "dnmap/cli/progress.hpp"
 #include "dnmap/mapping.hpp"
-#include "progress.hpp"
 #include "storage_report.hpp"
 
 namespace dnmap::cli {

@@ -2,7 +2,7 @@
 // The dnmap tool's subcommands. Each adds itself (its options and help) to the tool's CLI11 app and, when
 // it is the one given, sets the action main() runs. Exit codes: 0 success, 1 the job ran and failed
 // (e.g. a quality threshold), 2 bad usage or bad input (cli_app.hpp).
-#include "cli_app.hpp"
+#include "dnmap/cli/cli_app.hpp"
 
 namespace dnmap::cli {
 

@@ -12,12 +12,12 @@
 #include <sstream>
 
 #include "commands.hpp"
+#include "dnmap/cli/progress.hpp"
 #include "dnmap/sim/city.hpp"
 #include "dnmap/sim/kitti_writer.hpp"
 #include "dnmap/sim/lidar_sim.hpp"
 #include "dnmap/sim/observed_surface.hpp"
 #include "dnmap/sim/trajectory.hpp"
-#include "progress.hpp"
 
 namespace dnmap::cli {
 namespace {

@@ -12,7 +12,7 @@
 #include <optional>
 #include <thread>
 
-#include "cli_app.hpp"
+#include "dnmap/cli/cli_app.hpp"
 #include "dnmap/parse.hpp"
 #include "dnmap/transport/transport.hpp"
 

@@ -6,7 +6,7 @@
 
 #include <algorithm>
 
-#include "dds_cli.hpp"
+#include "dnmap/transport/dds_cli.hpp"
 #include <unistd.h>
 
 #include <filesystem>

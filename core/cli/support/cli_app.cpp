@@ -1,4 +1,4 @@
-#include "cli_app.hpp"
+#include "dnmap/cli/cli_app.hpp"
 
 #include <exception>
 #include <iostream>

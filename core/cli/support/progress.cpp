@@ -1,4 +1,4 @@
-#include "progress.hpp"
+#include "dnmap/cli/progress.hpp"
 
 #include <unistd.h>
 

@@ -1,4 +1,4 @@
-#include "dds_cli.hpp"
+#include "dnmap/transport/dds_cli.hpp"
 
 namespace dnmap::transport {
 

@@ -6,7 +6,7 @@
 // Not installed: CLI11 stays a private build dependency of the programs.
 #include <CLI/CLI.hpp>
 
-#include "cli_app.hpp"
+#include "dnmap/cli/cli_app.hpp"
 #include "dnmap/transport/dds_config.hpp"
 
 namespace dnmap::transport {
