@@ -10,13 +10,8 @@
 #include "dnmap/baked_map.hpp"
 #include "dnmap/morton.hpp"
 #include "engine.hpp"
+#include "multiversion.hpp"
 
-// Compiled for the x86-64 baseline and for x86-64-v3 (AVX2 + FMA), picked at load time, as the engine.
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
-#define DNMAP_QUERY_MULTIVERSION __attribute__((target_clones("arch=x86-64-v3", "default")))
-#else
-#define DNMAP_QUERY_MULTIVERSION
-#endif
 
 namespace dnmap::engine {
 
@@ -229,10 +224,10 @@ void BakedQuery::closed_box_fallback(Scratch& ws, const Vec3f& p, int s) const {
 }
 
 // Five stages over a chunk of points, about 120 lines, kept in one function on purpose: it is the query's
-// hot loop, compiled once per instruction set (DNMAP_QUERY_MULTIVERSION), and each stage starts the
+// hot loop, compiled once per instruction set (DNMAP_MULTIVERSION), and each stage starts the
 // memory loads the next one waits for. A stage moved into a function the compiler does not inline would
 // run at the default instruction set only (target_clones clones this function, not its callees).
-DNMAP_QUERY_MULTIVERSION
+DNMAP_MULTIVERSION
 void BakedQuery::chunk(Scratch& ws, const Vec3f* points, int n, float* sdf, Vec3f* gradient,
                        uint8_t* observed, bool with_gradient) const {
   const int L = static_cast<int>(levels_.size());

@@ -6,13 +6,8 @@
 #include <cmath>
 #include <cstring>
 
-// Hot loops are compiled twice, for the x86-64 baseline and for x86-64-v3 (AVX2 + FMA), and picked at load
-// time: the binary stays portable while using the wider units where present.
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
-#define DNMAP_MULTIVERSION __attribute__((target_clones("arch=x86-64-v3", "default")))
-#else
-#define DNMAP_MULTIVERSION
-#endif
+#include "multiversion.hpp"
+
 
 namespace dnmap::engine {
 

@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "dnmap/morton.hpp"
+#include "multiversion.hpp"
 
 namespace dnmap {
 
@@ -169,9 +170,7 @@ bool FeatureOctree::locate(int level, const Vec3f& p, CornerWeights& out, bool w
   return found != 0;
 }
 
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
-__attribute__((target_clones("arch=x86-64-v3", "default")))
-#endif
+DNMAP_MULTIVERSION
 void FeatureOctree::locate_batch(int level, const Vec3f* points, int n, CornerWeights* out, uint8_t* found,
                                  bool with_gradient) const {
   const Level& lv = levels_[level];

@@ -18,7 +18,7 @@ AdamStep adam_step(const TrainConfig& c, int iteration) {
 }
 
 // One Adam update (torch.optim.Adam form, coupled L2 decay) of n parameters; clears the gradient.
-DNMAP_TRAINER_MULTIVERSION
+DNMAP_MULTIVERSION
 void adam_update(const AdamStep& a, float* __restrict p, float* __restrict g, float* __restrict m,
                  float* __restrict v, size_t n, float wd) {
   for (size_t i = 0; i < n; ++i) {
@@ -31,7 +31,7 @@ void adam_update(const AdamStep& a, float* __restrict p, float* __restrict g, fl
 }
 
 // Turns a row's accumulated code gradient into the gradient of its stored parameters.
-DNMAP_TRAINER_MULTIVERSION
+DNMAP_MULTIVERSION
 void chain_row(engine::CodeSource source, const float* values, float* grad, int W) {
   switch (source) {
     case engine::CodeSource::kLogitBits:
@@ -62,7 +62,7 @@ void chain_row(engine::CodeSource source, const float* values, float* grad, int 
 // Chain to the stored parameters (chain_row) and one Adam step (adam_update) for the rows whose bits are set
 // in `bits` (row = first + bit), clearing their gradient. Eight-wide rows run as vectors with the scalar
 // code's operations, so both paths give the same numbers.
-DNMAP_TRAINER_MULTIVERSION
+DNMAP_MULTIVERSION
 void update_rows(const AdamStep& a, engine::CodeSource source, uint64_t bits, size_t first, int W,
                  float* __restrict values, float* __restrict grad, float* __restrict mv, int32_t* last,
                  int32_t iteration) {
@@ -212,7 +212,7 @@ Catchup make_catchup(const TrainConfig& config, std::vector<std::array<double, 2
 }
 
 // Brings the row of every owned entry current through iteration `target` in each table of its level.
-DNMAP_TRAINER_MULTIVERSION
+DNMAP_MULTIVERSION
 void catch_up_rows(const Catchup& cu, const OwnEntries& list, const uint32_t* rows, const RowTable* tables,
                    int n_tables, int32_t* last, int target) {
   for (size_t c = 0; c < list.chunks; ++c) {
@@ -245,7 +245,7 @@ void catch_up_rows(const Catchup& cu, const OwnEntries& list, const uint32_t* ro
 }
 
 // Brings rows [begin, end) current through iteration `target`.
-DNMAP_TRAINER_MULTIVERSION
+DNMAP_MULTIVERSION
 void catch_up_range(const Catchup& cu, size_t begin, size_t end, const RowTable* tables, int n_tables,
                     int32_t* last, int target) {
   for (size_t r = begin; r < end; ++r) {

@@ -11,14 +11,8 @@
 
 #include "dnmap/trainer.hpp"
 #include "engine.hpp"
+#include "multiversion.hpp"
 
-// Hot loops get an AVX2 clone beside the baseline one (chosen at load time); not under ASan or clang. It
-// marks definitions only: a declaration carrying it makes callers in other files name the clones.
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
-#define DNMAP_TRAINER_MULTIVERSION __attribute__((target_clones("arch=x86-64-v3", "default")))
-#else
-#define DNMAP_TRAINER_MULTIVERSION
-#endif
 
 namespace dnmap::optim {
 

@@ -137,7 +137,7 @@ namespace {
 
 // Adds coef[e] * gamma[e / 8] to the gradient row of every owned entry e, in entry (batch) order, and marks
 // the row touched.
-DNMAP_TRAINER_MULTIVERSION
+DNMAP_MULTIVERSION
 void scatter_rows(const OwnEntries& list, const uint32_t* rows, const float* coef, const float* gamma, int W,
                   float* grad, uint64_t* touched) {
   for (size_t c = 0; c < list.chunks; ++c) {
@@ -177,7 +177,7 @@ struct LayerBackprop {
 
 // For each layer and sample: per-corner coefficients a_k = delta w_k + q . grad w_k and gamma (for the row
 // scatter), r = J q (second-order Eikonal path), and the component-set gradients dM, dbeta.
-DNMAP_TRAINER_MULTIVERSION
+DNMAP_MULTIVERSION
 void backprop_layers(const LayerBackprop& b) {
   const engine::Model& model = b.model;
   const engine::Workspace& ws = b.ws;
