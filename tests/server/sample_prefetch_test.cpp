@@ -50,8 +50,9 @@ TEST(SamplePrefetch, HandsBackWhatTheTrainingThreadWouldSample) {
     submaps.push_back(make_submap(k));
     prefetch.offer({"robot_a", k}, submaps.back());
   }
-  // Wait until the worker has done them all (the queue drains in order).
-  for (int i = 0; i < 400 && prefetch.stats().sampled < 4; ++i) std::this_thread::sleep_for(10ms);
+  // Wait until the worker has done them all (the queue drains in order); the bound is generous for slow
+  // builds (a sanitizer's), the wait ends as soon as they are done.
+  for (int i = 0; i < 6000 && prefetch.stats().sampled < 4; ++i) std::this_thread::sleep_for(10ms);
   ASSERT_EQ(prefetch.stats().sampled, 4u);
   for (uint64_t k = 0; k < 4; ++k) {
     const auto got = prefetch.take({"robot_a", k});
@@ -80,7 +81,7 @@ TEST(SamplePrefetch, StaysWithinItsBoundAndNeverWaitsForAQueuedSubmap) {
       },
       3);
   prefetch.offer({"robot_a", 0}, make_submap(0));
-  for (int i = 0; i < 400 && started == 0; ++i) std::this_thread::sleep_for(5ms);
+  for (int i = 0; i < 6000 && started == 0; ++i) std::this_thread::sleep_for(5ms);
   ASSERT_EQ(started.load(), 1);
   for (uint64_t k = 1; k < 10; ++k) prefetch.offer({"robot_a", k}, make_submap(k));
   // One busy and at most its capacity of the rest held: the oldest queued were dropped.
