@@ -17,7 +17,11 @@ robots=${ROBOTS:-8}; rate=${RATE:-10}; duration=${DURATION:-600}; scans=${SCANS:
 beams=${BEAMS:-64}; columns=${COLUMNS:-1024}; quota=${QUOTA_GB:-8}; sample_s=${SAMPLE_S:-5}
 warmup=${WARMUP:-$((duration / 3))}
 out=${OUT:-/tmp/dnmap-soak}
-domain=${DOMAIN:-$((40 + $$ % 150))}
+domain=${DOMAIN:-}
+if [[ -z $domain ]]; then  # one no other run or test holds, until this script ends (deploy/dds-domain.sh)
+  source "$root/deploy/dds-domain.sh"
+  take_dds_domain
+fi
 export FASTRTPS_DEFAULT_PROFILES_FILE=${FASTRTPS_DEFAULT_PROFILES_FILE:-$root/deploy/dds/fastdds-loopback.xml}
 export CYCLONEDDS_URI=${CYCLONEDDS_URI:-file://$root/deploy/dds/cyclonedds-loopback.xml}
 rm -rf "$out"; mkdir -p "$out"
@@ -94,6 +98,10 @@ for r in rows:
 lat = sorted(first.values())
 pct = lambda p: round(lat[min(len(lat) - 1, int(p * len(lat)))], 3) if lat else None
 log = open(f"{out}/server.log", errors="replace").read()
+# The last status line's trainer counts ("4 trainers in memory (7 evicted, 0 rebuilt)").
+import re
+trainers = re.findall(r"(\d+) trainers in memory \((\d+) evicted, (\d+) rebuilt\)", log)
+trainers = [int(x) for x in trainers[-1]] if trainers else [None, None, None]
 print(json.dumps({"bench": "server_soak", "robots": robots, "rate_hz": rate, "duration_s": duration,
   "robot_seconds": max((r["seconds"] for r in rb), default=None), "robots_reporting": len(rb),
   "submaps_sent": sum(r["published"] for r in rb), "acknowledged": sum(r["accepted"] + r["duplicate"] for r in rb),
@@ -107,7 +115,8 @@ print(json.dumps({"bench": "server_soak", "robots": robots, "rate_hz": rate, "du
   "store_mb": [[round(t), round(s)] for t, _, s in samples],
   "store_max_mb": round(max((s for _, _, s in samples), default=0)),
   "submaps_in_tiles": len(lat), "latency_p50_s": pct(0.5), "latency_p95_s": pct(0.95),
-  "evictions": log.count("saved (evicted)"), "replays_saved": log.count("] replay ("),
+  "trainers_in_memory": trainers[0], "evictions": trainers[1], "rebuilds": trainers[2],
+  "replays_saved_on_eviction": log.count("saved (evicted)"), "replays_saved": log.count("] replay ("),
   "robots_done_s": round(robots_done, 1),
   "load_average": open("/proc/loadavg").read().split()[:3]}))
 max_lost = int(__import__("os").environ.get("MAX_LOST", "0"))
