@@ -3,8 +3,12 @@
 // and lost deliveries are recovered by re-sending.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <atomic>
+#include <cstdio>
 #include <limits>
 #include <map>
+#include <mutex>
 #include <set>
 #include <thread>
 
@@ -103,6 +107,52 @@ TEST_P(SubmapLink, LostDeliveriesAreResent) {
   EXPECT_GE(sender.resends(), kCount);
   ASSERT_EQ(copies.size(), kCount);
   for (const auto& [seq, n] : copies) EXPECT_GE(n, 2) << "seq " << seq;
+}
+
+// Robots flooding an ingest slower than their sum (a store write per submap) each get a share of it: none
+// waits behind the others for as long as submaps keep coming. The soak's 8 robots at 10 Hz once ranged
+// from 52 to 1656 accepted submaps each (docs/benchmarks.md, "Soak").
+TEST_P(SubmapLink, ASlowIngestServesEveryRobotItsShare) {
+  constexpr int kRobots = 4;
+  std::vector<std::string> ids;
+  for (int r = 0; r < kRobots; ++r) ids.push_back(robot_id("fair") + "_" + std::to_string(r));
+  std::mutex mutex;
+  std::map<std::string, std::set<uint64_t>> accepted;
+  SubmapReceiver receiver(server(), [&](const Submap& s) -> std::optional<msg::SubmapAck> {
+    if (std::find(ids.begin(), ids.end(), s.robot_id) == ids.end()) return std::nullopt;
+    std::this_thread::sleep_for(8ms);  // the store's write and fsync
+    std::lock_guard lock(mutex);
+    const bool fresh = accepted[s.robot_id].insert(s.sequence).second;
+    return msg::SubmapAck{"", 0, fresh ? msg::AckStatus::accepted : msg::AckStatus::duplicate, ""};
+  });
+  std::atomic<bool> stop{false};
+  std::thread ingest([&] {
+    while (!stop)
+      if (receiver.wait_for_data(20ms)) receiver.poll();
+  });
+  std::vector<std::unique_ptr<SubmapSender>> senders;
+  for (const auto& id : ids) senders.push_back(std::make_unique<SubmapSender>(robot(), id, SubmapSenderConfig{200ms, 16}));
+  const auto until = std::chrono::steady_clock::now() + 5s;
+  while (std::chrono::steady_clock::now() < until) {
+    for (auto& sender : senders) {
+      while (sender->pending() < 16) sender->submit(make_submap("ignored", 0, 2'000));
+      sender->poll();
+    }
+    std::this_thread::sleep_for(2ms);
+  }
+  stop = true;
+  ingest.join();
+  std::lock_guard lock(mutex);
+  size_t least = std::numeric_limits<size_t>::max(), most = 0, total = 0;
+  std::string counts;
+  for (const auto& id : ids) {
+    const size_t n = accepted[id].size();
+    least = std::min(least, n), most = std::max(most, n), total += n;
+    counts += " " + std::to_string(n);
+  }
+  std::printf("accepted per robot:%s\n", counts.c_str());
+  EXPECT_GT(total, 100u) << "accepted per robot:" << counts;
+  EXPECT_GE(least * 2, most) << "accepted per robot:" << counts;
 }
 
 INSTANTIATE_TEST_SUITE_P(Pairs, SubmapLink, testing::ValuesIn(all_pairs()), pair_name);

@@ -2,6 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <exception>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
 
 namespace dnmap::transport {
 namespace {
@@ -137,35 +142,76 @@ std::optional<std::string> SubmapReceiver::refusal(const SampleOrigin& origin,
 }
 
 size_t SubmapReceiver::poll() {
-  size_t handled = 0;
-  for (;;) {
-    std::optional<msg::SubmapAck> ack;
+  // What the reader holds now first, then handled one robot after another. Taken and handled one at a
+  // time, the robot whose samples the vendor returns first (both go by instance) was served again and
+  // again while submaps kept arriving, and the others' samples were overwritten in the reader's keep-last
+  // history and re-sent, over and over (8 robots at 10 Hz: 52 to 1656 accepted each). The batch is
+  // bounded by the reader's own history (max_instances x depth), so the loop ends even while robots send.
+  struct Taken {
+    std::optional<Submap> submap;
     SampleOrigin origin;
-    std::optional<std::string> refused;
-    std::string claimed;
-    uint64_t seq = 0;
+    std::optional<MalformedSubmap> malformed;
+    const std::string& robot() const { return submap ? submap->robot_id : malformed->robot_id; }
+  };
+  const TopicQos qos = submap_qos();
+  const size_t bound = static_cast<size_t>(qos.max_instances) * static_cast<size_t>(qos.depth);
+  std::vector<Taken> batch;
+  while (batch.size() < bound) {
+    Taken t;
     try {
-      auto s = submaps_.take(origin);
-      if (!s) break;
-      claimed = s->robot_id, seq = s->sequence;
-      refused = refusal(origin, claimed);
-      if (!refused) {
-        ack = handler_(*s);
-        if (ack) {
-          ack->robot_id = s->robot_id;
-          ack->seq = s->sequence;
+      t.submap = submaps_.take(t.origin);
+      if (!t.submap) break;
+    } catch (const MalformedSubmap& e) {
+      t.malformed = e;
+    }
+    batch.push_back(std::move(t));
+  }
+  // Round robin over the robots in the order they first appear, each robot's own in the order taken.
+  std::vector<std::vector<size_t>> queues;
+  std::map<std::string, size_t> queue_of;
+  for (size_t i = 0; i < batch.size(); ++i) {
+    auto [it, fresh] = queue_of.try_emplace(batch[i].robot(), queues.size());
+    if (fresh) queues.emplace_back();
+    queues[it->second].push_back(i);
+  }
+  // A submap whose handling throws (the store refused a write) stays unanswered, so its robot re-sends
+  // it; the rest of the batch is still handled, and the first error is passed on after them.
+  std::exception_ptr first_error;
+  size_t handled = 0;
+  for (size_t round = 0; handled < batch.size(); ++round)
+    for (const auto& queue : queues)
+      if (round < queue.size()) {
+        const Taken& t = batch[queue[round]];
+        ++handled;
+        try {
+          handle(t.submap, t.origin, t.malformed);
+        } catch (...) {
+          if (!first_error) first_error = std::current_exception();
         }
       }
-    } catch (const MalformedSubmap& e) {
-      claimed = e.robot_id, seq = e.seq;
-      refused = refusal(origin, claimed);
-      if (!refused) ack = msg::SubmapAck{e.robot_id, e.seq, msg::AckStatus::rejected, e.reason};
-    }
-    if (refused && refused_) refused_(robot_of_origin(origin).value_or(""), claimed, seq, *refused);
-    if (ack) acks_.write(*ack);
-    ++handled;
-  }
+  if (first_error) std::rethrow_exception(first_error);
   return handled;
+}
+
+void SubmapReceiver::handle(const std::optional<Submap>& submap, const SampleOrigin& origin,
+                            const std::optional<MalformedSubmap>& malformed) {
+  std::optional<msg::SubmapAck> ack;
+  const std::string& claimed = submap ? submap->robot_id : malformed->robot_id;
+  const uint64_t seq = submap ? submap->sequence : malformed->seq;
+  const std::optional<std::string> refused = refusal(origin, claimed);
+  if (!refused) {
+    if (submap) {
+      ack = handler_(*submap);
+      if (ack) {
+        ack->robot_id = submap->robot_id;
+        ack->seq = submap->sequence;
+      }
+    } else {
+      ack = msg::SubmapAck{malformed->robot_id, malformed->seq, msg::AckStatus::rejected, malformed->reason};
+    }
+  }
+  if (refused && refused_) refused_(robot_of_origin(origin).value_or(""), claimed, seq, *refused);
+  if (ack) acks_.write(*ack);
 }
 
 }  // namespace dnmap::transport

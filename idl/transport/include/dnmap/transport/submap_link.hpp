@@ -93,13 +93,17 @@ class SubmapReceiver {
   // Reads kSubmapTopic and writes kSubmapAckTopic of `participant`.
   SubmapReceiver(Participant& participant, Handler handler, RefusalHandler refused = nullptr);
 
-  // Handles every waiting submap; returns how many. A malformed one is rejected without the handler.
+  // Handles every submap waiting when it is called, one robot after another (round robin); returns how
+  // many. A malformed one is rejected without the handler.
   size_t poll();
   bool wait_for_data(std::chrono::milliseconds timeout) { return submaps_.wait_for_data(timeout); }
 
  private:
   // Nullopt when the submap may pass to the handler; else why it is refused (secured participants only).
   std::optional<std::string> refusal(const SampleOrigin& origin, const std::string& claimed_robot) const;
+  // One taken sample: a submap for the handler, or one that did not convert (answered rejected).
+  void handle(const std::optional<Submap>& submap, const SampleOrigin& origin,
+              const std::optional<MalformedSubmap>& malformed);
 
   Handler handler_;
   RefusalHandler refused_;
