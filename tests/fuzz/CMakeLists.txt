@@ -57,7 +57,8 @@ foreach(f map_decode map_delta shared_model)
   dnmap_fuzzer(dnmap_fuzz_${f} 32768 ${f}_fuzz.cpp)
 endforeach()
 dnmap_fuzzer(dnmap_fuzz_tile_assembler 4096 tile_assembler_fuzz.cpp ${PROJECT_SOURCE_DIR}/client/tile_assembler.cpp)
-target_include_directories(dnmap_fuzz_tile_assembler PRIVATE ${PROJECT_SOURCE_DIR}/client/include)
+target_include_directories(dnmap_fuzz_tile_assembler PRIVATE ${PROJECT_SOURCE_DIR}/client/include
+                                                             ${PROJECT_SOURCE_DIR}/idl/transport/include)  # the wire's types
 dnmap_fuzzer(dnmap_fuzz_config 12288 config_fuzz.cpp)
 target_include_directories(dnmap_fuzz_config PRIVATE ${PROJECT_SOURCE_DIR}/server/include
                                                      ${PROJECT_SOURCE_DIR}/idl/transport/include)
