@@ -14,7 +14,7 @@ set_target_properties(dnmap_client PROPERTIES EXPORT_NAME client
 # <dnmap/client/...> in the build tree and installed.
 target_include_directories(dnmap_client PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
                                                $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-# The wire's plain types (dnmap/transport/messages.hpp), installed with the core's headers.
+# The wire's plain types (dnmap/transport/messages.hpp; idl/ installs them with or without a vendor).
 target_link_libraries(dnmap_client PUBLIC dnmap_core $<BUILD_INTERFACE:dnmap_wire_common> PRIVATE dnmap_warnings)
 if(TARGET dnmap_wire)
   target_link_libraries(dnmap_client PUBLIC dnmap_wire)
