@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # ThreadSanitizer run of the server's and the client's unit suites (issue 16): the prefetch worker, the
-# store's concurrent writers, the trainer eviction, the tile set's snapshots under concurrent updates,
-# the assembler. Builds only those two suites (and what they link) in BUILD_DIR (default: build-tsan/),
-# RelWithDebInfo with -fsanitize=thread, then runs each suite's binary; exits non-zero on any report or
-# failed test. Extra arguments go to both binaries (e.g. --gtest_filter=SamplePrefetch.*).
+# store's concurrent writers, the tile set's snapshots under concurrent updates, the tile assembler
+# (the trainer eviction test is an integration test, not here). Builds only those two suites (and what
+# they link) in BUILD_DIR (default: build-tsan/), RelWithDebInfo with -fsanitize=thread, then runs each
+# suite's binary; exits non-zero on any report or failed test. Extra arguments go to both binaries (e.g. --gtest_filter=SamplePrefetch.*).
 # A documented subset, not the whole suite:
 # - OpenMP runs with one thread: Debian's libgomp is not instrumented, so TSan cannot see its barriers and
 #   reports every hand-over between an OpenMP team and the thread that reads its results (hundreds of
