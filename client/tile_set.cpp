@@ -173,7 +173,7 @@ TileSet::RegionGroups TileSet::group_by_region(const Snapshot& snap, std::span<c
 
 // Sums over the tiles that observe a point: W = sum w_k, A = sum w_k f_k, dW and dA their gradients.
 template <bool kGradient>
-void TileSet::blend(RegionGroups& groups, std::span<const Vec3f> points, std::span<float> sdf,
+void TileSet::blend(const RegionGroups& groups, std::span<const Vec3f> points, std::span<float> sdf,
                     std::span<Vec3f> gradient, std::span<uint8_t> observed) {
   const size_t n = points.size();
   std::vector<float> sum_w(n, 0.0f), sum_f(n, 0.0f);
@@ -182,7 +182,7 @@ void TileSet::blend(RegionGroups& groups, std::span<const Vec3f> points, std::sp
   std::vector<Vec3f> p, g;
   std::vector<float> d;
   std::vector<uint8_t> o;
-  for (auto& [key, group] : groups) {
+  for (const auto& [key, group] : groups) {
     if (!group.field) {
       for (size_t k = 0; k < group.index.size(); ++k)
         answer_missing<kGradient>(group.index[k], sdf, gradient, observed);

@@ -72,7 +72,7 @@ class TileSet : public SdfField {
                             std::span<Vec3f> gradient, std::span<uint8_t> observed) const;
   RegionGroups group_by_region(const Snapshot& snap, std::span<const Vec3f> points) const;
   template <bool kGradient>
-  static void blend(RegionGroups& groups, std::span<const Vec3f> points, std::span<float> sdf,
+  static void blend(const RegionGroups& groups, std::span<const Vec3f> points, std::span<float> sdf,
                     std::span<Vec3f> gradient, std::span<uint8_t> observed);
 
   RegionGrid grid_;
