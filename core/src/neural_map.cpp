@@ -1,5 +1,7 @@
 #include "dnmap/neural_map.hpp"
 
+#include <algorithm>
+#include <cmath>
 #include <sstream>
 
 #include "dnmap/morton.hpp"
@@ -40,11 +42,25 @@ void NeuralMap::allocate(std::span<const Vec3f> surface_points) {
   tree_.allocate(surface_points);
   const int width = config_.table_width();
   const float table_std = config_.mode == FeatureMode::kShine ? kShineStd : kLogitStd;
+  // Composition logits take their signs from the corner's initial code (a hash of the corner, which a
+  // tile's reader computes too) and their magnitudes from the generator: N(0, 0.05^2) all the same.
+  const bool bit_logits = config_.has_codes() && config_.mode != FeatureMode::kVq;
   for (int l = 0; l < config_.feature_levels; ++l) {
     const size_t old_rows = tables_[l].size() / width;
     tables_[l].resize(tree_.num_corners(l) * width, 0.0f);
-    fill_normal(tables_[l].data() + old_rows * width, (tree_.num_corners(l) - old_rows) * width, table_std,
-                rng_);
+    float* fresh = tables_[l].data() + old_rows * width;
+    const size_t n_new = tree_.num_corners(l) - old_rows;
+    fill_normal(fresh, n_new * width, table_std, rng_);
+    if (!bit_logits) continue;
+    const auto& keys = tree_.corner_keys(l);
+    for (size_t i = 0; i < n_new; ++i) {
+      const uint32_t code = initial_code(config_, l, keys[old_rows + i]);
+      for (int j = 0; j < width; ++j) {
+        // A magnitude of exactly 0 would read as bit 0 (Eq. 12: 1(v > 0)).
+        const float m = std::max(std::abs(fresh[i * width + j]), 1e-6f);
+        fresh[i * width + j] = (code >> j) & 1u ? m : -m;
+      }
+    }
   }
   if (config_.has_continuous()) {
     const size_t D = config_.feature_dim;

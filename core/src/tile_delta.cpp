@@ -36,12 +36,16 @@ constexpr int kZstdLevel = 9;  // on the update path: most of the ratio of 19 at
 constexpr uint8_t kPackedCodes = 0;  // width bits per row, LSB first, rows packed back to back
 constexpr uint8_t kFloat32 = 1;      // width little-endian IEEE floats per row
 constexpr uint8_t kFloat16 = 2;      // width little-endian IEEE binary16 values per row (half_continuous)
-// A delta's rows as residuals against the base's (a new corner's base is all zero bits), in one zstd frame:
-// a few hundred training steps flip a few bits of a code and move a value by some units in its last place,
-// so the residuals are mostly zero bits and small numbers, where the values themselves are not.
+// Rows as residuals against the base's, in one zstd frame: a few hundred training steps flip a few bits of a
+// code and move a value by some units in its last place, so the residuals are mostly zero bits and small
+// numbers, where the values themselves are not. A new corner's base is its initial code (format 4; format
+// 3: all zero bits) and +0.0.
 constexpr uint8_t kCodesXor = 3;   // kind 0's packing of code XOR base code
 constexpr uint8_t kFloat16Diff = 4;  // zigzag(ordinal(value) - ordinal(base)) per binary16: low bytes, then high
 constexpr uint16_t kFirstResidualVersion = 3;
+// 4: snapshots take the residual kinds too, and a new corner's code residual is against its initial code
+// (initial_code, dnmap/model_config.hpp), which a corner that has not trained yet still holds.
+constexpr uint16_t kFirstInitialCodeVersion = 4;
 
 // A small signed difference (mod 2^16) as a small unsigned number: 0, -1, 1, -2, ... -> 0, 1, 2, 3, ...
 inline uint16_t zigzag16(uint16_t r) {
@@ -202,13 +206,23 @@ uint64_t scan_list(In& r, const char* what) {
   return count;
 }
 
-// The element kinds of a body: a delta of format 3 or later codes its codes and binary16 rows as residuals.
+// The element kinds of a body: a delta of format 3, and any body of format 4 or later, codes its codes and
+// binary16 rows as residuals; from format 4 a new corner's code is coded against its initial code.
 struct Kinds {
   uint8_t codes = kPackedCodes, half = kFloat16;
+  bool initial_codes = false;
 };
 Kinds kinds_for(uint16_t version, bool delta) {
-  if (delta && version >= kFirstResidualVersion) return {kCodesXor, kFloat16Diff};
+  if (version >= kFirstInitialCodeVersion) return {kCodesXor, kFloat16Diff, true};
+  if (delta && version >= kFirstResidualVersion) return {kCodesXor, kFloat16Diff, false};
   return {};
+}
+// The code a row's residual is against: the base's where it has the corner, else (kinds.initial_codes) the
+// corner's initial code.
+uint32_t code_base(const Kinds& kinds, const ModelConfig& c, const BakedMap* base, const FeatureOctree& tree,
+                   int l, uint32_t from, size_t row) {
+  if (from != FlatHashMap::kMissing) return base->code(l, from);
+  return kinds.initial_codes ? initial_code(c, l, tree.corner_keys(l)[row]) : 0u;
 }
 
 DeltaShape scan_delta(In r, const ModelConfig& c, const Kinds& kinds) {
@@ -301,17 +315,59 @@ BakedMap settle_onto(const BakedMap& published, const BakedMap& next, float tole
   return out;
 }
 
-std::vector<uint8_t> encode_map_delta(const BakedMap* base, uint64_t base_version, const BakedMap& next) {
+uint16_t round_half_mantissa(uint16_t h, int mantissa_bits) {
+  const int drop = 10 - std::clamp(mantissa_bits, 0, 10);
+  const uint16_t magnitude = h & 0x7fff;
+  if (drop == 0 || magnitude >= 0x7c00) return h;
+  const uint32_t half = 1u << (drop - 1), odd = (magnitude >> drop) & 1u;
+  // A carry out of the mantissa steps the exponent, which is the right rounding there too.
+  const uint32_t rounded = ((magnitude + half - 1 + odd) >> drop) << drop;
+  if (rounded >= 0x7c00) return h;
+  return static_cast<uint16_t>((h & 0x8000) | rounded);
+}
+
+BakedMap coarsen_rows(const BakedMap* published, const BakedMap& next, int mantissa_bits) {
+  const ModelConfig& c = next.config();
+  if (mantissa_bits >= 10 || !c.has_continuous() || !c.half_continuous ||
+      next.octree().levels() != c.feature_levels)
+    return next;
+  const bool base = published && same_config(published->config(), c) &&
+                    published->octree().levels() == c.feature_levels;
+  const std::vector<uint32_t> from = base_rows(base ? &published->octree() : nullptr, next.octree(), 0);
+  const size_t D = static_cast<size_t>(c.feature_dim);
+  BakedMap out = next;
+  for (size_t r = 0; r < from.size(); ++r)
+    for (size_t d = 0; d < D; ++d) {
+      float& x = out.continuous_[r * D + d];
+      const float q = half_to_float(round_half_mantissa(float_to_half(x), mantissa_bits));
+      if (from[r] != FlatHashMap::kMissing) {
+        const float p = published->continuous()[size_t{from[r]} * D + d];
+        if (std::abs(x - p) <= std::abs(x - q)) {
+          x = p;
+          continue;
+        }
+      }
+      x = q;
+    }
+  out.derive();
+  return out;
+}
+
+std::vector<uint8_t> encode_map_delta(const BakedMap* base, uint64_t base_version, const BakedMap& next,
+                                      uint16_t format_version) {
   const ModelConfig& c = next.config();
   const int L = c.feature_levels, D = c.feature_dim, B = c.bits;
   if (next.octree().levels() != L) throw Error("encode_map_delta: the map is empty (not baked)");
   if ((base == nullptr) != (base_version == 0))
     throw Error("encode_map_delta: a base map needs a base version and a snapshot none");
   if (base && !same_config(base->config(), c)) throw Error("encode_map_delta: the base has another configuration");
-  const Kinds kinds = kinds_for(kMapDeltaVersion, base != nullptr);
+  if (format_version < 2 || format_version > kMapDeltaVersion)
+    throw Error("encode_map_delta: format version " + std::to_string(format_version) + " (2 to " +
+                std::to_string(kMapDeltaVersion) + " are written)");
+  const Kinds kinds = kinds_for(format_version, base != nullptr);
   Out w;
   w.put(kMapDeltaMagic);
-  w.put(kMapDeltaVersion);
+  w.put(format_version);
   w.put(uint16_t{0});
   w.put(base_version);
   put_model_config(w, c);
@@ -340,7 +396,7 @@ std::vector<uint8_t> encode_map_delta(const BakedMap* base, uint64_t base_versio
       std::vector<uint8_t> packed((rows.size() * B + 7) / 8, 0);
       for (size_t i = 0; i < rows.size(); ++i) {
         uint32_t code = next.code(l, rows[i]);
-        if (kinds.codes == kCodesXor && from[rows[i]] != FlatHashMap::kMissing) code ^= base->code(l, from[rows[i]]);
+        if (kinds.codes == kCodesXor) code ^= code_base(kinds, c, base, next.octree(), l, from[rows[i]], rows[i]);
         set_bits(packed, i * B, B, code);
       }
       if (kinds.codes == kCodesXor)
@@ -471,9 +527,10 @@ void check_new_rows_listed(const std::vector<uint32_t>& from, const std::vector<
 }
 
 // One level's codes: the base's where a row has one, then the listed rows (XOR residuals against the
-// base in a delta of format 3).
-void read_codes(In& r, const Kinds& kinds, const BakedMap* base, int l, int B, const std::vector<uint32_t>& from,
-                const std::vector<uint64_t>& rows, std::span<uint8_t> dst) {
+// base's code or the initial code, code_base, in the residual kinds).
+void read_codes(In& r, const Kinds& kinds, const ModelConfig& c, const BakedMap* base, const FeatureOctree& tree,
+                int l, const std::vector<uint32_t>& from, const std::vector<uint64_t>& rows, std::span<uint8_t> dst) {
+  const int B = c.bits;
   expect_group(r, kinds.codes, B);
   const uint64_t packed_size = (rows.size() * B + 7) / 8;
   std::vector<uint8_t> residuals;
@@ -484,7 +541,7 @@ void read_codes(In& r, const Kinds& kinds, const BakedMap* base, int l, int B, c
     if (from[row] != FlatHashMap::kMissing) set_bits(dst, row * B, B, base->code(l, from[row]));
   for (size_t i = 0; i < rows.size(); ++i) {
     uint32_t code = get_bits(packed, i * B, B);
-    if (kinds.codes == kCodesXor && from[rows[i]] != FlatHashMap::kMissing) code ^= base->code(l, from[rows[i]]);
+    if (kinds.codes == kCodesXor) code ^= code_base(kinds, c, base, tree, l, from[rows[i]], rows[i]);
     set_bits(dst, rows[i] * B, B, code);
   }
 }
@@ -583,7 +640,7 @@ BakedMap apply_map_delta(const BakedMap* base, std::span<const uint8_t> body, co
     check_new_rows_listed(from, rows);
     changed += rows.size();
     if (c.has_codes())
-      read_codes(r, kinds, base, l, B, from, rows, out.codes_[l]);
+      read_codes(r, kinds, c, base, out.tree_, l, from, rows, out.codes_[l]);
     else
       read_features(r, base, l, D, from, rows, out.features_[l].data());
     if (l == 0) level0 = from;

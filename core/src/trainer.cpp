@@ -58,6 +58,7 @@ struct Trainer::State {
     int group = 0;
     int width = 0;
     engine::CodeSource source = engine::CodeSource::kFloatRows;
+    bool frozen = false;  // a level table while codes are frozen: no scatter, no Adam, no catch-up
   };
   std::vector<NeuralMap::ParamGroup> groups;
   // Dense groups: m, v, grad. Tables: m and v interleaved per row ([m W][v W], one cache line for W = 8)
@@ -83,6 +84,7 @@ struct Trainer::State {
   Composition comp;
   engine::Model model;
   std::vector<LayerInfo> layers;
+  bool codes_frozen = false;  // Trainer::set_codes_frozen: the level tables' layers are left out of the update
   std::vector<size_t> shared_off;  // per layer offset of dM/dbeta in the per-chunk shared buffer (or npos)
   size_t shared_size = 0;
   std::vector<float> chunk_shared;
@@ -308,6 +310,7 @@ void Trainer::State::prepare(NeuralMap& map, int iteration) {
       if (groups[g].name == name) layers[li].group = static_cast<int>(g);
     layers[li].width = layer.width;
     layers[li].source = layer.source;
+    layers[li].frozen = codes_frozen && name != "continuous";
     if (!layer.identity) {
       shared_off[li] = shared_size;
       shared_size += static_cast<size_t>(D) * layer.width + D;
@@ -319,6 +322,7 @@ void Trainer::State::prepare(NeuralMap& map, int iteration) {
   for (int l = 0; l < L; ++l)  // new rows: m = v = 0, nothing owed
     last[l].resize(map.octree().num_corners(l), iteration - 1);
   for (size_t li = 0; li < nl; ++li) {
+    if (layers[li].frozen) continue;  // its rows keep their values and Adam state; `last` ages only the others
     const int g = layers[li].group;
     level_tables[model.layers[li].level].push_back({groups[g].values.data(), m[g].data(), layers[li].width});
   }
@@ -476,6 +480,7 @@ void Trainer::State::forward_backward(const Pass& pass, const ModelConfig& mc, i
 void Trainer::State::scatter_and_update(const Pass& pass, const AdamStep* adam, int iteration, int tid) {
   const int T = threads;
   for (size_t li = 0; li < model.layers.size(); ++li) {
+    if (layers[li].frozen) continue;
     const int g = layers[li].group;
     const int W = layers[li].width;
     const int l = model.layers[li].level;
@@ -665,6 +670,9 @@ void Trainer::catch_up_all() {
                      tables, n_tables, last, target);
   }
 }
+
+void Trainer::set_codes_frozen(bool frozen) { state_->codes_frozen = frozen; }
+bool Trainer::codes_frozen() const { return state_->codes_frozen; }
 
 TrainStats Trainer::step() {
   TrainStats stats = draw_and_update();

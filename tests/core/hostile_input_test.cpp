@@ -169,8 +169,9 @@ TEST(HostileDecode, DeltaBombIsRefusedBeforeAllocating) {
   std::vector<uint8_t> framed(bomb.begin(), bomb.begin() + static_cast<std::ptrdiff_t>(kDeltaCount + 16 + z.size()));
   for (int group = 0; group < 4; ++group) {
     framed.resize(framed.size() + 16, 0);  // no rows, no frame
-    framed.push_back(group < 3 ? 0 : 2);   // kind: codes, then binary16 continuous rows
+    framed.push_back(group < 3 ? 3 : 4);   // kind (format 4): code residuals, then binary16 residuals
     framed.push_back(group < 3 ? 8 : 8);   // width: B, then D
+    framed.resize(framed.size() + 8, 0);   // an empty residual block
   }
   PeakAllocation peak2;
   const std::string why2 = error_of([&] { apply_map_delta(nullptr, framed, g.shared()); });

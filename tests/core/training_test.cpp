@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <functional>
 #include <random>
+#include <span>
 
 #include "../../core/bench/synthetic_scene.hpp"
 #include "dnmap/trainer.hpp"
@@ -185,7 +186,10 @@ TEST(Training, FrozenSharedModelStaysFixedAndEveryGroupTrainsOtherwise) {
 // Dense Adam (torch.optim.Adam) applied by the test to every parameter from Trainer::loss_and_gradient:
 // the oracle for the trainer's lazily caught-up table rows. Batches alternate between the two halves of the
 // plane, so most fine rows go several steps without a gradient (and must keep moving by their momentum).
-void expect_matches_dense_adam(FeatureMode mode) {
+// Steps in [frozen_from, frozen_to) run with the codes frozen (Trainer::set_codes_frozen): there the
+// oracle leaves every level table and its Adam state alone (they neither move nor age) and goes on with
+// the rest; the steps after take up the tables' momentum where it stood.
+void expect_matches_dense_adam(FeatureMode mode, size_t frozen_from = 0, size_t frozen_to = 0) {
   ModelConfig mc;
   mc.mode = mode;
   const SampleSet samples = synthetic::ray_samples(plane_hits(), {}, 4);
@@ -204,7 +208,12 @@ void expect_matches_dense_adam(FeatureMode mode) {
   TrainConfig tc;
   tc.threads = 2;
   Trainer trainer(lazy, tc);
-  trainer.train_on(batches);
+  const std::span<const std::vector<RaySample>> all(batches);
+  trainer.train_on(all.subspan(0, frozen_from));
+  trainer.set_codes_frozen(true);
+  trainer.train_on(all.subspan(frozen_from, frozen_to - frozen_from));
+  trainer.set_codes_frozen(false);
+  trainer.train_on(all.subspan(frozen_to));
 
   Trainer oracle(dense, tc);
   auto params = dense.parameters();
@@ -216,8 +225,9 @@ void expect_matches_dense_adam(FeatureMode mode) {
   for (size_t t = 1; t <= batches.size(); ++t) {
     std::vector<std::vector<float>> grad;
     oracle.loss_and_gradient(batches[t - 1], grad);
+    const bool frozen = t - 1 >= frozen_from && t - 1 < frozen_to;
     for (size_t g = 0; g < params.size(); ++g)
-      for (size_t i = 0; i < params[g].values.size(); ++i) {
+      for (size_t i = 0; i < params[g].values.size() && !(frozen && params[g].name.rfind("table.", 0) == 0); ++i) {
         float& p = params[g].values[i];
         const double gi = grad[g][i] + (params[g].name == "decoder" ? tc.weight_decay * p : 0.0);
         m[g][i] = tc.beta1 * m[g][i] + (1.0 - tc.beta1) * gi;
@@ -244,6 +254,42 @@ TEST(Training, AdamMatchesDenseReferenceShine) {
 
 TEST(Training, AdamMatchesDenseReferenceDnmap) {
   expect_matches_dense_adam(FeatureMode::kDnmap);
+}
+
+// A tile server's draft: steps 4..9 with the codes frozen, the rest as usual.
+TEST(Training, FrozenCodesMatchDenseReferenceWithTheTablesLeftAlone) {
+  expect_matches_dense_adam(FeatureMode::kDnmap, 4, 10);
+  expect_matches_dense_adam(FeatureMode::kShine, 4, 10);
+}
+
+// While frozen, no code (and no logit) changes, the continuous rows and the shared model still train, and
+// the result does not depend on the thread count.
+TEST(Training, FrozenCodesKeepEveryLogitAndTrainTheRest) {
+  std::vector<std::vector<float>> runs[2];
+  for (int threads : {1, 2}) {
+    ModelConfig mc;
+    NeuralMap map(mc);
+    const SampleSet samples = synthetic::ray_samples(plane_hits(), {}, 4);
+    map.allocate(synthetic::near_points(samples));
+    TrainConfig tc;
+    tc.batch = 1024;
+    tc.threads = threads;
+    Trainer trainer(map, tc);
+    trainer.set_samples(samples);
+    trainer.train(3);
+    std::vector<std::vector<float>> before;
+    for (auto& g : map.parameters()) before.emplace_back(g.values.begin(), g.values.end());
+    trainer.set_codes_frozen(true);
+    EXPECT_TRUE(trainer.codes_frozen());
+    trainer.train(6);
+    const auto groups = map.parameters();
+    for (size_t g = 0; g < groups.size(); ++g) {
+      const bool same = std::equal(before[g].begin(), before[g].end(), groups[g].values.begin());
+      EXPECT_EQ(same, groups[g].name.rfind("table.", 0) == 0) << groups[g].name;
+      runs[threads - 1].emplace_back(groups[g].values.begin(), groups[g].values.end());
+    }
+  }
+  EXPECT_EQ(runs[0], runs[1]);
 }
 
 TEST(TrainConfig, ValidateNamesTheField) {

@@ -60,4 +60,15 @@ struct ModelConfig {
   int decoder_size() const { return hidden_dim * feature_dim + hidden_dim * hidden_dim + 3 * hidden_dim + 1; }
 };
 
+// The code a corner starts with, before any training: a hash of the corner (its level and Morton key,
+// dnmap/morton.hpp) and the configuration's seed, so that anyone holding the configuration computes it
+// (docs/protocol.md, "Initial codes"): the logits of a new corner are initialised with these signs, and
+// the map delta codes a corner's code as its change from this one. Modes with composition bits
+// (dnmap, dnmap-discrete, decomposition-naive): the low B bits of
+//   h = mix(mix(corner_key + 0x9E3779B97F4A7C15 * (level + 1)) XOR seed),
+//   mix(x): x += 0x9E3779B97F4A7C15; x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9;
+//           x = (x ^ (x >> 27)) * 0x94D049BB133111EB; x ^ (x >> 31)   (splitmix64, all mod 2^64);
+// vq and shine: 0.
+uint32_t initial_code(const ModelConfig& config, int level, uint64_t corner_key);
+
 }  // namespace dnmap

@@ -15,8 +15,10 @@ namespace dnmap {
 
 inline constexpr uint32_t kMapDeltaMagic = 0x444D4E44;  // "DNMD" in file order
 // 2: the config holds the interpolation; 3: a delta (not a snapshot) codes its codes and binary16 rows as
-// residuals against the base, zstd-compressed. Version 2 bodies (stored snapshots) are still read.
-inline constexpr uint16_t kMapDeltaVersion = 3;
+// residuals against the base, zstd-compressed; 4: snapshots too, and a new corner's code against its
+// initial code (initial_code, dnmap/model_config.hpp). Versions 2 and 3 (stored snapshots, older servers'
+// deltas) are still read.
+inline constexpr uint16_t kMapDeltaVersion = 4;
 
 struct MapDeltaSummary {
   uint64_t base_version = 0;  // 0: a full snapshot
@@ -27,7 +29,9 @@ struct MapDeltaSummary {
 // The change from `base` (tile version `base_version`, or nullptr and 0 for a full snapshot) to `next`.
 // Throws dnmap::Error when `next` is not an extension of `base` (another configuration, or a leaf of
 // `base` missing from `next`): then only a snapshot can describe it.
-std::vector<uint8_t> encode_map_delta(const BakedMap* base, uint64_t base_version, const BakedMap& next);
+// `format_version` 2 or 3 writes an older format (for readers that predate the current one).
+std::vector<uint8_t> encode_map_delta(const BakedMap* base, uint64_t base_version, const BakedMap& next,
+                                      uint16_t format_version = kMapDeltaVersion);
 
 // `next` with the float rows (continuous rows, shine features) of every corner that `published` also
 // holds and whose values moved by at most `tolerance` in every component put back to the published
@@ -36,6 +40,16 @@ std::vector<uint8_t> encode_map_delta(const BakedMap* base, uint64_t base_versio
 // most `tolerance` per component; a row is sent once its drift exceeds it. `tolerance` 0, another
 // configuration or a leaf of `published` missing from `next`: `next` as it is.
 BakedMap settle_onto(const BakedMap& published, const BakedMap& next, float tolerance);
+
+// `next` as a draft: its continuous rows (dnmap with half_continuous) kept to `mantissa_bits` of binary16's
+// 10 (round to nearest, ties to even), except that a component whose value `published` holds (the same
+// corner) keeps that value where it is at least as near the trained one. So a draft's rows cost a few bits
+// each and one that barely moved is not re-sent; the refinement that follows publishes them exactly.
+// `published` may be null (a region's first version); `mantissa_bits` 10 (or another mode) returns `next`.
+BakedMap coarsen_rows(const BakedMap* published, const BakedMap& next, int mantissa_bits);
+// A binary16 value rounded to `mantissa_bits` (0..10) significant bits after the leading one (to nearest,
+// ties to even; a value that would round to infinity, and infinities and NaNs, are returned as they are).
+uint16_t round_half_mantissa(uint16_t h, int mantissa_bits);
 
 // Reads the fixed header only (magic, format version, base version); throws dnmap::Error when it is not
 // a map delta.

@@ -59,6 +59,13 @@ class Trainer {
   // One Adam step per explicit batch, in order (instead of drawn batches). Throws if a batch is empty.
   TrainStats train_on(std::span<const std::vector<RaySample>> batches);
   int iteration() const { return iteration_; }
+  // Keeps every level's table (composition or codebook logits; shine features) where it is in the steps
+  // that follow, while the continuous rows and (unless freeze_shared) the shared model train: a tile
+  // server's first update of new submaps then changes no code (what clients receive stays small; the
+  // refinement trains the codes). Frozen rows neither move nor age: their Adam state resumes where it
+  // stood when they are thawed. Takes effect from the next step.
+  void set_codes_frozen(bool frozen);
+  bool codes_frozen() const;
 
   // Loss of an explicit batch and its gradient w.r.t. every parameter group (NeuralMap::parameters()
   // order, dense, same sizes), without updating anything. Logit gradients use the straight-through
