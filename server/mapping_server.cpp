@@ -496,13 +496,25 @@ void MappingServer::update_region(const RegionState& state, int iterations, bool
   auto mark = Clock::now();
   // A rebuilt trainer first trains up to the steps its evicted predecessor had run (so that its tile is
   // no worse than the one clients hold), then the update's own steps.
+  int catch_up = 0;
   if (const uint64_t goal = regions_[state.region].catch_up_to; goal > trainer.iterations())
-    iterations =
-        static_cast<int>(std::min<uint64_t>(goal - trainer.iterations() + static_cast<uint64_t>(iterations),
-                                            static_cast<uint64_t>(std::numeric_limits<int>::max())));
-  const auto run = trainer.train(iterations, [this] { ++steps_run_; },
-                                 refinement ? std::function<bool()>([this] { return (stopping_ && *stopping_) || dirty_region_waiting(); })
-                                            : std::function<bool()>());
+    catch_up = static_cast<int>(std::min<uint64_t>(goal - trainer.iterations(),
+                                                   static_cast<uint64_t>(std::numeric_limits<int>::max() - iterations)));
+  const bool draft = is_draft(trainer, refinement, catch_up + iterations);
+  RegionTrainer::Run run;
+  if (catch_up > 0 && draft) {  // the catch-up trains the codes as its predecessor did
+    run = trainer.train(catch_up, [this] { ++steps_run_; });
+    catch_up = 0;
+  }
+  trainer.set_codes_frozen(draft && config_.draft_freeze_codes);
+  const int own_steps = run.steps;
+  iterations += catch_up;
+  run = trainer.train(iterations, [this] { ++steps_run_; },
+                      refinement ? std::function<bool()>([this] { return (stopping_ && *stopping_) || dirty_region_waiting(); })
+                                 : std::function<bool()>());
+  trainer.set_codes_frozen(false);
+  iterations += own_steps;
+  run.steps += own_steps;
   const double loss = run.loss;
   const double train_s = seconds_since(mark);
   {
@@ -520,30 +532,39 @@ void MappingServer::update_region(const RegionState& state, int iterations, bool
   BakedMap baked = trainer.bake();
   const double bake_s = seconds_since(mark);
   mark = Clock::now();
-  const auto [record, sent] = publish_tile(state.region, state.tile_version + 1, state.generation, std::move(baked));
+  const auto [record, sent] = publish_tile(state.region, state.tile_version + 1, state.generation, std::move(baked), draft);
   const double publish_s = seconds_since(mark);
   log_latency(state.region, record.tile_version);
   const Region& published = regions_[state.region];
   char line[384];
   std::snprintf(
       line, sizeof(line),
-      "tile (%d,%d) v%llu model v%llu: +%zu submaps, %zu samples, %d it (loss %.4f), %s %.1f kB of %.1f kB, "
+      "tile (%d,%d) v%llu model v%llu: +%zu submaps, %zu samples, %d it (loss %.4f), %s%s %.1f kB of %.1f kB, "
       "%.2f s (replay %.2f of which sampling %.2f, train %.2f, bake %.2f, encode+store+publish %.2f)",
       state.region.x, state.region.y, static_cast<unsigned long long>(record.tile_version),
       static_cast<unsigned long long>(model_version_), added, trainer.num_samples(), iterations, loss,
-      published.chain > 0 ? "delta" : "snapshot", static_cast<double>(sent) / 1024.0,
+      draft ? "draft " : "", published.chain > 0 ? "delta" : "snapshot", static_cast<double>(sent) / 1024.0,
       static_cast<double>(record.payload.size()) / 1024.0, seconds_since(start), replay_s, sample_s, train_s, bake_s,
       publish_s);
   log_line(line);
   retain(state.region, regions_[state.region]);
 }
 
+bool MappingServer::is_draft(const RegionTrainer& trainer, bool refinement, int steps) const {
+  // Only where refinement follows (it tops a region up to refine_iterations): a region past that keeps
+  // whatever its updates publish, so those train and publish in full.
+  return !refinement && config_.mapping.model.has_continuous() &&
+         trainer.iterations() + static_cast<uint64_t>(steps) < static_cast<uint64_t>(config_.refine_iterations);
+}
+
 std::pair<TileRecord, size_t> MappingServer::publish_tile(const RegionKey& key, uint64_t version,
-                                                          uint64_t generation, BakedMap baked) {
+                                                          uint64_t generation, BakedMap baked, bool draft) {
   Region& r = regions_[key];
   const uint64_t model = model_version_;
-  if (r.published && r.published_model == model && config_.publish_tolerance > 0.0)
-    baked = settle_onto(*r.published, baked, static_cast<float>(config_.publish_tolerance));
+  const BakedMap* base = r.published && r.published_model == model ? r.published.get() : nullptr;
+  if (base && config_.publish_tolerance > 0.0)
+    baked = settle_onto(*base, baked, static_cast<float>(config_.publish_tolerance));
+  if (draft) baked = coarsen_rows(base, baked, config_.draft_mantissa_bits);
   TileHeader header;
   header.region_x = key.x;
   header.region_y = key.y;

@@ -19,6 +19,7 @@
 #include "dnmap/client/submap_publisher.hpp"
 #include "dnmap/client/tile_follower.hpp"
 #include "dnmap/dataset.hpp"
+#include "dnmap/half.hpp"
 #include "dnmap/neural_map.hpp"
 #include "dnmap/server/store.hpp"
 #include "dnmap/tile_codec.hpp"
@@ -297,6 +298,69 @@ TEST(ServerRefinement, ALongRefinementYieldsToNewSubmapsAndToStop) {
   const double stopping = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   EXPECT_LT(stopping, 5.0) << "a refinement chunk held the stop";
   std::printf("robot 1 published %.2f s after its submaps were answered; stopped in %.2f s\n", waited, stopping);
+  fs::remove_all(dir);
+}
+
+// Drafts (docs/protocol.md, "Following a region"): after one submap every region it reaches publishes a
+// draft as v1 (its codes untrained, so each is its corner's initial code; its continuous rows kept to
+// update.draft_mantissa_bits), then the refinement publishes v2 with trained codes and exact rows.
+TEST(ServerDrafts, AFirstVersionIsADraftAndTheRefinementTrainsCodesAndExactRows) {
+  const auto dir = fresh_dir("drafts");
+  const int domain = domain_for(16);
+  auto p = participant("fastdds", domain);
+  ServerProcess server(dir / "map.db", "fastdds", domain,
+                       {"--set", "update.refine_iterations=300", "--set", "update.refine_chunk=300"});
+  Store store(dir / "map.db");
+  client::SubmapPublisher pub(*p, "robot_0");
+  pub.publish(robot_submaps(0).front());
+  ASSERT_TRUE(pub.wait_all_answered(60s));
+  // Every stored version seen, polled more often than a region's versions follow each other.
+  std::map<RegionKey, std::map<uint64_t, std::vector<uint8_t>>> seen;
+  const auto until = std::chrono::steady_clock::now() + 120s;
+  auto refined = [&] {
+    if (seen.empty() || !store.dirty_regions().empty()) return false;
+    for (const auto& [region, versions] : seen)
+      if (!versions.count(2)) return false;
+    return true;
+  };
+  while (!refined() && std::chrono::steady_clock::now() < until) {
+    for (const auto& t : store.tiles()) seen[t.region].emplace(t.tile_version, t.payload);
+    std::this_thread::sleep_for(10ms);
+  }
+  ASSERT_TRUE(refined()) << "server log: " << (dir / "server.log");
+  const auto model = store.latest_model();
+  ASSERT_TRUE(model);
+  const SharedModel shared = SharedModel::decode(model->second);
+  size_t regions = 0;
+  for (const auto& [region, versions] : seen) {
+    SCOPED_TRACE("region " + std::to_string(region.x) + "," + std::to_string(region.y));
+    ASSERT_TRUE(versions.count(1)) << "v1 was replaced before it was seen";
+    const BakedMap draft = apply_map_delta(nullptr, decode_tile(versions.at(1)).body, shared);
+    const BakedMap final_map = apply_map_delta(nullptr, decode_tile(versions.at(2)).body, shared);
+    const ModelConfig& c = draft.config();
+    size_t codes = 0, initial_in_draft = 0, initial_in_final = 0;
+    for (int l = 0; l < c.feature_levels; ++l) {
+      const auto& keys = draft.octree().corner_keys(l);
+      for (size_t r = 0; r < keys.size(); ++r, ++codes) {
+        initial_in_draft += draft.code(l, r) == initial_code(c, l, keys[r]);
+        initial_in_final += final_map.code(l, r) == initial_code(c, l, keys[r]);
+      }
+    }
+    EXPECT_EQ(initial_in_draft, codes);
+    EXPECT_LT(initial_in_final, codes * 9 / 10) << "the refinement trained few codes";
+    size_t fine_draft = 0, fine_final = 0;
+    for (const float x : draft.continuous()) fine_draft += (float_to_half(x) & 0x3f) != 0;  // 4 of 10 bits
+    for (const float x : final_map.continuous()) fine_final += (float_to_half(x) & 0x3f) != 0;
+    EXPECT_EQ(fine_draft, 0u);
+    EXPECT_GT(fine_final, final_map.continuous().size() / 2);
+    EXPECT_LT(versions.at(1).size(), versions.at(2).size() * 3 / 4) << "a draft costs less than the refined map";
+    ++regions;
+  }
+  EXPECT_GT(regions, 0u);
+  std::ifstream log(dir / "server.log");
+  const std::string text((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
+  EXPECT_NE(text.find(" v1 model "), std::string::npos);
+  EXPECT_NE(text.find("draft snapshot"), std::string::npos);
   fs::remove_all(dir);
 }
 

@@ -159,8 +159,11 @@ class MappingServer {
   // is one and it is clearly smaller, else a snapshot (and a snapshot at least every kDeltaDepth versions,
   // so the delta stream's history always reaches back to the latest snapshot). Returns the snapshot
   // envelope (stored, with `generation`, before anything is written) and the bytes written.
+  // A `draft` (is_draft) has its continuous rows coarsened first (update.draft_mantissa_bits).
   std::pair<TileRecord, size_t> publish_tile(const RegionKey& key, uint64_t version, uint64_t generation,
-                                             BakedMap baked);
+                                             BakedMap baked, bool draft);
+  // Whether an update of `steps` steps on `trainer` is a draft (ServerConfig::draft_freeze_codes).
+  bool is_draft(const RegionTrainer& trainer, bool refinement, int steps) const;
   LruCache<RegionKey, Region> regions_;
   std::map<RegionKey, uint64_t> replay_steps_;  // steps of each region's trainer when last saved or evicted
   // Submaps fed to an evicted trainer that no tile has published yet (their latency is logged later).

@@ -68,6 +68,8 @@ class RegionTrainer {
   Run train(int iterations, const std::function<void()>& on_step = {}, const std::function<bool()>& yield = {});
   static constexpr int kYieldSlice = 50;
   BakedMap bake() const { return dnmap::bake(*map_); }
+  // Trainer::set_codes_frozen for the calls that follow.
+  void set_codes_frozen(bool frozen) { trainer_->set_codes_frozen(frozen); }
 
   const RegionKey& region() const { return region_; }
   NeuralMap& map() { return *map_; }

@@ -43,6 +43,14 @@ struct ServerConfig {
   // RegionTrainer::kYieldSlice steps and goes on later, so a long one costs no latency; one chunk for
   // the whole refinement streams each region's refined map once.
   int refine_chunk = 3000;
+  // Drafts: an update of new submaps that refinement will follow (the region has had fewer than
+  // refine_iterations steps after it) trains only the continuous rows, so no code changes, and
+  // publishes those rows to draft_mantissa_bits of binary16's 10 (coarsen_rows, dnmap/tile_delta.hpp):
+  // clients get the new surface in a draft of a few bits per corner, and the refinement sends the codes
+  // and exact rows once (docs/protocol.md, "Following a region"). Modes without continuous rows train
+  // and publish every update in full.
+  bool draft_freeze_codes = true;
+  int draft_mantissa_bits = 4;
   // A continuous row (shine: feature row) clients hold is re-sent once it moved by more than this in
   // some component (settle_onto); 0 sends every change, exactly.
   double publish_tolerance = 0.0;
