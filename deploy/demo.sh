@@ -49,6 +49,11 @@ viewer_port=${DEMO_VIEWER_PORT:-8090}  # loopback only; DEMO_VIEWER=0 runs witho
 # up only when the Cyclone one leads the handshake (robot_2 would not with a Fast server), so every
 # participant then runs Fast DDS.
 secure=${DEMO_SECURE:-0}
+# When the client joins: `start` (default) follows the map from its first tile, so it receives every
+# version the server publishes over the whole demo; `late` joins once the robots have stopped (it then
+# receives each region's current version and what follows).
+client_joins=${DEMO_CLIENT_JOINS:-start}
+[[ $client_joins == start || $client_joins == late ]] || { echo "demo: DEMO_CLIENT_JOINS is start or late"; exit 2; }
 sec_server=() sec_viewer=() sec_client=() sec_robot=()
 
 rm -rf "$out"
@@ -96,7 +101,21 @@ if [[ ${DEMO_VIEWER:-1} == 1 && -x $viewer ]]; then
   fi
 fi
 
-say "3/5 robots publish their scans at 2 Hz each"
+mesh_vendor=cyclonedds
+[[ $secure == 1 ]] && mesh_vendor=fastdds
+start_client() {
+  "$client" mesh --out "$out/merged_mesh.ply" --domain "$domain" --vendor "$mesh_vendor" --wait-idle --settle 5 \
+    --min-tiles 1 --timeout 1800 --query-bench "$query_points" "${sec_client[@]}" > "$out/client.json" \
+    2> "$out/client.log" &
+  client_pid=$!
+  pids+=("$client_pid")
+}
+if [[ $client_joins == start ]]; then
+  say "3/5 a client follows the map from its first tile; robots publish their scans at 2 Hz each"
+  start_client
+else
+  say "3/5 robots publish their scans at 2 Hz each"
+fi
 robot_pids=()
 for k in 0 1 2; do
   vendor=fastdds
@@ -113,30 +132,34 @@ for p in "${robot_pids[@]}"; do wait "$p" || { echo "demo: a robot failed: see $
 cat "$out"/robot_*.json
 
 say "4/5 the client follows the map until the server has finished training, then meshes it"
-mesh_vendor=cyclonedds
-[[ $secure == 1 ]] && mesh_vendor=fastdds
-"$client" mesh --out "$out/merged_mesh.ply" --domain "$domain" --vendor "$mesh_vendor" --wait-idle --settle 5 --timeout 1800 \
-  --query-bench "$query_points" "${sec_client[@]}" > "$out/client.json"
+[[ $client_joins == late ]] && start_client
+# Its progress, as it waits for the server (the log is the client's stderr).
+while kill -0 "$client_pid" 2>/dev/null; do
+  sleep 5
+  [[ -s $out/client.log ]] && say "   client: $(tail -c 300 "$out/client.log" | tr '\r' '\n' | grep -v '^$' | tail -n 1)"
+done
+wait "$client_pid" || { echo "demo: the client failed: see $out/client.log"; cat "$out/client.log"; exit 1; }
 cat "$out/client.json"
 
 say "5/5 evaluating the merged mesh against the city's ground truth (observed surfaces)"
 "$dnmap" eval "$out/merged_mesh.ply" --gt "$out/city/gt_observed.ply" --set eval.sample_count="$eval_samples" --json > "$out/eval.json"
 
 status=0
-python3 - "$out" "$min_fscore" "$max_chamfer" "$min_precision" <<'PY' || status=$?
+python3 - "$out" "$min_fscore" "$max_chamfer" "$min_precision" "$client_joins" <<'PY' || status=$?
 import json, sys, glob
 out, min_f, max_c, min_p = sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
 ev = json.load(open(f"{out}/eval.json"))
 cl = json.load(open(f"{out}/client.json"))
 sub = sum(json.load(open(p))["point_bytes"] for p in glob.glob(f"{out}/robot_*.json"))
 f, c = ev["f_score"], ev["chamfer_l1_m"]
+joined = {"start": "at the start", "late": "after the robots"}[sys.argv[5]]
 print(f"\nmerged mesh        {out}/merged_mesh.ply ({cl['triangles']} triangles, {cl['tiles']} tiles)")
 print(f"F-score            {100 * f:.2f} %   (threshold {100 * min_f:.0f} %, at 10 cm); precision {100 * ev['precision']:.1f} % (threshold {100 * min_p:.0f} %), recall {100 * ev['recall']:.1f} %")
 print(f"Chamfer-L1         {100 * c:.2f} cm  (threshold {100 * max_c:.0f} cm); accuracy {ev['accuracy_cm']:.2f} cm, completion {ev['completion_cm']:.2f} cm")
 print(f"map held           {cl['map_bytes'] / 1e6:.2f} MB of tiles for {sub / 1e6:.1f} MB of submaps received ({100 * cl['map_bytes'] / sub:.2f} %)")
 if cl.get("paper_total_bytes"):
     print(f"                   {100 * cl['map_bytes'] / cl['paper_total_bytes']:.1f} % of the same tiles' size in the paper's count ({cl['paper_total_bytes'] / 1e6:.2f} MB Total)")
-print(f"tiles streamed     {cl['bytes_streamed'] / 1e6:.2f} MB ({cl['snapshots_received']} snapshots, {cl['deltas_received']} deltas, {cl['delta_gaps']} gaps) for a final map of {cl['map_bytes'] / 1e6:.2f} MB: {cl['bytes_streamed'] / max(cl['map_bytes'], 1):.2f}x")
+print(f"tiles streamed     {cl['bytes_streamed'] / 1e6:.2f} MB to a client that joined {joined} ({cl['snapshots_received']} snapshots, {cl['deltas_received']} deltas, {cl['delta_gaps']} gaps) for a final map of {cl['map_bytes'] / 1e6:.2f} MB: {cl['bytes_streamed'] / max(cl['map_bytes'], 1):.2f}x")
 print(f"client queries     {cl['queries_per_s'] / 1e6:.1f} M SDF/s, {cl['grad_queries_per_s'] / 1e6:.1f} M SDF+gradient/s")
 print(f"logs and results   {out}/ (server.log, robot_*.json, client.json, eval.json)")
 robots = [json.load(open(p)) for p in glob.glob(f"{out}/robot_*.json")]

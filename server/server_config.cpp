@@ -67,6 +67,8 @@ std::vector<ConfigEntry<S>> server_entries() {
                   "a draft (an update refinement will follow) trains only the continuous rows, no codes"),
       int_key<S>("update.draft_mantissa_bits", &S::draft_mantissa_bits, 0, 10,
                  "binary16 mantissa bits a draft's continuous rows are published with (10: exact)"),
+      real_key<S>("update.draft_tolerance", &S::draft_tolerance, 0.0, 100.0, closed,
+                  "a draft re-sends a continuous row clients hold once it moved by more than this (0: every change)"),
       real_key<S>("update.publish_tolerance", &S::publish_tolerance, 0.0, 1.0, closed,
                   "a float row clients hold is re-sent once it moved by more than this (0: every change)"),
       int_key<S>("update.prefetch_submaps", &S::prefetch_submaps, 0, 1024,

@@ -349,8 +349,8 @@ TEST(ServerDrafts, AFirstVersionIsADraftAndTheRefinementTrainsCodesAndExactRows)
     EXPECT_EQ(initial_in_draft, codes);
     EXPECT_LT(initial_in_final, codes * 9 / 10) << "the refinement trained few codes";
     size_t fine_draft = 0, fine_final = 0;
-    for (const float x : draft.continuous()) fine_draft += (float_to_half(x) & 0x3f) != 0;  // 4 of 10 bits
-    for (const float x : final_map.continuous()) fine_final += (float_to_half(x) & 0x3f) != 0;
+    for (const float x : draft.continuous()) fine_draft += (float_to_half(x) & 0xff) != 0;  // 2 of 10 bits
+    for (const float x : final_map.continuous()) fine_final += (float_to_half(x) & 0xff) != 0;
     EXPECT_EQ(fine_draft, 0u);
     EXPECT_GT(fine_final, final_map.continuous().size() / 2);
     EXPECT_LT(versions.at(1).size(), versions.at(2).size() * 3 / 4) << "a draft costs less than the refined map";

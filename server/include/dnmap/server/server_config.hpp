@@ -50,7 +50,11 @@ struct ServerConfig {
   // and exact rows once (docs/protocol.md, "Following a region"). Modes without continuous rows train
   // and publish every update in full.
   bool draft_freeze_codes = true;
-  int draft_mantissa_bits = 4;
+  int draft_mantissa_bits = 2;
+  // A draft re-sends a continuous row clients hold only once it moved by more than this in some
+  // component (settle_onto): a scan that overlaps the last one moves every row of the region a little,
+  // and the refinement sends them exactly anyway. New corners are always sent.
+  double draft_tolerance = 0.2;
   // A continuous row (shine: feature row) clients hold is re-sent once it moved by more than this in
   // some component (settle_onto); 0 sends every change, exactly.
   double publish_tolerance = 0.0;
