@@ -468,19 +468,27 @@ void MappingServer::update_region(const RegionState& state, int iterations, bool
       }
       const double stamp = ready->stamp;
       sample_s += seconds_since(sample_start);
+      std::vector<std::pair<Region*, const SampleSet*>> feed;
       for (const auto& [region, samples] : ready->regions) {
-        // Regions in memory take the samples now, and so do new ones while there is room; a region that
-        // would evict another takes them when it is updated itself (from the store).
+        // Regions in memory take the samples now, and so do new ones while there is room (so nothing is
+        // evicted here and the pointers stay valid); a region that would evict another takes them when it
+        // is updated itself (from the store).
         Region* r = regions_.find(region);
         if ((!r || !r->trainer) && regions_.size() < regions_.capacity()) {
           trainer_for(region);
           r = regions_.find(region);
         }
         if (!r || !r->trainer || r->replayed.count(key)) continue;
-        r->trainer->add_samples(samples);
-        r->replayed.insert(key);
-        r->unpublished.push_back({key, stamp});
+        feed.emplace_back(r, &samples);
       }
+      std::vector<char> fed;
+      const std::exception_ptr failed = feed_regions(feed, fed);
+      for (size_t i = 0; i < feed.size(); ++i) {
+        if (!fed[i]) continue;
+        feed[i].first->replayed.insert(key);
+        feed[i].first->unpublished.push_back({key, stamp});
+      }
+      if (failed) std::rethrow_exception(failed);
     } catch (const std::exception& e) {
       throw SubmapFailure(key, e.what());
     }
@@ -548,6 +556,46 @@ void MappingServer::update_region(const RegionState& state, int iterations, bool
       publish_s);
   log_line(line);
   retain(state.region, regions_[state.region]);
+}
+
+// The regions' trainers are independent: about half of them (by samples) take theirs on a second thread,
+// which halves the replay's copy into the reservoirs and the octree allocation, the largest part of a
+// first update. `fed[i]` tells whether feed[i] took its samples; the first failure is returned.
+std::exception_ptr MappingServer::feed_regions(const std::vector<std::pair<Region*, const SampleSet*>>& feed,
+                                               std::vector<char>& fed) {
+  fed.assign(feed.size(), 0);  // one byte per entry: each thread writes only its own
+  std::vector<std::exception_ptr> errors(feed.size());
+  std::vector<size_t> order(feed.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::sort(order.begin(), order.end(),
+            [&](size_t a, size_t b) { return feed[a].second->size() > feed[b].second->size(); });
+  std::vector<size_t> sides[2];  // largest first, each to the lighter side
+  size_t load[2] = {0, 0};
+  for (const size_t i : order) {
+    const int side = load[0] <= load[1] ? 0 : 1;
+    load[side] += feed[i].second->size();
+    sides[side].push_back(i);
+  }
+  auto run = [&](const std::vector<size_t>& list) {
+    for (const size_t i : list) {
+      try {
+        feed[i].first->trainer->add_samples(*feed[i].second);
+        fed[i] = 1;
+      } catch (...) {
+        errors[i] = std::current_exception();
+      }
+    }
+  };
+  if (sides[1].empty()) {
+    run(sides[0]);
+  } else {
+    std::thread helper([&] { run(sides[1]); });
+    run(sides[0]);
+    helper.join();
+  }
+  for (const auto& e : errors)
+    if (e) return e;
+  return nullptr;
 }
 
 bool MappingServer::is_draft(const RegionTrainer& trainer, bool refinement, int steps) const {

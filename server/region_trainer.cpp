@@ -71,6 +71,9 @@ RegionTrainer::RegionTrainer(const RegionKey& region, const Aabb& box, const Reg
 size_t RegionTrainer::add_samples(const SampleSet& samples) {
   std::vector<Vec3f> surface;
   surface.reserve(samples.size());
+  // Grow the reservoir geometrically up to its bound, not by push_back's copies a submap at a time.
+  if (const size_t want = std::min(config_.max_samples, samples_.size() + samples.size()); want > samples_.capacity())
+    samples_.reserve(std::min(config_.max_samples, std::max(want, 2 * samples_.capacity())));
   size_t kept = 0;
   for (const auto& s : samples) {
     if (!in_box(s, box_)) continue;

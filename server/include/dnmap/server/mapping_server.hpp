@@ -7,6 +7,7 @@
 #include <mutex>
 #include <cstdio>
 #include <deque>
+#include <exception>
 #include <map>
 #include <memory>
 #include <optional>
@@ -162,6 +163,9 @@ class MappingServer {
   // A `draft` (is_draft) has its continuous rows coarsened first (update.draft_mantissa_bits).
   std::pair<TileRecord, size_t> publish_tile(const RegionKey& key, uint64_t version, uint64_t generation,
                                              BakedMap baked, bool draft);
+  // Each region's trainer of `feed` takes its samples, on two threads (fed[i]: it did); the first error.
+  std::exception_ptr feed_regions(const std::vector<std::pair<Region*, const SampleSet*>>& feed,
+                                  std::vector<char>& fed);
   // Whether an update of `steps` steps on `trainer` is a draft (ServerConfig::draft_freeze_codes).
   bool is_draft(const RegionTrainer& trainer, bool refinement, int steps) const;
   LruCache<RegionKey, Region> regions_;
