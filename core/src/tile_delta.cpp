@@ -326,9 +326,9 @@ uint16_t round_half_mantissa(uint16_t h, int mantissa_bits) {
   return static_cast<uint16_t>((h & 0x8000) | rounded);
 }
 
-BakedMap coarsen_rows(const BakedMap* published, const BakedMap& next, int mantissa_bits) {
+BakedMap coarsen_rows(const BakedMap* published, const BakedMap& next, int mantissa_bits, float tolerance) {
   const ModelConfig& c = next.config();
-  if (mantissa_bits >= 10 || !c.has_continuous() || !c.half_continuous ||
+  if ((mantissa_bits >= 10 && !(tolerance > 0.0f)) || !c.has_continuous() || !c.half_continuous ||
       next.octree().levels() != c.feature_levels)
     return next;
   const bool base = published && same_config(published->config(), c) &&
@@ -336,6 +336,8 @@ BakedMap coarsen_rows(const BakedMap* published, const BakedMap& next, int manti
   const std::vector<uint32_t> from = base_rows(base ? &published->octree() : nullptr, next.octree(), 0);
   const size_t D = static_cast<size_t>(c.feature_dim);
   BakedMap out = next;
+  if (base && tolerance > 0.0f)
+    settle_rows(out.continuous_, published->continuous(), from, static_cast<int>(D), tolerance);
   for (size_t r = 0; r < from.size(); ++r)
     for (size_t d = 0; d < D; ++d) {
       float& x = out.continuous_[r * D + d];

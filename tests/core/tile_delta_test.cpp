@@ -243,7 +243,36 @@ TEST(DraftRows, CoarsenedRowsKeepPublishedOrRoundedValues) {
     EXPECT_TRUE(std::equal(v2.packed_codes(l).begin(), v2.packed_codes(l).end(), draft.packed_codes(l).begin()));
   expect_identical(apply_map_delta(&first, encode_map_delta(&first, 1, draft), g.shared()), draft);
   EXPECT_LT(encode_map_delta(nullptr, 0, first).size(), encode_map_delta(nullptr, 0, v1).size());
-  // 10 bits, or a mode without continuous rows: the map as it is.
+  // With a tolerance, a held row whose every component moved by at most it stays the published row
+  // whole (settle_onto's rule); the others follow the rule above.
+  std::vector<float> moved;  // per held row, its largest move: the tolerance is their median
+  for (size_t r = 0; r < keys.size(); ++r) {
+    const uint32_t b = first.octree().find_corner(0, morton_decode(keys[r]));
+    if (b == FlatHashMap::kMissing) continue;
+    float m = 0.0f;
+    for (int d = 0; d < D; ++d) m = std::max(m, std::abs(v2.continuous()[r * D + d] - first.continuous()[size_t{b} * D + d]));
+    moved.push_back(m);
+  }
+  ASSERT_FALSE(moved.empty());
+  std::nth_element(moved.begin(), moved.begin() + moved.size() / 2, moved.end());
+  const float tol = moved[moved.size() / 2];
+  const BakedMap settled = coarsen_rows(&first, v2, 4, tol);
+  size_t whole = 0;
+  for (size_t r = 0; r < keys.size(); ++r) {
+    const uint32_t b = first.octree().find_corner(0, morton_decode(keys[r]));
+    if (b == FlatHashMap::kMissing) continue;
+    bool near = true;
+    for (int d = 0; d < D; ++d) near = near && std::abs(v2.continuous()[r * D + d] - first.continuous()[size_t{b} * D + d]) <= tol;
+    for (int d = 0; d < D; ++d) {
+      const float x = v2.continuous()[r * D + d], p = first.continuous()[size_t{b} * D + d];
+      const float q = half_to_float(round_half_mantissa(float_to_half(x), 4));
+      ASSERT_EQ(settled.continuous()[r * D + d], near || std::abs(x - p) <= std::abs(x - q) ? p : q);
+    }
+    whole += near;
+  }
+  EXPECT_GT(whole, 0u);
+  EXPECT_LT(encode_map_delta(&first, 1, settled).size(), encode_map_delta(&first, 1, draft).size());
+  // 10 bits without a tolerance, or a mode without continuous rows: the map as it is.
   expect_identical(coarsen_rows(&first, v2, 10), v2);
   GrowingMap shine(FeatureMode::kShine);
   const BakedMap s1 = shine.step(0, 5);

@@ -62,7 +62,7 @@ class BakedMap : public SdfField {
   friend BakedMap apply_map_delta(const BakedMap* base, std::span<const uint8_t> body, const SharedModel& shared,
                                   MapDeltaSummary* summary, const MapLimits& limits);  // tile_delta.hpp
   friend BakedMap settle_onto(const BakedMap& published, const BakedMap& next, float tolerance);  // tile_delta.hpp
-  friend BakedMap coarsen_rows(const BakedMap* published, const BakedMap& next, int mantissa_bits);  // tile_delta.hpp
+  friend BakedMap coarsen_rows(const BakedMap* published, const BakedMap& next, int mantissa_bits, float tolerance);  // tile_delta.hpp
   void resize_for_tree();
   void build_model(engine::Model& model) const;
   ModelConfig config_;

@@ -42,11 +42,13 @@ std::vector<uint8_t> encode_map_delta(const BakedMap* base, uint64_t base_versio
 BakedMap settle_onto(const BakedMap& published, const BakedMap& next, float tolerance);
 
 // `next` as a draft: its continuous rows (dnmap with half_continuous) kept to `mantissa_bits` of binary16's
-// 10 (round to nearest, ties to even), except that a component whose value `published` holds (the same
-// corner) keeps that value where it is at least as near the trained one. So a draft's rows cost a few bits
-// each and one that barely moved is not re-sent; the refinement that follows publishes them exactly.
-// `published` may be null (a region's first version); `mantissa_bits` 10 (or another mode) returns `next`.
-BakedMap coarsen_rows(const BakedMap* published, const BakedMap& next, int mantissa_bits);
+// 10 (round to nearest, ties to even), except that a row `published` holds (the same corner) stays the
+// published row when every component moved by at most `tolerance` (as settle_onto), and otherwise each
+// component keeps the published value where that is at least as near the trained one. So a draft's rows
+// cost a few bits each and one that barely moved is not re-sent; the refinement that follows publishes
+// them exactly. `published` may be null (a region's first version); `mantissa_bits` 10 with `tolerance`
+// 0 (or another mode) returns `next`.
+BakedMap coarsen_rows(const BakedMap* published, const BakedMap& next, int mantissa_bits, float tolerance = 0.0f);
 // A binary16 value rounded to `mantissa_bits` (0..10) significant bits after the leading one (to nearest,
 // ties to even; a value that would round to infinity, and infinities and NaNs, are returned as they are).
 uint16_t round_half_mantissa(uint16_t h, int mantissa_bits);
