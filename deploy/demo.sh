@@ -34,6 +34,9 @@ fi
 min_fscore=${DEMO_MIN_FSCORE:-0.85}
 max_chamfer=${DEMO_MAX_CHAMFER_M:-0.08}
 min_precision=${DEMO_MIN_PRECISION:-0.87}
+# Bytes of tiles the client receives over the whole demo against the final map's (issue 13's bound;
+# measured 1.34-1.38x from the start, docs/benchmarks.md, runs 26-27).
+max_stream=${DEMO_MAX_STREAM:-1.5}
 export FASTRTPS_DEFAULT_PROFILES_FILE="$root/deploy/dds/fastdds-loopback.xml"
 export CYCLONEDDS_URI="file://$root/deploy/dds/cyclonedds-loopback.xml"
 # The server, the viewer, the robots and the client share this machine's cores: OpenMP threads that spin
@@ -145,7 +148,7 @@ say "5/5 evaluating the merged mesh against the city's ground truth (observed su
 "$dnmap" eval "$out/merged_mesh.ply" --gt "$out/city/gt_observed.ply" --set eval.sample_count="$eval_samples" --json > "$out/eval.json"
 
 status=0
-python3 - "$out" "$min_fscore" "$max_chamfer" "$min_precision" "$client_joins" <<'PY' || status=$?
+python3 - "$out" "$min_fscore" "$max_chamfer" "$min_precision" "$client_joins" "$max_stream" <<'PY' || status=$?
 import json, sys, glob
 out, min_f, max_c, min_p = sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
 ev = json.load(open(f"{out}/eval.json"))
@@ -153,19 +156,21 @@ cl = json.load(open(f"{out}/client.json"))
 sub = sum(json.load(open(p))["point_bytes"] for p in glob.glob(f"{out}/robot_*.json"))
 f, c = ev["f_score"], ev["chamfer_l1_m"]
 joined = {"start": "at the start", "late": "after the robots"}[sys.argv[5]]
+max_stream = float(sys.argv[6])
+stream = cl['bytes_streamed'] / max(cl['map_bytes'], 1)
 print(f"\nmerged mesh        {out}/merged_mesh.ply ({cl['triangles']} triangles, {cl['tiles']} tiles)")
 print(f"F-score            {100 * f:.2f} %   (threshold {100 * min_f:.0f} %, at 10 cm); precision {100 * ev['precision']:.1f} % (threshold {100 * min_p:.0f} %), recall {100 * ev['recall']:.1f} %")
 print(f"Chamfer-L1         {100 * c:.2f} cm  (threshold {100 * max_c:.0f} cm); accuracy {ev['accuracy_cm']:.2f} cm, completion {ev['completion_cm']:.2f} cm")
 print(f"map held           {cl['map_bytes'] / 1e6:.2f} MB of tiles for {sub / 1e6:.1f} MB of submaps received ({100 * cl['map_bytes'] / sub:.2f} %)")
 if cl.get("paper_total_bytes"):
     print(f"                   {100 * cl['map_bytes'] / cl['paper_total_bytes']:.1f} % of the same tiles' size in the paper's count ({cl['paper_total_bytes'] / 1e6:.2f} MB Total)")
-print(f"tiles streamed     {cl['bytes_streamed'] / 1e6:.2f} MB to a client that joined {joined} ({cl['snapshots_received']} snapshots, {cl['deltas_received']} deltas, {cl['delta_gaps']} gaps) for a final map of {cl['map_bytes'] / 1e6:.2f} MB: {cl['bytes_streamed'] / max(cl['map_bytes'], 1):.2f}x")
+print(f"tiles streamed     {cl['bytes_streamed'] / 1e6:.2f} MB to a client that joined {joined} ({cl['snapshots_received']} snapshots, {cl['deltas_received']} deltas, {cl['delta_gaps']} gaps) for a final map of {cl['map_bytes'] / 1e6:.2f} MB: {stream:.2f}x (threshold {max_stream:.2f}x)")
 print(f"client queries     {cl['queries_per_s'] / 1e6:.1f} M SDF/s, {cl['grad_queries_per_s'] / 1e6:.1f} M SDF+gradient/s")
 print(f"logs and results   {out}/ (server.log, robot_*.json, client.json, eval.json)")
 robots = [json.load(open(p)) for p in glob.glob(f"{out}/robot_*.json")]
 complete = all(r["accepted"] + r["duplicate"] == r["published"] and r["unanswered"] == 0 for r in robots)
 print(f"submaps            {sum(r['accepted'] for r in robots)} accepted of {sum(r['published'] for r in robots)} published" + ("" if complete else " (INCOMPLETE)"))
-ok = complete and f >= min_f and c <= max_c and ev["precision"] >= min_p and cl["tiles_rejected"] == 0 and cl["tiles"] > 0
+ok = complete and f >= min_f and c <= max_c and ev["precision"] >= min_p and stream <= max_stream and cl["tiles_rejected"] == 0 and cl["tiles"] > 0
 print("demo: PASS" if ok else "demo: FAIL (below the thresholds)")
 sys.exit(0 if ok else 1)
 PY

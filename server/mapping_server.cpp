@@ -612,9 +612,8 @@ std::pair<TileRecord, size_t> MappingServer::publish_tile(const RegionKey& key, 
   const BakedMap* base = r.published && r.published_model == model ? r.published.get() : nullptr;
   if (base && config_.publish_tolerance > 0.0)
     baked = settle_onto(*base, baked, static_cast<float>(config_.publish_tolerance));
-  if (draft && base && config_.draft_tolerance > 0.0)
-    baked = settle_onto(*base, baked, static_cast<float>(config_.draft_tolerance));
-  if (draft) baked = coarsen_rows(base, baked, config_.draft_mantissa_bits);
+  if (draft)
+    baked = coarsen_rows(base, baked, config_.draft_mantissa_bits, static_cast<float>(config_.draft_tolerance));
   TileHeader header;
   header.region_x = key.x;
   header.region_y = key.y;
