@@ -514,13 +514,19 @@ void MappingServer::update_region(const RegionState& state, int iterations, bool
     run = trainer.train(catch_up, [this] { ++steps_run_; });
     catch_up = 0;
   }
-  trainer.set_codes_frozen(draft && config_.draft_freeze_codes);
   const int own_steps = run.steps;
   iterations += catch_up;
-  run = trainer.train(iterations, [this] { ++steps_run_; },
-                      refinement ? std::function<bool()>([this] { return (stopping_ && *stopping_) || dirty_region_waiting(); })
-                                 : std::function<bool()>());
-  trainer.set_codes_frozen(false);
+  {
+    // Thawed again however the steps end (a failed update must not leave the next one frozen).
+    struct Frozen {
+      RegionTrainer& t;
+      ~Frozen() { t.set_codes_frozen(false); }
+    } frozen{trainer};
+    trainer.set_codes_frozen(draft && config_.draft_freeze_codes);
+    run = trainer.train(iterations, [this] { ++steps_run_; },
+                        refinement ? std::function<bool()>([this] { return (stopping_ && *stopping_) || dirty_region_waiting(); })
+                                   : std::function<bool()>());
+  }
   iterations += own_steps;
   run.steps += own_steps;
   const double loss = run.loss;

@@ -616,7 +616,7 @@ BakedMap apply_map_delta(const BakedMap* base, std::span<const uint8_t> body, co
   BakedMap out;
   out.config_ = get_model_config(r, ModelConfigForm::kCurrent);
   const ModelConfig& c = out.config_;
-  const int L = c.feature_levels, D = c.feature_dim, B = c.bits;
+  const int L = c.feature_levels, D = c.feature_dim;
   if (base && !same_config(base->config(), c)) In::fail("the delta's configuration differs from its base's");
   // The shared parts (decoder, offsets W1 - W0, bias) exactly as bake() derives them from the model.
   BakedMap derived;

@@ -1,7 +1,8 @@
 // libFuzzer: the map delta decoder (apply_map_delta, as clients run it on every tile of format 2) on
-// arbitrary bodies, as snapshots and as deltas against a real base of each feature mode, with the shared
-// model the base was made with. Rejection must be a dnmap::Error; an accepted map must be described
-// exactly by its own delta against the same base; no allocation may exceed -malloc_limit_mb.
+// arbitrary bodies (seeded with real bodies of map delta formats 4, 3 and 2), as snapshots and as deltas
+// against a real base of each feature mode, with the shared model the base was made with. Rejection must
+// be a dnmap::Error; an accepted map must be described exactly by its own delta against the same base; no
+// allocation may exceed -malloc_limit_mb.
 #include <cstdlib>
 
 #include "fuzz_seeds.hpp"
@@ -9,14 +10,15 @@
 extern "C" int LLVMFuzzerInitialize(int*, char***) {
   std::vector<std::vector<uint8_t>> seeds;
   const auto& all = dnmap::fuzz::all_versions();
-  for (size_t i = 0; i < all.size(); ++i) {
-    auto snapshot = dnmap::encode_map_delta(nullptr, 0, all[i].v2);
-    snapshot.insert(snapshot.begin(), static_cast<uint8_t>(i << 1));
-    seeds.push_back(snapshot);
-    auto delta = dnmap::encode_map_delta(&all[i].v1, 1, all[i].v2);
-    delta.insert(delta.begin(), static_cast<uint8_t>(i << 1 | 1));
-    seeds.push_back(delta);
-  }
+  for (size_t i = 0; i < all.size(); ++i)
+    for (const uint16_t format : {dnmap::kMapDeltaVersion, uint16_t{3}, uint16_t{2}}) {  // older ones are read too
+      auto snapshot = dnmap::encode_map_delta(nullptr, 0, all[i].v2, format);
+      snapshot.insert(snapshot.begin(), static_cast<uint8_t>(i << 1));
+      seeds.push_back(snapshot);
+      auto delta = dnmap::encode_map_delta(&all[i].v1, 1, all[i].v2, format);
+      delta.insert(delta.begin(), static_cast<uint8_t>(i << 1 | 1));
+      seeds.push_back(delta);
+    }
   dnmap::fuzz::write_seeds_if_asked(seeds, "delta");
   return 0;
 }

@@ -160,7 +160,8 @@ class MappingServer {
   // is one and it is clearly smaller, else a snapshot (and a snapshot at least every kDeltaDepth versions,
   // so the delta stream's history always reaches back to the latest snapshot). Returns the snapshot
   // envelope (stored, with `generation`, before anything is written) and the bytes written.
-  // A `draft` (is_draft) has its continuous rows coarsened first (update.draft_mantissa_bits).
+  // A `draft` (is_draft) has its continuous rows coarsened first (coarsen_rows with update.draft_mantissa_bits
+  // and update.draft_tolerance).
   std::pair<TileRecord, size_t> publish_tile(const RegionKey& key, uint64_t version, uint64_t generation,
                                              BakedMap baked, bool draft);
   // Each region's trainer of `feed` takes its samples, on two threads (fed[i]: it did); the first error.

@@ -52,7 +52,7 @@ struct ServerConfig {
   bool draft_freeze_codes = true;
   int draft_mantissa_bits = 2;
   // A draft re-sends a continuous row clients hold only once it moved by more than this in some
-  // component (settle_onto): a scan that overlaps the last one moves every row of the region a little,
+  // component (coarsen_rows): a scan that overlaps the last one moves every row of the region a little,
   // and the refinement sends them exactly anyway. New corners are always sent.
   double draft_tolerance = 0.2;
   // A continuous row (shine: feature row) clients hold is re-sent once it moved by more than this in
