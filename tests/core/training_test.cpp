@@ -133,21 +133,32 @@ TEST(Training, ShineSphereConverges) {
   EXPECT_LE(e.sign_errors, 5);
 }
 
+// The plane map several tests train: allocated from the plane's ray samples, with a trainer over them.
+struct PlaneTraining {
+  NeuralMap map{ModelConfig{}};
+  SampleSet samples = synthetic::ray_samples(plane_hits(), {}, 4);
+  Trainer trainer;
+  explicit PlaneTraining(const TrainConfig& tc) : trainer(map, tc) {
+    map.allocate(synthetic::near_points(samples));
+    trainer.set_samples(samples);
+  }
+};
+
+// Every parameter group's values, copied.
+std::vector<std::vector<float>> parameter_values(NeuralMap& map) {
+  std::vector<std::vector<float>> out;
+  for (auto& g : map.parameters()) out.emplace_back(g.values.begin(), g.values.end());
+  return out;
+}
+
 std::vector<std::vector<float>> train_snapshot(int threads, uint64_t seed) {
-  ModelConfig mc;
-  NeuralMap map(mc);
-  const SampleSet samples = synthetic::ray_samples(plane_hits(), {}, 4);
-  map.allocate(synthetic::near_points(samples));
   TrainConfig tc;
   tc.batch = 2048;
   tc.threads = threads;
   tc.seed = seed;
-  Trainer trainer(map, tc);
-  trainer.set_samples(samples);
-  trainer.train(15);
-  std::vector<std::vector<float>> params;
-  for (auto& g : map.parameters()) params.emplace_back(g.values.begin(), g.values.end());
-  return params;
+  PlaneTraining run(tc);
+  run.trainer.train(15);
+  return parameter_values(run.map);
 }
 
 TEST(Training, DeterministicForSeedAndThreads) {
@@ -160,19 +171,13 @@ TEST(Training, DeterministicForSeedAndThreads) {
 
 TEST(Training, FrozenSharedModelStaysFixedAndEveryGroupTrainsOtherwise) {
   for (bool freeze : {false, true}) {
-    ModelConfig mc;
-    NeuralMap map(mc);
-    const SampleSet samples = synthetic::ray_samples(plane_hits(), {}, 4);
-    map.allocate(synthetic::near_points(samples));
-    std::vector<std::vector<float>> before;
-    for (auto& g : map.parameters()) before.emplace_back(g.values.begin(), g.values.end());
     TrainConfig tc;
     tc.batch = 1024;
     tc.freeze_shared = freeze;
-    Trainer trainer(map, tc);
-    trainer.set_samples(samples);
-    trainer.train(5);
-    auto groups = map.parameters();
+    PlaneTraining run(tc);
+    const auto before = parameter_values(run.map);
+    run.trainer.train(5);
+    auto groups = run.map.parameters();
     for (size_t g = 0; g < groups.size(); ++g) {
       const bool same = std::equal(before[g].begin(), before[g].end(), groups[g].values.begin());
       if (freeze && groups[g].shared)
@@ -267,22 +272,16 @@ TEST(Training, FrozenCodesMatchDenseReferenceWithTheTablesLeftAlone) {
 TEST(Training, FrozenCodesKeepEveryLogitAndTrainTheRest) {
   std::vector<std::vector<float>> runs[2];
   for (int threads : {1, 2}) {
-    ModelConfig mc;
-    NeuralMap map(mc);
-    const SampleSet samples = synthetic::ray_samples(plane_hits(), {}, 4);
-    map.allocate(synthetic::near_points(samples));
     TrainConfig tc;
     tc.batch = 1024;
     tc.threads = threads;
-    Trainer trainer(map, tc);
-    trainer.set_samples(samples);
-    trainer.train(3);
-    std::vector<std::vector<float>> before;
-    for (auto& g : map.parameters()) before.emplace_back(g.values.begin(), g.values.end());
-    trainer.set_codes_frozen(true);
-    EXPECT_TRUE(trainer.codes_frozen());
-    trainer.train(6);
-    const auto groups = map.parameters();
+    PlaneTraining run(tc);
+    run.trainer.train(3);
+    const auto before = parameter_values(run.map);
+    run.trainer.set_codes_frozen(true);
+    EXPECT_TRUE(run.trainer.codes_frozen());
+    run.trainer.train(6);
+    const auto groups = run.map.parameters();
     for (size_t g = 0; g < groups.size(); ++g) {
       const bool same = std::equal(before[g].begin(), before[g].end(), groups[g].values.begin());
       EXPECT_EQ(same, groups[g].name.rfind("table.", 0) == 0) << groups[g].name;
