@@ -72,8 +72,10 @@ size_t RegionTrainer::add_samples(const SampleSet& samples) {
   std::vector<Vec3f> surface;
   surface.reserve(samples.size());
   // Grow the reservoir geometrically up to its bound, not by push_back's copies a submap at a time.
-  if (const size_t want = std::min(config_.max_samples, samples_.size() + samples.size()); want > samples_.capacity())
+  if (const size_t want = std::min(config_.max_samples, samples_.size() + samples.size()); want > samples_.capacity()) {
     samples_.reserve(std::min(config_.max_samples, std::max(want, 2 * samples_.capacity())));
+    samples_changed_ = true;  // moved: the trainer reads the reservoir in place (use_samples)
+  }
   size_t kept = 0;
   for (const auto& s : samples) {
     if (!in_box(s, box_)) continue;
@@ -88,8 +90,8 @@ size_t RegionTrainer::add_samples(const SampleSet& samples) {
       if (j < samples_.size()) samples_[j] = s;
     }
   }
+  if (kept) samples_changed_ = true;  // before allocate, which may throw
   if (!surface.empty()) map_->allocate(surface);
-  if (kept) samples_changed_ = true;
   return kept;
 }
 
@@ -113,7 +115,7 @@ RegionTrainer::Run RegionTrainer::train(int iterations, const std::function<void
                                         const std::function<bool()>& yield) {
   if (samples_.empty()) throw Error("region has no samples to train on");
   if (samples_changed_) {
-    trainer_->set_samples(samples_);
+    trainer_->use_samples(samples_);  // in place: samples_ changes only in add_samples, which sets the flag
     samples_changed_ = false;
   }
   Run run;

@@ -126,13 +126,21 @@ Trainer::Trainer(NeuralMap& map, const TrainConfig& config)
 
 Trainer::~Trainer() = default;
 
-void Trainer::set_samples(std::span<const RaySample> samples) {
+void Trainer::use_samples(std::span<const RaySample> samples) {
   if (samples.empty()) throw Error("trainer: no training samples");
   for (size_t i = 0; i < samples.size(); ++i)
     if (!std::isfinite(samples[i].x) || !std::isfinite(samples[i].y) || !std::isfinite(samples[i].z) ||
         !std::isfinite(samples[i].sdf))
       throw Error("trainer: sample " + std::to_string(i) + " is not finite");
-  samples_.assign(samples.begin(), samples.end());
+  samples_ = samples;
+  if (samples.data() != owned_.data()) std::vector<RaySample>().swap(owned_);  // no stale copy kept
+}
+
+void Trainer::set_samples(std::span<const RaySample> samples) {
+  std::vector<RaySample> copy(samples.begin(), samples.end());
+  use_samples(copy);  // checks before anything is replaced
+  owned_ = std::move(copy);  // the move keeps the buffer samples_ points at
+  samples_ = owned_;
 }
 
 namespace {

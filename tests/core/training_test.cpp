@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <functional>
+#include <limits>
 #include <random>
 #include <span>
 
@@ -167,6 +168,29 @@ TEST(Training, DeterministicForSeedAndThreads) {
   EXPECT_EQ(a, b);  // bit-identical
   EXPECT_EQ(a, c);  // the thread count does not change the result either
   EXPECT_NE(a, d);
+}
+
+// use_samples trains on the caller's samples in place: the same steps as on set_samples' copy, and a
+// non-finite sample is refused with the previous samples still in use.
+TEST(Training, SamplesUsedInPlaceTrainAsACopyDoes) {
+  TrainConfig tc;
+  tc.batch = 1024;
+  tc.seed = 3;
+  PlaneTraining copied(tc), in_place(tc);
+  const SampleSet& samples = in_place.samples;
+  in_place.trainer.use_samples(samples);
+  copied.trainer.train(6);
+  in_place.trainer.train(6);
+  EXPECT_EQ(parameter_values(copied.map), parameter_values(in_place.map));
+
+  SampleSet bad = samples;
+  bad[17].sdf = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_THROW(in_place.trainer.use_samples(bad), Error);
+  EXPECT_THROW(in_place.trainer.set_samples(bad), Error);
+  EXPECT_THROW(in_place.trainer.use_samples({}), Error);
+  copied.trainer.train(3);
+  in_place.trainer.train(3);  // still on `samples`
+  EXPECT_EQ(parameter_values(copied.map), parameter_values(in_place.map));
 }
 
 TEST(Training, FrozenSharedModelStaysFixedAndEveryGroupTrainsOtherwise) {

@@ -48,6 +48,10 @@ class Trainer {
 
   // Copies the samples; batches are drawn from them. Throws if empty or not finite.
   void set_samples(std::span<const RaySample> samples);
+  // Draws batches from the caller's samples in place, without a copy: they must stay alive and unchanged
+  // until the next set_samples() / use_samples() (a tile server's region reservoir, which can hold
+  // millions). Throws if empty or not finite.
+  void use_samples(std::span<const RaySample> samples);
 
   // One Adam step on a batch drawn from the samples. Every step()/train() returns with every parameter
   // exactly where dense Adam would have put it (rows the batches did not touch keep moving by their
@@ -82,7 +86,8 @@ class Trainer {
   void catch_up_all();
   NeuralMap& map_;
   TrainConfig config_;
-  std::vector<RaySample> samples_;
+  std::vector<RaySample> owned_;      // set_samples' copy
+  std::span<const RaySample> samples_;  // what batches are drawn from: owned_ or the caller's
   std::vector<RaySample> batch_, drawn_;
   std::vector<uint64_t> indices_;
   SplitMix64 rng_;  // the batch draws
