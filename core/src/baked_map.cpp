@@ -1,6 +1,7 @@
 #include "dnmap/baked_map.hpp"
 
 #include <algorithm>
+#include <mutex>
 
 #include "baked_query.hpp"
 #include "dnmap/half.hpp"
@@ -110,9 +111,22 @@ BakedMap bake(const NeuralMap& map) {
   return out;
 }
 
+struct BakedMap::FastQuery {
+  std::once_flag built;
+  std::unique_ptr<const engine::BakedQuery> query;
+};
+
+bool BakedMap::has_fast_query() const { return fast_ != nullptr; }
+
+const engine::BakedQuery* BakedMap::fast_query() const {
+  if (!fast_) return nullptr;
+  std::call_once(fast_->built, [&] { fast_->query = std::make_unique<const engine::BakedQuery>(*this); });
+  return fast_->query.get();
+}
+
 void BakedMap::derive() {
   offsets_t_.assign(config_.feature_levels, {});
-  fast_ = engine::BakedQuery::supports(config_) ? std::make_shared<const engine::BakedQuery>(*this) : nullptr;
+  fast_ = engine::BakedQuery::supports(config_) ? std::make_shared<FastQuery>() : nullptr;
   if (config_.mode == FeatureMode::kVq || !config_.has_codes()) return;
   for (int l = 0; l < config_.feature_levels; ++l)
     offsets_t_[l] = engine::transposed(offsets_[l], config_.feature_dim, config_.bits);
@@ -162,16 +176,16 @@ void BakedMap::query_reference(std::span<const Vec3f> points, std::span<float> s
 }
 
 void BakedMap::query(std::span<const Vec3f> points, std::span<float> sdf, std::span<uint8_t> observed) const {
-  if (fast_)
-    fast_->evaluate(points, sdf, {}, observed, false);
+  if (const auto* fast = fast_query())
+    fast->evaluate(points, sdf, {}, observed, false);
   else
     query_reference(points, sdf, {}, observed, false);
 }
 
 void BakedMap::query_gradient(std::span<const Vec3f> points, std::span<float> sdf, std::span<Vec3f> gradient,
                               std::span<uint8_t> observed) const {
-  if (fast_)
-    fast_->evaluate(points, sdf, gradient, observed, true);
+  if (const auto* fast = fast_query())
+    fast->evaluate(points, sdf, gradient, observed, true);
   else
     query_reference(points, sdf, gradient, observed, true);
 }

@@ -6,6 +6,8 @@
 #include <limits>
 #include <random>
 #include <string>
+#include <thread>
+#include <vector>
 
 #include "../../core/bench/synthetic_scene.hpp"
 #include "dnmap/baked_map.hpp"
@@ -115,6 +117,17 @@ TEST_P(BakedQueryTest, FastKernelEqualsGenericPath) {
   expect_matches_reference(baked, hard_points(baked, probes));
   // Fewer points than the parallel threshold, and a partial chunk.
   expect_matches_reference(baked, std::vector<Vec3f>(probes.begin(), probes.begin() + 131));
+  // The kernel's tables are built by the first query: copies made before it, queried first from several
+  // threads at once, answer as the original does.
+  const BakedMap fresh = trained_baked(GetParam(), probes), fresh_copy = fresh;
+  std::vector<std::vector<float>> first(4, std::vector<float>(probes.size()));
+  std::vector<std::vector<uint8_t>> first_obs(4, std::vector<uint8_t>(probes.size()));
+  {
+    std::vector<std::thread> threads;
+    for (int t = 0; t < 4; ++t)
+      threads.emplace_back([&, t] { (t % 2 ? fresh_copy : fresh).query(probes, first[t], first_obs[t]); });
+    for (auto& th : threads) th.join();
+  }
   // A copy shares the kernel's tables and answers the same.
   const BakedMap copy = baked;
   std::vector<float> a(probes.size()), b(probes.size());
@@ -123,6 +136,10 @@ TEST_P(BakedQueryTest, FastKernelEqualsGenericPath) {
   copy.query(probes, b, ob);
   EXPECT_EQ(a, b);
   EXPECT_EQ(oa, ob);
+  for (int t = 0; t < 4; ++t) {
+    EXPECT_EQ(first[t], a) << "thread " << t;
+    EXPECT_EQ(first_obs[t], oa) << "thread " << t;
+  }
 }
 
 TEST_P(BakedQueryTest, GradientMatchesFiniteDifferences) {

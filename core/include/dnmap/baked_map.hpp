@@ -41,7 +41,7 @@ class BakedMap : public SdfField {
   void query_reference(std::span<const Vec3f> points, std::span<float> sdf, std::span<Vec3f> gradient,
                        std::span<uint8_t> observed, bool with_gradient) const;
   // True when queries run the dedicated kernel (codes of at most 8 bits, D = 8, hidden 32).
-  bool has_fast_query() const { return fast_ != nullptr; }
+  bool has_fast_query() const;
   float leaf_size() const override { return config_.leaf_size; }
   void for_each_leaf(const std::function<void(const Vec3i&)>& visit) const override;
 
@@ -71,7 +71,11 @@ class BakedMap : public SdfField {
   std::vector<std::vector<float>> offsets_, bias_, features_;
   std::vector<std::vector<float>> offsets_t_;  // offsets transposed (B x D), derived, for the fast kernels
   void derive();
-  std::shared_ptr<const engine::BakedQuery> fast_;  // derived, immutable: copies of the map share it
+  // The dedicated kernel's tables, built by the first query (a tile server bakes and encodes maps it never
+  // queries): immutable once built, so copies of the map share them.
+  struct FastQuery;
+  std::shared_ptr<FastQuery> fast_;
+  const engine::BakedQuery* fast_query() const;
   std::vector<float> continuous_;
   std::vector<float> decoder_;
 };
