@@ -625,17 +625,36 @@ std::pair<TileRecord, size_t> MappingServer::publish_tile(const RegionKey& key, 
   header.region_y = key.y;
   header.tile_version = version;
   header.model_version = model;
-  const auto snapshot = make_tile(header, baked);
+  // The snapshot (stored, and sent unless the delta is small) and the delta are encoded on two threads.
   std::vector<uint8_t> delta;
+  std::exception_ptr delta_failed;
+  std::thread delta_encoder;
   if (r.published && r.published_model == model && r.published_version + 1 == version &&
-      r.chain + 1 < transport::kDeltaDepth) {
+      r.chain + 1 < transport::kDeltaDepth)
+    delta_encoder = std::thread([&] {
+      try {
+        delta = make_tile(header, baked, r.published.get());
+      } catch (...) {
+        delta_failed = std::current_exception();
+      }
+    });
+  std::vector<uint8_t> snapshot;
+  try {
+    snapshot = make_tile(header, baked);
+  } catch (...) {
+    if (delta_encoder.joinable()) delta_encoder.join();
+    throw;
+  }
+  if (delta_encoder.joinable()) delta_encoder.join();
+  if (delta_failed) {
     try {
-      auto tile = make_tile(header, baked, r.published.get());
-      if (tile.size() < kDeltaMaxShare * static_cast<double>(snapshot.size())) delta = std::move(tile);
+      std::rethrow_exception(delta_failed);
     } catch (const Error&) {
       // Not an extension of the published version (cannot happen while leaves only grow): a snapshot.
+      delta.clear();
     }
   }
+  if (delta.size() >= kDeltaMaxShare * static_cast<double>(snapshot.size())) delta.clear();
   TileRecord record{key, version, model, snapshot};
   store_.put_tile(record, generation);  // durable before any client sees the version
   const bool is_delta = !delta.empty();
