@@ -448,12 +448,17 @@ void MappingServer::retain(const RegionKey& key, Region& r) {
 void MappingServer::update_region(const RegionState& state, int iterations, bool refinement) {
   const auto start = Clock::now();
   RegionTrainer& trainer = trainer_for(state.region);
+  Region* const own = &regions_[state.region];
   size_t added = 0;
   double sample_s = 0.0;  // of replay_s: sampling the submaps (or waiting for the prefetch worker)
+  // The other regions' shares of the submaps fed here: they take them on a second thread while this
+  // region trains, bakes and publishes (the update's first tile does not wait for them), and the update
+  // ends with that thread (Background below), before anything else touches their trainers.
+  std::vector<OtherFeed> others;
   for (const auto& key : store_.submaps_in_region(state.region)) {
     // A long backlog (the server behind its robots) gives way to stop: what was fed stays unabsorbed.
     if (stopping_ && *stopping_) return;
-    if (regions_[state.region].replayed.count(key)) continue;
+    if (own->replayed.count(key)) continue;
     if (auto f = submap_failures_.find(key); f != submap_failures_.end() && f->second.second.quarantined) continue;
     try {
       // Sample a submap once and feed every region it touches, so a scan spanning many regions is
@@ -466,11 +471,13 @@ void MappingServer::update_region(const RegionState& state, int iterations, bool
         ready = std::make_shared<const SamplePrefetch::Sampled>(
             SamplePrefetch::Sampled{sample_regions(key, *submap), submap->stamp});
       }
-      const double stamp = ready->stamp;
       sample_s += seconds_since(sample_start);
-      std::vector<std::pair<Region*, const SampleSet*>> feed;
       for (const auto& [region, samples] : ready->regions) {
-        // Regions in memory take the samples now, and so do new ones while there is room (so nothing is
+        if (region == state.region) {
+          trainer.add_samples(samples);
+          continue;
+        }
+        // Regions in memory take the samples too, and so do new ones while there is room (so nothing is
         // evicted here and the pointers stay valid); a region that would evict another takes them when it
         // is updated itself (from the store).
         Region* r = regions_.find(region);
@@ -479,22 +486,24 @@ void MappingServer::update_region(const RegionState& state, int iterations, bool
           r = regions_.find(region);
         }
         if (!r || !r->trainer || r->replayed.count(key)) continue;
-        feed.emplace_back(r, &samples);
+        others.push_back({r, region, key, ready, &samples});
       }
-      std::vector<char> fed;
-      const std::exception_ptr failed = feed_regions(feed, fed);
-      for (size_t i = 0; i < feed.size(); ++i) {
-        if (!fed[i]) continue;
-        feed[i].first->replayed.insert(key);
-        feed[i].first->unpublished.push_back({key, stamp});
-      }
-      if (failed) std::rethrow_exception(failed);
+      own->replayed.insert(key);
+      own->unpublished.push_back({key, ready->stamp});
     } catch (const std::exception& e) {
       throw SubmapFailure(key, e.what());
     }
     submap_failures_.erase(key);
     ++added;
   }
+  // Joined however the update ends: the other trainers are the training thread's again after it.
+  struct Background {
+    std::thread thread;
+    ~Background() {
+      if (thread.joinable()) thread.join();
+    }
+  } background;
+  if (!others.empty()) background.thread = std::thread([this, &others] { feed_others(others); });
   if (trainer.num_samples() == 0) {
     // Only the margin of this region was touched and no sample landed in it: nothing to map yet.
     store_.mark_trained(state.region, state.generation);
@@ -561,47 +570,51 @@ void MappingServer::update_region(const RegionState& state, int iterations, bool
       static_cast<double>(record.payload.size()) / 1024.0, seconds_since(start), replay_s, sample_s, train_s, bake_s,
       publish_s);
   log_line(line);
+  if (background.thread.joinable()) background.thread.join();  // retain may save the other regions' replays
   retain(state.region, regions_[state.region]);
 }
 
-// The regions' trainers are independent: about half of them (by samples) take theirs on a second thread,
-// which halves the replay's copy into the reservoirs and the octree allocation, the largest part of a
-// first update. `fed[i]` tells whether feed[i] took its samples; the first failure is returned.
-std::exception_ptr MappingServer::feed_regions(const std::vector<std::pair<Region*, const SampleSet*>>& feed,
-                                               std::vector<char>& fed) {
-  fed.assign(feed.size(), 0);  // one byte per entry: each thread writes only its own
-  std::vector<std::exception_ptr> errors(feed.size());
-  std::vector<size_t> order(feed.size());
-  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
-  std::sort(order.begin(), order.end(),
-            [&](size_t a, size_t b) { return feed[a].second->size() > feed[b].second->size(); });
-  std::vector<size_t> sides[2];  // largest first, each to the lighter side
-  size_t load[2] = {0, 0};
-  for (const size_t i : order) {
-    const int side = load[0] <= load[1] ? 0 : 1;
-    load[side] += feed[i].second->size();
-    sides[side].push_back(i);
+// The other regions' shares of an update's submaps (while the update's own region trains): each region's
+// in submap order, the regions split between two threads by samples. A share that fails is only logged:
+// the region feeds that submap again at its own update, where a failure counts against the submap.
+void MappingServer::feed_others(std::vector<OtherFeed>& others) {
+  std::map<Region*, std::vector<OtherFeed*>> by_region;
+  for (auto& o : others) by_region[o.region].push_back(&o);
+  std::vector<std::pair<size_t, const std::vector<OtherFeed*>*>> order;  // samples, shares
+  for (const auto& [region, shares] : by_region) {
+    size_t n = 0;
+    for (const OtherFeed* o : shares) n += o->samples->size();
+    order.emplace_back(n, &shares);
   }
-  auto run = [&](const std::vector<size_t>& list) {
-    for (const size_t i : list) {
-      try {
-        feed[i].first->trainer->add_samples(*feed[i].second);
-        fed[i] = 1;
-      } catch (...) {
-        errors[i] = std::current_exception();
+  std::sort(order.begin(), order.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+  std::vector<const std::vector<OtherFeed*>*> sides[2];  // largest first, each to the lighter side
+  size_t load[2] = {0, 0};
+  for (const auto& [n, shares] : order) {
+    const int side = load[0] <= load[1] ? 0 : 1;
+    load[side] += n;
+    sides[side].push_back(shares);
+  }
+  auto run = [this](const std::vector<const std::vector<OtherFeed*>*>& list) {
+    for (const auto* shares : list)
+      for (OtherFeed* o : *shares) {
+        try {
+          o->region->trainer->add_samples(*o->samples);
+          o->region->replayed.insert(o->submap);
+          o->region->unpublished.push_back({o->submap, o->sampled->stamp});
+        } catch (const std::exception& e) {
+          log_line("feeding (" + std::to_string(o->key.x) + "," + std::to_string(o->key.y) + ") with submap " +
+                   o->submap.robot_id + "#" + std::to_string(o->submap.sequence) +
+                   " failed (the region feeds it again at its own update): " + e.what());
+        }
       }
-    }
   };
   if (sides[1].empty()) {
     run(sides[0]);
-  } else {
-    std::thread helper([&] { run(sides[1]); });
-    run(sides[0]);
-    helper.join();
+    return;
   }
-  for (const auto& e : errors)
-    if (e) return e;
-  return nullptr;
+  std::thread helper([&] { run(sides[1]); });
+  run(sides[0]);
+  helper.join();
 }
 
 bool MappingServer::is_draft(const RegionTrainer& trainer, bool refinement, int steps) const {

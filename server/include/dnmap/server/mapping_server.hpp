@@ -164,9 +164,15 @@ class MappingServer {
   // and update.draft_tolerance).
   std::pair<TileRecord, size_t> publish_tile(const RegionKey& key, uint64_t version, uint64_t generation,
                                              BakedMap baked, bool draft);
-  // Each region's trainer of `feed` takes its samples, on two threads (fed[i]: it did); the first error.
-  std::exception_ptr feed_regions(const std::vector<std::pair<Region*, const SampleSet*>>& feed,
-                                  std::vector<char>& fed);
+  // A submap's samples for a region other than the one being updated (update_region).
+  struct OtherFeed {
+    Region* region;
+    RegionKey key;
+    SubmapKey submap;
+    std::shared_ptr<const SamplePrefetch::Sampled> sampled;  // holds `samples`
+    const SampleSet* samples;
+  };
+  void feed_others(std::vector<OtherFeed>& others);
   // Whether an update of `steps` steps on `trainer` is a draft (ServerConfig::draft_freeze_codes).
   bool is_draft(const RegionTrainer& trainer, bool refinement, int steps) const;
   LruCache<RegionKey, Region> regions_;
