@@ -37,6 +37,10 @@ double unix_now() {
 constexpr double kDeltaMaxShare = 0.7;
 // Submap-to-tile latencies the status log summarises (the most recent ones).
 constexpr size_t kLatencyWindow = 512;
+// The feeder's threads, and the samples it may hold queued (about 16 regions' shares of a 64-beam scan):
+// beyond that the training thread feeds a share itself.
+constexpr size_t kFeederThreads = 2;
+constexpr size_t kFeederMaxSamples = size_t{8} << 20;
 // The pre-trained shared model in deploy/models (made by deploy/make-shared-model.sh).
 constexpr const char* kShippedModel = "shared-model.dnsm";
 
@@ -104,7 +108,8 @@ MappingServer::MappingServer(const ServerConfig& config, std::unique_ptr<transpo
       watch_deltas_(
           participant_->create_reader<msg::TileUpdate>(transport::kTileDeltaTopic, transport::delta_qos())),
       regions_(static_cast<size_t>(std::max(1, config.max_trainers)),
-               [this](const RegionKey& key, Region& region) { evicted(key, region); }) {
+               [this](const RegionKey& key, Region& region) { evicted(key, region); }),
+      feeder_(kFeederThreads, kFeederMaxSamples) {
   config_.validate();
   training_.model = config_.mapping.model;
   training_.train = config_.mapping.train;
@@ -278,6 +283,7 @@ void MappingServer::install_model_file() {
   store_.install_model(version, payload);  // the model and every region dirty: one transaction
   shared_ = shared;
   model_version_ = version;
+  feeder_.discard();  // what it holds feeds trainers that go now (their submaps are fed again)
   regions_.clear();  // trainers were built on the previous shared model (their data is in the store)
   evicted_unpublished_.clear();
   trainers_resident_ = 0;
@@ -370,6 +376,8 @@ RegionSamples MappingServer::sample_regions(const SubmapKey& key, const Submap& 
 // server.max_trainers): from the region's stored replay when it has one, then its unabsorbed submaps are
 // fed by update_region, and its first update trains up to the steps the evicted trainer had run.
 RegionTrainer& MappingServer::trainer_for(const RegionKey& region) {
+  if (!regions_.find(region) && regions_.size() >= regions_.capacity())
+    if (const RegionKey* victim = regions_.least_recent()) claim(*victim);  // evicted below
   auto& r = regions_[region];
   if (r.trainer) return *r.trainer;
   auto trainer =
@@ -439,6 +447,7 @@ void MappingServer::retain(const RegionKey& key, Region& r) {
   save_replay(key, r, over ? "the store is at its quota" : "store.absorb_submaps fed");
   if (!over) return;
   // At the quota every region in memory saves what it was fed: what they absorbed is pruned.
+  feeder_.drain();
   regions_.for_each([&](const RegionKey& k, Region& other) {
     if (k != key && other.trainer && !other.replayed.empty())
       save_replay(k, other, "the store is at its quota");
@@ -447,14 +456,11 @@ void MappingServer::retain(const RegionKey& key, Region& r) {
 
 void MappingServer::update_region(const RegionState& state, int iterations, bool refinement) {
   const auto start = Clock::now();
+  claim(state.region);  // the shares of earlier updates' submaps the feeder has not fed yet
   RegionTrainer& trainer = trainer_for(state.region);
   Region* const own = &regions_[state.region];
   size_t added = 0;
   double sample_s = 0.0;  // of replay_s: sampling the submaps (or waiting for the prefetch worker)
-  // The other regions' shares of the submaps fed here: they take them on a second thread while this
-  // region trains, bakes and publishes (the update's first tile does not wait for them), and the update
-  // ends with that thread (Background below), before anything else touches their trainers.
-  std::vector<OtherFeed> others;
   for (const auto& key : store_.submaps_in_region(state.region)) {
     // A long backlog (the server behind its robots) gives way to stop: what was fed stays unabsorbed.
     if (stopping_ && *stopping_) return;
@@ -485,8 +491,27 @@ void MappingServer::update_region(const RegionState& state, int iterations, bool
           trainer_for(region);
           r = regions_.find(region);
         }
-        if (!r || !r->trainer || r->replayed.count(key)) continue;
-        others.push_back({r, region, key, ready, &samples});
+        if (!r || !r->trainer) continue;
+        // The other regions take their shares on the feeder while this one trains, bakes and publishes:
+        // the update's first tile does not wait for them. (Their replayed sets are the feeder's now: the
+        // share checks it there.) A share that fails is only logged: the region feeds that submap again
+        // at its own update, where a failure counts against the submap.
+        auto share = [this, r, region, key, ready, part = &samples] {
+          if (r->replayed.count(key)) return;
+          try {
+            r->trainer->add_samples(*part);
+            r->replayed.insert(key);
+            r->unpublished.push_back({key, ready->stamp});
+          } catch (const std::exception& e) {
+            log_line("feeding (" + std::to_string(region.x) + "," + std::to_string(region.y) + ") with submap " +
+                     key.robot_id + "#" + std::to_string(key.sequence) +
+                     " failed (the region feeds it again at its own update): " + e.what());
+          }
+        };
+        if (!feeder_.try_post(region, share, samples.size())) {
+          claim(region);  // the feeder is full: fed here, after what it holds of the region
+          share();
+        }
       }
       own->replayed.insert(key);
       own->unpublished.push_back({key, ready->stamp});
@@ -496,14 +521,6 @@ void MappingServer::update_region(const RegionState& state, int iterations, bool
     submap_failures_.erase(key);
     ++added;
   }
-  // Joined however the update ends: the other trainers are the training thread's again after it.
-  struct Background {
-    std::thread thread;
-    ~Background() {
-      if (thread.joinable()) thread.join();
-    }
-  } background;
-  if (!others.empty()) background.thread = std::thread([this, &others] { feed_others(others); });
   if (trainer.num_samples() == 0) {
     // Only the margin of this region was touched and no sample landed in it: nothing to map yet.
     store_.mark_trained(state.region, state.generation);
@@ -570,51 +587,11 @@ void MappingServer::update_region(const RegionState& state, int iterations, bool
       static_cast<double>(record.payload.size()) / 1024.0, seconds_since(start), replay_s, sample_s, train_s, bake_s,
       publish_s);
   log_line(line);
-  if (background.thread.joinable()) background.thread.join();  // retain may save the other regions' replays
   retain(state.region, regions_[state.region]);
 }
 
-// The other regions' shares of an update's submaps (while the update's own region trains): each region's
-// in submap order, the regions split between two threads by samples. A share that fails is only logged:
-// the region feeds that submap again at its own update, where a failure counts against the submap.
-void MappingServer::feed_others(std::vector<OtherFeed>& others) {
-  std::map<Region*, std::vector<OtherFeed*>> by_region;
-  for (auto& o : others) by_region[o.region].push_back(&o);
-  std::vector<std::pair<size_t, const std::vector<OtherFeed*>*>> order;  // samples, shares
-  for (const auto& [region, shares] : by_region) {
-    size_t n = 0;
-    for (const OtherFeed* o : shares) n += o->samples->size();
-    order.emplace_back(n, &shares);
-  }
-  std::sort(order.begin(), order.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
-  std::vector<const std::vector<OtherFeed*>*> sides[2];  // largest first, each to the lighter side
-  size_t load[2] = {0, 0};
-  for (const auto& [n, shares] : order) {
-    const int side = load[0] <= load[1] ? 0 : 1;
-    load[side] += n;
-    sides[side].push_back(shares);
-  }
-  auto run = [this](const std::vector<const std::vector<OtherFeed*>*>& list) {
-    for (const auto* shares : list)
-      for (OtherFeed* o : *shares) {
-        try {
-          o->region->trainer->add_samples(*o->samples);
-          o->region->replayed.insert(o->submap);
-          o->region->unpublished.push_back({o->submap, o->sampled->stamp});
-        } catch (const std::exception& e) {
-          log_line("feeding (" + std::to_string(o->key.x) + "," + std::to_string(o->key.y) + ") with submap " +
-                   o->submap.robot_id + "#" + std::to_string(o->submap.sequence) +
-                   " failed (the region feeds it again at its own update): " + e.what());
-        }
-      }
-  };
-  if (sides[1].empty()) {
-    run(sides[0]);
-    return;
-  }
-  std::thread helper([&] { run(sides[1]); });
-  run(sides[0]);
-  helper.join();
+void MappingServer::claim(const RegionKey& region) {
+  for (auto& share : feeder_.claim(region)) share();
 }
 
 bool MappingServer::is_draft(const RegionTrainer& trainer, bool refinement, int steps) const {

@@ -610,4 +610,17 @@ uint64_t Store::pruned_count() const {
   return s.step() ? static_cast<uint64_t>(s.i64(0)) : 0;
 }
 
+const RegionState* most_urgent(std::span<const RegionState> dirty, double window,
+                               const std::function<bool(const RegionState&)>& ready) {
+  const RegionState* pick = nullptr;
+  double oldest = 0.0;
+  for (const auto& r : dirty) {
+    if (pick && r.dirty_since > oldest + window) break;
+    if (!ready(r)) continue;
+    if (!pick) oldest = r.dirty_since;
+    if (!pick || r.generation - r.trained_generation > pick->generation - pick->trained_generation) pick = &r;
+  }
+  return pick;
+}
+
 }  // namespace dnmap::server

@@ -278,5 +278,35 @@ TEST(Store, KillNineLosesNothingAcknowledged) {
   std::filesystem::remove_all(dir);
 }
 
+// The pick of the training thread: of the regions about as stale as the most stale ready one, the one with
+// the most new submaps; the window bounds how long the most stale one waits.
+TEST(MostUrgent, MostNewSubmapsAmongTheEquallyStale) {
+  auto region = [](int x, uint64_t fresh, double since) {
+    RegionState r;
+    r.region = {x, 0};
+    r.trained_generation = 10;
+    r.generation = 10 + fresh;
+    r.dirty_since = since;
+    return r;
+  };
+  const auto all = [](const RegionState&) { return true; };
+  // Most stale first, as Store::dirty_regions gives them.
+  const std::vector<RegionState> dirty = {region(1, 1, 100.00), region(2, 4, 100.05), region(3, 2, 100.20),
+                                          region(4, 9, 100.40)};
+  EXPECT_EQ(most_urgent(dirty, 0.25, all)->region.x, 2);  // 4 new submaps, within the window
+  EXPECT_EQ(most_urgent(dirty, 0.0, all)->region.x, 1);   // no window: the most stale
+  EXPECT_EQ(most_urgent(dirty, 1.0, all)->region.x, 4);
+  // Not ready (quarantined, backing off): left out, and the window starts at the first ready one.
+  const auto not_1_or_2 = [](const RegionState& r) { return r.region.x > 2; };
+  EXPECT_EQ(most_urgent(dirty, 0.25, not_1_or_2)->region.x, 4);
+  const auto not_2 = [](const RegionState& r) { return r.region.x != 2; };
+  EXPECT_EQ(most_urgent(dirty, 0.25, not_2)->region.x, 3);
+  // A tie goes to the more stale.
+  const std::vector<RegionState> tie = {region(5, 3, 100.0), region(6, 3, 100.1)};
+  EXPECT_EQ(most_urgent(tie, 0.25, all)->region.x, 5);
+  EXPECT_EQ(most_urgent(tie, 0.25, [](const RegionState&) { return false; }), nullptr);
+  EXPECT_EQ(most_urgent({}, 0.25, all), nullptr);
+}
+
 }  // namespace
 }  // namespace dnmap::server

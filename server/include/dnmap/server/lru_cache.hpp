@@ -59,6 +59,8 @@ class LruCache {
   void for_each(Visit&& visit) {
     for (auto& [k, v] : order_) visit(k, v);
   }
+  // The entry operator[] evicts first when the cache is full (the least recently used), or null.
+  const Key* least_recent() const { return order_.empty() ? nullptr : &order_.back().first; }
   // The keys, most recently used first.
   std::vector<Key> keys() const {
     std::vector<Key> out;

@@ -15,6 +15,7 @@
 
 #include "dnmap/server/ingest.hpp"
 #include "dnmap/server/lru_cache.hpp"
+#include "dnmap/server/region_feeder.hpp"
 #include "dnmap/server/region_trainer.hpp"
 #include "dnmap/server/ros_ingest.hpp"
 #include "dnmap/server/sample_prefetch.hpp"
@@ -164,18 +165,15 @@ class MappingServer {
   // and update.draft_tolerance).
   std::pair<TileRecord, size_t> publish_tile(const RegionKey& key, uint64_t version, uint64_t generation,
                                              BakedMap baked, bool draft);
-  // A submap's samples for a region other than the one being updated (update_region).
-  struct OtherFeed {
-    Region* region;
-    RegionKey key;
-    SubmapKey submap;
-    std::shared_ptr<const SamplePrefetch::Sampled> sampled;  // holds `samples`
-    const SampleSet* samples;
-  };
-  void feed_others(std::vector<OtherFeed>& others);
+  // Runs on this thread whatever the feeder still holds for `region` (waiting for what it runs now), so that
+  // the training thread may touch the region's trainer.
+  void claim(const RegionKey& region);
   // Whether an update of `steps` steps on `trainer` is a draft (ServerConfig::draft_freeze_codes).
   bool is_draft(const RegionTrainer& trainer, bool refinement, int steps) const;
   LruCache<RegionKey, Region> regions_;
+  // The other regions' shares of an update's submaps, fed on two threads while the update's region
+  // trains (update_region). Declared after regions_: it ends, finishing what it runs, before they go.
+  RegionFeeder feeder_;
   std::map<RegionKey, uint64_t> replay_steps_;  // steps of each region's trainer when last saved or evicted
   // Submaps fed to an evicted trainer that no tile has published yet (their latency is logged later).
   std::map<RegionKey, std::vector<std::pair<SubmapKey, double>>> evicted_unpublished_;

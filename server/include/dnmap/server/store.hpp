@@ -8,8 +8,10 @@
 // Thread-safe: one connection, and every method holds the store's lock (transactions never interleave).
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <mutex>
 #include <optional>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -145,5 +147,13 @@ class Store {
   mutable std::recursive_mutex mutex_;
   std::string path_;
 };
+
+// Of `dirty` (Store::dirty_regions: most stale first), the region the training thread updates next: of the
+// ready ones whose oldest new submap arrived within `window` seconds of the most stale ready one's, the one
+// with the most new submaps (one update brings more scans to the clients; at start-up the robots' first
+// scans mostly share one region), the most stale of those on a tie. Null when none is ready. The most
+// stale region waits for at most the regions within the window.
+const RegionState* most_urgent(std::span<const RegionState> dirty, double window,
+                               const std::function<bool(const RegionState&)>& ready);
 
 }  // namespace dnmap::server
