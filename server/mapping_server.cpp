@@ -41,6 +41,12 @@ constexpr size_t kLatencyWindow = 512;
 // beyond that the training thread feeds a share itself.
 constexpr size_t kFeederThreads = 2;
 constexpr size_t kFeederMaxSamples = size_t{8} << 20;
+// Below the training thread, the prefetch worker and ingest: the feeder uses the CPU they leave (a share it
+// has not fed when its region comes up is fed by the training thread then).
+constexpr int kFeederNice = 10;
+// Dirty regions whose oldest new submap is at most this much younger than the most stale one's count as
+// equally stale (most_urgent): half a robot's scan period at 2 Hz.
+constexpr double kStaleWindow = 0.25;
 // The pre-trained shared model in deploy/models (made by deploy/make-shared-model.sh).
 constexpr const char* kShippedModel = "shared-model.dnsm";
 
@@ -109,7 +115,7 @@ MappingServer::MappingServer(const ServerConfig& config, std::unique_ptr<transpo
           participant_->create_reader<msg::TileUpdate>(transport::kTileDeltaTopic, transport::delta_qos())),
       regions_(static_cast<size_t>(std::max(1, config.max_trainers)),
                [this](const RegionKey& key, Region& region) { evicted(key, region); }),
-      feeder_(kFeederThreads, kFeederMaxSamples) {
+      feeder_(kFeederThreads, kFeederMaxSamples, kFeederNice) {
   config_.validate();
   training_.model = config_.mapping.model;
   training_.train = config_.mapping.train;
@@ -992,8 +998,10 @@ std::optional<MappingServer::Pick> MappingServer::next_region(
     const std::vector<std::pair<RegionState, uint64_t>>& refining) {
   const auto now = Clock::now();
   auto ready = [&](const RegionState& r) { return region_ready(r, now, true); };
-  for (const auto& r : store_.dirty_regions())
-    if (ready(r)) return Pick{r, config_.update_iterations, false};
+  const auto dirty = store_.dirty_regions();  // most stale first
+  const RegionState* pick =
+      most_urgent(dirty, kStaleWindow, [&](const RegionState& r) { return region_ready(r, now, false); });
+  if (pick && ready(*pick)) return Pick{*pick, config_.update_iterations, false};
   for (const auto& [r, left] : refining)
     if (ready(r))
       return Pick{r, static_cast<int>(std::min<uint64_t>(left, static_cast<uint64_t>(config_.refine_chunk))), true};

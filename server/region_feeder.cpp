@@ -2,10 +2,19 @@
 
 #include <algorithm>
 
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+
 namespace dnmap::server {
 
-RegionFeeder::RegionFeeder(size_t threads, size_t max_weight) : max_weight_(max_weight) {
-  for (size_t i = 0; i < std::max<size_t>(1, threads); ++i) threads_.emplace_back([this] { run(); });
+RegionFeeder::RegionFeeder(size_t threads, size_t max_weight, int nice) : max_weight_(max_weight) {
+  for (size_t i = 0; i < std::max<size_t>(1, threads); ++i)
+    threads_.emplace_back([this, nice] {
+      // Linux: a thread's nice value is its own (best effort: a refusal leaves the thread as it is).
+      if (nice != 0) (void)setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), nice);
+      run();
+    });
 }
 
 RegionFeeder::~RegionFeeder() {

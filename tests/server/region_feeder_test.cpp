@@ -14,6 +14,10 @@
 #include <thread>
 #include <vector>
 
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+
 namespace dnmap::server {
 namespace {
 
@@ -106,6 +110,8 @@ TEST(RegionFeeder, DiscardDropsTheQueueAndTheDestructorEndsWithWorkQueued) {
   std::atomic<int> ran{0};
   std::promise<void> started, release;
   auto released = release.get_future().share();
+  std::promise<void> hold;  // never set: it outlives the feeder, whose last running item waits on it
+  auto held = hold.get_future().share();
   {
     RegionFeeder feeder(1, 100);
     ASSERT_TRUE(feeder.try_post({0, 0}, [&] {
@@ -125,12 +131,27 @@ TEST(RegionFeeder, DiscardDropsTheQueueAndTheDestructorEndsWithWorkQueued) {
     ASSERT_TRUE(feeder.try_post({2, 0}, [] { throw std::runtime_error("bad share"); }, 1));
     feeder.drain();
     EXPECT_EQ(feeder.failures(), 1u);
-    std::promise<void> hold;
-    auto held = hold.get_future().share();
     ASSERT_TRUE(feeder.try_post({3, 0}, [held] { held.wait_for(200ms); }, 1));
     for (int i = 0; i < 5; ++i) ASSERT_TRUE(feeder.try_post({3, 0}, [&] { ++ran; }, 1));
   }
   EXPECT_EQ(ran.load(), 1) << "queued work ran after the feeder was destroyed";
+}
+
+// The threads run at the nice value asked for (below the training thread), and the caller's stays as it was.
+TEST(RegionFeeder, ThreadsRunAtTheirNiceValue) {
+  auto nice_of_this_thread = [] { return getpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid))); };
+  const int caller = nice_of_this_thread();
+  std::atomic<int> seen{-100};
+  {
+    RegionFeeder feeder(1, 10, 10);
+    ASSERT_TRUE(feeder.try_post({0, 0}, [&] { seen = nice_of_this_thread(); }, 1));
+    feeder.drain();
+  }
+  if (caller <= 10)
+    EXPECT_EQ(seen.load(), 10);
+  else  // a caller already above 10 (run under nice) may not be allowed to go back to 10
+    EXPECT_GE(seen.load(), 10);
+  EXPECT_EQ(nice_of_this_thread(), caller);
 }
 
 }  // namespace

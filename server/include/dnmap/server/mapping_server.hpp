@@ -68,8 +68,9 @@ class MappingServer {
   // Samples the stored submaps the bootstrap has not examined yet (a batch per call), keeping the usable
   // ones (with surface samples) until bootstrap.submaps are found.
   void scan_bootstrap_submaps();
-  // The region the training loop updates next: the most stale dirty one, else the first with refinement
-  // left, skipping quarantined regions and those waiting out a back-off after a failure.
+  // The region the training loop updates next: the most stale dirty one (of those about as stale, the one
+  // with the most new submaps), else the first with refinement left, skipping quarantined regions and those
+  // waiting out a back-off after a failure.
   struct Pick {
     RegionState state;
     int iterations = 0;

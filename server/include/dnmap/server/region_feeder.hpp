@@ -25,7 +25,9 @@ class RegionFeeder {
   // Work must not throw (an exception that escapes is swallowed and counted in failures()).
   using Work = std::function<void()>;
 
-  RegionFeeder(size_t threads, size_t max_weight);
+  // `nice` > 0 runs the threads at that nice value (Linux; 0: as the caller's): they use what the threads
+  // on the critical path leave.
+  RegionFeeder(size_t threads, size_t max_weight, int nice = 0);
   ~RegionFeeder();  // queued work is dropped, running work finishes
   RegionFeeder(const RegionFeeder&) = delete;
   RegionFeeder& operator=(const RegionFeeder&) = delete;
