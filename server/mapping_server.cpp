@@ -37,8 +37,9 @@ double unix_now() {
 constexpr double kDeltaMaxShare = 0.7;
 // Submap-to-tile latencies the status log summarises (the most recent ones).
 constexpr size_t kLatencyWindow = 512;
-// The feeder's threads, and the samples it may hold queued (about 16 regions' shares of a 64-beam scan):
-// beyond that the training thread feeds a share itself.
+// The feeder's threads, and the samples its queued shares may hold (about 16 regions' shares of a 64-beam
+// scan; each share also keeps the rest of its submap's samples until it runs): beyond that the training
+// thread feeds a share itself.
 constexpr size_t kFeederThreads = 2;
 constexpr size_t kFeederMaxSamples = size_t{8} << 20;
 // Below the training thread, the prefetch worker and ingest: the feeder uses the CPU they leave (a share it
