@@ -126,20 +126,25 @@ Trainer::Trainer(NeuralMap& map, const TrainConfig& config)
 
 Trainer::~Trainer() = default;
 
-void Trainer::use_samples(std::span<const RaySample> samples) {
+namespace {
+void check_samples(std::span<const RaySample> samples) {
   if (samples.empty()) throw Error("trainer: no training samples");
   for (size_t i = 0; i < samples.size(); ++i)
     if (!std::isfinite(samples[i].x) || !std::isfinite(samples[i].y) || !std::isfinite(samples[i].z) ||
         !std::isfinite(samples[i].sdf))
       throw Error("trainer: sample " + std::to_string(i) + " is not finite");
+}
+}  // namespace
+
+void Trainer::use_samples(std::span<const RaySample> samples) {
+  check_samples(samples);
   samples_ = samples;
   if (samples.data() != owned_.data()) std::vector<RaySample>().swap(owned_);  // no stale copy kept
 }
 
 void Trainer::set_samples(std::span<const RaySample> samples) {
-  std::vector<RaySample> copy(samples.begin(), samples.end());
-  use_samples(copy);  // checks before anything is replaced
-  owned_ = std::move(copy);  // the move keeps the buffer samples_ points at
+  check_samples(samples);
+  owned_ = std::vector<RaySample>(samples.begin(), samples.end());  // a copy first: `samples` may be owned_
   samples_ = owned_;
 }
 
