@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <set>
@@ -22,6 +23,7 @@
 #include "dnmap/client/tile_follower.hpp"
 #include "dnmap/dataset.hpp"
 #include "dnmap/mesher.hpp"
+#include "dnmap/shard_map.hpp"
 #include "dnmap/tile_codec.hpp"
 #include "dnmap/tile_delta.hpp"
 #include "dnmap/transport/dds_cli.hpp"
@@ -173,17 +175,31 @@ void wait_for_map(const client::TileFollower& f, double settle, double timeout, 
   uint64_t last = ~0ull;
   auto last_change = Clock::now();
   bool idle = status == nullptr;
+  // Every server's latest report (several with shards: the map is settled when each shard the statuses
+  // name is idle).
+  std::map<std::string, std::pair<bool, size_t>> servers;  // id -> idle, regions with work
+  std::set<std::string> shards;
   while (std::chrono::duration<double>(Clock::now() - start).count() < timeout) {
     const auto st = f.stats();
     if (st.tiles_installed != last) last = st.tiles_installed, last_change = Clock::now();
-    if (status)
+    if (status) {
       while (auto s = status->take()) {
         // `work` lists refinement still to come; between two refinement updates nothing else shows it.
         const bool now_idle = s->queue_depth == 0 && s->work.empty() && s->model_version > 0;
-        work = s->work.size();
         if (!now_idle) last_change = Clock::now();
-        idle = now_idle;
+        servers[s->server_id] = {now_idle, s->work.size()};
+        try {
+          const ShardMap named = ShardMap::parse(s->shards);
+          shards.insert(named.shards().begin(), named.shards().end());
+        } catch (const Error&) {
+          // a status that names no sound shard list adds no shard to wait for
+        }
       }
+      idle = !servers.empty();
+      work = 0;
+      for (const auto& [id, state] : servers) idle = idle && state.first, work += state.second;
+      for (const auto& id : shards) idle = idle && servers.count(id) > 0;
+    }
     const std::string state =
         std::to_string(f.tiles().size()) + " tiles, " + std::to_string(st.tiles_installed) + " updates" +
         (status ? (idle ? ", server idle" : ", server busy (" + std::to_string(work) + " regions refining)")

@@ -54,8 +54,16 @@ bool Ingest::take_quota(const std::string& robot, size_t points) {
   return true;
 }
 
+void Ingest::set_sharding(std::string self, ShardMap shards) {
+  std::lock_guard lock(mutex_);
+  if (shards.sharded() && !shards.contains(self))
+    throw Error("server " + self + " is not one of the shards " + shards.to_string());
+  self_ = std::move(self);
+  shards_ = std::move(shards);
+}
+
 std::optional<msg::SubmapAck> Ingest::handle(const Submap& s) {
-  msg::SubmapAck ack{s.robot_id, s.sequence, msg::AckStatus::rejected, ""};
+  msg::SubmapAck ack{s.robot_id, s.sequence, msg::AckStatus::rejected, "", self_, ""};
   std::lock_guard lock(mutex_);
   // The robot id first (cheap, bounded): the tally and the quota are kept under it.
   // Neither is answered: an ack is keyed by the robot id, and every distinct key takes one of the ack
@@ -78,6 +86,16 @@ std::optional<msg::SubmapAck> Ingest::handle(const Submap& s) {
     ack.reason = *why;
     ++tallies_[tally_key].rejected;
     return ack;
+  }
+  // The regions it feeds; with shards, those this shard owns (none: another shard's submap).
+  auto regions = grid_.regions_covering(world_points(s));
+  if (shards_.sharded()) {
+    for (const auto& owner : shards_.owners(regions)) ack.owners += (ack.owners.empty() ? "" : ",") + owner;
+    std::erase_if(regions, [&](const RegionKey& r) { return !shards_.owns(self_, r); });
+    if (regions.empty()) {
+      ++tallies_[tally_key].not_owned;
+      return std::nullopt;
+    }
   }
   try {
     if (quota_.max_store_bytes > 0 && !store_.has_submap(s.robot_id, s.sequence)) {
@@ -106,7 +124,6 @@ std::optional<msg::SubmapAck> Ingest::handle(const Submap& s) {
         over_quota_ = 0;
       }
     }
-    const auto regions = grid_.regions_covering(world_points(s));
     if (store_.put_submap(s, regions) == Store::PutResult::kDuplicate) {
       ack.status = msg::AckStatus::duplicate;
       ack.reason = "already stored";

@@ -94,6 +94,9 @@ std::unique_ptr<transport::Participant> make_participant(const ServerConfig& con
 
 MappingServer::MappingServer(const ServerConfig& config, std::unique_ptr<transport::Participant> participant)
     : config_(config),
+      shards_(config.shard_map()),
+      authority_(config.model_authority_id()),
+      follows_model_(shards_.sharded() && authority_ != config.id),
       store_(config.store, StoreOptions{config.store_check_s}),
       grid_(config.region_size, config.region_margin),
       ingest_(store_, grid_, config.limits,
@@ -118,6 +121,11 @@ MappingServer::MappingServer(const ServerConfig& config, std::unique_ptr<transpo
                [this](const RegionKey& key, Region& region) { evicted(key, region); }),
       feeder_(kFeederThreads, kFeederMaxSamples, kFeederNice) {
   config_.validate();
+  ingest_.set_sharding(config_.id, shards_);
+  if (follows_model_)
+    model_feed_.emplace(participant_->create_reader<msg::GlobalModel>(transport::kModelTopic, transport::map_qos()));
+  if (shards_.sharded())
+    log_line("shard " + config_.id + " of " + shards_.to_string() + (follows_model_ ? ", following the model of " + authority_ : ", the model authority"));
   training_.model = config_.mapping.model;
   training_.train = config_.mapping.train;
   training_.preprocess = config_.mapping.data.preprocess;
@@ -238,7 +246,7 @@ void MappingServer::republish_stored() {
   if (auto model = store_.latest_model()) {
     shared_ = SharedModel::decode(model->second);
     model_version_ = model->first;
-    publish_model(model->first, model->second);
+    if (!follows_model_) publish_model(model->first, model->second);
   }
   size_t n = 0, bytes = 0;
   const auto stored = store_.tiles();
@@ -254,7 +262,7 @@ void MappingServer::republish_stored() {
   if (model_version_ || n)
     log_line("republished model v" + std::to_string(model_version_) + " and " + std::to_string(n) +
              " tiles (" + std::to_string(bytes / 1024) + " kB) from " + config_.store);
-  if (!model_file().empty()) install_model_file();
+  if (!follows_model_ && !model_file().empty()) install_model_file();
 }
 
 // server.model_file, or with bootstrap.mode pretrained and no file named, the model shipped with the server.
@@ -286,7 +294,12 @@ void MappingServer::install_model_file() {
   const auto payload = shared.encode();
   const auto stored = store_.latest_model();
   if (stored && stored->second == payload) return;
-  const uint64_t version = stored ? stored->first + 1 : 1;
+  adopt_model(stored ? stored->first + 1 : 1, payload, shared, "loaded from " + file);
+}
+
+void MappingServer::adopt_model(uint64_t version, const std::vector<uint8_t>& payload, const SharedModel& shared,
+                                const std::string& source) {
+  const bool replaces = store_.latest_model().has_value();
   store_.install_model(version, payload);  // the model and every region dirty: one transaction
   shared_ = shared;
   model_version_ = version;
@@ -294,12 +307,33 @@ void MappingServer::install_model_file() {
   regions_.clear();  // trainers were built on the previous shared model (their data is in the store)
   evicted_unpublished_.clear();
   trainers_resident_ = 0;
-  publish_model(version, payload);
-  log_line("shared model v" + std::to_string(version) + " loaded from " + file +
-           (stored ? ": every tile is re-trained against it" : ""));
+  if (!follows_model_) publish_model(version, payload);
+  log_line("shared model v" + std::to_string(version) + " " + source +
+           (replaces ? ": every tile is re-trained against it" : ""));
+}
+
+void MappingServer::follow_model() {
+  while (auto m = model_feed_->take()) {
+    if (m->model_id != authority_ || m->version <= model_version_ || m->version == refused_model_version_) continue;
+    try {
+      SharedModel shared = SharedModel::decode(m->payload);
+      NeuralMap(training_.model).set_shared_model(shared);  // refuses a model of another mode, D, B or width
+      adopt_model(m->version, m->payload, shared, "from the model authority " + authority_);
+    } catch (const std::exception& e) {
+      refused_model_version_ = m->version;
+      log_line("shared model v" + std::to_string(m->version) + " of the model authority " + authority_ +
+               " refused (this shard keeps " +
+               (model_version_ ? "v" + std::to_string(model_version_.load()) : std::string("waiting")) +
+               "): " + e.what());
+    }
+  }
 }
 
 bool MappingServer::ensure_shared_model() {
+  if (follows_model_) {
+    follow_model();
+    return shared_.has_value();
+  }
   if (shared_) return true;
   scan_bootstrap_submaps();
   const auto& pick = bootstrap_;
@@ -738,6 +772,9 @@ void MappingServer::publish_status(double iterations_per_s) {
     if (left.count({w.region_x, w.region_y})) status.work.push_back(w);
   // Bounded, so the status stays one small sample however large the map: the most urgent entries.
   if (status.work.size() > kMaxStatusWork) status.work.resize(kMaxStatusWork);
+  status.shards = shards_.to_string();
+  status.region_size = config_.region_size;
+  status.region_margin = config_.region_margin;
   status_.write(status);
 }
 
@@ -906,6 +943,7 @@ void MappingServer::watch_tiles() {
   for (auto* reader : {&watch_tiles_, &watch_deltas_})
     while (auto u = reader->take()) {
       const RegionKey key{u->region_x, u->region_y};
+      if (!shards_.owns(config_.id, key)) continue;  // another shard's region: its own watch answers forgers
       const uint32_t crc = crc32c(u->payload);
       std::lock_guard lock(watch_mutex_);
       const auto it = written_.find(key);

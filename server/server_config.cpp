@@ -26,6 +26,12 @@ std::vector<ConfigEntry<S>> server_entries() {
                   "append one JSON line per submap when a tile first includes it (empty: off)"),
       int_key<S>("server.max_trainers", &S::max_trainers, 1, 100000,
                  "region trainers held in memory; the least recently used beyond it is saved and rebuilt later"),
+      text_key<S>("shards.ids", &S::shard_ids,
+                  "every shard serving this map, server.id among them, e.g. \"a,b\" (docs/scaling.md); empty: "
+                  "this server owns every region", {"comma-separated shard ids (1..64 bytes each)", false, 16384}),
+      text_key<S>("shards.model_authority", &S::model_authority,
+                  "the shard that publishes the shared model, the others follow it (empty: the first id "
+                  "in sorted order)", {"a shard id", false, 64}),
       choice_key<S>("dds.vendor", &S::vendor, {"fastdds", "cyclonedds"}, "DDS implementation"),
       int_key<S>("dds.domain", &S::domain, -1, 232, "DDS domain id (-1: ROS_DOMAIN_ID, else 0)"),
       text_key<S>("dds.profile", &S::profile,
@@ -128,6 +134,27 @@ void ServerConfig::validate() const {
     throw Error("config keys quota.burst_s/quota.submaps_per_s: a burst of " + show(quota.burst_s * quota.submaps_per_s) +
                 " submaps cannot hold one submap");
   mapping.validate();
+  const ShardMap shards = shard_map();
+  if (shards.sharded() && !shards.contains(id))
+    throw Error("config keys shards.ids/server.id: this server's id '" + id + "' is not among the shards " +
+                shards.to_string());
+  if (!model_authority.empty() && !shards.contains(model_authority))
+    throw Error("config keys shards.model_authority/shards.ids: '" + model_authority +
+                "' is not among the shards '" + shard_ids + "'");
+}
+
+ShardMap ServerConfig::shard_map() const {
+  try {
+    return ShardMap::parse(shard_ids);
+  } catch (const Error& e) {
+    throw Error(std::string("config key shards.ids: ") + e.what());
+  }
+}
+
+std::string ServerConfig::model_authority_id() const {
+  if (!model_authority.empty()) return model_authority;
+  const ShardMap shards = shard_map();
+  return shards.sharded() ? shards.shards().front() : id;
 }
 
 const ConfigTable<ServerConfig>& server_config_table() {

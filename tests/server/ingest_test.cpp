@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <set>
 
 namespace dnmap::server {
 namespace {
@@ -96,6 +97,86 @@ TEST(Ingest, AcceptsOnceAnswersDuplicatesAndRejectsWithReasons) {
   EXPECT_EQ(t.accepted, 1u);
   EXPECT_EQ(t.duplicate, 1u);
   EXPECT_EQ(t.rejected, 1u);
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace dnmap::server
+
+namespace dnmap::server {
+namespace {
+
+// Shards (docs/scaling.md): each shard stores a submap with the regions it owns of those the submap feeds,
+// answers naming every owner, and neither stores nor answers a submap that feeds none of its regions. The
+// oracle is the shard map's owner of each region and the store's own region list.
+TEST(Ingest, EachShardStoresItsRegionsOfASubmapAndNamesEveryOwner) {
+  const auto dir = std::filesystem::temp_directory_path() / ("dnmap_ingest_shards_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const RegionGrid grid(10.0, 1.0);
+  const ShardMap shards({"a", "b"});
+  // A row of points across 12 regions along x: both shards own some of them.
+  Submap wide;
+  wide.robot_id = "r";
+  wide.sequence = 0;
+  for (int i = 0; i < 120; ++i) wide.points.push_back({static_cast<float>(i) + 0.5f, 5.0f, 0.0f});
+  const auto regions = grid.regions_covering(world_points(wide));
+  std::set<std::string> owners_of_wide;
+  for (const auto& r : regions) owners_of_wide.insert(shards.owner(r));
+  ASSERT_EQ(owners_of_wide.size(), 2u) << "the row must reach regions of both shards";
+  // A submap inside one region of shard b only (no margin reaches a neighbour).
+  RegionKey b_region{};
+  bool found = false;
+  for (const auto& r : regions)
+    if (shards.owner(r) == "b") {
+      b_region = r;
+      found = true;
+      break;
+    }
+  ASSERT_TRUE(found);
+  Submap narrow;
+  narrow.robot_id = "r";
+  narrow.sequence = 1;
+  narrow.points = {{b_region.x * 10.0f + 5.0f, b_region.y * 10.0f + 5.0f, 0.0f}};
+
+  for (const std::string self : {"a", "b"}) {
+    Store store(dir / (self + ".db"));
+    Ingest ingest(store, grid, SubmapLimits{});
+    ingest.set_sharding(self, shards);
+    const auto ack = ingest.handle(wide);
+    ASSERT_TRUE(ack);
+    EXPECT_EQ(ack->status, msg::AckStatus::accepted);
+    EXPECT_EQ(ack->server_id, self);
+    EXPECT_EQ(ack->owners, "a,b");
+    std::vector<RegionKey> mine;
+    for (const auto& r : regions)
+      if (shards.owner(r) == self) mine.push_back(r);
+    EXPECT_EQ(store.regions_of("r", 0), mine) << self;
+    const auto answer = ingest.handle(narrow);
+    if (self == "b") {
+      ASSERT_TRUE(answer);
+      EXPECT_EQ(answer->status, msg::AckStatus::accepted);
+      EXPECT_EQ(answer->owners, "b");
+      EXPECT_TRUE(store.has_submap("r", 1));
+    } else {
+      EXPECT_FALSE(answer) << "a shard owning none of its regions stays silent";
+      EXPECT_FALSE(store.has_submap("r", 1));
+      EXPECT_EQ(ingest.tallies().at("r").not_owned, 1u);
+    }
+    // Invalid input is refused by every shard alike, naming the shard.
+    Submap bad = wide;
+    bad.sequence = 2;
+    bad.points[3].x() = std::nanf("");
+    const auto refused = ingest.handle(bad);
+    ASSERT_TRUE(refused);
+    EXPECT_EQ(refused->status, msg::AckStatus::rejected);
+    EXPECT_EQ(refused->server_id, self);
+  }
+  {
+    Store store(dir / "c.db");
+    Ingest ingest(store, grid, SubmapLimits{});
+    EXPECT_THROW(ingest.set_sharding("c", shards), Error);
+  }
   std::filesystem::remove_all(dir);
 }
 

@@ -44,10 +44,10 @@ struct TestIngest {
   std::optional<msg::SubmapAck> operator()(const Submap& s) {
     if (s.robot_id != robot) return std::nullopt;  // not this test's robot
     if (!seen.insert(s.sequence).second)
-      return msg::SubmapAck{"", 0, msg::AckStatus::duplicate, "already received"};
-    if (auto why = check_submap(s, {})) return msg::SubmapAck{"", 0, msg::AckStatus::rejected, *why};
+      return msg::SubmapAck{"", 0, msg::AckStatus::duplicate, "already received", "", ""};
+    if (auto why = check_submap(s, {})) return msg::SubmapAck{"", 0, msg::AckStatus::rejected, *why, "", ""};
     ++integrated[s.sequence];
-    return msg::SubmapAck{"", 0, msg::AckStatus::accepted, ""};
+    return msg::SubmapAck{"", 0, msg::AckStatus::accepted, "", "", ""};
   }
 };
 
@@ -99,7 +99,7 @@ TEST_P(SubmapLink, LostDeliveriesAreResent) {
   while (sender.pending() > 0 && std::chrono::steady_clock::now() < deadline) {
     if (auto s = submaps.take(20ms)) {
       if (s->robot_id != id) continue;
-      if (++copies[s->sequence] >= 2) acks.write({id, s->sequence, msg::AckStatus::accepted, ""});
+      if (++copies[s->sequence] >= 2) acks.write({id, s->sequence, msg::AckStatus::accepted, "", "", ""});
     }
     sender.poll();
   }
@@ -107,6 +107,49 @@ TEST_P(SubmapLink, LostDeliveriesAreResent) {
   EXPECT_GE(sender.resends(), kCount);
   ASSERT_EQ(copies.size(), kCount);
   for (const auto& [seq, n] : copies) EXPECT_GE(n, 2) << "seq " << seq;
+}
+
+// Shards (docs/scaling.md): a submap feeding regions of shards a and b waits for both; an answer from a
+// server its acks do not name, or a second answer of a, ends nothing. A submap that only a owns is done at
+// a's answer.
+TEST_P(SubmapLink, AShardedSubmapWaitsForEveryOwner) {
+  auto submaps = server().create_reader<Submap>(kSubmapTopic, submap_qos());
+  auto acks = server().create_writer<msg::SubmapAck>(kSubmapAckTopic, ack_qos());
+  SubmapSender sender(robot(), robot_id("shards"), {200ms, 64});
+  const std::string id = sender.robot_id();
+  const uint64_t both = sender.submit(make_submap(id, 0, 1'000));
+  const uint64_t only_a = sender.submit(make_submap(id, 0, 1'000));
+  const auto ack = [&](uint64_t seq, const char* server, const char* owners) {
+    acks.write({id, seq, msg::AckStatus::accepted, "", server, owners});
+  };
+  // Both submaps must have arrived (the acks' reader is matched by then too).
+  std::set<uint64_t> arrived;
+  const auto deadline = std::chrono::steady_clock::now() + 20s;
+  while (arrived.size() < 2 && std::chrono::steady_clock::now() < deadline)
+    if (auto s = submaps.take(20ms); s && s->robot_id == id) arrived.insert(s->sequence);
+  ASSERT_EQ(arrived.size(), 2u);
+  ack(both, "a", "a,b");
+  ack(both, "a", "a,b");
+  ack(both, "c", "a,b");  // no owner of it
+  ack(only_a, "a", "a");
+  std::vector<msg::SubmapAck> ended;
+  auto poll_for = [&](std::chrono::milliseconds span) {
+    const auto until = std::chrono::steady_clock::now() + span;
+    while (std::chrono::steady_clock::now() < until) {
+      for (auto& a : sender.poll()) ended.push_back(std::move(a));
+      std::this_thread::sleep_for(10ms);
+    }
+  };
+  poll_for(1s);
+  ASSERT_EQ(ended.size(), 1u);
+  EXPECT_EQ(ended[0].seq, only_a);
+  EXPECT_EQ(sender.pending(), 1u) << "the submap both shards own waits for b";
+  ack(both, "b", "a,b");
+  poll_for(1s);
+  ASSERT_EQ(ended.size(), 2u);
+  EXPECT_EQ(ended[1].seq, both);
+  EXPECT_EQ(ended[1].server_id, "b");
+  EXPECT_EQ(sender.pending(), 0u);
 }
 
 // Robots flooding an ingest slower than their sum (a store write per submap) each get a share of it: none
@@ -123,7 +166,7 @@ TEST_P(SubmapLink, ASlowIngestServesEveryRobotItsShare) {
     std::this_thread::sleep_for(8ms);  // the store's write and fsync
     std::lock_guard lock(mutex);
     const bool fresh = accepted[s.robot_id].insert(s.sequence).second;
-    return msg::SubmapAck{"", 0, fresh ? msg::AckStatus::accepted : msg::AckStatus::duplicate, ""};
+    return msg::SubmapAck{"", 0, fresh ? msg::AckStatus::accepted : msg::AckStatus::duplicate, "", "", ""};
   });
   std::atomic<bool> stop{false};
   std::thread ingest([&] {

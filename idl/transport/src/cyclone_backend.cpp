@@ -77,12 +77,16 @@ struct CycloneType<msg::SubmapAck> {
     h.wire.seq = in.seq;
     h.wire.status = static_cast<dnmap_msgs_AckStatus>(in.status);
     h.wire.reason = borrow(in.reason);
+    h.wire.server_id = borrow(in.server_id);
+    h.wire.owners = borrow(in.owners);
   }
   static void from(const Wire& w, msg::SubmapAck& out) {
     out.robot_id = copy_str(w.robot_id);
     out.seq = w.seq;
     out.status = static_cast<msg::AckStatus>(w.status);
     out.reason = copy_str(w.reason);
+    out.server_id = copy_str(w.server_id);
+    out.owners = copy_str(w.owners);
   }
 };
 
@@ -330,6 +334,9 @@ struct CycloneType<msg::ServerStatus> {
     for (const auto& q : in.quarantined)
       h.quarantined.push_back({q.region_x, q.region_y, borrow(q.robot_id), q.seq, q.failures, borrow(q.reason)});
     h.wire.quarantined = borrow_seq<dds_sequence_dnmap_msgs_Quarantined>(h.quarantined);
+    h.wire.shards = borrow(in.shards);
+    h.wire.region_size = in.region_size;
+    h.wire.region_margin = in.region_margin;
   }
   static void from(const Wire& w, msg::ServerStatus& out) {
     out.server_id = copy_str(w.server_id);
@@ -356,6 +363,9 @@ struct CycloneType<msg::ServerStatus> {
       const auto& c = w.quarantined._buffer[i];
       out.quarantined.push_back({c.region_x, c.region_y, copy_str(c.robot_id), c.seq, c.failures, copy_str(c.reason)});
     }
+    out.shards = copy_str(w.shards);
+    out.region_size = w.region_size;
+    out.region_margin = w.region_margin;
   }
 };
 

@@ -80,12 +80,16 @@ struct FastType<msg::SubmapAck> {
     out.seq(in.seq);
     out.status(static_cast<dnmap_msgs::AckStatus>(in.status));
     out.reason(in.reason);
+    out.server_id(in.server_id);
+    out.owners(in.owners);
   }
   static void from(Wire& in, msg::SubmapAck& out) {
     out.robot_id = std::move(in.robot_id());
     out.seq = in.seq();
     out.status = static_cast<msg::AckStatus>(in.status());
     out.reason = std::move(in.reason());
+    out.server_id = std::move(in.server_id());
+    out.owners = std::move(in.owners());
   }
 };
 
@@ -367,6 +371,9 @@ struct FastType<msg::ServerStatus> {
       c.reason(q.reason);
       out.quarantined().push_back(std::move(c));
     }
+    out.shards(in.shards);
+    out.region_size(in.region_size);
+    out.region_margin(in.region_margin);
   }
   static void from(Wire& in, msg::ServerStatus& out) {
     out.server_id = std::move(in.server_id());
@@ -390,6 +397,9 @@ struct FastType<msg::ServerStatus> {
     for (auto& c : in.quarantined())
       out.quarantined.push_back(
           {c.region_x(), c.region_y(), std::move(c.robot_id()), c.seq(), c.failures(), std::move(c.reason())});
+    out.shards = std::move(in.shards());
+    out.region_size = in.region_size();
+    out.region_margin = in.region_margin();
   }
 };
 

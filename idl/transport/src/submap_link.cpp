@@ -8,6 +8,8 @@
 #include <string>
 #include <vector>
 
+#include "dnmap/shard_map.hpp"
+
 namespace dnmap::transport {
 namespace {
 
@@ -89,7 +91,7 @@ uint64_t SubmapSender::submit(Submap submap) {
   writer_.write(submap);
   ++next_seq_;
   const uint64_t seq = submap.sequence;
-  pending_.emplace(seq, Pending{std::move(submap), next_due(std::chrono::steady_clock::now(), 0), 0});
+  pending_.emplace(seq, Pending{std::move(submap), next_due(std::chrono::steady_clock::now(), 0), 0, {}, {}});
   return seq;
 }
 
@@ -98,7 +100,9 @@ std::vector<msg::SubmapAck> SubmapSender::poll() {
   while (auto ack = acks_.take()) {
     if (ack->robot_id != robot_id_) continue;  // every robot reads every ack
     // A second answer (to a re-send that crossed the first ack) ends nothing: not counted twice.
-    if (pending_.erase(ack->seq) == 0) continue;
+    const auto it = pending_.find(ack->seq);
+    if (it == pending_.end() || !ends_wait(it->second, *ack)) continue;
+    pending_.erase(it);
     taken.push_back(std::move(*ack));
   }
   for (auto& [seq, p] : pending_) {
@@ -110,6 +114,22 @@ std::vector<msg::SubmapAck> SubmapSender::poll() {
     ++resends_;
   }
   return taken;
+}
+
+bool SubmapSender::ends_wait(Pending& p, const msg::SubmapAck& ack) {
+  if (ack.status == msg::AckStatus::rejected) return true;  // invalid for every shard alike
+  if (ack.owners.empty()) return true;                      // one server owns every region
+  std::vector<std::string> owners;
+  try {
+    owners = ShardMap::parse(ack.owners).shards();
+  } catch (const Error&) {
+    return false;  // a list no shard would write: ignored, the submap keeps waiting for a sound answer
+  }
+  if (ack.server_id.empty() || std::find(owners.begin(), owners.end(), ack.server_id) == owners.end())
+    return false;  // an answer from no owner it names holds nothing for this robot
+  p.owners.insert(owners.begin(), owners.end());
+  p.stored.insert(ack.server_id);
+  return std::includes(p.stored.begin(), p.stored.end(), p.owners.begin(), p.owners.end());
 }
 
 bool SubmapSender::flush(std::chrono::milliseconds timeout) {
@@ -207,7 +227,7 @@ void SubmapReceiver::handle(const std::optional<Submap>& submap, const SampleOri
         ack->seq = submap->sequence;
       }
     } else {
-      ack = msg::SubmapAck{malformed->robot_id, malformed->seq, msg::AckStatus::rejected, malformed->reason};
+      ack = msg::SubmapAck{malformed->robot_id, malformed->seq, msg::AckStatus::rejected, malformed->reason, "", ""};
     }
   }
   if (refused && refused_) refused_(robot_of_origin(origin).value_or(""), claimed, seq, *refused);

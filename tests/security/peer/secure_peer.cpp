@@ -201,7 +201,7 @@ int run(const std::string& mode, const PeerOptions& args) {
         const std::string robot = args.ack_robot;
         const uint64_t seq = 4242;
         for (; until(); ++written, std::this_thread::sleep_for(100ms)) {
-          w.write(msg::SubmapAck{robot, seq, msg::AckStatus::accepted, ""});
+          w.write(msg::SubmapAck{robot, seq, msg::AckStatus::accepted, "", "", ""});
           matched = std::max(matched, w.match_status().current_count);
         }
       } else if (what == "model") {

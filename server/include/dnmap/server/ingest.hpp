@@ -8,6 +8,7 @@
 #include <string>
 
 #include "dnmap/region_grid.hpp"
+#include "dnmap/shard_map.hpp"
 #include "dnmap/server/store.hpp"
 #include "dnmap/submap.hpp"
 #include "dnmap/transport/messages.hpp"
@@ -19,6 +20,7 @@ struct RobotTally {
   uint64_t accepted = 0, duplicate = 0, rejected = 0, points = 0, last_seq = 0;
   uint64_t throttled = 0;  // submaps not answered: over the robot's quota (re-sent later by the robot)
   uint64_t over_store_quota = 0;        // of `rejected`: refused because the store is at store.quota_gb
+  uint64_t not_owned = 0;  // with shards: valid submaps feeding no region of this shard (not stored, not answered)
   Vec3d last_position = Vec3d::Zero();  // the pose of the accepted submap with the highest seq
   Eigen::Quaterniond last_orientation = Eigen::Quaterniond::Identity();
 };
@@ -58,6 +60,11 @@ class Ingest {
   // to the submap; every submap of a robot counts, accepted or not.
   std::optional<msg::SubmapAck> handle(const Submap& submap);
   std::map<std::string, RobotTally> tallies() const;
+  // With shards (docs/scaling.md), before the first handle(): this server is shard `self` of `shards`. A
+  // submap is stored with the regions it feeds that `self` owns, and answered naming every owner of the
+  // regions it feeds; one that feeds none of this shard's regions is neither stored nor answered. Every
+  // answer carries `self` as its server id.
+  void set_sharding(std::string self, ShardMap shards);
   // A submap refused before it reached handle() (its writer wrote as another robot): a rejection of `robot`.
   void count_refused(const std::string& robot);
 
@@ -72,6 +79,8 @@ class Ingest {
   SubmapLimits limits_;
   IngestQuota quota_;
   Clock clock_;
+  std::string self_;
+  ShardMap shards_;
   mutable std::mutex mutex_;
   std::map<std::string, RobotTally> tallies_;  // at most max_robots robots, plus the two keys above
   std::map<std::string, Bucket> buckets_;      // the same robots

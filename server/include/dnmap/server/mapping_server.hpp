@@ -91,6 +91,14 @@ class MappingServer {
   void reassert_regions();
   void write_tile(transport::Writer<msg::TileUpdate>& topic, const msg::TileUpdate& update);
   void publish_model(uint64_t version, const std::vector<uint8_t>& payload);
+  // Makes `shared` (encoded: `payload`) the model the tiles train against as `version`: stored with every
+  // region dirty (one transaction), trainers rebuilt; published too unless this shard follows the model
+  // authority.
+  void adopt_model(uint64_t version, const std::vector<uint8_t>& payload, const SharedModel& shared,
+                   const std::string& source);
+  // A shard that is not the model authority (docs/scaling.md): takes the authority's newer model versions
+  // from the model topic, refusing with a log line one that does not decode or does not fit model.*.
+  void follow_model();
   // One tile update of `region`: replay its new submaps, train, bake, store, publish. A refinement
   // update that yields to a dirty region before its steps are done publishes nothing: the steps it ran
   // stay in the trainer and go out with the region's next tile.
@@ -107,6 +115,9 @@ class MappingServer {
   void log_latency(const RegionKey& region, uint64_t tile_version);
 
   ServerConfig config_;
+  ShardMap shards_;         // shards.ids (unsharded: every region is this server's)
+  std::string authority_;   // the shard that publishes the shared model (this server when unsharded)
+  bool follows_model_ = false;  // sharded and not the authority: the model comes from the model topic
   Store store_;
   RegionGrid grid_;
   Ingest ingest_;
@@ -127,6 +138,8 @@ class MappingServer {
   };
   std::unique_ptr<Ros> ros_;
   void poll_ros();
+  std::optional<transport::Reader<msg::GlobalModel>> model_feed_;  // follows_model_: the authority's model
+  uint64_t refused_model_version_ = 0;  // the last authority model version refused (logged once)
   transport::Reader<msg::TileUpdate> watch_tiles_;
   transport::Reader<msg::TileUpdate> watch_deltas_;
   struct Written {

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "dnmap/config.hpp"
+#include "dnmap/shard_map.hpp"
 #include "dnmap/submap.hpp"
 
 namespace dnmap::server {
@@ -30,6 +31,12 @@ struct ServerConfig {
   bool security = false;
   std::string security_dir;
   std::string security_identity = "server";
+  // shards.* (docs/scaling.md): several servers serving one map, each owning the regions that rendezvous
+  // hashing (dnmap/shard_map.hpp) gives its server.id. `shard_ids` lists every shard, server.id among them
+  // ("a,b"; empty: this server owns every region); `model_authority` is the one shard that installs and
+  // publishes the shared model (empty: the first id in sorted order), which the others follow.
+  std::string shard_ids;
+  std::string model_authority;
   // regions.*
   double region_size = 50.0;
   double region_margin = 3.0;
@@ -107,6 +114,9 @@ struct ServerConfig {
 
   ServerConfig();
   void validate() const;
+  // shards.ids as a shard map (unsharded when empty), and the shard that publishes the model.
+  ShardMap shard_map() const;
+  std::string model_authority_id() const;
 };
 
 // The server's sections, then the pipeline's keys over ServerConfig::mapping (dnmap/config_table.hpp).

@@ -43,6 +43,10 @@ struct SubmapAck {
   uint64_t seq = 0;
   AckStatus status = AckStatus::accepted;
   std::string reason;
+  std::string server_id;  // the answering server (its ServerStatus::server_id)
+  // With shards (docs/scaling.md): every shard owning a region the submap feeds, "a,b" (sorted); the
+  // submap is safe once each of them answered. Empty: one server owns every region.
+  std::string owners;
 };
 
 struct GlobalModel {
@@ -99,6 +103,9 @@ struct ServerStatus {
   uint64_t model_version = 0;
   std::vector<RegionWork> work;  // empty: the server is idle (nothing to train, nothing to refine)
   std::vector<Quarantined> quarantined;  // left alone, not in `work` or `queue_depth`
+  // The shard map (dnmap::ShardMap::to_string, docs/scaling.md); empty: this server owns every region.
+  std::string shards;
+  double region_size = 0.0, region_margin = 0.0;  // regions.size, regions.margin (metres)
 };
 
 }  // namespace dnmap::msg

@@ -7,6 +7,7 @@
 #include <map>
 #include <optional>
 #include <random>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -43,7 +44,9 @@ class SubmapSender {
   uint64_t submit(Submap submap);
   // Takes this robot's acks and re-sends overdue submaps. Returns the acks that ended a wait: accepted,
   // duplicate and rejected all do (a rejected one is never re-sent); an answer for a submap no longer
-  // pending (a re-send's, after the first ack) is dropped.
+  // pending (a re-send's, after the first ack) is dropped. With shards (an ack names the submap's owners,
+  // docs/scaling.md) a submap waits until every owner named in its acks accepted it (or holds it: a
+  // duplicate), and the ack returned is the last owner's.
   std::vector<msg::SubmapAck> poll();
   // Polls until nothing is pending or `timeout` passes; true when nothing is pending.
   bool flush(std::chrono::milliseconds timeout);
@@ -59,7 +62,10 @@ class SubmapSender {
     Submap submap;
     std::chrono::steady_clock::time_point due;  // of the next re-send
     uint32_t attempts = 0;                      // re-sends so far
+    std::set<std::string> owners, stored;       // shards: named in its acks, and those that hold it
   };
+  // Whether `ack` ends the wait of `p` (a shard's ack ends it once every owner named holds the submap).
+  static bool ends_wait(Pending& p, const msg::SubmapAck& ack);
   std::chrono::steady_clock::time_point next_due(std::chrono::steady_clock::time_point now, uint32_t attempts);
   std::string robot_id_;
   SubmapSenderConfig config_;
