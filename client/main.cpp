@@ -240,7 +240,7 @@ struct QueryOptions {
   CommonOptions common;
   std::string points;
   double settle = 1.0, timeout = 30.0;
-  bool normals = false, quiet = false;
+  bool normals = false, quiet = false, wait_idle = false;
 };
 
 int run_query(const QueryOptions& opt) {
@@ -263,7 +263,8 @@ int run_query(const QueryOptions& opt) {
   }
   auto p = participant(opt.common.settings.dds);
   client::TileFollower f(*p, grid(opt.common));
-  wait_for_map(f, opt.settle, opt.timeout, 1, nullptr, opt.quiet);
+  auto status = p->create_reader<msg::ServerStatus>(transport::kStatusTopic, transport::status_qos());
+  wait_for_map(f, opt.settle, opt.timeout, 1, opt.wait_idle ? &status : nullptr, opt.quiet);
   std::vector<float> d(pts.size());
   std::vector<Vec3f> g(pts.size());
   std::vector<uint8_t> o(pts.size());
@@ -551,6 +552,8 @@ void add_query(CLI::App& app, cli::Action& action) {
       ->type_name("S")
       ->check(CLI::Range(0.0, 1e7));
   sub->add_flag("--normals", o->normals, "the unit normal instead of the gradient");
+  sub->add_flag("--wait-idle", o->wait_idle,
+                "also wait for the server (every shard the statuses name) to report no work left");
   sub->add_flag("-q,--quiet", o->quiet, "no progress on stderr");
   add_common_options(*sub, o->common);
   cli::on_selected(*sub, action, configured(o->common, [o] { return run_query(*o); }));
@@ -583,7 +586,8 @@ void add_mesh(CLI::App& app, cli::Action& action) {
   sub->add_option("--query-bench", o->query_bench, "then time N SDF queries near the mesh")
       ->type_name("N")
       ->check(CLI::Range(0LL, 1LL << 32));
-  sub->add_flag("--wait-idle", o->wait_idle, "also wait for the server to report no work left");
+  sub->add_flag("--wait-idle", o->wait_idle,
+                "also wait for the server (every shard the statuses name) to report no work left");
   sub->add_flag("-q,--quiet", o->quiet, "no progress on stderr");
   add_common_options(*sub, o->common);
   cli::on_selected(*sub, action, configured(o->common, [o] { return run_mesh(*o); }));

@@ -56,6 +56,10 @@ secure=${DEMO_SECURE:-0}
 # version the server publishes over the whole demo; `late` joins once the robots have stopped (it then
 # receives each region's current version and what follows).
 client_joins=${DEMO_CLIENT_JOINS:-start}
+# DEMO_SHARDS=N: N server processes share the map (docs/scaling.md); 1: one server.
+shards=${DEMO_SHARDS:-1}
+[[ $shards =~ ^[1-9][0-9]?$ ]] || { echo "demo: DEMO_SHARDS is a number of shards, 1 to 99"; exit 2; }
+[[ $shards == 1 || $secure != 1 ]] || { echo "demo: DEMO_SHARDS > 1 does not run with DEMO_SECURE=1 yet (docs/scaling.md)"; exit 2; }
 [[ $client_joins == start || $client_joins == late ]] || { echo "demo: DEMO_CLIENT_JOINS is start or late"; exit 2; }
 sec_server=() sec_viewer=() sec_client=() sec_robot=()
 
@@ -78,10 +82,29 @@ say() { echo "[demo $(( $(date +%s) - start ))s] $*"; }
 say "1/5 simulating the benchmark city and three robots ($scans scans each, 64 x 1024 beams)"
 "$dnmap" sim --out "$out/city" --robots 3 --scans "$scans" --seed 1 --observed-range 50 | tail -n 1  # 50 m: data.max_range
 
-say "2/5 starting dnmap-server (store $out/server.db, DDS domain $domain$([[ $secure == 1 ]] && echo ", DDS-Security with the PKI in $out/pki"))"
-"$server" --store "$out/server.db" --domain "$domain" --vendor fastdds --config "$server_config" \
-  "${sec_server[@]}" > "$out/server.log" 2>&1 &
-pids+=($!)
+if [[ $shards == 1 ]]; then
+  say "2/5 starting dnmap-server (store $out/server.db, DDS domain $domain$([[ $secure == 1 ]] && echo ", DDS-Security with the PKI in $out/pki"))"
+  "$server" --store "$out/server.db" --domain "$domain" --vendor fastdds --config "$server_config" \
+    "${sec_server[@]}" > "$out/server.log" 2>&1 &
+  pids+=($!)
+  server_pids=($!)
+  server_logs=("$out/server.log")
+else
+  # Shards (docs/scaling.md): one dnmap-server per shard, each with its own store, owning the regions that
+  # rendezvous hashing gives its id; shard-0 publishes the shared model. Fast DDS and Cyclone DDS alternate.
+  ids=$(seq -s, -f 'shard-%g' 0 $(( shards - 1 )))
+  say "2/5 starting $shards dnmap-server shards ($ids; stores $out/server-K.db, DDS domain $domain)"
+  server_logs=() server_pids=()
+  for (( k = 0; k < shards; k++ )); do
+    vendor=fastdds
+    (( k % 2 == 1 )) && vendor=cyclonedds
+    "$server" --store "$out/server-$k.db" --domain "$domain" --vendor "$vendor" --config "$server_config" \
+      --set server.id="shard-$k" --set shards.ids="$ids" "${sec_server[@]}" > "$out/server-$k.log" 2>&1 &
+    pids+=($!)
+    server_pids+=($!)
+    server_logs+=("$out/server-$k.log")
+  done
+fi
 
 viewer_url=""
 if [[ ${DEMO_VIEWER:-1} == 1 && -x $viewer ]]; then
@@ -127,9 +150,21 @@ for k in 0 1 2; do
     --rate 2 "${sec_robot[@]}" > "$out/robot_$k.json" 2> "$out/robot_$k.log" &
   robot_pids+=($!)
 done
+# A server that stopped (a bad configuration, a crash) ends the demo at once, with its log.
+servers_alive() {
+  local i
+  for i in "${!server_pids[@]}"; do
+    if ! kill -0 "${server_pids[$i]}" 2>/dev/null; then
+      echo "demo: a server stopped: ${server_logs[$i]}"; tail -n 5 "${server_logs[$i]}"; return 1
+    fi
+  done
+}
 while kill -0 "${robot_pids[@]}" 2>/dev/null; do
   sleep 5
-  say "   server: $(grep 'status:' "$out/server.log" | tail -n 1 | sed 's/.*status: //')"
+  servers_alive || exit 1
+  for log in "${server_logs[@]}"; do
+    say "   $(basename "$log" .log): $(grep 'status:' "$log" | tail -n 1 | sed 's/.*status: //')"
+  done
 done
 for p in "${robot_pids[@]}"; do wait "$p" || { echo "demo: a robot failed: see $out/robot_*.log"; exit 1; }; done
 cat "$out"/robot_*.json
@@ -139,6 +174,7 @@ say "4/5 the client follows the map until the server has finished training, then
 # Its progress, as it waits for the server (the log is the client's stderr).
 while kill -0 "$client_pid" 2>/dev/null; do
   sleep 5
+  servers_alive || exit 1
   [[ -s $out/client.log ]] && say "   client: $(tail -c 300 "$out/client.log" | tr '\r' '\n' | grep -v '^$' | tail -n 1)"
 done
 wait "$client_pid" || { echo "demo: the client failed: see $out/client.log"; cat "$out/client.log"; exit 1; }
@@ -166,7 +202,7 @@ if cl.get("paper_total_bytes"):
     print(f"                   {100 * cl['map_bytes'] / cl['paper_total_bytes']:.1f} % of the same tiles' size in the paper's count ({cl['paper_total_bytes'] / 1e6:.2f} MB Total)")
 print(f"tiles streamed     {cl['bytes_streamed'] / 1e6:.2f} MB to a client that joined {joined} ({cl['snapshots_received']} snapshots, {cl['deltas_received']} deltas, {cl['delta_gaps']} gaps) for a final map of {cl['map_bytes'] / 1e6:.2f} MB: {stream:.2f}x (threshold {max_stream:.2f}x)")
 print(f"client queries     {cl['queries_per_s'] / 1e6:.1f} M SDF/s, {cl['grad_queries_per_s'] / 1e6:.1f} M SDF+gradient/s")
-print(f"logs and results   {out}/ (server.log, robot_*.json, client.json, eval.json)")
+print(f"logs and results   {out}/ (server*.log, robot_*.json, client.json, eval.json)")
 robots = [json.load(open(p)) for p in glob.glob(f"{out}/robot_*.json")]
 complete = all(r["accepted"] + r["duplicate"] == r["published"] and r["unanswered"] == 0 for r in robots)
 print(f"submaps            {sum(r['accepted'] for r in robots)} accepted of {sum(r['published'] for r in robots)} published" + ("" if complete else " (INCOMPLETE)"))

@@ -26,12 +26,6 @@ std::vector<ConfigEntry<S>> server_entries() {
                   "append one JSON line per submap when a tile first includes it (empty: off)"),
       int_key<S>("server.max_trainers", &S::max_trainers, 1, 100000,
                  "region trainers held in memory; the least recently used beyond it is saved and rebuilt later"),
-      text_key<S>("shards.ids", &S::shard_ids,
-                  "every shard serving this map, server.id among them, e.g. \"a,b\" (docs/scaling.md); empty: "
-                  "this server owns every region", {"comma-separated shard ids (1..64 bytes each)", false, 16384}),
-      text_key<S>("shards.model_authority", &S::model_authority,
-                  "the shard that publishes the shared model, the others follow it (empty: the first id "
-                  "in sorted order)", {"a shard id", false, 64}),
       choice_key<S>("dds.vendor", &S::vendor, {"fastdds", "cyclonedds"}, "DDS implementation"),
       int_key<S>("dds.domain", &S::domain, -1, 232, "DDS domain id (-1: ROS_DOMAIN_ID, else 0)"),
       text_key<S>("dds.profile", &S::profile,
@@ -62,6 +56,12 @@ std::vector<ConfigEntry<S>> server_entries() {
       // Below half the region size: a cross-key check of ServerConfig::validate.
       real_key<S>("regions.margin", &S::region_margin, 0.0, 5000.0, closed, "overlap of a tile beyond its region (m)",
                   "[0, regions.size / 2)"),
+      text_key<S>("shards.ids", &S::shard_ids,
+                  "every shard serving this map, server.id among them, e.g. \"a,b\" (docs/scaling.md); empty: "
+                  "this server owns every region", {"comma-separated shard ids (1..64 bytes each)", false, 16384}),
+      text_key<S>("shards.model_authority", &S::model_authority,
+                  "the shard that publishes the shared model, the others follow it (empty: the first id "
+                  "in sorted order)", {"a shard id", false, 64}),
       int_key<S>("update.iterations", &S::update_iterations, 1, 1000000,
                  "training steps of the update that publishes new submaps (small: latency)"),
       int_key<S>("update.replay_samples", &S::replay_samples, 1000, 100000000, "samples kept per region"),

@@ -116,6 +116,10 @@ if(TARGET dnmap-server AND TARGET dnmap-client)
   add_test(NAME demo_short COMMAND bash ${PROJECT_SOURCE_DIR}/deploy/demo.sh)
   set_tests_properties(demo_short PROPERTIES COST 35 LABELS integration TIMEOUT 900 RESOURCE_LOCK dnmap_demo ENVIRONMENT
     "DEMO_SKIP_SETUP=1;DEMO_VIEWER=0;BUILD_DIR=${PROJECT_BINARY_DIR};DEMO_OUT=${PROJECT_BINARY_DIR}/demo_short;DEMO_SCANS=5;DEMO_DOMAIN=210;DEMO_SERVER_CONFIG=${PROJECT_SOURCE_DIR}/deploy/config/demo-short-server.yaml;DEMO_QUERY_POINTS=500000;DEMO_EVAL_SAMPLES=1000000;DEMO_MIN_FSCORE=0.68;DEMO_MAX_CHAMFER_M=0.12;DEMO_MIN_PRECISION=0.72")
+  # The same with two shards (DEMO_SHARDS=2, docs/scaling.md): shard-0 on Fast DDS, shard-1 on Cyclone DDS.
+  add_test(NAME demo_short_shards COMMAND bash ${PROJECT_SOURCE_DIR}/deploy/demo.sh)
+  set_tests_properties(demo_short_shards PROPERTIES COST 35 LABELS integration TIMEOUT 900 RESOURCE_LOCK dnmap_demo ENVIRONMENT
+    "DEMO_SHARDS=2;DEMO_SKIP_SETUP=1;DEMO_VIEWER=0;BUILD_DIR=${PROJECT_BINARY_DIR};DEMO_OUT=${PROJECT_BINARY_DIR}/demo_short_shards;DEMO_SCANS=5;DEMO_DOMAIN=212;DEMO_SERVER_CONFIG=${PROJECT_SOURCE_DIR}/deploy/config/demo-short-server.yaml;DEMO_QUERY_POINTS=500000;DEMO_EVAL_SAMPLES=1000000;DEMO_MIN_FSCORE=0.68;DEMO_MAX_CHAMFER_M=0.12;DEMO_MIN_PRECISION=0.72")
   # The same with DEMO_SECURE=1: a PKI in the out dir, every participant secured (all on Fast DDS); about 40 s.
   add_test(NAME demo_short_secure COMMAND bash ${PROJECT_SOURCE_DIR}/deploy/demo.sh)
   set_tests_properties(demo_short_secure PROPERTIES COST 36 LABELS security TIMEOUT 900 RESOURCE_LOCK dnmap_demo ENVIRONMENT

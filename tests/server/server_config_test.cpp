@@ -120,3 +120,56 @@ TEST(ServerConfig, KeysThatAreNoScalarsAreMalformedConfigs) {
 
 }  // namespace
 }  // namespace dnmap::server
+
+namespace dnmap::server {
+namespace {
+
+// shards.* (docs/scaling.md): the list must name this server, ids must be sound, the authority a shard;
+// the two-host example in deploy/shards reads and validates, and its shards agree on everything but id.
+TEST(ServerConfig, ShardKeysAreCheckedAndTheShippedExampleValidates) {
+  const auto refusal = [](const std::string& ids, const std::string& id, const std::string& authority) {
+    ServerConfig c;
+    set_server_value(c, "shards.ids", ids);
+    set_server_value(c, "server.id", id);
+    set_server_value(c, "shards.model_authority", authority);
+    try {
+      c.validate();
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("valid");
+  };
+  EXPECT_EQ(refusal("", "dnmap-server", ""), "valid");
+  EXPECT_EQ(refusal("a,b", "b", ""), "valid");
+  EXPECT_EQ(refusal("a,b", "b", "b"), "valid");
+  EXPECT_NE(refusal("a,b", "c", "").find("shards.ids/server.id"), std::string::npos);
+  EXPECT_NE(refusal("a,,b", "a", "").find("config key shards.ids: a shard map lists an empty shard id"),
+            std::string::npos);
+  EXPECT_NE(refusal("a,b,a", "a", "").find("'a' twice"), std::string::npos);
+  EXPECT_NE(refusal("a,b", "a", "c").find("shards.model_authority"), std::string::npos);
+  ServerConfig c;
+  set_server_value(c, "shards.ids", " b , a ");
+  set_server_value(c, "server.id", "b");
+  EXPECT_EQ(c.shard_map().to_string(), "a,b");
+  EXPECT_EQ(c.model_authority_id(), "a");
+  ServerConfig single;
+  EXPECT_FALSE(single.shard_map().sharded());
+  EXPECT_EQ(single.model_authority_id(), single.id);
+
+  std::vector<ServerConfig> shipped;
+  for (const char* name : {"shard-0.yaml", "shard-1.yaml"}) {
+    shipped.push_back(load_server_config(std::string(DNMAP_SOURCE_DIR) + "/deploy/shards/" + name));
+    shipped.back().validate();
+  }
+  EXPECT_EQ(shipped[0].id, "shard-0");
+  EXPECT_EQ(shipped[1].id, "shard-1");
+  EXPECT_EQ(shipped[0].shard_map().shards(), shipped[1].shard_map().shards());
+  EXPECT_EQ(shipped[0].model_authority_id(), "shard-0");
+  EXPECT_EQ(shipped[1].model_authority_id(), "shard-0");
+  shipped[1].id = shipped[0].id;
+  shipped[1].store = shipped[0].store;
+  EXPECT_EQ(to_yaml(shipped[0]), to_yaml(shipped[1])) << "the shards differ in more than their id and store";
+}
+
+}  // namespace
+}  // namespace dnmap::server
