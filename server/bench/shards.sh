@@ -2,8 +2,9 @@
 # Scale-out benchmark (docs/scaling.md): SHARDS dnmap-server shards, each in a network namespace of its own
 # (a "host"), joined by a bridge in a further namespace, with ROBOTS robots (a 64-beam scan at RATE Hz
 # each, SCANS scans) in another; LAN profiles, multicast discovery on 192.0.2.0/24. Every update is a full
-# one (update.refine_iterations=0), as in server/bench/latency.sh. Measures the tile updates published per
-# second of wall clock until every shard is idle, each shard's CPU time (the cores are shared: on one
+# one (update.refine_iterations=0), as in server/bench/latency.sh. Measures the submaps absorbed and the
+# tile updates published per second of wall clock, from the robots' start until every shard is idle, each
+# shard's CPU time (the cores are shared: on one
 # machine the shards compete for them), and the time from a submap's stamp to its first tile (and to the
 # last tile of every region it feeds, whichever shard owns them). Prints one JSON object. Needs root.
 # Usage: server/bench/shards.sh [BUILD_DIR] (env: SHARDS=2 ROBOTS=4 RATE=2 SCANS=20 OUT=/tmp/dnmap-shards)
@@ -112,7 +113,8 @@ tiles = sum(s["tile_updates"] for s in per)
 print(json.dumps({"bench": "shards", "shards": shards, "robots": robots, "rate_hz": rate, "scans_per_robot": scans,
   "submaps_published": sum(r["published"] for r in rb), "submaps_accepted": sum(r["accepted"] for r in rb),
   "resent": sum(r["resent"] for r in rb), "unanswered": sum(r["unanswered"] for r in rb),
-  "wall_s": round(wall, 1), "tile_updates": tiles, "tile_updates_per_s": round(tiles / wall, 2),
+  "wall_s": round(wall, 1), "submaps_per_s": round(sum(r["accepted"] for r in rb) / wall, 2),
+  "tile_updates": tiles, "tile_updates_per_s": round(tiles / wall, 2),
   "cpu_s": round(sum(cpu), 1), "per_shard": per,
   "p50_s": pct(0.5, lat), "p95_s": pct(0.95, lat), "all_regions_p50_s": pct(0.5, lat_all),
   "all_regions_p95_s": pct(0.95, lat_all), "load_average": float(open("/proc/loadavg").read().split()[0])}))

@@ -1,5 +1,6 @@
-// A broken link: a dnmap-server (Fast DDS) in one network namespace, three robots and a tile follower
-// (Cyclone DDS, in this test's process) in another, joined by a veth pair and the shipped LAN profiles
+// A broken link: a dnmap-server in one network namespace, three robots and a tile follower (this test's
+// process, on the other vendor) in another, for both pairings (server on Fast DDS, robots on Cyclone DDS,
+// and the reverse), joined by a veth pair and the shipped LAN profiles
 // (multicast discovery on the link). The link is cut for 30 s while two robots keep submitting, then
 // restored: every submap is acknowledged and stored, the follower ends on the server's final tiles bit for
 // bit, and the re-sends during the cut back off exponentially with jitter, measured on every copy the
@@ -107,16 +108,24 @@ std::vector<Submap> thinned(int robot) {
   return out;
 }
 
-TEST(Partition, ThirtySecondsCutThenEverySubmapArrivesAndTheFollowerCatchesUp) {
+// The server on one vendor, the robots and the follower on the other: both pairings.
+struct Sides {
+  std::string server;
+  transport::Vendor robots;
+};
+
+class Partition : public testing::TestWithParam<Sides> {};
+
+TEST_P(Partition, ThirtySecondsCutThenEverySubmapArrivesAndTheFollowerCatchesUp) {
   if (geteuid() != 0) GTEST_SKIP() << "needs root (ip netns)";
   VethLink link;
   if (!link.made()) GTEST_SKIP() << "cannot make network namespaces and a veth pair here";
-  const auto dir = fresh_dir("partition");
-  const int domain = domain_for(43);
+  const auto dir = fresh_dir("partition_" + GetParam().server);
+  const int domain = domain_for(GetParam().server == "fastdds" ? 43 : 44);
   std::vector<std::vector<Submap>> submaps;
   for (int r = 0; r < 3; ++r) submaps.push_back(thinned(r));  // before entering the namespace (dnmap sim)
 
-  ServerProcess server(dir / "map.db", "fastdds", domain, {"--dds-profile", "lan"}, {}, link.server_side());
+  ServerProcess server(dir / "map.db", GetParam().server, domain, {"--dds-profile", "lan"}, {}, link.server_side());
   const int home = ::open("/proc/self/ns/net", O_RDONLY | O_CLOEXEC);
   ASSERT_GE(home, 0);
   ASSERT_TRUE(enter_netns(link.robot_side()));
@@ -129,9 +138,14 @@ TEST(Partition, ThirtySecondsCutThenEverySubmapArrivesAndTheFollowerCatchesUp) {
   } go_home{home};
 
   transport::ParticipantConfig config;
-  config.vendor = transport::Vendor::cyclonedds;
+  config.vendor = GetParam().robots;
   config.domain_id = domain;
-  config.profile_file = std::string(DNMAP_DDS_PROFILE_DIR) + "/cyclonedds-lan.xml";
+  if (config.vendor == transport::Vendor::cyclonedds) {
+    config.profile_file = std::string(DNMAP_DDS_PROFILE_DIR) + "/cyclonedds-lan.xml";
+  } else {
+    config.profile_file = std::string(DNMAP_DDS_PROFILE_DIR) + "/fastdds-lan.xml";
+    config.fastdds_profile = "lan";
+  }
   auto p = transport::Participant::create(config);
   auto follower = std::make_unique<client::TileFollower>(*p, RegionGrid(40.0, 0.0));
   // Every copy the robots write, as it is written (local delivery): the re-sends' own timeline.
@@ -298,6 +312,11 @@ TEST(Partition, ThirtySecondsCutThenEverySubmapArrivesAndTheFollowerCatchesUp) {
   server.stop(SIGTERM);
   fs::remove_all(dir);
 }
+
+INSTANTIATE_TEST_SUITE_P(Vendors, Partition,
+                         testing::Values(Sides{"fastdds", transport::Vendor::cyclonedds},
+                                         Sides{"cyclonedds", transport::Vendor::fastdds}),
+                         [](const testing::TestParamInfo<Sides>& p) { return p.param.server + "_server"; });
 
 }  // namespace
 }  // namespace dnmap
