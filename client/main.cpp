@@ -185,7 +185,9 @@ void wait_for_map(const client::TileFollower& f, double settle, double timeout, 
     if (status) {
       while (auto s = status->take()) {
         // `work` lists refinement still to come; between two refinement updates nothing else shows it.
-        const bool now_idle = s->queue_depth == 0 && s->work.empty() && s->model_version > 0;
+        // A shard still catching up, or holding submaps for one that is, has work to come too.
+        const bool now_idle = s->queue_depth == 0 && s->work.empty() && s->model_version > 0 && s->caught_up &&
+                              s->handoffs.empty();
         if (!now_idle) last_change = Clock::now();
         servers[s->server_id] = {now_idle, s->work.size()};
         try {

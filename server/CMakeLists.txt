@@ -1,5 +1,5 @@
 # The mapping server: a library of its parts (store, ingest, regions, training) and the daemon.
-set(DNMAP_SERVER_CORE store.cpp ingest.cpp region_trainer.cpp region_feeder.cpp sample_prefetch.cpp server_config.cpp latency_log.cpp
+set(DNMAP_SERVER_CORE store.cpp ingest.cpp shard_peers.cpp region_trainer.cpp region_feeder.cpp sample_prefetch.cpp server_config.cpp latency_log.cpp
                       ros_ingest.cpp)
 add_library(dnmap_server STATIC ${DNMAP_SERVER_CORE})
 target_include_directories(dnmap_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <set>
 
 namespace dnmap::server {
 
@@ -54,12 +55,12 @@ bool Ingest::take_quota(const std::string& robot, size_t points) {
   return true;
 }
 
-void Ingest::set_sharding(std::string self, ShardMap shards) {
+void Ingest::set_sharding(std::shared_ptr<const ShardPeers> peers) {
   std::lock_guard lock(mutex_);
-  if (shards.sharded() && !shards.contains(self))
-    throw Error("server " + self + " is not one of the shards " + shards.to_string());
-  self_ = std::move(self);
-  shards_ = std::move(shards);
+  if (peers && peers->map().sharded() && !peers->map().contains(peers->self()))
+    throw Error("server " + peers->self() + " is not one of the shards " + peers->map().to_string());
+  self_ = peers ? peers->self() : std::string();
+  peers_ = std::move(peers);
 }
 
 std::optional<msg::SubmapAck> Ingest::handle(const Submap& s) {
@@ -87,11 +88,22 @@ std::optional<msg::SubmapAck> Ingest::handle(const Submap& s) {
     ++tallies_[tally_key].rejected;
     return ack;
   }
-  // The regions it feeds; with shards, those this shard owns (none: another shard's submap).
+  // The regions it feeds; with shards, those this shard holds (none: another shard's submap), the shards
+  // it must reach, and the holders that are down (it is handed to them when they return).
   auto regions = grid_.regions_covering(world_points(s));
-  if (shards_.sharded()) {
-    for (const auto& owner : shards_.owners(regions)) ack.owners += (ack.owners.empty() ? "" : ",") + owner;
-    std::erase_if(regions, [&](const RegionKey& r) { return !shards_.owns(self_, r); });
+  std::vector<std::string> handoff_to;
+  if (peers_ && peers_->map().sharded()) {
+    std::set<std::string> owners, down;
+    std::vector<RegionKey> mine;
+    for (const auto& r : regions) {
+      for (auto& h : peers_->must_hold(r)) owners.insert(std::move(h));
+      if (!peers_->holds(r)) continue;
+      mine.push_back(r);
+      for (auto& d : peers_->down(r)) down.insert(std::move(d));
+    }
+    for (const auto& owner : owners) ack.owners += (ack.owners.empty() ? "" : ",") + owner;
+    regions = std::move(mine);
+    handoff_to.assign(down.begin(), down.end());
     if (regions.empty()) {
       ++tallies_[tally_key].not_owned;
       return std::nullopt;
@@ -124,7 +136,7 @@ std::optional<msg::SubmapAck> Ingest::handle(const Submap& s) {
         over_quota_ = 0;
       }
     }
-    if (store_.put_submap(s, regions) == Store::PutResult::kDuplicate) {
+    if (store_.put_submap(s, regions, handoff_to) == Store::PutResult::kDuplicate) {
       ack.status = msg::AckStatus::duplicate;
       ack.reason = "already stored";
       ++tallies_[tally_key].duplicate;

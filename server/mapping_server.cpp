@@ -121,11 +121,22 @@ MappingServer::MappingServer(const ServerConfig& config, std::unique_ptr<transpo
                [this](const RegionKey& key, Region& region) { evicted(key, region); }),
       feeder_(kFeederThreads, kFeederMaxSamples, kFeederNice) {
   config_.validate();
-  ingest_.set_sharding(config_.id, shards_);
+  peers_ = std::make_shared<ShardPeers>(config_.id, shards_, static_cast<size_t>(config_.replicas),
+                                        config_.liveliness_s);
+  ingest_.set_sharding(peers_);
+  if (shards_.sharded() && peers_->replicated())
+    replication_.reset(new Replication{
+        participant_->create_reader<msg::ServerStatus>(transport::kStatusTopic, transport::status_qos()),
+        participant_->create_writer<Submap>(transport::kSubmapTopic, transport::submap_qos()),
+        participant_->create_reader<msg::SubmapAck>(transport::kSubmapAckTopic, transport::ack_qos()),
+        {},
+        {}});
   if (follows_model_)
     model_feed_.emplace(participant_->create_reader<msg::GlobalModel>(transport::kModelTopic, transport::map_qos()));
   if (shards_.sharded())
-    log_line("shard " + config_.id + " of " + shards_.to_string() + (follows_model_ ? ", following the model of " + authority_ : ", the model authority"));
+    log_line("shard " + config_.id + " of " + shards_.to_string() + ", " + std::to_string(config_.replicas) +
+             " holder(s) per region" +
+             (follows_model_ ? ", following the model of " + authority_ : ", the model authority"));
   training_.model = config_.mapping.model;
   training_.train = config_.mapping.train;
   training_.preprocess = config_.mapping.data.preprocess;
@@ -249,7 +260,9 @@ void MappingServer::republish_stored() {
     if (!follows_model_) publish_model(model->first, model->second);
   }
   size_t n = 0, bytes = 0;
-  const auto stored = store_.tiles();
+  // With standbys the stored tiles wait until this shard is caught up and serves them (republish_served):
+  // another holder may have published newer versions of them meanwhile.
+  const auto stored = replication_ ? std::vector<TileRecord>{} : store_.tiles();
   cli::ProgressBar progress("[dnmap-server] republish tiles", static_cast<long>(stored.size()), !stored.empty());
   for (const auto& t : stored) {
     write_tile(tiles_, msg::TileUpdate{t.region.x, t.region.y, t.tile_version, t.model_version, msg::TileOp::update,
@@ -613,7 +626,7 @@ void MappingServer::update_region(const RegionState& state, int iterations, bool
   BakedMap baked = trainer.bake();
   const double bake_s = seconds_since(mark);
   mark = Clock::now();
-  const auto [record, sent] = publish_tile(state.region, state.tile_version + 1, state.generation, std::move(baked), draft);
+  const auto [record, sent] = publish_tile(state.region, next_version(state), state.generation, std::move(baked), draft);
   const double publish_s = seconds_since(mark);
   log_latency(state.region, record.tile_version);
   const Region& published = regions_[state.region];
@@ -646,7 +659,9 @@ std::pair<TileRecord, size_t> MappingServer::publish_tile(const RegionKey& key, 
                                                           uint64_t generation, BakedMap baked, bool draft) {
   Region& r = regions_[key];
   const uint64_t model = model_version_;
-  const BakedMap* base = r.published && r.published_model == model ? r.published.get() : nullptr;
+  // The base clients hold: this shard's last version, unless another holder published since.
+  const BakedMap* base =
+      r.published && r.published_model == model && r.published_version + 1 == version ? r.published.get() : nullptr;
   if (base && config_.publish_tolerance > 0.0)
     baked = settle_onto(*base, baked, static_cast<float>(config_.publish_tolerance));
   if (draft)
@@ -753,9 +768,12 @@ void MappingServer::publish_status(double iterations_per_s) {
   for (const auto& q : status.quarantined)
     if (q.robot_id.empty()) left_alone.insert({q.region_x, q.region_y});
   std::vector<RegionState> dirty;
+  // Only the regions this shard serves now: a standby's are its owner's work.
   for (auto& r : store_.dirty_regions())  // most stale first
-    if (!left_alone.count(r.region)) dirty.push_back(std::move(r));
-  std::erase_if(refining, [&](const msg::RegionWork& w) { return left_alone.count({w.region_x, w.region_y}) > 0; });
+    if (!left_alone.count(r.region) && peers_->serves(r.region)) dirty.push_back(std::move(r));
+  std::erase_if(refining, [&](const msg::RegionWork& w) {
+    return left_alone.count({w.region_x, w.region_y}) > 0 || !peers_->serves({w.region_x, w.region_y});
+  });
   status.queue_depth = static_cast<uint32_t>(dirty.size());
   status.training_rate = iterations_per_s;
   status.model_version = model_version_.load();
@@ -775,6 +793,8 @@ void MappingServer::publish_status(double iterations_per_s) {
   status.shards = shards_.to_string();
   status.region_size = config_.region_size;
   status.region_margin = config_.region_margin;
+  status.caught_up = peers_->caught_up();
+  if (replication_) status.handoffs = format_handoffs(store_.handoff_counts());
   status_.write(status);
 }
 
@@ -811,6 +831,15 @@ void MappingServer::status_loop(const std::atomic<bool>& stop) {
     } catch (const std::exception& e) {
       log_line(std::string("tile watch: ") + e.what());
     }
+    if (replication_) {
+      try {
+        while (auto peer = replication_->statuses.take())
+          peers_->heard(peer->server_id, peer->caught_up, peer->handoffs);
+        hand_off();
+      } catch (const std::exception& e) {
+        log_line(std::string("hand-off: ") + e.what());
+      }
+    }
     if (seconds_since(last) < config_.status_period) continue;
     const auto c = counters();
     const uint64_t steps = steps_run_;  // counted as they run: a long refinement step shows its rate
@@ -835,7 +864,7 @@ void MappingServer::status_loop(const std::atomic<bool>& stop) {
           "%llu kB) published, latency p50 %.2f s p95 %.2f s (last %zu submaps), prefetched %llu of %llu "
           "sampled; "
           "%llu trainers in memory (%llu evicted, %llu rebuilt), store %.1f MB live, %llu submaps pruned",
-          static_cast<unsigned long long>(store_.submap_count()), store_.dirty_regions().size(), rate,
+          static_cast<unsigned long long>(store_.submap_count()), served_dirty(), rate,
           static_cast<unsigned long long>(c.tiles_published),
           static_cast<unsigned long long>(c.snapshots_published),
           static_cast<unsigned long long>(c.deltas_published),
@@ -885,6 +914,7 @@ void MappingServer::run(const std::atomic<bool>& stop) {
   while (!stop) {
     bool worked = false;
     try {
+      republish_served();
       reassert_regions();
       if (ensure_shared_model()) {
         const auto refining = refinement_left();  // also what the status reports
@@ -943,9 +973,14 @@ void MappingServer::watch_tiles() {
   for (auto* reader : {&watch_tiles_, &watch_deltas_})
     while (auto u = reader->take()) {
       const RegionKey key{u->region_x, u->region_y};
-      if (!shards_.owns(config_.id, key)) continue;  // another shard's region: its own watch answers forgers
+      if (!peers_->holds(key)) continue;  // another shard's region: its own watch answers forgers
       const uint32_t crc = crc32c(u->payload);
       std::lock_guard lock(watch_mutex_);
+      if (replication_) {
+        uint64_t& seen = topic_version_[key];
+        seen = std::max(seen, u->tile_version);
+        if (!peers_->serves(key)) continue;  // the holder serving it now writes it
+      }
       const auto it = written_.find(key);
       const bool own = it != written_.end() && std::any_of(it->second.begin(), it->second.end(), [&](const Written& w) {
                          return w.version == u->tile_version && w.crc == crc;
@@ -981,6 +1016,11 @@ void MappingServer::reassert_regions() {
     reasserted_[key] = now;
     const std::string where = "(" + std::to_string(key.x) + "," + std::to_string(key.y) + ")";
     const auto stored = store_.tile(key);
+    // With standbys a foreign version is usually another holder's last one (written before this shard took
+    // the region back, or over): this shard's next update publishes above it from everything it holds,
+    // and a stored map that is current goes out again above it now. Never a removal: the other holder's
+    // map is a real one.
+    if (replication_ && (!stored || region_dirty(key))) continue;
     if (!stored) {
       write_tile(tiles_, msg::TileUpdate{key.x, key.y, std::max<uint64_t>(foreign, 1), 0, msg::TileOp::remove, {}});
       log_line("tile watch: a tile of region " + where + " v" + std::to_string(foreign) +
@@ -989,6 +1029,7 @@ void MappingServer::reassert_regions() {
     }
     uint64_t version = stored->tile_version + 1;
     if (foreign >= version && foreign - version < kTileStaleWindow && foreign < UINT64_MAX) version = foreign + 1;
+    if (replication_) version = next_version(RegionState{key, 0, 0, stored->tile_version, 0.0});
     DecodedTile tile = decode_tile(stored->payload);
     TileHeader header = tile.header;
     header.tile_version = version;
@@ -1012,6 +1053,7 @@ void MappingServer::reassert_regions() {
 // Dirty regions first (most stale first), then idle refinement in the store's order (larger steps than on
 // ingest: fewer tile versions to stream for the same training).
 bool MappingServer::region_ready(const RegionState& r, Clock::time_point now, bool take) {
+  if (!peers_->serves(r.region)) return false;  // a standby's region, or one its holder is catching up on
   auto it = region_failures_.find(r.region);
   if (it == region_failures_.end()) return true;
   if (it->second.quarantined) {
@@ -1086,6 +1128,100 @@ void MappingServer::publish_quarantine() {
   }
   std::lock_guard lock(counters_mutex_);
   quarantine_ = std::move(q);
+}
+
+// The version after the region's stored one, and with standbys after the highest one seen on the tile
+// topics (another holder's, while it served the region), unless that lies absurdly far ahead (a forger's).
+uint64_t MappingServer::next_version(const RegionState& state) {
+  uint64_t version = state.tile_version + 1;
+  if (!replication_) return version;
+  std::lock_guard lock(watch_mutex_);
+  const auto it = topic_version_.find(state.region);
+  if (it != topic_version_.end() && it->second >= version && it->second - state.tile_version < (uint64_t{1} << 40))
+    version = it->second + 1;
+  return version;
+}
+
+size_t MappingServer::served_dirty() const {
+  size_t n = 0;
+  for (const auto& r : store_.dirty_regions()) n += peers_->serves(r.region);
+  return n;
+}
+
+bool MappingServer::region_dirty(const RegionKey& key) const {
+  for (const auto& r : store_.dirty_regions())
+    if (r.region == key) return true;
+  return false;
+}
+
+// Once caught up (again), the stored tiles of the regions this shard serves: as stored when no holder
+// published a newer version meanwhile, above the newest one when the stored map is current, and none when
+// new submaps wait (the update publishes).
+void MappingServer::republish_served() {
+  if (!replication_) return;
+  if (!peers_->caught_up()) {
+    republished_ = false;
+    return;
+  }
+  if (republished_) return;
+  republished_ = true;
+  size_t same = 0, above = 0;
+  for (const auto& t : store_.tiles()) {
+    if (!peers_->serves(t.region)) continue;
+    uint64_t seen = 0;
+    {
+      std::lock_guard lock(watch_mutex_);
+      const auto it = topic_version_.find(t.region);
+      if (it != topic_version_.end()) seen = it->second;
+    }
+    if (seen <= t.tile_version) {
+      write_tile(tiles_, msg::TileUpdate{t.region.x, t.region.y, t.tile_version, t.model_version, msg::TileOp::update,
+                                         t.payload});
+      ++same;
+    } else if (!region_dirty(t.region)) {
+      std::lock_guard lock(watch_mutex_);
+      reassert_[t.region] = std::max(reassert_[t.region], seen);
+      ++above;
+    }
+  }
+  log_line("caught up: serving again; " + std::to_string(same) + " stored tiles republished, " +
+           std::to_string(above) + " to go out above another holder's version");
+}
+
+// One round of hand-offs (status thread, about once a second): the answers of the returning holders end
+// their entries; every entry of a holder that is up and was not sent in the last 2 s is sent again.
+void MappingServer::hand_off() {
+  if (!replication_) return;
+  Replication& h = *replication_;
+  const auto counts = store_.handoff_counts();
+  while (auto a = h.answers.take()) {
+    if (a->server_id.empty() || !counts.count(a->server_id)) continue;
+    if (a->status != msg::AckStatus::accepted && a->status != msg::AckStatus::duplicate) continue;
+    const SubmapKey key{a->robot_id, a->seq};
+    store_.remove_handoff(a->server_id, key);
+    h.sent.erase({a->server_id, key});
+  }
+  const auto now = Clock::now();
+  if (now - h.last_round < 1s) return;
+  h.last_round = now;
+  for (const auto& [shard, n] : counts) {
+    if (n == 0 || !peers_->up(shard)) continue;
+    size_t written = 0;
+    for (const auto& key : store_.handoffs(shard, 64)) {
+      auto& last = h.sent[{shard, key}];
+      if (last != Clock::time_point{} && now - last < 2s) continue;
+      const auto submap = store_.get_submap(key.robot_id, key.sequence);
+      if (!submap) {  // pruned before it was recorded: nothing to hand over
+        store_.remove_handoff(shard, key);
+        continue;
+      }
+      h.handoff.write(*submap);
+      last = now;
+      ++written;
+    }
+    if (written) log_line("hand-off: " + std::to_string(written) + " of " + std::to_string(n) + " submaps sent to " + shard);
+  }
+  while (h.sent.size() > 4096) h.sent.erase(h.sent.begin());  // bounded: an entry sent again is re-added
 }
 
 }  // namespace dnmap::server

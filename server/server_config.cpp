@@ -62,6 +62,11 @@ std::vector<ConfigEntry<S>> server_entries() {
       text_key<S>("shards.model_authority", &S::model_authority,
                   "the shard that publishes the shared model, the others follow it (empty: the first id "
                   "in sorted order)", {"a shard id", false, 64}),
+      int_key<S>("shards.replicas", &S::replicas, 1, 8,
+                 "shards holding each region: its owner serves it, the others keep its submaps and take over "
+                 "when the owner is down"),
+      real_key<S>("shards.liveliness_s", &S::liveliness_s, 0.0, 3600.0, open,
+                  "a shard whose status has not been heard for this long is down (shards.replicas > 1)"),
       int_key<S>("update.iterations", &S::update_iterations, 1, 1000000,
                  "training steps of the update that publishes new submaps (small: latency)"),
       int_key<S>("update.replay_samples", &S::replay_samples, 1000, 100000000, "samples kept per region"),
@@ -138,6 +143,9 @@ void ServerConfig::validate() const {
   if (shards.sharded() && !shards.contains(id))
     throw Error("config keys shards.ids/server.id: this server's id '" + id + "' is not among the shards " +
                 shards.to_string());
+  if (shards.sharded() && replicas > 1 && !(status_period < liveliness_s / 2))
+    throw Error("config keys server.status_period/shards.liveliness_s: a shard's status every " + show(status_period) +
+                " s cannot show it alive within " + show(liveliness_s) + " s (the period must be below half of it)");
   if (!model_authority.empty() && !shards.contains(model_authority))
     throw Error("config keys shards.model_authority/shards.ids: '" + model_authority +
                 "' is not among the shards '" + shard_ids + "'");

@@ -12,8 +12,9 @@
 namespace dnmap::server {
 namespace {
 
-// 2: submap_regions.absorbed, replays and the pruned count (retention); a version 1 store is upgraded.
-constexpr int kSchemaVersion = 2;
+// 2: submap_regions.absorbed, replays and the pruned count (retention); 3: handoffs (shards); a version 1
+// or 2 store is upgraded.
+constexpr int kSchemaVersion = 3;
 // Above limits.max_points' own range: a stored count beyond it is corrupt, and never allocated for.
 constexpr uint64_t kMaxStoredPoints = 100'000'000;
 // Above update.replay_samples' own range: a stored replay beyond it is corrupt, and never allocated for.
@@ -127,9 +128,9 @@ Store::Store(const std::filesystem::path& path, const StoreOptions& options) : p
     exec("CREATE TABLE IF NOT EXISTS meta (name TEXT PRIMARY KEY, value INTEGER NOT NULL)");
     {
       Statement s(db_, "SELECT value FROM meta WHERE name='schema'", path_);
-      if (s.step() && s.i64(0) != kSchemaVersion && s.i64(0) != 1)
+      if (s.step() && (s.i64(0) > kSchemaVersion || s.i64(0) < 1))
         throw Error("store '" + path_ + "' has schema version " + std::to_string(s.i64(0)) +
-                    ", this server reads " + std::to_string(kSchemaVersion) + " (and upgrades 1)");
+                    ", this server reads " + std::to_string(kSchemaVersion) + " (and upgrades 1 and 2)");
     }
     exec(
         "CREATE TABLE IF NOT EXISTS submaps (robot_id TEXT NOT NULL, seq INTEGER NOT NULL, stamp REAL NOT "
@@ -153,6 +154,11 @@ Store::Store(const std::filesystem::path& path, const StoreOptions& options) : p
         "CREATE TABLE IF NOT EXISTS replays (rx INTEGER NOT NULL, ry INTEGER NOT NULL, seen INTEGER NOT NULL,"
         " iterations INTEGER NOT NULL, num_samples INTEGER NOT NULL, samples BLOB NOT NULL, PRIMARY KEY (rx, "
         "ry))");
+    // Shards (docs/scaling.md): submaps this shard took while another holder of their regions was down,
+    // kept until that shard has answered them.
+    exec(
+        "CREATE TABLE IF NOT EXISTS handoffs (shard TEXT NOT NULL, robot_id TEXT NOT NULL, seq INTEGER NOT NULL,"
+        " PRIMARY KEY (shard, robot_id, seq))");
     exec(
         "CREATE TABLE IF NOT EXISTS models (version INTEGER PRIMARY KEY, payload BLOB NOT NULL,"
         " created REAL NOT NULL)");
@@ -225,16 +231,31 @@ void Store::check_integrity(double seconds) {
   }
 }
 
-Store::PutResult Store::put_submap(const Submap& s, const std::vector<RegionKey>& regions) {
+Store::PutResult Store::put_submap(const Submap& s, const std::vector<RegionKey>& regions,
+                                   const std::vector<std::string>& handoff_to) {
   if (s.sequence > kMaxSubmapSequence || s.points.size() > kMaxStoredPoints)
     throw Error("store: submap " + s.robot_id + "/" + std::to_string(s.sequence) + " is out of the store's range");
   std::lock_guard lock(mutex_);
   exec("BEGIN IMMEDIATE");
   try {
+    const auto hand_off = [&] {
+      for (const auto& shard : handoff_to) {
+        Statement h(db_, "INSERT OR IGNORE INTO handoffs (shard, robot_id, seq) VALUES (?1, ?2, ?3)", path_);
+        h.bind(1, shard).bind(2, s.robot_id).bind(3, static_cast<int64_t>(s.sequence)).step();
+      }
+    };
     if (has_submap(s.robot_id, s.sequence)) {
-      exec("ROLLBACK");
+      Statement pruned(db_, "SELECT pruned FROM submaps WHERE robot_id = ?1 AND seq = ?2", path_);
+      pruned.bind(1, s.robot_id).bind(2, static_cast<int64_t>(s.sequence));
+      if (handoff_to.empty() || !pruned.step() || pruned.i64(0) != 0) {
+        exec("ROLLBACK");
+      } else {
+        hand_off();
+        exec("COMMIT");
+      }
       return PutResult::kDuplicate;
     }
+    hand_off();
     const auto points = compress(s.points.data(), s.points.size() * sizeof(Vec3f));
     const auto intensity = compress(s.intensity.data(), s.intensity.size() * sizeof(float));
     const double now = now_seconds();
@@ -538,6 +559,9 @@ size_t Store::put_replay(const RegionKey& region, const ReplayRecord& replay,
                      path_);
       open.bind(1, key.robot_id).bind(2, static_cast<int64_t>(key.sequence));
       if (open.step()) continue;  // another region still trains on it
+      Statement handing(db_, "SELECT 1 FROM handoffs WHERE robot_id = ?1 AND seq = ?2", path_);
+      handing.bind(1, key.robot_id).bind(2, static_cast<int64_t>(key.sequence));
+      if (handing.step()) continue;  // still to be handed to a shard that was down: its points stay
       Statement links(db_, "DELETE FROM submap_regions WHERE robot_id = ?1 AND seq = ?2", path_);
       links.bind(1, key.robot_id).bind(2, static_cast<int64_t>(key.sequence)).step();
       // The row stays (a re-sent copy is still a duplicate, the robot's counts and last pose stay); its
@@ -602,6 +626,29 @@ uint64_t Store::used_bytes() const {
   };
   const uint64_t pages = pragma("PRAGMA page_count"), free_pages = pragma("PRAGMA freelist_count");
   return (pages - std::min(pages, free_pages)) * pragma("PRAGMA page_size");
+}
+
+std::vector<SubmapKey> Store::handoffs(const std::string& shard, size_t limit) const {
+  std::lock_guard lock(mutex_);
+  Statement s(db_, "SELECT robot_id, seq FROM handoffs WHERE shard = ?1 ORDER BY robot_id, seq LIMIT ?2", path_);
+  s.bind(1, shard).bind(2, static_cast<int64_t>(std::min<size_t>(limit, INT64_MAX)));
+  std::vector<SubmapKey> out;
+  while (s.step()) out.push_back({s.text(0), static_cast<uint64_t>(s.i64(1))});
+  return out;
+}
+
+void Store::remove_handoff(const std::string& shard, const SubmapKey& key) {
+  std::lock_guard lock(mutex_);
+  Statement s(db_, "DELETE FROM handoffs WHERE shard = ?1 AND robot_id = ?2 AND seq = ?3", path_);
+  s.bind(1, shard).bind(2, key.robot_id).bind(3, static_cast<int64_t>(key.sequence)).step();
+}
+
+std::map<std::string, uint64_t> Store::handoff_counts() const {
+  std::lock_guard lock(mutex_);
+  Statement s(db_, "SELECT shard, COUNT(*) FROM handoffs GROUP BY shard", path_);
+  std::map<std::string, uint64_t> out;
+  while (s.step()) out[s.text(0)] = static_cast<uint64_t>(s.i64(1));
+  return out;
 }
 
 uint64_t Store::pruned_count() const {

@@ -90,6 +90,12 @@ std::string ShardMap::owner(const RegionKey& region) const {
   return best ? *best : std::string();
 }
 
+std::vector<std::string> ShardMap::holders(const RegionKey& region, size_t replicas) const {
+  auto out = ranked(region);
+  if (out.size() > replicas) out.resize(replicas);
+  return out;
+}
+
 bool ShardMap::owns(const std::string& shard, const RegionKey& region) const {
   return !sharded() || owner(region) == shard;
 }

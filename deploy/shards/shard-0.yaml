@@ -7,6 +7,8 @@ server:
 shards:
   ids: shard-0,shard-1
   model_authority: shard-0
+  replicas: 2          # each region on both hosts: the other serves it while its owner is down
+  liveliness_s: 3
 regions:
   size: 50
   margin: 3

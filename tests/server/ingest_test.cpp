@@ -142,7 +142,7 @@ TEST(Ingest, EachShardStoresItsRegionsOfASubmapAndNamesEveryOwner) {
   for (const std::string self : {"a", "b"}) {
     Store store(dir / (self + ".db"));
     Ingest ingest(store, grid, SubmapLimits{});
-    ingest.set_sharding(self, shards);
+    ingest.set_sharding(std::make_shared<ShardPeers>(self, shards, 1, 3.0));
     const auto ack = ingest.handle(wide);
     ASSERT_TRUE(ack);
     EXPECT_EQ(ack->status, msg::AckStatus::accepted);
@@ -175,7 +175,7 @@ TEST(Ingest, EachShardStoresItsRegionsOfASubmapAndNamesEveryOwner) {
   {
     Store store(dir / "c.db");
     Ingest ingest(store, grid, SubmapLimits{});
-    EXPECT_THROW(ingest.set_sharding("c", shards), Error);
+    EXPECT_THROW(ingest.set_sharding(std::make_shared<ShardPeers>("c", shards, 1, 3.0)), Error);
   }
   std::filesystem::remove_all(dir);
 }

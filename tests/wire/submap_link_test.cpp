@@ -111,7 +111,7 @@ TEST_P(SubmapLink, LostDeliveriesAreResent) {
 
 // Shards (docs/scaling.md): a submap feeding regions of shards a and b waits for both; an answer from a
 // server its acks do not name, or a second answer of a, ends nothing. A submap that only a owns is done at
-// a's answer.
+// a's answer; one whose owners list each other differently is done once one owner's whole list holds it.
 TEST_P(SubmapLink, AShardedSubmapWaitsForEveryOwner) {
   auto submaps = server().create_reader<Submap>(kSubmapTopic, submap_qos());
   auto acks = server().create_writer<msg::SubmapAck>(kSubmapAckTopic, ack_qos());
@@ -149,6 +149,21 @@ TEST_P(SubmapLink, AShardedSubmapWaitsForEveryOwner) {
   ASSERT_EQ(ended.size(), 2u);
   EXPECT_EQ(ended[1].seq, both);
   EXPECT_EQ(ended[1].server_id, "b");
+  EXPECT_EQ(sender.pending(), 0u);
+  // With standbys (shards.replicas 2) the owners' views of who is up may differ: a still counts b, b
+  // already counts a as down and takes the submap alone (handing it to a later). b's whole list holds it:
+  // safe.
+  const uint64_t views = sender.submit(make_submap(id, 0, 1'000));
+  arrived.clear();
+  while (arrived.empty() && std::chrono::steady_clock::now() < deadline + 20s)
+    if (auto s = submaps.take(20ms); s && s->robot_id == id && s->sequence == views) arrived.insert(s->sequence);
+  ack(views, "a", "a,c");
+  poll_for(500ms);
+  EXPECT_EQ(ended.size(), 2u) << "a's list waits for c";
+  ack(views, "b", "b");
+  poll_for(1s);
+  ASSERT_EQ(ended.size(), 3u);
+  EXPECT_EQ(ended[2].seq, views);
   EXPECT_EQ(sender.pending(), 0u);
 }
 

@@ -144,6 +144,11 @@ TEST_P(TransportPair, LateJoinerGetsLatestModelAndStatus) {
   status.model_version = 3;
   status.work = {{-2, 7, 4.25, 0}, {3, -1, 0.0, 1500}};
   status.quarantined = {{5, -6, "", 0, 3, "tile body too large"}, {1, 2, "robot_c", 77, 4, "octree range"}};
+  status.shards = "a,b,server_0";
+  status.region_size = 40.0;
+  status.region_margin = 2.5;
+  status.caught_up = false;
+  status.handoffs = "a:12,b:3";
   status_writer.write(status);
 
   auto& rp = reader_side(GetParam().reader);
@@ -188,6 +193,11 @@ TEST_P(TransportPair, LateJoinerGetsLatestModelAndStatus) {
   EXPECT_EQ(got->quarantined[1].robot_id, "robot_c");
   EXPECT_EQ(got->quarantined[1].seq, 77u);
   EXPECT_EQ(got->quarantined[1].reason, "octree range");
+  EXPECT_EQ(got->shards, "a,b,server_0");
+  EXPECT_EQ(got->region_size, 40.0);
+  EXPECT_EQ(got->region_margin, 2.5);
+  EXPECT_FALSE(got->caught_up);
+  EXPECT_EQ(got->handoffs, "a:12,b:3");
 }
 
 TEST_P(TransportPair, AcksCarryStatusAndReason) {
@@ -198,9 +208,9 @@ TEST_P(TransportPair, AcksCarryStatusAndReason) {
   auto writer = wp.create_writer<msg::SubmapAck>(topic, ack_qos());
   ASSERT_TRUE(writer.wait_matched(1, 10s));
   const std::vector<msg::SubmapAck> acks = {
-      {"robot_a", 0, msg::AckStatus::accepted, ""},
-      {"robot_a", 0, msg::AckStatus::duplicate, "seq 0 already integrated"},
-      {"robot_b", 7, msg::AckStatus::rejected, "point 3 is not finite"}};
+      {"robot_a", 0, msg::AckStatus::accepted, "", "shard-1", "shard-0,shard-1"},
+      {"robot_a", 0, msg::AckStatus::duplicate, "seq 0 already integrated", "server", ""},
+      {"robot_b", 7, msg::AckStatus::rejected, "point 3 is not finite", "", ""}};
   for (const auto& a : acks) writer.write(a);
   // DDS orders samples within a key (robot), not across keys.
   std::vector<msg::SubmapAck> robot_a, robot_b;
@@ -217,6 +227,8 @@ TEST_P(TransportPair, AcksCarryStatusAndReason) {
     EXPECT_EQ(got[i]->seq, acks[i].seq);
     EXPECT_EQ(got[i]->status, acks[i].status);
     EXPECT_EQ(got[i]->reason, acks[i].reason);
+    EXPECT_EQ(got[i]->server_id, acks[i].server_id);
+    EXPECT_EQ(got[i]->owners, acks[i].owners);
   }
 }
 

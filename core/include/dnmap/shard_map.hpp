@@ -35,6 +35,9 @@ class ShardMap {
   std::vector<std::string> ranked(const RegionKey& region) const;
   // The region's owner (empty when unsharded).
   std::string owner(const RegionKey& region) const;
+  // The region's first `replicas` shards by rank (all of them when there are fewer): its holders, the
+  // owner first. Empty when unsharded.
+  std::vector<std::string> holders(const RegionKey& region, size_t replicas) const;
   // Whether `shard` owns `region` (always, when unsharded).
   bool owns(const std::string& shard, const RegionKey& region) const;
   // The distinct owners of any of `regions`, sorted (empty when unsharded).

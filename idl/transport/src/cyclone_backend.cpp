@@ -337,6 +337,8 @@ struct CycloneType<msg::ServerStatus> {
     h.wire.shards = borrow(in.shards);
     h.wire.region_size = in.region_size;
     h.wire.region_margin = in.region_margin;
+    h.wire.caught_up = in.caught_up;
+    h.wire.handoffs = borrow(in.handoffs);
   }
   static void from(const Wire& w, msg::ServerStatus& out) {
     out.server_id = copy_str(w.server_id);
@@ -366,6 +368,8 @@ struct CycloneType<msg::ServerStatus> {
     out.shards = copy_str(w.shards);
     out.region_size = w.region_size;
     out.region_margin = w.region_margin;
+    out.caught_up = w.caught_up;
+    out.handoffs = copy_str(w.handoffs);
   }
 };
 

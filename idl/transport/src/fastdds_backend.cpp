@@ -374,6 +374,8 @@ struct FastType<msg::ServerStatus> {
     out.shards(in.shards);
     out.region_size(in.region_size);
     out.region_margin(in.region_margin);
+    out.caught_up(in.caught_up);
+    out.handoffs(in.handoffs);
   }
   static void from(Wire& in, msg::ServerStatus& out) {
     out.server_id = std::move(in.server_id());
@@ -400,6 +402,8 @@ struct FastType<msg::ServerStatus> {
     out.shards = std::move(in.shards());
     out.region_size = in.region_size();
     out.region_margin = in.region_margin();
+    out.caught_up = in.caught_up();
+    out.handoffs = std::move(in.handoffs());
   }
 };
 

@@ -127,9 +127,12 @@ bool SubmapSender::ends_wait(Pending& p, const msg::SubmapAck& ack) {
   }
   if (ack.server_id.empty() || std::find(owners.begin(), owners.end(), ack.server_id) == owners.end())
     return false;  // an answer from no owner it names holds nothing for this robot
-  p.owners.insert(owners.begin(), owners.end());
   p.stored.insert(ack.server_id);
-  return std::includes(p.stored.begin(), p.stored.end(), p.owners.begin(), p.owners.end());
+  if (p.owners.size() < ShardMap::kMaxShards || p.owners.count(ack.server_id)) p.owners[ack.server_id] = owners;
+  for (const auto& [server, list] : p.owners)
+    if (std::all_of(list.begin(), list.end(), [&](const std::string& o) { return p.stored.count(o) > 0; }))
+      return true;
+  return false;
 }
 
 bool SubmapSender::flush(std::chrono::milliseconds timeout) {

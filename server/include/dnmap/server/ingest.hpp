@@ -8,7 +8,9 @@
 #include <string>
 
 #include "dnmap/region_grid.hpp"
-#include "dnmap/shard_map.hpp"
+#include <memory>
+
+#include "dnmap/server/shard_peers.hpp"
 #include "dnmap/server/store.hpp"
 #include "dnmap/submap.hpp"
 #include "dnmap/transport/messages.hpp"
@@ -60,11 +62,12 @@ class Ingest {
   // to the submap; every submap of a robot counts, accepted or not.
   std::optional<msg::SubmapAck> handle(const Submap& submap);
   std::map<std::string, RobotTally> tallies() const;
-  // With shards (docs/scaling.md), before the first handle(): this server is shard `self` of `shards`. A
-  // submap is stored with the regions it feeds that `self` owns, and answered naming every owner of the
-  // regions it feeds; one that feeds none of this shard's regions is neither stored nor answered. Every
-  // answer carries `self` as its server id.
-  void set_sharding(std::string self, ShardMap shards);
+  // With shards (docs/scaling.md), before the first handle(): this server is shard `peers->self()`. A
+  // submap is stored with the regions it feeds that this shard holds, and answered naming every shard it
+  // must reach (ShardPeers::must_hold of each region it feeds); one that feeds none of this shard's regions
+  // is neither stored nor answered. Holders that are down get it handed off later (Store::handoffs).
+  // Every answer carries this shard's id as its server id.
+  void set_sharding(std::shared_ptr<const ShardPeers> peers);
   // A submap refused before it reached handle() (its writer wrote as another robot): a rejection of `robot`.
   void count_refused(const std::string& robot);
 
@@ -80,7 +83,7 @@ class Ingest {
   IngestQuota quota_;
   Clock clock_;
   std::string self_;
-  ShardMap shards_;
+  std::shared_ptr<const ShardPeers> peers_;
   mutable std::mutex mutex_;
   std::map<std::string, RobotTally> tallies_;  // at most max_robots robots, plus the two keys above
   std::map<std::string, Bucket> buckets_;      // the same robots

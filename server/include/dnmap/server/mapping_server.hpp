@@ -20,6 +20,7 @@
 #include "dnmap/server/ros_ingest.hpp"
 #include "dnmap/server/sample_prefetch.hpp"
 #include "dnmap/server/server_config.hpp"
+#include "dnmap/server/shard_peers.hpp"
 #include "dnmap/server/store.hpp"
 #include "dnmap/transport/submap_link.hpp"
 #include "dnmap/transport/transport.hpp"
@@ -118,6 +119,8 @@ class MappingServer {
   ShardMap shards_;         // shards.ids (unsharded: every region is this server's)
   std::string authority_;   // the shard that publishes the shared model (this server when unsharded)
   bool follows_model_ = false;  // sharded and not the authority: the model comes from the model topic
+  // Which shard serves which region now (shards.replicas > 1: liveliness from the status topic).
+  std::shared_ptr<ShardPeers> peers_;
   Store store_;
   RegionGrid grid_;
   Ingest ingest_;
@@ -139,6 +142,26 @@ class MappingServer {
   std::unique_ptr<Ros> ros_;
   void poll_ros();
   std::optional<transport::Reader<msg::GlobalModel>> model_feed_;  // follows_model_: the authority's model
+  // shards.replicas > 1 (docs/scaling.md, "A standby per region"): the other shards' statuses (their
+  // liveliness), and the hand-off of submaps taken while a holder was down: written on the submap topic
+  // under their robot ids, answered by the returning holder on the ack topic (status thread).
+  struct Replication {
+    transport::Reader<msg::ServerStatus> statuses;
+    transport::Writer<Submap> handoff;
+    transport::Reader<msg::SubmapAck> answers;
+    std::map<std::pair<std::string, SubmapKey>, std::chrono::steady_clock::time_point> sent;  // last copy
+    std::chrono::steady_clock::time_point last_round{};
+  };
+  std::unique_ptr<Replication> replication_;
+  void hand_off();         // status thread: one round of hand-offs, and the answers to them
+  void republish_served();  // training thread: once caught up, the stored tiles of the regions it serves
+  bool republished_ = false;  // training thread: republish_served ran since this shard was last caught up
+  // The highest tile version seen on the tile topics per held region (guarded by watch_mutex_): a shard
+  // that takes a region over publishes above it.
+  std::map<RegionKey, uint64_t> topic_version_;
+  uint64_t next_version(const RegionState& state);
+  bool region_dirty(const RegionKey& key) const;
+  size_t served_dirty() const;  // dirty regions this shard serves now (the status line's count)
   uint64_t refused_model_version_ = 0;  // the last authority model version refused (logged once)
   transport::Reader<msg::TileUpdate> watch_tiles_;
   transport::Reader<msg::TileUpdate> watch_deltas_;

@@ -37,6 +37,10 @@ struct ServerConfig {
   // publishes the shared model (empty: the first id in sorted order), which the others follow.
   std::string shard_ids;
   std::string model_authority;
+  // Shards holding each region (its first `replicas` by rank, docs/scaling.md): the owner serves it, the
+  // others keep its submaps and take over when the owner's status has not been heard for liveliness_s.
+  int replicas = 1;
+  double liveliness_s = 3.0;
   // regions.*
   double region_size = 50.0;
   double region_margin = 3.0;

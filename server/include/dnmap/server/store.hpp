@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <map>
 #include <mutex>
 #include <optional>
 #include <span>
@@ -84,8 +85,10 @@ class Store {
 
   enum class PutResult { kInserted, kDuplicate };
   // Stores the submap and marks `regions` dirty in one transaction; a (robot, sequence) already stored is
-  // a duplicate and changes nothing.
-  PutResult put_submap(const Submap& submap, const std::vector<RegionKey>& regions);
+  // a duplicate and changes nothing. With shards, `handoff_to` names the holders that were down: the submap
+  // is recorded for each of them in the same transaction (a duplicate's too, unless its points were pruned).
+  PutResult put_submap(const Submap& submap, const std::vector<RegionKey>& regions,
+                       const std::vector<std::string>& handoff_to = {});
   // Whether the submap was ever stored (a pruned one too: a re-sent copy stays a duplicate).
   bool has_submap(const std::string& robot_id, uint64_t sequence) const;
   // nullopt when it was never stored or has been pruned.
@@ -137,6 +140,12 @@ class Store {
   // the store quota (store.quota_gb) is checked against this.
   uint64_t used_bytes() const;
   uint64_t pruned_count() const;  // submaps pruned since the store was created
+
+  // Hand-offs (docs/scaling.md, "A standby per region"): the submaps recorded for `shard`, at most `limit`;
+  // one that shard has answered goes; how many each shard has left. A submap with hand-offs is not pruned.
+  std::vector<SubmapKey> handoffs(const std::string& shard, size_t limit) const;
+  void remove_handoff(const std::string& shard, const SubmapKey& key);
+  std::map<std::string, uint64_t> handoff_counts() const;
 
  private:
   void exec(const char* sql) const;

@@ -106,6 +106,10 @@ struct ServerStatus {
   // The shard map (dnmap::ShardMap::to_string, docs/scaling.md); empty: this server owns every region.
   std::string shards;
   double region_size = 0.0, region_margin = 0.0;  // regions.size, regions.margin (metres)
+  // With shards.replicas > 1: whether this shard may serve its regions (no holder has submaps pending for
+  // it), and the submaps it took while other holders were down, per holder, "b:12,c:3".
+  bool caught_up = true;
+  std::string handoffs;
 };
 
 }  // namespace dnmap::msg

@@ -45,8 +45,9 @@ class SubmapSender {
   // Takes this robot's acks and re-sends overdue submaps. Returns the acks that ended a wait: accepted,
   // duplicate and rejected all do (a rejected one is never re-sent); an answer for a submap no longer
   // pending (a re-send's, after the first ack) is dropped. With shards (an ack names the submap's owners,
-  // docs/scaling.md) a submap waits until every owner named in its acks accepted it (or holds it: a
-  // duplicate), and the ack returned is the last owner's.
+  // docs/scaling.md) a submap waits until every owner on the latest list of one answering owner accepted it
+  // (or holds it: a duplicate), and the ack returned is the last owner's. (Owners' lists differ while the
+  // shards' views of who is up differ: one owner's whole list holding the submap is what makes it safe.)
   std::vector<msg::SubmapAck> poll();
   // Polls until nothing is pending or `timeout` passes; true when nothing is pending.
   bool flush(std::chrono::milliseconds timeout);
@@ -62,7 +63,8 @@ class SubmapSender {
     Submap submap;
     std::chrono::steady_clock::time_point due;  // of the next re-send
     uint32_t attempts = 0;                      // re-sends so far
-    std::set<std::string> owners, stored;       // shards: named in its acks, and those that hold it
+    std::map<std::string, std::vector<std::string>> owners;  // shards: each answering owner's latest list
+    std::set<std::string> stored;                            // the owners that hold it
   };
   // Whether `ack` ends the wait of `p` (a shard's ack ends it once every owner named holds the submap).
   static bool ends_wait(Pending& p, const msg::SubmapAck& ack);
