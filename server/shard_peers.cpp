@@ -58,7 +58,10 @@ void ShardPeers::heard(const std::string& id, bool caught_up, const std::string&
 bool ShardPeers::up_locked(const std::string& id, double now) const {
   if (id == self_) return true;
   const auto it = peers_.find(id);
-  return it != peers_.end() && it->second.ever && now - it->second.heard <= liveliness_s_;
+  // Not heard yet: up while this shard has listened for less than liveliness_s (discovery across hosts
+  // takes a while; counting the others down at start would take submaps alone that they would store too).
+  if (it == peers_.end() || !it->second.ever) return now - started_ < liveliness_s_;
+  return now - it->second.heard <= liveliness_s_;
 }
 
 bool ShardPeers::up(const std::string& id) const {
@@ -116,8 +119,8 @@ std::string ShardPeers::server_of(const RegionKey& region) const {
       if (caught_up_locked(now)) return h;
       continue;
     }
-    const auto it = peers_.find(h);
-    if (up_locked(h, now) && it->second.caught_up) return h;
+    const auto it = peers_.find(h);  // not heard yet: not known to be caught up
+    if (it != peers_.end() && it->second.ever && it->second.caught_up && up_locked(h, now)) return h;
   }
   return {};
 }

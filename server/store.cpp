@@ -125,6 +125,9 @@ Store::Store(const std::filesystem::path& path, const StoreOptions& options) : p
     exec("PRAGMA synchronous=FULL");  // a commit is on disk before the server acknowledges
     exec("PRAGMA foreign_keys=ON");
     if (options.integrity_check_s > 0.0) check_integrity(options.integrity_check_s);
+    // The schema in one write transaction: two processes opening the same new store (a server and a tool
+    // or a test reading it) take turns instead of both adding a column.
+    exec("BEGIN IMMEDIATE");
     exec("CREATE TABLE IF NOT EXISTS meta (name TEXT PRIMARY KEY, value INTEGER NOT NULL)");
     {
       Statement s(db_, "SELECT value FROM meta WHERE name='schema'", path_);
@@ -169,7 +172,9 @@ Store::Store(const std::filesystem::path& path, const StoreOptions& options) : p
     exec(("INSERT OR REPLACE INTO meta VALUES ('schema', " + std::to_string(kSchemaVersion) + ")").c_str());
     exec("INSERT OR IGNORE INTO meta VALUES ('pruned', 0)");
     dirty_tiles_of_older_models();
+    exec("COMMIT");
   } catch (...) {
+    sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
     sqlite3_close(db_);
     throw;
   }

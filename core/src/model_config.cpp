@@ -3,6 +3,7 @@
 #include <cmath>
 #include <sstream>
 
+#include "dnmap/random.hpp"
 #include "dnmap/types.hpp"
 
 namespace dnmap {
@@ -95,18 +96,11 @@ int ModelConfig::component_size() const {
   }
 }
 
-namespace {
-uint64_t mix(uint64_t x) {
-  x += 0x9E3779B97F4A7C15ull;
-  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
-  x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
-  return x ^ (x >> 31);
-}
-}  // namespace
 
 uint32_t initial_code(const ModelConfig& config, int level, uint64_t corner_key) {
   if (!config.has_codes() || config.mode == FeatureMode::kVq) return 0;
-  const uint64_t h = mix(mix(corner_key + 0x9E3779B97F4A7C15ull * static_cast<uint64_t>(level + 1)) ^ config.seed);
+  const uint64_t h =
+      splitmix64(splitmix64(corner_key + 0x9E3779B97F4A7C15ull * static_cast<uint64_t>(level + 1)) ^ config.seed);
   return static_cast<uint32_t>(h & ((uint64_t{1} << config.bits) - 1));
 }
 

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 
+#include "dnmap/random.hpp"
 #include "dnmap/types.hpp"
 
 namespace dnmap {
@@ -16,19 +17,12 @@ uint64_t fnv1a(const std::string& text) {
   return h;
 }
 
-uint64_t splitmix(uint64_t z) {
-  z += 0x9e3779b97f4a7c15ull;
-  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
-  z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
-  return z ^ (z >> 31);
-}
-
 }  // namespace
 
 uint64_t rendezvous_weight(const std::string& shard, const RegionKey& region) {
   const uint64_t key = (static_cast<uint64_t>(static_cast<uint32_t>(region.x)) << 32) |
                        static_cast<uint32_t>(region.y);
-  return splitmix(fnv1a(shard) ^ splitmix(key));
+  return splitmix64(fnv1a(shard) ^ splitmix64(key));
 }
 
 ShardMap::ShardMap(std::vector<std::string> shards) : shards_(std::move(shards)) {

@@ -137,16 +137,7 @@ TEST_P(Partition, ThirtySecondsCutThenEverySubmapArrivesAndTheFollowerCatchesUp)
     }
   } go_home{home};
 
-  transport::ParticipantConfig config;
-  config.vendor = GetParam().robots;
-  config.domain_id = domain;
-  if (config.vendor == transport::Vendor::cyclonedds) {
-    config.profile_file = std::string(DNMAP_DDS_PROFILE_DIR) + "/cyclonedds-lan.xml";
-  } else {
-    config.profile_file = std::string(DNMAP_DDS_PROFILE_DIR) + "/fastdds-lan.xml";
-    config.fastdds_profile = "lan";
-  }
-  auto p = transport::Participant::create(config);
+  auto p = lan_participant(GetParam().robots, domain);
   auto follower = std::make_unique<client::TileFollower>(*p, RegionGrid(40.0, 0.0));
   // Every copy the robots write, as it is written (local delivery): the re-sends' own timeline.
   transport::TopicQos sniff = transport::submap_qos();

@@ -142,6 +142,21 @@ inline std::unique_ptr<transport::Participant> participant(const std::string& ve
       transport::loopback_config(transport::parse_vendor(vendor), domain, DNMAP_DDS_PROFILE_DIR));
 }
 
+// A participant on the shipped LAN profile of `vendor` (deploy/dds/*-lan.xml), for a thread inside one of a
+// test's network namespaces.
+inline std::unique_ptr<transport::Participant> lan_participant(transport::Vendor vendor, int domain) {
+  transport::ParticipantConfig config;
+  config.vendor = vendor;
+  config.domain_id = domain;
+  if (vendor == transport::Vendor::cyclonedds) {
+    config.profile_file = std::string(DNMAP_DDS_PROFILE_DIR) + "/cyclonedds-lan.xml";
+  } else {
+    config.profile_file = std::string(DNMAP_DDS_PROFILE_DIR) + "/fastdds-lan.xml";
+    config.fastdds_profile = "lan";
+  }
+  return transport::Participant::create(config);
+}
+
 inline fs::path fresh_dir(const std::string& name) {
   fs::path d = fs::temp_directory_path() / ("dnmap_itest_" + name + "_" + std::to_string(getpid()));
   fs::remove_all(d);

@@ -15,6 +15,7 @@
 #include <cstdio>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <thread>
@@ -243,12 +244,7 @@ TEST(Shards, TwoShardsOnTwoHostsServeTheMapOneServerWould) {
     {
       InNamespace robots(lan.ns("robots"));
       ASSERT_TRUE(robots.entered());
-      transport::ParticipantConfig config;
-      config.vendor = transport::Vendor::fastdds;
-      config.domain_id = domain;
-      config.profile_file = std::string(DNMAP_DDS_PROFILE_DIR) + "/fastdds-lan.xml";
-      config.fastdds_profile = "lan";
-      auto p = transport::Participant::create(config);
+      auto p = lan_participant(transport::Vendor::fastdds, domain);
       std::vector<std::unique_ptr<client::SubmapPublisher>> publishers;
       for (size_t r = 0; r < submaps.size(); ++r)
         publishers.push_back(std::make_unique<client::SubmapPublisher>(*p, "robot_" + std::to_string(r)));
@@ -358,17 +354,15 @@ TEST(Shards, AStandbyTakesOverAndTheOwnerComesBackWithNothingLost) {
   {
     InNamespace in(lan.ns("client"));
     ASSERT_TRUE(in.entered());
-    transport::ParticipantConfig c;
-    c.vendor = transport::Vendor::cyclonedds;
-    c.domain_id = domain;
-    c.profile_file = std::string(DNMAP_DDS_PROFILE_DIR) + "/cyclonedds-lan.xml";
-    client_p = transport::Participant::create(c);
+    client_p = lan_participant(transport::Vendor::cyclonedds, domain);
   }
   client::TileFollower follower(*client_p, grid);
   auto statuses = client_p->create_reader<msg::ServerStatus>(transport::kStatusTopic, transport::status_qos());
   std::mutex held_mutex;
   std::map<RegionKey, uint64_t> held;  // the highest version the follower held
   std::vector<std::string> regressions;
+  std::optional<std::chrono::steady_clock::time_point> killed;  // guarded by held_mutex
+  std::map<RegionKey, double> changed_after_kill;               // seconds after the kill of a region's first new version
   std::atomic<bool> stop{false};
   std::thread watcher([&] {
     while (!stop) {
@@ -379,6 +373,9 @@ TEST(Shards, AStandbyTakesOverAndTheOwnerComesBackWithNothingLost) {
         if (tile.tile_version < h)
           regressions.push_back("(" + std::to_string(region.x) + "," + std::to_string(region.y) + ") v" +
                                 std::to_string(h) + " -> v" + std::to_string(tile.tile_version));
+        if (tile.tile_version > h && killed && !changed_after_kill.count(region))
+          changed_after_kill[region] =
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - *killed).count();
         h = std::max(h, tile.tile_version);
       }
       std::this_thread::sleep_for(50ms);
@@ -400,18 +397,20 @@ TEST(Shards, AStandbyTakesOverAndTheOwnerComesBackWithNothingLost) {
 
   InNamespace robots_ns(lan.ns("robots"));
   ASSERT_TRUE(robots_ns.entered());
-  transport::ParticipantConfig config;
-  config.vendor = transport::Vendor::fastdds;
-  config.domain_id = domain;
-  config.profile_file = std::string(DNMAP_DDS_PROFILE_DIR) + "/fastdds-lan.xml";
-  config.fastdds_profile = "lan";
-  auto p = transport::Participant::create(config);
+  auto p = lan_participant(transport::Vendor::fastdds, domain);
   const auto publish = [&](int robot) {
     client::SubmapPublisher pub(*p, "robot_" + std::to_string(robot));
     for (const auto& s : submaps[static_cast<size_t>(robot)]) pub.publish(s);
     const bool answered = pub.wait_all_answered(120s);
     return answered ? pub.stats().accepted + pub.stats().duplicate : 0;
   };
+  // Both shards up and caught up (they have heard each other) before the first submap.
+  std::map<std::string, msg::ServerStatus> last;
+  for (int i = 0; i < 600 && !(last.count("a") && last["a"].caught_up && last.count("b") && last["b"].caught_up); ++i) {
+    while (auto st = statuses.take()) last[st->server_id] = *st;
+    std::this_thread::sleep_for(100ms);
+  }
+  ASSERT_TRUE(last.count("a") && last["a"].caught_up && last.count("b") && last["b"].caught_up) << "logs in " << dir;
   ASSERT_EQ(publish(0), submaps[0].size()) << "logs in " << dir;
   // The regions robot 1's submaps feed that a owns: b must take them over.
   std::set<RegionKey> taken;
@@ -419,28 +418,32 @@ TEST(Shards, AStandbyTakesOverAndTheOwnerComesBackWithNothingLost) {
     for (const auto& r : grid.regions_covering(server::world_points(s)))
       if (shards.owner(r) == "a") taken.insert(r);
   ASSERT_FALSE(taken.empty());
-  std::map<RegionKey, uint64_t> before;
-  for (const auto& r : taken) before[r] = held_version(r);
-
   a->stop(SIGKILL);
   a.reset();
-  const auto killed = std::chrono::steady_clock::now();
-  ASSERT_EQ(publish(1), submaps[1].size()) << "robot 1's submaps were not safe with b alone; logs in " << dir;
-  // b serves a's regions: each taken region shows a version above what the client held before the kill.
-  double takeover_s = -1;
-  while (std::chrono::steady_clock::now() - killed < 60s) {
-    bool all = true;
-    for (const auto& r : taken) all = all && held_version(r) > before[r];
-    if (all) {
-      takeover_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - killed).count();
-      break;
-    }
-    std::this_thread::sleep_for(100ms);
+  {
+    std::lock_guard lock(held_mutex);
+    killed = std::chrono::steady_clock::now();
   }
-  ASSERT_GE(takeover_s, 0) << "b did not publish a's regions; logs in " << dir;
+  ASSERT_EQ(publish(1), submaps[1].size()) << "robot 1's submaps were not safe with b alone; logs in " << dir;
+  // b serves a's regions: each taken region that gets a map shows a new version within the bound. (A
+  // region only the margin of robot 1's scans reaches may get no map at all.)
+  std::this_thread::sleep_for(20s);
+  double takeover_s = 0;
+  size_t taken_over = 0;
+  {
+    std::lock_guard lock(held_mutex);
+    for (const auto& r : taken) {
+      if (!held.count(r)) continue;
+      const auto it = changed_after_kill.find(r);
+      ASSERT_NE(it, changed_after_kill.end()) << "b did not publish a's region " << r.x << "," << r.y << "; logs in " << dir;
+      takeover_s = std::max(takeover_s, it->second);
+      ++taken_over;
+    }
+  }
+  ASSERT_GT(taken_over, 0u) << "no region of a's that robot 1 reached has a map; logs in " << dir;
   EXPECT_LT(takeover_s, 20.0) << "liveliness 3 s, then b's first update of each";
   // b took robot 1's submaps alone and holds them for a (every region has both shards as holders).
-  std::map<std::string, msg::ServerStatus> last;
+  last.clear();
   std::string pending_for_a;
   for (int i = 0; i < 100 && pending_for_a.empty(); ++i) {
     while (auto st = statuses.take()) last[st->server_id] = *st;
@@ -490,10 +493,10 @@ TEST(Shards, AStandbyTakesOverAndTheOwnerComesBackWithNothingLost) {
   for (const auto& t : store_a.tiles())
     if (shards.owner(t.region) == "a") EXPECT_EQ(held_version(t.region), t.tile_version) << t.region.x << "," << t.region.y;
   const Agreement g = agreement(truth.single[0], answers), spread = agreement(truth.single[0], truth.single[1]);
-  std::printf("failover: b took a's %zu regions over %.1f s after the kill; a caught up %.1f s after its restart; "
+  std::printf("failover: b took a's %zu regions over, the last %.1f s after the kill; a caught up %.1f s after its restart; "
               "observed %.4f single / %.4f failover; |sdf| difference median %.4f p90 %.4f (single vs single: "
               "median %.4f p90 %.4f)\n",
-              taken.size(), takeover_s, caught_up_s, g.observed_a, g.observed_b, g.median, g.p90, spread.median,
+              taken_over, takeover_s, caught_up_s, g.observed_a, g.observed_b, g.median, g.p90, spread.median,
               spread.p90);
   EXPECT_NEAR(g.observed_b, g.observed_a, 0.005);
   EXPECT_LE(g.median, 0.025);

@@ -46,6 +46,9 @@ TEST(ShardPeers, TheStandbyServesWhileTheOwnerIsDownAndTheOwnerWaitsForItsHandOf
   EXPECT_EQ(b.holders(r), (std::vector<std::string>{"a", "b"}));
   EXPECT_TRUE(b.holds(r));
   EXPECT_EQ(b.server_of(r), "") << "b is not caught up before it has listened for liveliness_s";
+  EXPECT_TRUE(b.up("a")) << "not heard yet, but b has not listened long enough to count it down";
+  EXPECT_EQ(b.must_hold(r), (std::vector<std::string>{"a", "b"}));
+  EXPECT_TRUE(b.down(r).empty());
   f.now += 3.5;
   // Nothing heard of a: b serves, and a submap of r must reach b only, a getting it handed off.
   EXPECT_TRUE(b.caught_up());

@@ -32,7 +32,8 @@ class ShardPeers {
   const ShardMap& map() const { return map_; }
   // More than one holder per region: liveliness, standbys and hand-offs matter.
   bool replicated() const { return replicas_ > 1; }
-  // This shard always; another one when heard within liveliness_s.
+  // This shard always; another one when heard within liveliness_s, or not heard yet while this shard has
+  // run for less than liveliness_s (a peer is not counted down before there was time to hear it).
   bool up(const std::string& id) const;
   std::vector<std::string> holders(const RegionKey& region) const { return map_.holders(region, replicas_); }
   bool holds(const RegionKey& region) const;
