@@ -156,16 +156,16 @@ double quantile(std::vector<double> v, double q) {
   return v[static_cast<size_t>(q * static_cast<double>(v.size() - 1))];
 }
 
-// The oracle: one server alone (loopback), twice, from the same submaps: its answers at the points of
-// `dir`/points.txt and its regions; made once for this test binary.
+// The oracle: one server alone (loopback), `runs` times, from the same submaps: its answers at the points
+// of `dir`/points.txt and its regions; made once for this test binary (the first call's `runs`).
 struct Oracle {
   std::vector<std::vector<Answer>> single;
   std::vector<std::set<RegionKey>> single_regions;
 };
-const Oracle& oracle(const std::vector<std::vector<Submap>>& submaps, uint64_t sent, const fs::path& dir) {
+const Oracle& oracle(const std::vector<std::vector<Submap>>& submaps, uint64_t sent, const fs::path& dir, int runs) {
   static const Oracle made = [&] {
     Oracle o;
-    for (int run_index = 0; run_index < 2; ++run_index) {
+    for (int run_index = 0; run_index < runs; ++run_index) {
       const int domain = domain_for(60 + run_index);
       const auto store = dir / ("single" + std::to_string(run_index) + ".db");
       {
@@ -197,8 +197,6 @@ uint64_t write_points(const std::vector<std::vector<Submap>>& submaps, const fs:
   return sent;
 }
 
-double quantile(std::vector<double> v, double q);
-
 // |sdf| differences at the points observed in both (median, 90th percentile), and the shares observed.
 struct Agreement {
   double median = NAN, p90 = NAN, observed_a = 0, observed_b = 0;
@@ -227,8 +225,11 @@ TEST(Shards, TwoShardsOnTwoHostsServeTheMapOneServerWould) {
   const ShardMap shards({"a", "b"});
   const RegionGrid grid(40.0, 3.0);  // ServerProcess's regions.size, the default margin
 
-  const auto& [single, single_regions] = oracle(submaps, sent, dir);
-  ASSERT_EQ(single_regions[0], single_regions[1]);
+  const auto& [single, single_regions] = oracle(submaps, sent, dir, 2);
+  ASSERT_GE(single.size(), 1u);
+  if (single_regions.size() > 1) {
+    ASSERT_EQ(single_regions[0], single_regions[1]);
+  }
   // Two shards on two hosts, robots on a third, the client on a fourth.
   Lan lan({"shard_a", "shard_b", "robots", "client"});
   if (!lan.made()) GTEST_SKIP() << "cannot make network namespaces, a bridge and veth pairs here";
@@ -303,23 +304,14 @@ TEST(Shards, TwoShardsOnTwoHostsServeTheMapOneServerWould) {
 
   // The SDF at the surface points: sharded against single, beside single against single.
   ASSERT_EQ(sharded.size(), single[0].size());
-  ASSERT_EQ(single[1].size(), single[0].size());
-  std::vector<double> spread, gap;
-  size_t observed_single = 0, observed_sharded = 0;
-  for (size_t i = 0; i < sharded.size(); ++i) {
-    observed_single += single[0][i].observed;
-    observed_sharded += sharded[i].observed;
-    if (single[0][i].observed && single[1][i].observed) spread.push_back(std::abs(single[0][i].sdf - single[1][i].sdf));
-    if (single[0][i].observed && sharded[i].observed) gap.push_back(std::abs(single[0][i].sdf - sharded[i].sdf));
-  }
-  const double n = static_cast<double>(sharded.size());
+  const Agreement g = agreement(single[0], sharded);
+  const Agreement spread = single.size() > 1 ? agreement(single[0], single[1]) : Agreement{};
   std::printf("shards: %zu points, observed %.4f single / %.4f sharded; |sdf| difference median %.4f p90 %.4f "
               "(single vs single: median %.4f p90 %.4f)\n",
-              sharded.size(), observed_single / n, observed_sharded / n, quantile(gap, 0.5), quantile(gap, 0.9),
-              quantile(spread, 0.5), quantile(spread, 0.9));
-  EXPECT_NEAR(observed_sharded / n, observed_single / n, 0.005);
-  EXPECT_LE(quantile(gap, 0.5), 0.025);
-  EXPECT_LE(quantile(gap, 0.9), 0.075);
+              sharded.size(), g.observed_a, g.observed_b, g.median, g.p90, spread.median, spread.p90);
+  EXPECT_NEAR(g.observed_b, g.observed_a, 0.005);
+  EXPECT_LE(g.median, 0.025);
+  EXPECT_LE(g.p90, 0.075);
   fs::remove_all(dir);
 }
 
@@ -335,7 +327,7 @@ TEST(Shards, AStandbyTakesOverAndTheOwnerComesBackWithNothingLost) {
   std::vector<std::vector<Submap>> submaps;
   for (int r = 0; r < 3; ++r) submaps.push_back(thinned(r));
   const uint64_t sent = write_points(submaps, dir / "points.txt");
-  const auto& truth = oracle(submaps, sent, dir);
+  const auto& truth = oracle(submaps, sent, dir, 1);  // one run: the spread is the test above's
   const ShardMap shards({"a", "b"});
   const RegionGrid grid(40.0, 3.0);
   Lan lan({"shard_a", "shard_b", "robots", "client"});
@@ -427,7 +419,14 @@ TEST(Shards, AStandbyTakesOverAndTheOwnerComesBackWithNothingLost) {
   ASSERT_EQ(publish(1), submaps[1].size()) << "robot 1's submaps were not safe with b alone; logs in " << dir;
   // b serves a's regions: each taken region that gets a map shows a new version within the bound. (A
   // region only the margin of robot 1's scans reaches may get no map at all.)
-  std::this_thread::sleep_for(20s);
+  const auto all_changed = [&] {
+    std::lock_guard lock(held_mutex);
+    for (const auto& r : taken)
+      if (held.count(r) && !changed_after_kill.count(r)) return false;
+    return true;
+  };
+  while (!all_changed() && std::chrono::steady_clock::now() - *killed < 20s) std::this_thread::sleep_for(100ms);
+  std::this_thread::sleep_for(1s);  // a region whose first tile is still on its way
   double takeover_s = 0;
   size_t taken_over = 0;
   {
@@ -491,8 +490,11 @@ TEST(Shards, AStandbyTakesOverAndTheOwnerComesBackWithNothingLost) {
   EXPECT_TRUE(store_b.handoff_counts().empty());
   // The final version of each region is its owner's: a's stored version of its regions is the client's.
   for (const auto& t : store_a.tiles())
-    if (shards.owner(t.region) == "a") EXPECT_EQ(held_version(t.region), t.tile_version) << t.region.x << "," << t.region.y;
-  const Agreement g = agreement(truth.single[0], answers), spread = agreement(truth.single[0], truth.single[1]);
+    if (shards.owner(t.region) == "a") {
+      EXPECT_EQ(held_version(t.region), t.tile_version) << t.region.x << "," << t.region.y;
+    }
+  const Agreement g = agreement(truth.single[0], answers);
+  const Agreement spread = truth.single.size() > 1 ? agreement(truth.single[0], truth.single[1]) : Agreement{};
   std::printf("failover: b took a's %zu regions over, the last %.1f s after the kill; a caught up %.1f s after its restart; "
               "observed %.4f single / %.4f failover; |sdf| difference median %.4f p90 %.4f (single vs single: "
               "median %.4f p90 %.4f)\n",
