@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <filesystem>
+#include <map>
 #include <random>
 
 #include "dnmap/server/ingest.hpp"
@@ -167,6 +168,44 @@ TEST(StoreRetention, ASubmapIsPrunedOnceEveryRegionItTouchesAbsorbedIt) {
   for (size_t i = 0; i < 10; ++i) EXPECT_EQ(got->samples[i].x, replay.samples[i].x);
   EXPECT_FALSE(store.replay({5, 5}).has_value());
   EXPECT_EQ(store.replay_iterations(), (std::vector<std::pair<RegionKey, uint64_t>>{{a, 700}, {b, 10}}));
+  std::filesystem::remove_all(dir);
+}
+
+// Hand-offs (docs/scaling.md, "A standby per region"): recorded with the submap in one transaction (a
+// duplicate's too, unless its points were pruned), listed and removed per shard, and a submap with one
+// pending keeps its points when its regions have absorbed it; a schema-2 store gains the table.
+TEST(StoreRetention, HandOffsAreKeptWithTheSubmapAndHoldOffItsPruning) {
+  const auto dir = fresh_dir("handoff");
+  {
+    Store store(dir / "map.db");
+    const RegionKey a{0, 0};
+    ASSERT_EQ(store.put_submap(submap_at("r", 1, 1.0), {a}, {"x", "y"}), Store::PutResult::kInserted);
+    ASSERT_EQ(store.put_submap(submap_at("r", 2, 2.0), {a}), Store::PutResult::kInserted);
+    // Taken again while x is down: a duplicate that now owes x a hand-off.
+    ASSERT_EQ(store.put_submap(submap_at("r", 2, 2.0), {a}, {"x"}), Store::PutResult::kDuplicate);
+    EXPECT_EQ(store.handoff_counts(), (std::map<std::string, uint64_t>{{"x", 2}, {"y", 1}}));
+    EXPECT_EQ(store.handoffs("x", 10), (std::vector<SubmapKey>{{"r", 1}, {"r", 2}}));
+    EXPECT_EQ(store.handoffs("x", 1), (std::vector<SubmapKey>{{"r", 1}}));
+    store.remove_handoff("y", {"r", 1});
+    store.remove_handoff("x", {"r", 2});
+    EXPECT_EQ(store.handoff_counts(), (std::map<std::string, uint64_t>{{"x", 1}}));
+    // r/1 still owes x: absorbed, but not pruned; r/2 owes nobody: pruned.
+    EXPECT_EQ(store.put_replay(a, ReplayRecord{batch(0, 3), 3, 1}, {{"r", 1}, {"r", 2}}), 1u);
+    EXPECT_TRUE(store.get_submap("r", 1).has_value());
+    EXPECT_FALSE(store.get_submap("r", 2).has_value());
+    // A pruned submap taken again records nothing: there are no points left to hand over.
+    ASSERT_EQ(store.put_submap(submap_at("r", 2, 2.0), {a}, {"z"}), Store::PutResult::kDuplicate);
+    EXPECT_EQ(store.handoffs("z", 10), std::vector<SubmapKey>{});
+  }
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open((dir / "map.db").c_str(), &db), SQLITE_OK);
+  for (const char* sql : {"DROP TABLE handoffs", "UPDATE meta SET value = 2 WHERE name = 'schema'"})
+    ASSERT_EQ(sqlite3_exec(db, sql, nullptr, nullptr, nullptr), SQLITE_OK) << sql << ": " << sqlite3_errmsg(db);
+  sqlite3_close(db);
+  Store store(dir / "map.db");
+  EXPECT_TRUE(store.handoff_counts().empty());
+  ASSERT_EQ(store.put_submap(submap_at("r", 3, 3.0), {{0, 0}}, {"x"}), Store::PutResult::kInserted);
+  EXPECT_EQ(store.handoffs("x", 10), (std::vector<SubmapKey>{{"r", 3}}));
   std::filesystem::remove_all(dir);
 }
 
