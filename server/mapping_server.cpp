@@ -130,6 +130,7 @@ MappingServer::MappingServer(const ServerConfig& config, std::unique_ptr<transpo
         participant_->create_writer<Submap>(transport::kSubmapTopic, transport::submap_qos()),
         participant_->create_reader<msg::SubmapAck>(transport::kSubmapAckTopic, transport::ack_qos()),
         {},
+        {},
         {}});
   if (follows_model_)
     model_feed_.emplace(participant_->create_reader<msg::GlobalModel>(transport::kModelTopic, transport::map_qos()));
@@ -1193,9 +1194,10 @@ void MappingServer::republish_served() {
 void MappingServer::hand_off() {
   if (!replication_) return;
   Replication& h = *replication_;
-  const auto counts = store_.handoff_counts();
+  // Every 20 ms: the answers, matched against the shards that had hand-offs at the last round (the store
+  // is read only then: this runs on the status thread, which must keep its period).
   while (auto a = h.answers.take()) {
-    if (a->server_id.empty() || !counts.count(a->server_id)) continue;
+    if (a->server_id.empty() || !h.pending.count(a->server_id)) continue;
     if (a->status != msg::AckStatus::accepted && a->status != msg::AckStatus::duplicate) continue;
     const SubmapKey key{a->robot_id, a->seq};
     store_.remove_handoff(a->server_id, key);
@@ -1204,6 +1206,10 @@ void MappingServer::hand_off() {
   const auto now = Clock::now();
   if (now - h.last_round < 1s) return;
   h.last_round = now;
+  const auto counts = store_.handoff_counts();
+  h.pending.clear();
+  for (const auto& [shard, n] : counts)
+    if (n > 0) h.pending.insert(shard);
   for (const auto& [shard, n] : counts) {
     if (n == 0 || !peers_->up(shard)) continue;
     size_t written = 0;

@@ -151,6 +151,7 @@ class MappingServer {
     transport::Reader<msg::SubmapAck> answers;
     std::map<std::pair<std::string, SubmapKey>, std::chrono::steady_clock::time_point> sent;  // last copy
     std::chrono::steady_clock::time_point last_round{};
+    std::set<std::string> pending;  // the shards with hand-offs at the last round (answers are matched here)
   };
   std::unique_ptr<Replication> replication_;
   void hand_off();         // status thread: one round of hand-offs, and the answers to them
