@@ -245,8 +245,9 @@ float TileSet::leaf_size() const {
 
 void TileSet::for_each_leaf(const std::function<void(const Vec3i&)>& visit) const {
   const auto snap = snapshot();
-  for (const auto& [key, entry] : *snap) {
+  for (const auto& [region, entry] : *snap) {
     const float leaf = entry.field->leaf_size();
+    const auto& key = region;  // a lambda may not capture a structured binding under clang 14
     entry.field->for_each_leaf([&](const Vec3i& v) {
       const Vec3f centre = (v.cast<float>() + Vec3f::Constant(0.5f)) * leaf;
       if (grid_.key_of(centre.x(), centre.y()) == key) visit(v);

@@ -551,14 +551,14 @@ void MappingServer::update_region(const RegionState& state, int iterations, bool
         // the update's first tile does not wait for them. (Their replayed sets are the feeder's now: the
         // share checks it there.) A share that fails is only logged: the region feeds that submap again
         // at its own update, where a failure counts against the submap.
-        auto share = [this, r, region, key, ready, part = &samples] {
+        auto share = [r, where = region, key, ready, part = &samples] {  // (clang 14 captures no binding)
           if (r->replayed.count(key)) return;
           try {
             r->trainer->add_samples(*part);
             r->replayed.insert(key);
             r->unpublished.push_back({key, ready->stamp});
           } catch (const std::exception& e) {
-            log_line("feeding (" + std::to_string(region.x) + "," + std::to_string(region.y) + ") with submap " +
+            log_line("feeding (" + std::to_string(where.x) + "," + std::to_string(where.y) + ") with submap " +
                      key.robot_id + "#" + std::to_string(key.sequence) +
                      " failed (the region feeds it again at its own update): " + e.what());
           }

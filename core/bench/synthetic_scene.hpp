@@ -93,7 +93,10 @@ inline std::vector<Hit> sphere_hits(const Vec3f& c, float r, float ring_radius, 
   while (hits.size() < n) {
     const float a = 6.2831853f * u01(rng);
     const Vec3f o = c + Vec3f(ring_radius * std::cos(a), ring_radius * std::sin(a), 0.0f);
-    Vec3f nrm(g(rng), g(rng), g(rng));
+    // One draw per statement: the order of a constructor's arguments is the compiler's (GCC draws z
+    // first, clang x), and the scene must not depend on it. This is GCC's order, the tests' thresholds'.
+    const float nz = g(rng), ny = g(rng), nx = g(rng);
+    Vec3f nrm(nx, ny, nz);
     nrm.normalize();
     // Visible from o iff n . (o - p) > 0 with p = c + r n; keep away from grazing rays as well.
     if (nrm.dot(o - c) <= r + 0.2f * (o - c).norm()) continue;

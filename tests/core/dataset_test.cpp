@@ -280,7 +280,8 @@ TEST(Dataset, PcdHeadersAreCheckedAndEveryEncodingIsRead) {
       {"FIELDS x y z\nSIZE 4 4 3\nTYPE F F F\nWIDTH 1\nDATA ascii\n1 2 3\n", "SIZE 3"},
       {"FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 99999999\nWIDTH 1\nDATA ascii\n1 2 3\n", "above"},
       {"FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nDATA lzma\n", "DATA must be"}};
-  for (const auto& [body, why] : lies) {
+  for (const auto& [text, why] : lies) {
+    const std::string& body = text;  // a lambda may not capture a structured binding under clang 14
     const std::string msg = error_of([&] { read_point_cloud(write(body)); });
     EXPECT_NE(msg.find("s.pcd"), std::string::npos) << msg;
     EXPECT_NE(msg.find(why), std::string::npos) << "body " << body.substr(0, 80) << " -> " << msg;
