@@ -36,6 +36,13 @@ endif()
 if(DNMAP_SANITIZE AND DNMAP_SANITIZE_THREAD)
   message(FATAL_ERROR "DNMAP_SANITIZE and DNMAP_SANITIZE_THREAD exclude each other: one tree each")
 endif()
+# The sanitizer trees (CI's, RelWithDebInfo) keep line tables only (-g1): a report's stack still names
+# file and line, and full debug information was a third of their compile time (docs/benchmarks.md).
+if((DNMAP_SANITIZE OR DNMAP_SANITIZE_THREAD OR DNMAP_BUILD_FUZZERS) AND CMAKE_BUILD_TYPE STREQUAL "RelWithDebInfo")
+  foreach(lang C CXX)
+    string(REGEX REPLACE "(^| )-g( |$)" "\\1-g1\\2" CMAKE_${lang}_FLAGS_RELWITHDEBINFO "${CMAKE_${lang}_FLAGS_RELWITHDEBINFO}")
+  endforeach()
+endif()
 if(DNMAP_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
