@@ -15,7 +15,11 @@ SubmapPublisher::SubmapPublisher(transport::Participant& participant, std::strin
 }
 
 SubmapPublisher::~SubmapPublisher() {
-  stop_ = true;
+  {
+    std::lock_guard lock(mutex_);
+    stop_ = true;
+  }
+  queued_.notify_all();
   thread_.join();
 }
 
@@ -25,17 +29,19 @@ void SubmapPublisher::on_ack(std::function<void(const msg::SubmapAck&)> callback
 }
 
 void SubmapPublisher::publish(Submap submap) {
-  std::unique_lock lock(mutex_);
-  changed_.wait(lock, [&] { return sender_.pending() < options_.max_in_flight; });
-  sender_.set_next_sequence(submap.sequence);
-  sender_.submit(std::move(submap));
-  ++stats_.published;
-  stats_.in_flight = sender_.pending();
+  {
+    std::unique_lock lock(mutex_);
+    changed_.wait(lock, [&] { return in_flight_locked() < options_.max_in_flight; });
+    queue_.push_back(std::move(submap));
+    ++stats_.published;
+    stats_.in_flight = in_flight_locked();
+  }
+  queued_.notify_one();
 }
 
 bool SubmapPublisher::wait_all_answered(std::chrono::milliseconds timeout) {
   std::unique_lock lock(mutex_);
-  return changed_.wait_for(lock, timeout, [&] { return sender_.pending() == 0; });
+  return changed_.wait_for(lock, timeout, [&] { return in_flight_locked() == 0; });
 }
 
 PublisherStats SubmapPublisher::stats() const {
@@ -48,17 +54,52 @@ std::vector<Rejection> SubmapPublisher::rejections() const {
   return rejections_;
 }
 
+void SubmapPublisher::send_queued() {
+  for (;;) {
+    Submap next;
+    {
+      std::lock_guard lock(mutex_);
+      if (queue_.empty()) return;
+      next = std::move(queue_.front());
+      queue_.pop_front();
+      ++sending_;
+    }
+    bool sent = true;
+    try {
+      // A copy to the sender: a write that throws (the writer's history full) loses the sender's copy,
+      // not this one.
+      sender_.set_next_sequence(next.sequence);
+      sender_.submit(next);
+    } catch (const std::exception&) {
+      sent = false;
+    }
+    std::lock_guard lock(mutex_);
+    --sending_;
+    if (!sent) {
+      queue_.push_front(std::move(next));  // first again, tried at the next pass
+      return;
+    }
+    sender_pending_ = sender_.pending();
+  }
+}
+
 void SubmapPublisher::loop() {
-  while (!stop_) {
+  for (;;) {
+    {
+      std::unique_lock lock(mutex_);
+      queued_.wait_for(lock, 10ms, [&] { return stop_ || !queue_.empty(); });
+      if (stop_) return;
+    }
+    send_queued();
     std::vector<msg::SubmapAck> acks;
+    try {
+      acks = sender_.poll();  // re-sends overdue submaps: may block on the network, with no lock held
+    } catch (const std::exception&) {
+      // A re-send that could not be queued is tried again at the next poll.
+    }
     std::function<void(const msg::SubmapAck&)> callback;
     {
       std::lock_guard lock(mutex_);
-      try {
-        acks = sender_.poll();
-      } catch (const std::exception&) {
-        // A re-send that could not be queued is tried again at the next poll.
-      }
       for (const auto& a : acks) {
         if (a.status == msg::AckStatus::accepted) ++stats_.accepted;
         if (a.status == msg::AckStatus::duplicate) ++stats_.duplicate;
@@ -67,14 +108,14 @@ void SubmapPublisher::loop() {
           rejections_.push_back({a.seq, a.reason});
         }
       }
+      sender_pending_ = sender_.pending();
       stats_.resent = sender_.resends();
-      stats_.in_flight = sender_.pending();
+      stats_.in_flight = in_flight_locked();
       callback = callback_;
     }
-    if (!acks.empty()) changed_.notify_all();
+    changed_.notify_all();
     if (callback)
       for (const auto& a : acks) callback(a);
-    std::this_thread::sleep_for(acks.empty() ? 10ms : 0ms);
   }
 }
 

@@ -2,8 +2,12 @@
 // A robot's submap publisher for applications: the transport's SubmapSender (keep every submap until
 // the server answers, re-send when the answer is late, backing off) driven by a thread of its own, with blocking
 // back-pressure, statistics, and the server's rejections and their reasons handed to the caller.
+// Only that thread writes to DDS. A write can block for seconds (a link that lost its carrier at the far
+// end fills the socket's buffer: docs/operations.md), and the caller's sensor loop must not block with it:
+// publish() queues the submap and returns; it blocks only for the back-pressure of max_in_flight.
 #include <atomic>
 #include <condition_variable>
+#include <deque>
 #include <functional>
 #include <mutex>
 #include <thread>
@@ -39,7 +43,8 @@ class SubmapPublisher {
   SubmapPublisher& operator=(const SubmapPublisher&) = delete;
 
   // Sends the submap under this robot's id with the caller's `submap.sequence` (unique per robot; a
-  // re-used one is answered "duplicate"). Blocks while max_in_flight submaps await an answer.
+  // re-used one is answered "duplicate"): queues it for the publisher's thread and returns. Blocks while
+  // max_in_flight submaps (queued or sent) await an answer, never on the network.
   void publish(Submap submap);
   // Waits until every published submap has an answer; false on timeout.
   bool wait_all_answered(std::chrono::milliseconds timeout);
@@ -50,9 +55,17 @@ class SubmapPublisher {
 
  private:
   void loop();
+  // Hands the queued submaps to the sender, each written outside the lock; stops at a write that throws
+  // (the submap stays first in the queue for the next pass). The publisher's thread only.
+  void send_queued();
+  size_t in_flight_locked() const { return queue_.size() + sending_ + sender_pending_; }
   mutable std::mutex mutex_;
-  std::condition_variable changed_;
-  transport::SubmapSender sender_;  // guarded by mutex_
+  std::condition_variable changed_;  // an answer came, or the queue shrank
+  std::condition_variable queued_;   // publish() queued a submap (or the destructor stops)
+  std::deque<Submap> queue_;         // guarded by mutex_: published, not yet handed to the sender
+  size_t sending_ = 0;               // guarded by mutex_: taken from the queue, being written
+  size_t sender_pending_ = 0;        // guarded by mutex_: the sender's unanswered count at its last poll
+  transport::SubmapSender sender_;   // the publisher's thread alone uses it (after the constructor)
   PublisherOptions options_;
   PublisherStats stats_;
   std::vector<Rejection> rejections_;
