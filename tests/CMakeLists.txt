@@ -111,12 +111,10 @@ if(TARGET dnmap-server AND TARGET dnmap-client)
     add_dependencies(dnmap_integration_tests dnmap-server dnmap)
   endif()
   # The README's demo, shorter: 3 robots x 5 scans, a smaller training budget, 1M evaluation samples;
-  # thresholds from measured short runs (docs/benchmarks.md). Domain 210 is outside the range the other
-  # integration tests draw from (20-199), so parallel ctest jobs never share a DDS domain.
-  add_test(NAME demo_short COMMAND bash ${PROJECT_SOURCE_DIR}/deploy/demo.sh)
-  set_tests_properties(demo_short PROPERTIES COST 35 LABELS integration TIMEOUT 900 RESOURCE_LOCK dnmap_demo ENVIRONMENT
-    "DEMO_SKIP_SETUP=1;DEMO_VIEWER=0;BUILD_DIR=${PROJECT_BINARY_DIR};DEMO_OUT=${PROJECT_BINARY_DIR}/demo_short;DEMO_SCANS=5;DEMO_DOMAIN=210;DEMO_SERVER_CONFIG=${PROJECT_SOURCE_DIR}/deploy/config/demo-short-server.yaml;DEMO_QUERY_POINTS=500000;DEMO_EVAL_SAMPLES=1000000;DEMO_MIN_FSCORE=0.68;DEMO_MAX_CHAMFER_M=0.12;DEMO_MIN_PRECISION=0.72")
-  # The same with two shards (DEMO_SHARDS=2, docs/scaling.md): shard-0 on Fast DDS, shard-1 on Cyclone DDS.
+  # thresholds from measured short runs (docs/benchmarks.md). Domains 210-230 are outside the range the
+  # other integration tests draw from (20-199), so parallel ctest jobs never share a DDS domain. The plain
+  # variant (one server, no security) is viewer_browser below, which also checks the demo's verdict.
+  # With two shards (DEMO_SHARDS=2, docs/scaling.md): shard-0 on Fast DDS, shard-1 on Cyclone DDS.
   add_test(NAME demo_short_shards COMMAND bash ${PROJECT_SOURCE_DIR}/deploy/demo.sh)
   set_tests_properties(demo_short_shards PROPERTIES COST 35 LABELS integration TIMEOUT 900 RESOURCE_LOCK dnmap_demo ENVIRONMENT
     "DEMO_SHARDS=2;DEMO_SKIP_SETUP=1;DEMO_VIEWER=0;BUILD_DIR=${PROJECT_BINARY_DIR};DEMO_OUT=${PROJECT_BINARY_DIR}/demo_short_shards;DEMO_SCANS=5;DEMO_DOMAIN=212;DEMO_SERVER_CONFIG=${PROJECT_SOURCE_DIR}/deploy/config/demo-short-server.yaml;DEMO_QUERY_POINTS=500000;DEMO_EVAL_SAMPLES=1000000;DEMO_MIN_FSCORE=0.68;DEMO_MAX_CHAMFER_M=0.12;DEMO_MIN_PRECISION=0.72")
@@ -136,9 +134,12 @@ if(TARGET dnmap_viewer)
 endif()
 if(TARGET dnmap-viewer AND TARGET dnmap-server)
   add_test(NAME viewer_browser COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tests/viewer/browser_test.py)
-  # Not beside demo_short (RESOURCE_LOCK): two training servers at once would slow both.
-  set_tests_properties(viewer_browser PROPERTIES COST 45 LABELS browser TIMEOUT 420 RESOURCE_LOCK dnmap_demo ENVIRONMENT
-    "BUILD_DIR=${PROJECT_BINARY_DIR};DEMO_OUT=${PROJECT_BINARY_DIR}/viewer_browser;DEMO_DOMAIN=211;DEMO_SERVER_CONFIG=${PROJECT_SOURCE_DIR}/deploy/config/demo-short-server.yaml;DEMO_HOLD=1;DEMO_MIN_FSCORE=0.62;DEMO_MAX_CHAMFER_M=0.20;DEMO_MIN_PRECISION=0.70")
+  # The short demo with the viewer, and the suite's plain short demo: the demo's verdict at the same
+  # thresholds as demo_short_secure and demo_short_shards (it was a test of its own, demo_short, until the
+  # two ran the same demo twice). Not beside the others (RESOURCE_LOCK): two training servers at once
+  # would slow both.
+  set_tests_properties(viewer_browser PROPERTIES COST 60 LABELS "browser;integration" TIMEOUT 600 RESOURCE_LOCK dnmap_demo ENVIRONMENT
+    "BUILD_DIR=${PROJECT_BINARY_DIR};DEMO_OUT=${PROJECT_BINARY_DIR}/viewer_browser;DEMO_DOMAIN=211;DEMO_SERVER_CONFIG=${PROJECT_SOURCE_DIR}/deploy/config/demo-short-server.yaml;DEMO_HOLD=1;DEMO_QUERY_POINTS=500000;DEMO_EVAL_SAMPLES=1000000;DEMO_MIN_FSCORE=0.68;DEMO_MAX_CHAMFER_M=0.12;DEMO_MIN_PRECISION=0.72")
 endif()
 
 # The installed SDK: cmake --install into a temporary prefix, an out-of-tree project built against it with

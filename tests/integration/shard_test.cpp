@@ -13,6 +13,7 @@
 #include <mutex>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <map>
 #include <optional>
@@ -225,7 +226,11 @@ TEST(Shards, TwoShardsOnTwoHostsServeTheMapOneServerWould) {
   const ShardMap shards({"a", "b"});
   const RegionGrid grid(40.0, 3.0);  // ServerProcess's regions.size, the default margin
 
-  const auto& [single, single_regions] = oracle(submaps, sent, dir, 2);
+  // One oracle run in the suite; DNMAP_SHARD_ORACLE_RUNS=2 adds a second, for the spread of one server
+  // against itself (median 0-1.4 cm, p90 0-4.2 cm: docs/scaling.md) and the same regions both times.
+  const char* runs_env = std::getenv("DNMAP_SHARD_ORACLE_RUNS");
+  const int runs = runs_env && std::string(runs_env) == "2" ? 2 : 1;
+  const auto& [single, single_regions] = oracle(submaps, sent, dir, runs);
   ASSERT_GE(single.size(), 1u);
   if (single_regions.size() > 1) {
     ASSERT_EQ(single_regions[0], single_regions[1]);

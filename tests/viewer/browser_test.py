@@ -2,7 +2,9 @@
 """The viewer in a real browser (ctest label `browser`): runs the short demo with dnmap-viewer, opens the
 page in headless Chromium (WebGL through SwiftShader), drives it over the DevTools protocol, takes two
 screenshots some seconds apart and checks that the map covers a real share of the canvas and that it grew
-between them. Screenshots and the measured figures land in $DEMO_OUT (browser_1.png, browser_2.png,
+between them. Then it waits for the demo's own verdict (its map against the city's ground truth, at the
+DEMO_MIN_* thresholds ctest sets) and fails with it: this is also the suite's short demo without security
+and with one server. Screenshots and the measured figures land in $DEMO_OUT (browser_1.png, browser_2.png,
 browser.json)."""
 import base64, io, json, os, re, shutil, signal, socket, subprocess, sys, tempfile, threading, time, urllib.request
 
@@ -18,6 +20,7 @@ MIN_GROWTH = float(os.environ.get("VIEWER_TEST_MIN_GROWTH", "1.05"))  # second s
 CLEAR = (0x10, 0x14, 0x1A)  # the page's background
 FIRST_MESH_MAX_S = float(os.environ.get("VIEWER_TEST_FIRST_MESH_MAX_S", "240"))  # a loaded machine trains slowly
 SECOND_SHOT_MAX_S = float(os.environ.get("VIEWER_TEST_SECOND_SHOT_MAX_S", "100"))
+VERDICT_MAX_S = float(os.environ.get("VIEWER_TEST_VERDICT_MAX_S", "240"))  # after the second shot
 
 
 def log(*a):
@@ -81,9 +84,12 @@ def shot(cdp, name):
 def main():
     os.makedirs(OUT, exist_ok=True)
     port = free_port()
+    # The metrics need the density of demo_short's evaluation: at 200 000 samples on the city's meshes
+    # the points alone are centimetres apart and the F-score at 10 cm reads about 45 % for a 77 % map.
     env = dict(os.environ, DEMO_SKIP_SETUP="1", DEMO_SCANS=os.environ.get("DEMO_SCANS", "5"),
                DEMO_VIEWER="1", DEMO_VIEWER_PORT=str(port), DEMO_OUT=os.path.join(OUT, "demo"),
-               DEMO_QUERY_POINTS="200000", DEMO_EVAL_SAMPLES="200000")
+               DEMO_QUERY_POINTS=os.environ.get("DEMO_QUERY_POINTS", "500000"),
+               DEMO_EVAL_SAMPLES=os.environ.get("DEMO_EVAL_SAMPLES", "1000000"))
     profile = tempfile.mkdtemp(prefix="dnmap-chromium-")
     browser = demo = None
     try:
@@ -124,9 +130,20 @@ def main():
         if url is None:
             raise SystemExit("FAIL: the demo printed no viewer URL")
         log("viewer at", url)
-        # The demo's output must keep flowing or it blocks on a full pipe.
-        threading.Thread(target=lambda: [print("   demo:", l.rstrip(), flush=True) for l in demo.stdout],
-                         daemon=True).start()
+        # The demo's output must keep flowing or it blocks on a full pipe. Its verdict: "demo: PASS", "demo:
+        # FAIL ..." or another "demo: ..." line that stops it (a server or a robot that failed).
+        verdict = {"line": None}
+        verdict_seen = threading.Event()
+
+        def follow_demo():
+            for l in demo.stdout:
+                print("   demo:", l.rstrip(), flush=True)
+                if l.startswith("demo: ") and verdict["line"] is None:
+                    verdict["line"] = l.strip()
+                    verdict_seen.set()
+            verdict_seen.set()  # the demo ended
+
+        threading.Thread(target=follow_demo, daemon=True).start()
 
         cdp.call("Page.navigate", url=f"{url}?view={VIEW}")
         log("page opened")
@@ -168,8 +185,12 @@ def main():
         log(f"tile -> browser p50 {stats.get('browser_latency_p50_s')} s, p95 {stats.get('browser_latency_p95_s')} s "
             f"({stats.get('browser_acks')} updates in place), {stats.get('bytes_sent')} bytes sent, "
             f"{stats.get('dropped_slow')} browsers dropped as slow")
-        result = {"coverage_1": c1, "coverage_2": c2, "page_1": s1, "page_2": s2, "seconds_between": time.time() - t_first,
-                  "draw_fps": draw_fps, "viewer": stats}
+        # The demo's own verdict on its map (it holds the viewer afterwards, DEMO_HOLD=1).
+        t_shot = time.time()
+        verdict_seen.wait(VERDICT_MAX_S)
+        log(f"demo verdict after {time.time() - t_shot:.0f} s: {verdict['line']}")
+        result = {"coverage_1": c1, "coverage_2": c2, "page_1": s1, "page_2": s2, "seconds_between": t_shot - t_first,
+                  "draw_fps": draw_fps, "viewer": stats, "demo_verdict": verdict["line"]}
         with open(os.path.join(OUT, "browser.json"), "w") as f:
             json.dump(result, f, indent=1)
         log("viewer stats", json.dumps(stats))
@@ -179,6 +200,10 @@ def main():
             ok = False
         if c2 < MIN_GROWTH * c1:
             log(f"FAIL: the map did not grow between the shots ({100 * c1:.1f} % -> {100 * c2:.1f} %)")
+            ok = False
+        if verdict["line"] != "demo: PASS":
+            log(f"FAIL: the demo's map did not pass ({verdict['line'] or 'no verdict within %.0f s' % VERDICT_MAX_S}):"
+                f" see {OUT}/demo/eval.json")
             ok = False
         log(("PASS" if ok else "FAIL") + f": screenshots in {OUT}/browser_1.png, browser_2.png")
         return 0 if ok else 1
