@@ -92,11 +92,7 @@ void SubmapPublisher::loop() {
     }
     send_queued();
     std::vector<msg::SubmapAck> acks;
-    try {
-      acks = sender_.poll();  // re-sends overdue submaps: may block on the network, with no lock held
-    } catch (const std::exception&) {
-      // A re-send that could not be queued is tried again at the next poll.
-    }
+    acks = sender_.poll();  // re-sends overdue submaps: may block on the network, with no lock held
     std::function<void(const msg::SubmapAck&)> callback;
     {
       std::lock_guard lock(mutex_);

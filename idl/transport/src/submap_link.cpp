@@ -107,7 +107,12 @@ std::vector<msg::SubmapAck> SubmapSender::poll() {
   }
   for (auto& [seq, p] : pending_) {
     if (std::chrono::steady_clock::now() < p.due) continue;
-    writer_.write(p.submap);
+    try {
+      writer_.write(p.submap);
+    } catch (const Error&) {
+      break;  // the writer's history is full: this one and the rest stay due, for the next poll; the
+              // answers taken above are returned (a throw here used to lose them, rejections with them)
+    }
     // The next delay counts from when this copy left: a write that blocked (a socket buffer full behind a
     // link that lost its carrier) must not leave the next re-sends already due, a burst, not a back-off.
     p.due = next_due(std::chrono::steady_clock::now(), ++p.attempts);

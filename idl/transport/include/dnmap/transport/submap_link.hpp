@@ -42,7 +42,8 @@ class SubmapSender {
   // Stamps robot_id and the next sequence number (0, 1, ...), sends, and returns the sequence
   // number. Throws dnmap::Error when max_pending submaps are unacknowledged.
   uint64_t submit(Submap submap);
-  // Takes this robot's acks and re-sends overdue submaps. Returns the acks that ended a wait: accepted,
+  // Takes this robot's acks and re-sends overdue submaps (a re-send the writer cannot queue is tried at the
+  // next poll; poll does not throw for it). Returns the acks that ended a wait: accepted,
   // duplicate and rejected all do (a rejected one is never re-sent); an answer for a submap no longer
   // pending (a re-send's, after the first ack) is dropped. With shards (an ack names the submap's owners,
   // docs/scaling.md) a submap waits until every owner on the latest list of one answering owner accepted it
