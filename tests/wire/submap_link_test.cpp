@@ -122,12 +122,13 @@ TEST_P(SubmapLink, AShardedSubmapWaitsForEveryOwner) {
   const auto ack = [&](uint64_t seq, const char* server, const char* owners) {
     acks.write({id, seq, msg::AckStatus::accepted, "", server, owners});
   };
-  // Both submaps must have arrived (the acks' reader is matched by then too).
+  // Both submaps must have arrived, and the robot's ack reader must have matched the answers' writer.
   std::set<uint64_t> arrived;
   const auto deadline = std::chrono::steady_clock::now() + 20s;
   while (arrived.size() < 2 && std::chrono::steady_clock::now() < deadline)
     if (auto s = submaps.take(20ms); s && s->robot_id == id) arrived.insert(s->sequence);
   ASSERT_EQ(arrived.size(), 2u);
+  ASSERT_TRUE(acks.wait_matched(1, 10s)) << "the robot's ack reader never matched";
   ack(both, "a", "a,b");
   ack(both, "a", "a,b");
   ack(both, "c", "a,b");  // no owner of it
@@ -140,12 +141,19 @@ TEST_P(SubmapLink, AShardedSubmapWaitsForEveryOwner) {
       std::this_thread::sleep_for(10ms);
     }
   };
-  poll_for(1s);
+  // Until an answer ends a submap (discovery and delivery take their time beside other tests), then a
+  // little longer: the acks of one writer arrive in order, so every answer above has been taken by then.
+  const auto poll_until = [&](std::size_t count) {
+    const auto until = std::chrono::steady_clock::now() + 15s;
+    while (ended.size() < count && std::chrono::steady_clock::now() < until) poll_for(20ms);
+    poll_for(300ms);
+  };
+  poll_until(1);
   ASSERT_EQ(ended.size(), 1u);
   EXPECT_EQ(ended[0].seq, only_a);
   EXPECT_EQ(sender.pending(), 1u) << "the submap both shards own waits for b";
   ack(both, "b", "a,b");
-  poll_for(1s);
+  poll_until(2);
   ASSERT_EQ(ended.size(), 2u);
   EXPECT_EQ(ended[1].seq, both);
   EXPECT_EQ(ended[1].server_id, "b");
@@ -161,9 +169,10 @@ TEST_P(SubmapLink, AShardedSubmapWaitsForEveryOwner) {
   poll_for(500ms);
   EXPECT_EQ(ended.size(), 2u) << "a's list waits for c";
   ack(views, "b", "b");
-  poll_for(1s);
+  poll_until(3);
   ASSERT_EQ(ended.size(), 3u);
   EXPECT_EQ(ended[2].seq, views);
+  EXPECT_EQ(ended[2].server_id, "b") << "a's answer, taken before b's, must not have ended it";
   EXPECT_EQ(sender.pending(), 0u);
 }
 
