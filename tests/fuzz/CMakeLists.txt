@@ -46,8 +46,12 @@ function(dnmap_fuzzer name max_len)
 DNMAP_FUZZ_SEEDS='${work}' '$<TARGET_FILE:${name}>' -runs=0 >/dev/null 2>&1; \
 exec '$<TARGET_FILE:${name}>' '${work}' -max_total_time=${DNMAP_FUZZ_SECONDS} -max_len=${max_len} \
 -rss_limit_mb=2048 -malloc_limit_mb=512 -print_final_stats=1")
+    # One OpenMP thread: the decoders' parallel loops are no part of what a harness checks, and clang's
+    # OpenMP runtime keeps an idle team spinning (200 ms after each parallel region), which stole the other
+    # core from the harness beside it: two tile assembler runs side by side made 2.6x the executions with
+    # it (docs/benchmarks.md, "Fuzzing").
     set_tests_properties(${name} PROPERTIES LABELS fuzz TIMEOUT 600
-      ENVIRONMENT "ASAN_OPTIONS=detect_leaks=1:abort_on_error=1;UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1")
+      ENVIRONMENT "OMP_NUM_THREADS=1;ASAN_OPTIONS=detect_leaks=1:abort_on_error=1;UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1")
   endif()
 endfunction()
 

@@ -132,7 +132,12 @@ class ConfigTable {
   }
   // A YAML document of sections on top of `config`; `source` names it in errors.
   void apply_yaml(C& config, const std::string& yaml_text, const std::string& source) const {
-    for (const auto& e : config_text::read_yaml_entries(yaml_text, source)) {
+    apply_entries(config, config_text::read_yaml_entries(yaml_text, source), source);
+  }
+  // The entries of a document already read (config_text::read_yaml_entries), so that one reading serves
+  // several tables (the config fuzzer's three).
+  void apply_entries(C& config, const std::vector<config_text::YamlEntry>& entries, const std::string& source) const {
+    for (const auto& e : entries) {
       try {
         set(config, e.key, e.value);
       } catch (const Error& error) {
