@@ -145,7 +145,9 @@ TEST(InitialCode, MatchesTheProtocolText) {
       ones += std::popcount(want);
       n += 8;
     }
-    if (mode != FeatureMode::kVq && mode != FeatureMode::kShine) EXPECT_NEAR(ones / double(n), 0.5, 0.02);
+    if (mode != FeatureMode::kVq && mode != FeatureMode::kShine) {
+      EXPECT_NEAR(ones / double(n), 0.5, 0.02);
+    }
   }
 }
 
