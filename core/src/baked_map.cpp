@@ -42,6 +42,22 @@ void BakedMap::resize_for_tree() {
   decoder_.assign(config_.decoder_size(), 0.0f);
 }
 
+void BakedMap::take_shared(const SharedModel& shared) {
+  check_shared_model(shared, config_);
+  decoder_ = shared.decoder;
+  for (int l = 0; l < config_.feature_levels; ++l) {
+    if (config_.mode == FeatureMode::kVq) {
+      offsets_[l] = shared.components[l];  // the 2^B x D codebook as it is
+    } else if (config_.has_codes()) {
+      // W collapses to the D x B offsets W1 - W0 and the bias e'_b + W0 1 (Eq. 11).
+      std::vector<float> M, beta;
+      compose_components(config_, shared.components[l], M, beta);
+      offsets_[l] = std::move(M);
+      bias_[l] = std::move(beta);
+    }
+  }
+}
+
 uint32_t BakedMap::code(int level, size_t row) const {
   const uint64_t bit0 = static_cast<uint64_t>(row) * config_.bits;
   uint32_t c = 0;
@@ -66,9 +82,6 @@ BakedMap bake(const NeuralMap& map) {
   out.tree_.allocate_leaves(leaves);
   out.resize_for_tree();
 
-  Composition comp;
-  engine::Model model;
-  map.build_model(comp, model, true);
   const int W = mc.table_width();
   for (int l = 0; l < L; ++l) {
     const std::span<const float> table = map.table(l);
@@ -98,15 +111,8 @@ BakedMap bake(const NeuralMap& map) {
           }
       }
     }
-    if (mc.mode == FeatureMode::kVq) {
-      std::copy(map.components(l).begin(), map.components(l).end(), out.offsets_[l].begin());
-    } else if (mc.has_codes()) {
-      // W collapses to the D x B offsets W1 - W0 and the bias e'_b + W0 1 (Eq. 11).
-      out.offsets_[l] = comp.M[l];
-      out.bias_[l] = comp.beta[l];
-    }
   }
-  std::copy(map.decoder().begin(), map.decoder().end(), out.decoder_.begin());
+  out.take_shared(map.shared_model());
   out.derive();
   return out;
 }

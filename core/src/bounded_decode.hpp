@@ -82,20 +82,44 @@ void allocate_checked(FeatureOctree& tree, std::span<const Vec3i> leaves, Check&
   if (leaves.empty()) check(tree);
 }
 
-// The LEB128 varints of one zstd frame read through a fixed buffer: the decompressed block is never
-// held whole, and zstd's window is capped (kMaxWindowLog), so reading a list costs O(64 KiB + window)
-// whatever its frame claims. Throws dnmap::Error (unprefixed) for a frame that is not exactly
-// `content_size` bytes of complete varints.
-class VarintFrame {
+// One zstd decompression context and read buffer for every block of one decode: making them costs more
+// than decompressing a small tile's lists. zstd's window is capped (kMaxWindowLog), so a frame cannot
+// make the context allocate more than the window whatever it claims.
+class Inflater {
  public:
   static constexpr int kMaxWindowLog = 23;  // what zstd level 19 uses for large inputs
   static constexpr size_t kBuffer = 64 << 10;
-  VarintFrame(std::span<const uint8_t> frame, uint64_t content_size)
-      : ctx_(ZSTD_createDCtx(), &ZSTD_freeDCtx), in_{frame.data(), frame.size(), 0}, left_(content_size) {
-    if (!ctx_ || ZSTD_isError(ZSTD_DCtx_setParameter(ctx_.get(), ZSTD_d_windowLogMax, kMaxWindowLog)))
-      throw Error("zstd: cannot make a decompression context");
-    buffer_.resize(kBuffer);
+  // The context, ready for a new frame (its window cap kept).
+  ZSTD_DCtx* fresh() {
+    if (!ctx_) {
+      ctx_.reset(ZSTD_createDCtx());
+      if (!ctx_ || ZSTD_isError(ZSTD_DCtx_setParameter(ctx_.get(), ZSTD_d_windowLogMax, kMaxWindowLog))) {
+        ctx_.reset();
+        throw Error("zstd: cannot make a decompression context");
+      }
+    } else if (ZSTD_isError(ZSTD_DCtx_reset(ctx_.get(), ZSTD_reset_session_only))) {
+      throw Error("zstd: cannot reset the decompression context");
+    }
+    return ctx_.get();
   }
+  std::vector<uint8_t>& buffer() {
+    if (buffer_.empty()) buffer_.resize(kBuffer);
+    return buffer_;
+  }
+
+ private:
+  std::unique_ptr<ZSTD_DCtx, size_t (*)(ZSTD_DCtx*)> ctx_{nullptr, &ZSTD_freeDCtx};
+  std::vector<uint8_t> buffer_;
+};
+
+// The LEB128 varints of one zstd frame read through the inflater's fixed buffer: the decompressed block
+// is never held whole, so reading a list costs O(64 KiB + window) whatever its frame claims. Throws
+// dnmap::Error (unprefixed) for a frame that is not exactly `content_size` bytes of complete varints.
+// One frame at a time per inflater.
+class VarintFrame {
+ public:
+  VarintFrame(Inflater& inflater, std::span<const uint8_t> frame, uint64_t content_size)
+      : ctx_(inflater.fresh()), buffer_(inflater.buffer()), in_{frame.data(), frame.size(), 0}, left_(content_size) {}
   // The next value; throws when the frame ends first or a varint is longer than 64 bits.
   uint64_t next() {
     uint64_t v = 0;
@@ -118,8 +142,8 @@ class VarintFrame {
  private:
   bool more() {
     if (ended_) return false;
-    ZSTD_outBuffer out{buffer_.data(), static_cast<size_t>(std::min<uint64_t>(kBuffer, left_ + 1)), 0};
-    const size_t r = ZSTD_decompressStream(ctx_.get(), &out, &in_);
+    ZSTD_outBuffer out{buffer_.data(), static_cast<size_t>(std::min<uint64_t>(buffer_.size(), left_ + 1)), 0};
+    const size_t r = ZSTD_decompressStream(ctx_, &out, &in_);
     if (ZSTD_isError(r)) throw Error(std::string("zstd: ") + ZSTD_getErrorName(r));
     if (out.pos > left_) throw Error("the block is longer than its frame says");
     left_ -= out.pos;
@@ -134,10 +158,10 @@ class VarintFrame {
       if (!more()) throw Error("the block ends inside its values");
     return buffer_[pos_++];
   }
-  std::unique_ptr<ZSTD_DCtx, size_t (*)(ZSTD_DCtx*)> ctx_;
+  ZSTD_DCtx* ctx_;
+  std::vector<uint8_t>& buffer_;
   ZSTD_inBuffer in_;
   uint64_t left_;
-  std::vector<uint8_t> buffer_;
   size_t pos_ = 0, have_ = 0;
   bool ended_ = false;
 };

@@ -217,7 +217,8 @@ BakedMap decode_map(std::span<const uint8_t> bytes, const MapLimits& limits) {
              std::to_string(rows_bytes));
   };
   try {
-    bounded::VarintFrame varints(z, raw_size);
+    bounded::Inflater inflater;
+    bounded::VarintFrame varints(inflater, z, raw_size);
     std::vector<Vec3i> chunk;
     chunk.reserve(bounded::kChunk);
     uint64_t key = 0;

@@ -72,7 +72,7 @@ void NeuralMap::allocate(std::span<const Vec3f> surface_points) {
 }
 
 void NeuralMap::build_model(Composition& comp, engine::Model& model, bool efficient) const {
-  const int L = config_.feature_levels, D = config_.feature_dim, B = config_.bits;
+  const int L = config_.feature_levels, D = config_.feature_dim;
   model.reset(tree_, config_, decoder_.data(), efficient);
   comp.M.assign(L, {});
   comp.beta.assign(L, {});
@@ -82,46 +82,13 @@ void NeuralMap::build_model(Composition& comp, engine::Model& model, bool effici
     layer.level = l;
     layer.table = tables_[l].data();
     layer.width = config_.table_width();
-    const std::vector<float>& c = components_[l];
     std::vector<float>& M = comp.M[l];
     std::vector<float>& beta = comp.beta[l];
-    switch (config_.mode) {
-      case FeatureMode::kShine:
-        layer.source = engine::CodeSource::kFloatRows;
-        layer.identity = true;
-        break;
-      case FeatureMode::kVq: {
-        const int K = 1 << B;
-        layer.source = engine::CodeSource::kLogitSoftmax;
-        layer.identity = false;
-        M.assign(static_cast<size_t>(D) * K, 0.0f);
-        for (int i = 0; i < K; ++i)
-          for (int d = 0; d < D; ++d) M[d * K + i] = c[i * D + d];
-        break;
-      }
-      case FeatureMode::kDecompositionNaive:
-        // Eq. 8: e = e_b + sum_j b_j de_j.
-        layer.source = engine::CodeSource::kLogitBits;
-        layer.identity = false;
-        M.assign(c.begin(), c.begin() + D * B);
-        beta.assign(c.begin() + D * B, c.end());
-        break;
-      default:
-        // Eq. 11/13: e = W [1-b; b] + e'_b = (W1 - W0) b + (e'_b + W0 1).
-        layer.source = engine::CodeSource::kLogitBits;
-        layer.identity = false;
-        M.assign(static_cast<size_t>(D) * B, 0.0f);
-        beta.assign(D, 0.0f);
-        for (int d = 0; d < D; ++d) {
-          float b = c[D * 2 * B + d];
-          for (int j = 0; j < B; ++j) {
-            M[d * B + j] = c[d * 2 * B + B + j] - c[d * 2 * B + j];
-            b += c[d * 2 * B + j];
-          }
-          beta[d] = b;
-        }
-        break;
-    }
+    compose_components(config_, components_[l], M, beta);
+    layer.source = config_.mode == FeatureMode::kShine ? engine::CodeSource::kFloatRows
+                   : config_.mode == FeatureMode::kVq  ? engine::CodeSource::kLogitSoftmax
+                                                       : engine::CodeSource::kLogitBits;
+    layer.identity = config_.mode == FeatureMode::kShine;
     if (!M.empty()) comp.Mt[l] = engine::transposed(M, D, layer.width);
     layer.M = M.empty() ? nullptr : M.data();
     layer.Mt = M.empty() ? nullptr : comp.Mt[l].data();
@@ -195,25 +162,66 @@ SharedModel NeuralMap::shared_model() const {
 }
 
 void NeuralMap::set_shared_model(const SharedModel& shared) {
-  if (shared.mode != config_.mode || shared.feature_levels != config_.feature_levels ||
-      shared.feature_dim != config_.feature_dim || shared.bits != config_.bits ||
-      shared.hidden_dim != config_.hidden_dim || shared.interpolation != config_.interpolation) {
+  check_shared_model(shared, config_);
+  decoder_ = shared.decoder;
+  components_ = shared.components;
+}
+
+void check_shared_model(const SharedModel& shared, const ModelConfig& config) {
+  if (shared.mode != config.mode || shared.feature_levels != config.feature_levels ||
+      shared.feature_dim != config.feature_dim || shared.bits != config.bits ||
+      shared.hidden_dim != config.hidden_dim || shared.interpolation != config.interpolation) {
     std::ostringstream msg;
     msg << "shared model (" << feature_mode_name(shared.mode) << ", levels " << shared.feature_levels
         << ", D " << shared.feature_dim << ", B " << shared.bits << ", H " << shared.hidden_dim << ", "
         << interpolation_name(shared.interpolation) << ") does not match the map ("
-        << feature_mode_name(config_.mode) << ", levels " << config_.feature_levels << ", D "
-        << config_.feature_dim << ", B " << config_.bits << ", H " << config_.hidden_dim << ", "
-        << interpolation_name(config_.interpolation) << ")";
+        << feature_mode_name(config.mode) << ", levels " << config.feature_levels << ", D "
+        << config.feature_dim << ", B " << config.bits << ", H " << config.hidden_dim << ", "
+        << interpolation_name(config.interpolation) << ")";
     throw Error(msg.str());
   }
-  if (shared.decoder.size() != decoder_.size() || shared.components.size() != components_.size())
+  if (shared.decoder.size() != static_cast<size_t>(config.decoder_size()) ||
+      shared.components.size() != static_cast<size_t>(config.feature_levels))
     throw Error("shared model: parameter counts do not match the map");
-  for (size_t l = 0; l < components_.size(); ++l)
-    if (shared.components[l].size() != components_[l].size())
+  for (size_t l = 0; l < shared.components.size(); ++l)
+    if (shared.components[l].size() != static_cast<size_t>(config.component_size()))
       throw Error("shared model: component set " + std::to_string(l) + " has the wrong size");
-  decoder_ = shared.decoder;
-  components_ = shared.components;
+}
+
+void compose_components(const ModelConfig& config, std::span<const float> c, std::vector<float>& M,
+                        std::vector<float>& beta) {
+  const int D = config.feature_dim, B = config.bits;
+  M.clear();
+  beta.clear();
+  switch (config.mode) {
+    case FeatureMode::kShine:
+      break;
+    case FeatureMode::kVq: {
+      const int K = 1 << B;
+      M.assign(static_cast<size_t>(D) * K, 0.0f);
+      for (int i = 0; i < K; ++i)
+        for (int d = 0; d < D; ++d) M[d * K + i] = c[i * D + d];
+      break;
+    }
+    case FeatureMode::kDecompositionNaive:
+      // Eq. 8: e = e_b + sum_j b_j de_j.
+      M.assign(c.begin(), c.begin() + D * B);
+      beta.assign(c.begin() + D * B, c.end());
+      break;
+    default:
+      // Eq. 11/13: e = W [1-b; b] + e'_b = (W1 - W0) b + (e'_b + W0 1).
+      M.assign(static_cast<size_t>(D) * B, 0.0f);
+      beta.assign(D, 0.0f);
+      for (int d = 0; d < D; ++d) {
+        float b = c[D * 2 * B + d];
+        for (int j = 0; j < B; ++j) {
+          M[d * B + j] = c[d * 2 * B + B + j] - c[d * 2 * B + j];
+          b += c[d * 2 * B + j];
+        }
+        beta[d] = b;
+      }
+      break;
+  }
 }
 
 }  // namespace dnmap

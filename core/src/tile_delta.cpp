@@ -14,6 +14,7 @@
 #include <bit>
 #include <cmath>
 #include <cstring>
+#include <memory>
 #include <sstream>
 #include <string>
 
@@ -91,10 +92,16 @@ class In {
   size_t remaining() const { return bytes_.size() - pos_; }
   size_t size() const { return bytes_.size(); }
   [[noreturn]] static void fail(const std::string& why) { throw Error("map delta: " + why); }
+  // One decompression context for the body's blocks, made at the first (copies of a reader share it).
+  bounded::Inflater& inflater() {
+    if (!inflater_) inflater_ = std::make_shared<bounded::Inflater>();
+    return *inflater_;
+  }
 
  private:
   std::span<const uint8_t> bytes_;
   size_t pos_ = 0;
+  std::shared_ptr<bounded::Inflater> inflater_;
 };
 
 bool same_config(const ModelConfig& a, const ModelConfig& b) {
@@ -147,10 +154,13 @@ std::vector<uint8_t> get_frame(In& r, uint64_t size, const char* what) {
   const unsigned long long raw_size = ZSTD_getFrameContentSize(z.data(), z.size());
   if (raw_size != size) In::fail(std::string("corrupt ") + what + " block (not the " + std::to_string(size) + " bytes its rows need)");
   std::vector<uint8_t> raw(static_cast<size_t>(size));
-  std::unique_ptr<ZSTD_DCtx, size_t (*)(ZSTD_DCtx*)> ctx(ZSTD_createDCtx(), &ZSTD_freeDCtx);
-  if (!ctx || ZSTD_isError(ZSTD_DCtx_setParameter(ctx.get(), ZSTD_d_windowLogMax, bounded::VarintFrame::kMaxWindowLog)))
-    In::fail("zstd: cannot make a decompression context");
-  const size_t n = ZSTD_decompressDCtx(ctx.get(), raw.data(), raw.size(), z.data(), z.size());
+  ZSTD_DCtx* ctx;
+  try {
+    ctx = r.inflater().fresh();
+  } catch (const Error& e) {
+    In::fail(e.what());
+  }
+  const size_t n = ZSTD_decompressDCtx(ctx, raw.data(), raw.size(), z.data(), z.size());
   if (ZSTD_isError(n) || n != size) In::fail(std::string("corrupt ") + what + " block");
   return raw;
 }
@@ -173,7 +183,7 @@ std::vector<uint64_t> get_sorted(In& r, uint64_t max_count, uint64_t limit, cons
   std::vector<uint64_t> out;
   out.reserve(count);
   try {
-    bounded::VarintFrame varints(z, raw_size);
+    bounded::VarintFrame varints(r.inflater(), z, raw_size);
     uint64_t value = 0;
     for (uint64_t i = 0; i < count; ++i) {
       const uint64_t d = varints.next();
@@ -618,21 +628,14 @@ BakedMap apply_map_delta(const BakedMap* base, std::span<const uint8_t> body, co
   const ModelConfig& c = out.config_;
   const int L = c.feature_levels, D = c.feature_dim;
   if (base && !same_config(base->config(), c)) In::fail("the delta's configuration differs from its base's");
-  // The shared parts (decoder, offsets W1 - W0, bias) exactly as bake() derives them from the model.
-  BakedMap derived;
   try {
-    NeuralMap empty(c);
-    empty.set_shared_model(shared);
-    derived = bake(empty);
+    check_shared_model(shared, c);  // before anything is allocated for the tree
   } catch (const Error& e) {
     In::fail(std::string("the named shared model does not fit: ") + e.what());
   }
-
   out.tree_ = read_delta_tree(r, c, kinds, base, limits);
   out.resize_for_tree();
-  out.decoder_ = derived.decoder_;
-  out.offsets_ = derived.offsets_;
-  out.bias_ = derived.bias_;
+  out.take_shared(shared);  // the decoder, offsets W1 - W0 and bias exactly as bake() derives them
 
   uint64_t changed = 0;
   std::vector<uint32_t> level0;

@@ -49,7 +49,7 @@ TEST_P(MapDeltaModes, ChainRebuildsEveryVersionBitForBit) {
 
 INSTANTIATE_TEST_SUITE_P(Modes, MapDeltaModes,
                          testing::Values(FeatureMode::kDnmap, FeatureMode::kDnmapDiscrete, FeatureMode::kShine,
-                                         FeatureMode::kVq),
+                                         FeatureMode::kVq, FeatureMode::kDecompositionNaive),
                          [](const testing::TestParamInfo<FeatureMode>& mode) {
                            std::string n = feature_mode_name(mode.param);
                            for (auto& ch : n)

@@ -64,6 +64,9 @@ class BakedMap : public SdfField {
   friend BakedMap settle_onto(const BakedMap& published, const BakedMap& next, float tolerance);  // tile_delta.hpp
   friend BakedMap coarsen_rows(const BakedMap* published, const BakedMap& next, int mantissa_bits, float tolerance);  // tile_delta.hpp
   void resize_for_tree();
+  // The decoder, offsets and bias, derived from the model as bake() stores them (after resize_for_tree);
+  // throws dnmap::Error when the model does not fit the config.
+  void take_shared(const SharedModel& shared);
   void build_model(engine::Model& model) const;
   ModelConfig config_;
   FeatureOctree tree_;

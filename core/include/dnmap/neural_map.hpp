@@ -126,4 +126,13 @@ struct Composition {
   std::vector<std::vector<float>> M, Mt, beta;  // Mt = M transposed, for the fixed-size kernels
 };
 
+// Throws dnmap::Error when `shared` cannot serve maps of `config`: another mode, D, B, levels, H or
+// interpolation, or parameter counts that differ from the config's.
+void check_shared_model(const SharedModel& shared, const ModelConfig& config);
+// One level's component set collapsed to e_k = M code_k + beta: M (D x B) and beta (D) for the decomposed
+// modes (Eq. 8; Eq. 11/13: M = W1 - W0, beta = e'_b + W0 1), vq's codebook transposed (D x 2^B) with no
+// beta, nothing for shine. What the trainer evaluates and what bake() stores.
+void compose_components(const ModelConfig& config, std::span<const float> components, std::vector<float>& M,
+                        std::vector<float>& beta);
+
 }  // namespace dnmap
