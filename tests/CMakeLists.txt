@@ -9,10 +9,14 @@ set(DNMAP_TEST_ENV
   # core slowed the whole suite by a third (497 s against 381 s on an idle 2-core machine).
   "OMP_WAIT_POLICY=PASSIVE")
 
-# dnmap_test_suite(name dir label [extra sources...] [COST seconds]): COST is the scheduling estimate of
-# each of its tests (ctest starts the costliest first; a fresh tree has no timings of its own).
+# dnmap_test_suite(name dir label [extra sources...] [COST seconds] [STANDALONE files...]): COST is the
+# scheduling estimate of each of its tests (ctest starts the costliest first; a fresh tree has no timings
+# of its own). The suite is a unity build (DNMAP_UNITY_TESTS): its files compile eight to a translation
+# unit, so a test file's helpers in its anonymous namespace must not share a name with another file's of
+# the same suite; the STANDALONE files (of `dir`) do, and compile alone.
+option(DNMAP_UNITY_TESTS "Compile the test suites as unity builds (a cold build's tests in half the time)" ON)
 function(dnmap_test_suite name dir label)
-  cmake_parse_arguments(PARSE_ARGV 3 arg "" "COST" "")
+  cmake_parse_arguments(PARSE_ARGV 3 arg "" "COST" "STANDALONE")
   file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/*_test.cpp)
   if(NOT sources)
     return()
@@ -27,6 +31,13 @@ function(dnmap_test_suite name dir label)
   target_link_libraries(${name} PRIVATE GTest::gtest GTest::gtest_main dnmap_warnings dnmap_glue)
   target_precompile_headers(${name} PRIVATE <gtest/gtest.h> <Eigen/Dense> <algorithm> <chrono> <filesystem>
                             <functional> <map> <memory> <string> <thread> <vector>)
+  if(DNMAP_UNITY_TESTS)
+    set_target_properties(${name} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 8)
+    list(TRANSFORM arg_STANDALONE PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/)
+    if(arg_STANDALONE)
+      set_source_files_properties(${arg_STANDALONE} TARGET_DIRECTORY ${name} PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)
+    endif()
+  endif()
   target_compile_definitions(${name} PRIVATE
     DNMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     DNMAP_BINARY_DIR="${PROJECT_BINARY_DIR}"
@@ -40,7 +51,7 @@ endfunction()
 # The quality benchmark and its SVG plotter (core/bench/) are compiled in as well: its test runs it on a tiny scene and parses
 # its JSON with yaml-cpp (JSON is a subset of YAML's flow style).
 dnmap_test_suite(dnmap_core_tests core unit ${PROJECT_SOURCE_DIR}/core/bench/quality_bench.cpp
-                 ${PROJECT_SOURCE_DIR}/core/bench/svg_plot.cpp)
+                 ${PROJECT_SOURCE_DIR}/core/bench/svg_plot.cpp STANDALONE mesher_test.cpp svg_plot_test.cpp)
 if(TARGET dnmap_core_tests)
   target_link_libraries(dnmap_core_tests PRIVATE dnmap_core dnmap_sim dnmap_wire_common OpenMP::OpenMP_CXX yaml-cpp nlohmann_json::nlohmann_json PkgConfig::ZSTD)  # hostile inputs are made with zstd
   target_include_directories(dnmap_core_tests PRIVATE ${PROJECT_SOURCE_DIR}/core/bench ${PROJECT_SOURCE_DIR}/core/cli)
@@ -74,13 +85,13 @@ if(TARGET dnmap_wire)
   endif()
 endif()
 
-dnmap_test_suite(dnmap_server_tests server unit)
+dnmap_test_suite(dnmap_server_tests server unit STANDALONE ingest_quota_test.cpp shard_peers_test.cpp)
 if(TARGET dnmap_server_tests)
   # SQLite: the power-cut test runs the store on a VFS of its own (server/power_cut_vfs.hpp).
   target_link_libraries(dnmap_server_tests PRIVATE dnmap_server dnmap_core SQLite::SQLite3)
 endif()
 
-dnmap_test_suite(dnmap_client_tests client unit)
+dnmap_test_suite(dnmap_client_tests client unit STANDALONE tile_assembler_test.cpp tile_limits_test.cpp)
 if(TARGET dnmap_client_tests)
   # The border test trains tiles as the server does (dnmap_server has no DDS) on a generated street.
   target_link_libraries(dnmap_client_tests PRIVATE dnmap_client dnmap_server dnmap_core)
@@ -103,7 +114,8 @@ endif()
 
 # Multi-process tests of the server and client (real dnmap-server processes over loopback DDS).
 if(TARGET dnmap-server AND TARGET dnmap-client)
-  dnmap_test_suite(dnmap_integration_tests integration integration COST 10)
+  dnmap_test_suite(dnmap_integration_tests integration integration COST 10 STANDALONE hostile_process_test.cpp
+                   lossy_link_test.cpp shard_test.cpp trainer_eviction_test.cpp)
   if(TARGET dnmap_integration_tests)
     # SQLite: a test poisons the server's store with a trigger.
     target_link_libraries(dnmap_integration_tests PRIVATE dnmap_client dnmap_server dnmap_core SQLite::SQLite3
