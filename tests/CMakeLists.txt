@@ -14,7 +14,7 @@ set(DNMAP_TEST_ENV
 # of its own). The suite is a unity build (DNMAP_UNITY_TESTS): its files compile eight to a translation
 # unit, so a test file's helpers in its anonymous namespace must not share a name with another file's of
 # the same suite; the STANDALONE files (of `dir`) do, and compile alone.
-option(DNMAP_UNITY_TESTS "Compile the test suites as unity builds (a cold build's tests in half the time)" ON)
+option(DNMAP_UNITY_TESTS "Compile the test suites as unity builds (their cold build in about 0.8 of the time)" ON)
 function(dnmap_test_suite name dir label)
   cmake_parse_arguments(PARSE_ARGV 3 arg "" "COST" "STANDALONE")
   file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/*_test.cpp)

@@ -92,7 +92,8 @@ class In {
   size_t remaining() const { return bytes_.size() - pos_; }
   size_t size() const { return bytes_.size(); }
   [[noreturn]] static void fail(const std::string& why) { throw Error("map delta: " + why); }
-  // One decompression context for the body's blocks, made at the first (copies of a reader share it).
+  // One decompression context for the body's blocks, made for the first (a copy of the reader made after
+  // that shares it).
   bounded::Inflater& inflater() {
     if (!inflater_) inflater_ = std::make_shared<bounded::Inflater>();
     return *inflater_;
@@ -154,7 +155,7 @@ std::vector<uint8_t> get_frame(In& r, uint64_t size, const char* what) {
   const unsigned long long raw_size = ZSTD_getFrameContentSize(z.data(), z.size());
   if (raw_size != size) In::fail(std::string("corrupt ") + what + " block (not the " + std::to_string(size) + " bytes its rows need)");
   std::vector<uint8_t> raw(static_cast<size_t>(size));
-  ZSTD_DCtx* ctx;
+  ZSTD_DCtx* ctx = nullptr;
   try {
     ctx = r.inflater().fresh();
   } catch (const Error& e) {
