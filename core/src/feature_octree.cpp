@@ -69,7 +69,7 @@ void FeatureOctree::add_voxel(Level& level, const Vec3i& v) {
   level.voxel_keys.push_back(key);
   std::array<uint32_t, 8> rows{};
   for (int k = 0; k < 8; ++k) {
-    const Vec3i c = v + Vec3i((k >> 2) & 1, (k >> 1) & 1, k & 1);
+    const Vec3i c(v.x() + ((k >> 2) & 1), v.y() + ((k >> 1) & 1), v.z() + (k & 1));
     const uint64_t ck = morton_encode(c);
     const auto row = static_cast<uint32_t>(level.corner_keys.size());
     rows[k] = level.corners.insert(ck, row);
@@ -109,7 +109,7 @@ void FeatureOctree::allocate_leaves(std::span<const Vec3i> leaves) {
   const int finest = levels() - 1;
   for (const Vec3i& leaf : leaves) {
     // Corners reach one past the voxel, so keep one voxel of margin inside the Morton range.
-    if (!morton_in_range(leaf) || !morton_in_range(leaf + Vec3i::Ones()))
+    if (!morton_in_range(leaf) || !morton_in_range(Vec3i(leaf.x() + 1, leaf.y() + 1, leaf.z() + 1)))
       throw Error("octree allocate: leaf voxel outside the Morton range");
     for (int l = 0; l < levels(); ++l) {
       const int shift = finest - l;
@@ -121,15 +121,16 @@ void FeatureOctree::allocate_leaves(std::span<const Vec3i> leaves) {
 
 void FeatureOctree::reserve_like(const FeatureOctree& other) {
   if (other.levels() != levels()) throw Error("octree reserve: another number of levels");
-  for (int l = 0; l < levels(); ++l) {
-    Level& level = levels_[l];
-    const size_t voxels = other.num_voxels(l), corners = other.num_corners(l);
-    level.voxels.reserve(voxels);
-    level.voxel_keys.reserve(voxels);
-    level.voxel_corners.reserve(voxels);
-    level.corners.reserve(corners);
-    level.corner_keys.reserve(corners);
-  }
+  for (int l = 0; l < levels(); ++l) reserve(l, other.num_voxels(l), other.num_corners(l));
+}
+
+void FeatureOctree::reserve(int l, size_t voxels, size_t corners) {
+  Level& level = levels_.at(static_cast<size_t>(l));
+  level.voxels.reserve(voxels);
+  level.voxel_keys.reserve(voxels);
+  level.voxel_corners.reserve(voxels);
+  level.corners.reserve(corners);
+  level.corner_keys.reserve(corners);
 }
 
 uint32_t FeatureOctree::find_voxel(int level, const Vec3i& v) const {

@@ -508,6 +508,13 @@ FeatureOctree read_delta_tree(In& r, const ModelConfig& c, const Kinds& kinds, c
   std::vector<uint64_t> corner_bound(static_cast<size_t>(L));
   for (int l = 0; l < L; ++l)
     corner_bound[l] = bounded::add(base ? base->octree().num_corners(l) : 0, shape.rows[l]);
+  // The tables sized once for what the delta claims, not doubled while the leaves go in: a level has at
+  // most the base's rows and those listed (checked below as the leaves go in), at most 8 corners a leaf,
+  // no more than the limit, and no more voxels than corners. The rows listed are bytes of the input.
+  for (int l = 0; l < L; ++l) {
+    const uint64_t corners = std::min({corner_bound[l], bounded::mul(8, leaves.size()), limits.max_rows});
+    tree.reserve(l, static_cast<size_t>(std::min<uint64_t>(leaves.size(), corners)), static_cast<size_t>(corners));
+  }
   try {
     bounded::allocate_checked(tree, leaves, [&](const FeatureOctree& t) {
       if (const uint64_t rows = bounded::total_corners(t); rows > limits.max_rows)

@@ -10,6 +10,8 @@ if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   message(FATAL_ERROR "DNMAP_BUILD_FUZZERS needs clang: configure with CC=clang CXX=clang++")
 endif()
 set(fuzz_flags -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+# Eigen, the standard library and the CRC loop carry no coverage (coverage_ignorelist.txt says why).
+set(fuzz_coverage_ignore -fsanitize-coverage-ignorelist=${CMAKE_CURRENT_SOURCE_DIR}/coverage_ignorelist.txt)
 set(core_src ${PROJECT_SOURCE_DIR}/core/src)
 # Seconds per harness under ctest -L fuzz (deploy/fuzz.sh sets it: it is what CI runs).
 set(DNMAP_FUZZ_SECONDS 30 CACHE STRING "seconds each fuzz ctest entry fuzzes")
@@ -24,7 +26,8 @@ target_include_directories(dnmap_fuzz_core PRIVATE ${PROJECT_SOURCE_DIR}/core/in
 target_include_directories(dnmap_fuzz_core SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(dnmap_fuzz_core PRIVATE ${PCL_DEFINITIONS})
 target_compile_options(dnmap_fuzz_core PRIVATE -fsanitize=fuzzer-no-link,address,undefined
-                       -fno-sanitize-recover=undefined -fno-omit-frame-pointer -Wno-unknown-pragmas)
+                       -fno-sanitize-recover=undefined -fno-omit-frame-pointer -Wno-unknown-pragmas
+                       ${fuzz_coverage_ignore})
 target_link_libraries(dnmap_fuzz_core PUBLIC Eigen3::Eigen PkgConfig::ZSTD yaml-cpp ${PCL_LIBRARIES} OpenMP::OpenMP_CXX
                       Threads::Threads)
 target_compile_features(dnmap_fuzz_core PRIVATE cxx_std_20)
@@ -32,7 +35,7 @@ target_compile_features(dnmap_fuzz_core PRIVATE cxx_std_20)
 function(dnmap_fuzzer name max_len)
   add_executable(${name} ${ARGN})
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/core/include)
-  target_compile_options(${name} PRIVATE ${fuzz_flags})
+  target_compile_options(${name} PRIVATE ${fuzz_flags} ${fuzz_coverage_ignore})
   target_link_options(${name} PRIVATE ${fuzz_flags})
   target_link_libraries(${name} PRIVATE dnmap_warnings dnmap_fuzz_core)
   target_compile_features(${name} PRIVATE cxx_std_20)
@@ -80,7 +83,8 @@ foreach(vendor fastdds cyclone)
     target_include_directories(dnmap_fuzz_submap_wire_${vendor} PRIVATE ${PROJECT_SOURCE_DIR}/core/include
       ${PROJECT_SOURCE_DIR}/idl/transport/include ${PROJECT_SOURCE_DIR}/idl/transport/src)
     target_compile_options(dnmap_fuzz_submap_wire_${vendor} PRIVATE
-      -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+      -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer
+      ${fuzz_coverage_ignore})
     target_link_libraries(dnmap_fuzz_submap_wire_${vendor} PRIVATE dnmap_idl_${vendor} Eigen3::Eigen)
     target_compile_features(dnmap_fuzz_submap_wire_${vendor} PRIVATE cxx_std_20)
     list(APPEND wire_halves dnmap_fuzz_submap_wire_${vendor})

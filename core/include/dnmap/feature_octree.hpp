@@ -78,6 +78,8 @@ class FeatureOctree {
   // Room for `other`'s voxels and corners at every level (the same number of levels), so that allocating
   // the same leaves again (bake, the decoders) never rehashes or regrows.
   void reserve_like(const FeatureOctree& other);
+  // Room for `voxels` voxels and `corners` corners at `level` without rehashing or reallocating.
+  void reserve(int level, size_t voxels, size_t corners);
 
   size_t num_voxels(int level) const { return levels_[level].voxel_keys.size(); }
   size_t num_corners(int level) const { return levels_[level].corner_keys.size(); }
