@@ -510,9 +510,13 @@ FeatureOctree read_delta_tree(In& r, const ModelConfig& c, const Kinds& kinds, c
     corner_bound[l] = bounded::add(base ? base->octree().num_corners(l) : 0, shape.rows[l]);
   // The tables sized once for what the delta claims, not doubled while the leaves go in: a level has at
   // most the base's rows and those listed (checked below as the leaves go in), at most 8 corners a leaf,
-  // no more than the limit, and no more voxels than corners. The rows listed are bytes of the input.
-  for (int l = 0; l < L; ++l) {
-    const uint64_t corners = std::min({corner_bound[l], bounded::mul(8, leaves.size()), limits.max_rows});
+  // and no more voxels than corners. The counts listed are claims (their rows are compressed), so the
+  // levels share the limit, finest first: all of them together reserve no more rows than the check below
+  // lets a delta build before it is refused. A level left short grows as the leaves go in.
+  uint64_t budget = limits.max_rows;
+  for (int l = L - 1; l >= 0; --l) {
+    const uint64_t corners = std::min({corner_bound[l], bounded::mul(8, leaves.size()), budget});
+    budget -= corners;
     tree.reserve(l, static_cast<size_t>(std::min<uint64_t>(leaves.size(), corners)), static_cast<size_t>(corners));
   }
   try {
